@@ -1,0 +1,1 @@
+"""Geometric and linear controllers (thesis chapters 5 and 7)."""

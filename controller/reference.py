@@ -1,0 +1,70 @@
+r"""Position references for the shape-space planner (section 5-5): set point, circle, segments.
+
+Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, inertial x-y).
+
+- set point: :math:`p_d` constant;
+- circle (5-78): :math:`p = c_0 + a[\sin(ct), \cos(ct)]`, :math:`v = ac[\cos(ct), -\sin(ct)]`,
+  :math:`\dot v = -ac^2[\sin(ct), \cos(ct)]`;
+- segments (5-5-6, errata form): between vertices :math:`p_i \to p_j` in :math:`t_\delta`,
+  :math:`p = p_i + (p_j - p_i)\,\tfrac12\,(1 - \cos(\pi\tau/t_\delta))`, cycling through the
+  vertices (after the last comes the first).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from plant.params import _check_finite
+
+__all__ = ["Reference", "KINDS", "MAX_VERTICES"]
+
+KINDS = ("setpoint", "circle", "segments")
+MAX_VERTICES = 8
+
+
+def _f(default, unit, doc):
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Parameters of a position reference (see module docstring)."""
+
+    kind: str = _f("setpoint", "-", "setpoint, circle or segments")
+    p_d: tuple = _f((0.0, 0.0), "m", "set point (x, y)")
+    center: tuple = _f((0.0, 0.0), "m", "centre of the circle")
+    radius: float = _f(2.0, "m", "radius a of the circle (5-78)")
+    rate: float = _f(2 * math.pi / 5, "rad/s", "angular frequency c of the circle (5-78)")
+    vertices: tuple = _f(((0.0, 0.0), (3.0, 1.5), (0.0, 3.0)), "m", "vertices of the segments")
+    t_delta: float = _f(3.0, "s", "time between two vertices")
+
+    def validate(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"parameter 'kind' must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        _check_finite(self)
+        if self.kind == "segments":
+            if not 2 <= len(self.vertices) <= MAX_VERTICES:
+                raise ValueError(f"parameter 'vertices' needs 2 to {MAX_VERTICES} points, got {len(self.vertices)}")
+            if not self.t_delta > 0:
+                raise ValueError(f"parameter 't_delta' must be > 0, got {self.t_delta!r}")
+        return self
+
+    def value(self, t):
+        """Return ``(p, v, a)``, each a 2-tuple, at time ``t`` (s)."""
+        if self.kind == "setpoint":
+            return tuple(self.p_d), (0.0, 0.0), (0.0, 0.0)
+        if self.kind == "circle":
+            a, c = self.radius, self.rate
+            s, co = math.sin(c * t), math.cos(c * t)
+            return ((self.center[0] + a * s, self.center[1] + a * co), (a * c * co, -a * c * s),
+                    (-a * c * c * s, -a * c * c * co))
+        n = len(self.vertices)
+        k = int(math.floor(t / self.t_delta))
+        tau = t - k * self.t_delta
+        pi_, pj = self.vertices[k % n], self.vertices[(k + 1) % n]
+        w = math.pi / self.t_delta
+        s, co = math.sin(w * tau), math.cos(w * tau)
+        d = (pj[0] - pi_[0], pj[1] - pi_[1])
+        return ((pi_[0] + d[0] * 0.5 * (1 - co), pi_[1] + d[1] * 0.5 * (1 - co)),
+                (d[0] * 0.5 * w * s, d[1] * 0.5 * w * s),
+                (d[0] * 0.5 * w * w * co, d[1] * 0.5 * w * w * co))

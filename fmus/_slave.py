@@ -1,0 +1,252 @@
+"""Common base of the project's FMUs: variables held by value reference, units, ModelStructure.
+
+pythonfmu 0.7 writes no units, no ``InitialUnknowns`` and no output ``dependencies``; this base
+writes all three, so that ``fmpy.validation.validate_fmu`` passes and importers see no false
+algebraic loops. Variables are declared from the library's dataclasses, whose field metadata
+carries unit and description, so the FMU never restates them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+__all__ = ["Slave", "Fmi2Status"]
+
+# SI base-unit exponents of every unit the project uses (FMI 2.0 UnitDefinitions)
+_UNITS = {
+    "1": {}, "kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2}, "kg.m2": {"kg": 1, "m": 2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1}, "J": {"kg": 1, "m": 2, "s": -2},
+    "1/s": {"s": -1}, "1/s2": {"s": -2}, "W": {"kg": 1, "m": 2, "s": -3},
+}
+
+
+def check_shipped_packages(resources):
+    """Refuse to run if a package this FMU ships was already imported from different sources.
+
+    All FMUs run in the host's one Python, and a package name can be imported only once: an FMU
+    whose ``plant/`` differs from the ``plant`` another FMU (or the host) already loaded would
+    silently run foreign model code. Raises ``ImportError`` naming the package and both places.
+    """
+    for pkg in Path(resources).iterdir():
+        if pkg.name == "pythonfmu" or not (pkg / "__init__.py").exists():
+            continue
+        mod = sys.modules.get(pkg.name)
+        if mod is None or getattr(mod, "__file__", None) is None:
+            continue
+        loaded = Path(mod.__file__).parent
+        if loaded.resolve() == pkg.resolve():
+            continue
+        for f in pkg.glob("*.py"):
+            other = loaded / f.name
+            if not other.exists() or other.read_bytes() != f.read_bytes():
+                raise ImportError(f"package '{pkg.name}' shipped in {pkg} differs from the one already "
+                                  f"imported from {loaded} ({f.name}); rebuild the FMUs from one source tree")
+
+
+class Slave(Fmi2Slave):
+    """Base FMU: declare variables with :meth:`real`, :meth:`boolean`, :meth:`integer`,
+    :meth:`dataclass_parameters`; read them back with :meth:`value` and :meth:`dataclass_value`.
+
+    Subclasses implement :meth:`initialize` (build the library object from the parameters) and
+    :meth:`step`. A ``ValueError``/``FloatingPointError`` from either is logged with fmi2Error
+    status and raises the ``fmu_error`` flag (value reference 0), which the status shim
+    (``fmus/shim``) turns into the fmi2Error return value; outputs keep their last valid values.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        if self.resources:
+            check_shipped_packages(self.resources)
+        self._vals = []          # values by value reference
+        self._units = {}
+        self._real_vrs = set()
+        self._settable_real = set()
+        self._by_name = {}
+        self._add(Boolean, "fmu_error", False, Fmi2Causality.local, Fmi2Variability.discrete, None,
+                  "true once the FMU has reported fmi2Error (the reason is in its log)")
+
+    # --- life cycle ----------------------------------------------------------------------
+    def initialize(self):
+        """Build the component from the parameter values (called at exitInitializationMode)."""
+        raise NotImplementedError
+
+    def step(self, current_time, step_size):
+        """Advance the component over one communication step."""
+        raise NotImplementedError
+
+    def exit_initialization_mode(self):
+        try:
+            self.initialize()
+        except (ValueError, TypeError) as e:
+            self.error(str(e))
+
+    def do_step(self, current_time, step_size):
+        if self._vals[0]:
+            self.error(f"doStep at t = {current_time:.6g} s after an earlier error")
+        else:
+            try:
+                self.step(current_time, step_size)
+            except (ValueError, FloatingPointError) as e:
+                self.error(f"{e} (doStep at t = {current_time:.6g} s)")
+        return True
+
+    def error(self, message):
+        """Log ``message`` with fmi2Error status and raise the ``fmu_error`` flag."""
+        self.log(message, Fmi2Status.error)
+        self._vals[0] = True
+
+    # --- declaration ---------------------------------------------------------------------
+    def _add(self, cls, name, start, causality, variability, unit, doc, initial=None):
+        vr = len(self.vars)
+        self._vals.append(start)
+        settable = causality in (Fmi2Causality.parameter, Fmi2Causality.input)
+        var = cls(name, causality=causality, variability=variability, description=doc,
+                  initial=initial, getter=lambda: self._vals[vr],
+                  setter=(lambda v: self._vals.__setitem__(vr, v)) if settable else None)
+        self.register_variable(var, nested=False)
+        if unit is not None:
+            self._units[vr] = unit
+        if cls is Real:
+            self._real_vrs.add(vr)
+            if settable:
+                self._settable_real.add(vr)
+        self._by_name[name] = vr
+        return vr
+
+    def real(self, name, causality, unit, doc, start=0.0, variability=None):
+        """Declare a Real variable; returns its value reference."""
+        if unit not in _UNITS:
+            raise ValueError(f"unit '{unit}' of '{name}' has no UnitDefinition")
+        if causality == Fmi2Causality.output:
+            return self._add(Real, name, float(start), causality,
+                             variability or Fmi2Variability.continuous, unit, doc, Fmi2Initial.calculated)
+        if causality == Fmi2Causality.calculatedParameter:
+            return self._add(Real, name, float(start), causality, Fmi2Variability.fixed, unit, doc,
+                             Fmi2Initial.calculated)
+        if causality == Fmi2Causality.parameter:
+            return self._add(Real, name, float(start), causality, Fmi2Variability.fixed, unit, doc,
+                             Fmi2Initial.exact)
+        return self._add(Real, name, float(start), causality,
+                         variability or Fmi2Variability.continuous, unit, doc)
+
+    def boolean(self, name, causality, doc, start=False):
+        """Declare a Boolean variable (output or parameter)."""
+        if causality == Fmi2Causality.output:
+            return self._add(Boolean, name, bool(start), causality, Fmi2Variability.discrete, None,
+                             doc, Fmi2Initial.calculated)
+        return self._add(Boolean, name, bool(start), causality, Fmi2Variability.fixed, None, doc,
+                         Fmi2Initial.exact)
+
+    def integer(self, name, doc, start=0):
+        """Declare an Integer parameter."""
+        return self._add(Integer, name, int(start), Fmi2Causality.parameter, Fmi2Variability.fixed,
+                         None, doc, Fmi2Initial.exact)
+
+    def string(self, name, doc, start=""):
+        """Declare a String parameter."""
+        return self._add(String, name, str(start), Fmi2Causality.parameter, Fmi2Variability.fixed,
+                         None, doc, Fmi2Initial.exact)
+
+    def vector(self, name, n, causality, unit, doc, start=None):
+        """Declare ``name[1]..name[n]`` Real variables; returns the first value reference."""
+        start = [0.0] * n if start is None else list(start)
+        vrs = [self.real(f"{name}[{i + 1}]", causality, unit, f"{doc} ({i + 1})", start[i]) for i in range(n)]
+        return vrs[0]
+
+    def dataclass_parameters(self, instance, prefix="", exclude=()):
+        """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``)."""
+        for f in dataclasses.fields(instance):
+            if f.name in exclude:
+                continue
+            v = getattr(instance, f.name)
+            name, unit, doc = prefix + f.name, f.metadata["unit"], f.metadata["doc"]
+            if isinstance(v, str):
+                self.string(name, doc, v)
+            elif isinstance(v, tuple):
+                self.vector(name, len(v), Fmi2Causality.parameter, unit, doc, v)
+            elif isinstance(v, int) and not isinstance(v, bool):
+                self.integer(name, doc, v)
+            else:
+                self.real(name, Fmi2Causality.parameter, unit, doc, v)
+
+    # --- access --------------------------------------------------------------------------
+    def value(self, name):
+        return self._vals[self._by_name[name]]
+
+    def dataclass_value(self, cls, prefix="", **given):
+        """Build a ``cls`` instance from the current parameter values and ``given`` fields."""
+        kw = dict(given)
+        for f in dataclasses.fields(cls):
+            if f.name in given:
+                continue
+            name = prefix + f.name
+            if name in self._by_name:
+                kw[f.name] = self.value(name)
+            else:
+                i, out = 1, []
+                while f"{name}[{i}]" in self._by_name:
+                    out.append(float(self.value(f"{name}[{i}]")))
+                    i += 1
+                kw[f.name] = tuple(out)
+        return cls(**kw)
+
+    def set_outputs(self, first_vr, values):
+        """Write consecutive Real outputs starting at ``first_vr`` (one slice assignment)."""
+        self._vals[first_vr:first_vr + len(values)] = values
+
+    def get_real(self, vrs):
+        if not self._real_vrs.issuperset(vrs):
+            bad = sorted(set(vrs) - self._real_vrs)
+            raise TypeError(f"value references {bad} are not of type Real")
+        vals = self._vals
+        return [vals[i] for i in vrs]
+
+    def set_real(self, vrs, values):
+        if not self._settable_real.issuperset(vrs):
+            bad = sorted(set(vrs) - self._settable_real)
+            raise TypeError(f"value references {bad} are not settable Real variables")
+        vals = self._vals
+        for i, v in zip(vrs, values):
+            vals[i] = v
+
+    # --- model description ---------------------------------------------------------------
+    def to_xml(self, model_options=dict()):
+        root = super().to_xml(model_options)
+        # units on variables, and their definitions
+        variables = root.find("ModelVariables")
+        used = set()
+        for i, sv in enumerate(variables):
+            if i in self._units:
+                sv.find("Real").set("unit", self._units[i])
+                used.add(self._units[i])
+        defs = Element("UnitDefinitions")
+        for u in sorted(used):
+            unit = SubElement(defs, "Unit", name=u)
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in _UNITS[u].items()})
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
+        # ModelStructure: no output depends directly on an input; initial values depend on
+        # parameters only
+        root.remove(root.find("ModelStructure"))
+        structure = SubElement(root, "ModelStructure")
+        var_list = list(self.vars.values())
+        outputs = [i + 1 for i, v in enumerate(var_list) if v.causality == Fmi2Causality.output]
+        params = " ".join(str(i + 1) for i, v in enumerate(var_list) if v.causality == Fmi2Causality.parameter)
+        initial = [i + 1 for i, v in enumerate(var_list)
+                   if v.causality in (Fmi2Causality.output, Fmi2Causality.calculatedParameter)]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for i in outputs:
+                SubElement(node, "Unknown", index=str(i), dependencies="")
+        if initial:
+            node = SubElement(structure, "InitialUnknowns")
+            for i in initial:
+                SubElement(node, "Unknown", index=str(i), dependencies=params)
+        return root

@@ -1,0 +1,78 @@
+"""Build every FMU of the project into one folder (default ``build/fmus``)."""
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+
+from pythonfmu import FmuBuilder
+
+ROOT = Path(__file__).resolve().parents[1]
+#: FMU scripts (in fmus/) and the library packages each ships in its resources
+FMUS = {
+    "ballbot_plant.py": ("plant", "fmus"),
+    "disturbance_schedule.py": ("plant", "fmus"),
+    "reference_generator.py": ("plant", "controller", "fmus"),
+}
+
+
+SHIM_SOURCE = ROOT / "fmus" / "shim" / "fmi2_status_shim.c"
+
+
+def compile_shim(out_dir):
+    """Compile the fmi2Error status shim (see fmus/shim) with the host C compiler."""
+    out = Path(out_dir) / "fmi2_status_shim.so"
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise RuntimeError("building the FMUs needs a C compiler (cc or gcc) for fmus/shim")
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(out),
+                    str(SHIM_SOURCE), "-ldl", "-lpthread"], check=True)
+    return out
+
+
+def install_shim(fmu, shim):
+    """Put the shim in front of pythonfmu's linux64 binary inside ``fmu`` (rewrites the zip)."""
+    with zipfile.ZipFile(fmu) as z:
+        entries = [(i, z.read(i.filename)) for i in z.infolist()]
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, data in entries:
+            name = info.filename
+            if name.startswith("binaries/linux64/") and name.endswith(".so"):
+                z.writestr(name[:-3] + ".pythonfmu.so", data)
+                z.write(shim, name)
+            else:
+                z.writestr(info, data)
+    tmp.replace(fmu)
+
+
+def build_all(dest=ROOT / "build" / "fmus", names=None):
+    """Build the FMUs named by script stem (default all); returns the list of FMU paths."""
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        shim = compile_shim(tmp)
+        for script, packages in FMUS.items():
+            if names and Path(script).stem not in names:
+                continue
+            fmu = Path(FmuBuilder.build_FMU(ROOT / "fmus" / script, dest=dest,
+                                            project_files=[ROOT / p for p in packages]))
+            install_shim(fmu, shim)
+            out.append(fmu)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--dest", default=str(ROOT / "build" / "fmus"))
+    args = ap.parse_args(argv)
+    for p in build_all(args.dest):
+        print(p)
+
+
+if __name__ == "__main__":
+    main()

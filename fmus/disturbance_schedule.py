@@ -1,0 +1,29 @@
+"""Source FMU: a disturbance-torque schedule (step or pulse) for the plant's tau_dist input."""
+from pythonfmu import Fmi2Causality
+
+from fmus._slave import Slave
+from plant.disturbance import DisturbanceSchedule as Schedule
+
+
+class DisturbanceSchedule(Slave):
+    """Step or pulse torque on the body (inertial frame), output tau_dist[1..3] (N.m)."""
+
+    author = "ballbot-fmi"
+    description = "Disturbance torque schedule (step, pulse) on the ballbot body, thesis 5-5-5"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.dataclass_parameters(Schedule())
+        self._out = self.vector("tau_dist", 3, Fmi2Causality.output, "N.m", "disturbance torque on the body, inertial")
+        self.schedule = None
+        self.t0 = 0.0
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.t0 = start_time
+
+    def initialize(self):
+        self.schedule = self.dataclass_value(Schedule).validate()
+        self.set_outputs(self._out, list(self.schedule.value(self.t0)))
+
+    def step(self, current_time, step_size):
+        self.set_outputs(self._out, list(self.schedule.value(current_time + step_size)))

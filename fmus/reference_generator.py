@@ -1,0 +1,48 @@
+"""Source FMU: position reference (set point, circle (5-78), sinusoidal segments) for the planner."""
+from pythonfmu import Fmi2Causality
+
+from controller.reference import MAX_VERTICES, Reference
+from fmus._slave import Slave
+
+OUT, PAR = Fmi2Causality.output, Fmi2Causality.parameter
+
+
+class ReferenceGenerator(Slave):
+    """Desired ball position p_d, velocity v_d and acceleration a_d (inertial x-y)."""
+
+    author = "ballbot-fmi"
+    description = "Position reference for the ballbot: set point, circle (5-78) or segments (5-5-6)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        default = Reference()
+        self.dataclass_parameters(default, exclude=("vertices",))
+        self.integer("n_vertices", "number of vertices used (2..8)", len(default.vertices))
+        for i in range(MAX_VERTICES):
+            xy = default.vertices[i] if i < len(default.vertices) else (0.0, 0.0)
+            for j in range(2):
+                self.real(f"vertices[{i + 1},{j + 1}]", PAR, "m", f"vertex {i + 1}, {'xy'[j]}", xy[j])
+        self._out = self.vector("p_ref", 2, OUT, "m", "desired ball position")
+        self.vector("v_ref", 2, OUT, "m/s", "desired ball velocity")
+        self.vector("a_ref", 2, OUT, "m/s2", "desired ball acceleration")
+        self.reference = None
+        self.t0 = 0.0
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.t0 = start_time
+
+    def initialize(self):
+        n = int(self.value("n_vertices"))
+        if not 2 <= n <= MAX_VERTICES:
+            raise ValueError(f"parameter 'n_vertices' must be 2..{MAX_VERTICES}, got {n}")
+        vertices = tuple((float(self.value(f"vertices[{i},1]")), float(self.value(f"vertices[{i},2]")))
+                         for i in range(1, n + 1))
+        self.reference = self.dataclass_value(Reference, vertices=vertices).validate()
+        self._publish(self.t0)
+
+    def step(self, current_time, step_size):
+        self._publish(current_time + step_size)
+
+    def _publish(self, t):
+        p, v, a = self.reference.value(t)
+        self.set_outputs(self._out, [*p, *v, *a])

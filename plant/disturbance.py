@@ -1,0 +1,40 @@
+"""Disturbance-torque schedules for the plant's ``tau_dist`` input (the thesis' "push", 5-5-5)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .params import ZERO3, _check_finite, _length
+
+__all__ = ["DisturbanceSchedule", "SHAPES"]
+
+SHAPES = ("none", "step", "pulse")
+
+
+@dataclass(frozen=True)
+class DisturbanceSchedule:
+    r"""A torque on the body (inertial frame) as a function of time.
+
+    .. math:: \tau_{dist}(t) = \begin{cases} A & \text{step: } t \ge t_0, \quad
+              \text{pulse: } t_0 \le t < t_0 + \Delta t \\ 0 & \text{otherwise} \end{cases}
+    """
+
+    shape: str = field(default="none", metadata={"unit": "-", "doc": "none, step or pulse"})
+    start: float = field(default=1.0, metadata={"unit": "s", "doc": "time the torque starts"})
+    duration: float = field(default=0.2, metadata={"unit": "s", "doc": "length of a pulse"})
+    amplitude: tuple = field(default=ZERO3, metadata={"unit": "N.m", "doc": "torque on the body, inertial frame"})
+
+    def validate(self):
+        if self.shape not in SHAPES:
+            raise ValueError(f"parameter 'shape' must be one of {', '.join(SHAPES)}, got {self.shape!r}")
+        _check_finite(self)
+        _length(self, "amplitude", 3)
+        if self.shape == "pulse" and not self.duration > 0:
+            raise ValueError(f"parameter 'duration' must be > 0 for a pulse, got {self.duration!r}")
+        return self
+
+    def value(self, t):
+        """The torque (N m, inertial) at time ``t`` (s)."""
+        on = (self.shape == "step" and t >= self.start) or \
+             (self.shape == "pulse" and self.start <= t < self.start + self.duration)
+        return tuple(self.amplitude) if on else ZERO3

@@ -1,0 +1,193 @@
+"""Named, validated parameter sets of the ballbot plant (thesis Tables 5-1 and 7-1).
+
+Every field carries its unit and meaning in ``dataclasses.field(metadata=...)``; the FMU adapter
+reads them from there, so units are written once. ``validate()`` raises a ``ValueError`` whose
+message names the offending parameter; the FMU passes the same message to its log.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+__all__ = ["BallbotParams", "SensorParams", "InitialState", "PARAMETER_SETS", "parameter_set",
+           "omni_wheel_layout", "ZERO3"]
+
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+def _f(default, unit, doc):
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+def omni_wheel_layout(alpha):
+    r"""Contact and drive directions of the three omni-wheels (section 4-4-1, Figure 4-3).
+
+    Parameters
+    ----------
+    alpha : float
+        Zenith angle of the contact points (rad); the thesis uses :math:`\pi/4`.
+
+    Returns
+    -------
+    r_hat, u_hat : (3, 3) ndarray
+        Row ``j`` is :math:`\hat r_j^r` (ball centre to contact point) and :math:`\hat u_j^r`
+        (direction of the wheel's force on the ball), in the body frame.
+    """
+    s, c, h = math.sin(alpha), math.cos(alpha), math.sqrt(3.0) / 2.0
+    r_hat = np.array([[s, 0.0, c], [-0.5 * s, h * s, c], [-0.5 * s, -h * s, c]])
+    u_hat = np.array([[0.0, 1.0, 0.0], [-h, -0.5, 0.0], [h, -0.5, 0.0]])
+    return r_hat, u_hat
+
+
+def _check_finite(obj):
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if v is None or isinstance(v, str):
+            continue
+        arr = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"parameter '{f.name}' must be finite, got {v!r}")
+
+
+def _positive(obj, *names):
+    for n in names:
+        v = np.asarray(getattr(obj, n), dtype=float)
+        if np.any(v <= 0):
+            raise ValueError(f"parameter '{n}' must be > 0, got {getattr(obj, n)!r}")
+
+
+def _nonnegative(obj, *names):
+    for n in names:
+        v = np.asarray(getattr(obj, n), dtype=float)
+        if np.any(v < 0):
+            raise ValueError(f"parameter '{n}' must be >= 0, got {getattr(obj, n)!r}")
+
+
+def _length(obj, name, n):
+    if np.shape(getattr(obj, name)) != (n,):
+        raise ValueError(f"parameter '{name}' must have {n} elements, got {getattr(obj, name)!r}")
+
+
+@dataclass(frozen=True)
+class BallbotParams:
+    """Physical parameters of the ballbot and its actuators.
+
+    Defaults are the Table 5-1 nominal set used by the thesis' simulations (m_b = 12.93 kg, see
+    the errata), with r_s, r_w and g from Table 7-1, no friction and ideal actuators.
+    """
+
+    m_s: float = _f(3.07, "kg", "mass of the sphere")
+    m_b: float = _f(12.93, "kg", "mass of the body")
+    j_s: float = _f(0.0255, "kg.m2", "moment of inertia of the (homogeneous) sphere")
+    j_b: tuple = _f((1.400, 1.406, 0.183), "kg.m2", "principal inertia of the body about its CoM (body frame)")
+    l: float = _f(0.4, "m", "height of the body CoM above the ball centre, p_b^r = [0, 0, l]")
+    r_s: float = _f(0.115, "m", "radius of the sphere")
+    r_w: float = _f(0.050, "m", "radius of the omni-wheels")
+    g: float = _f(9.81, "m/s2", "gravitational acceleration")
+    alpha: float = _f(math.pi / 4, "rad", "zenith angle of the wheel contact points")
+    D_c1: tuple = _f(ZERO3, "N.m", "Coulomb friction sphere-body, diagonal (4-52)")
+    D_v1: tuple = _f(ZERO3, "N.m.s/rad", "viscous friction sphere-body, diagonal (4-52)")
+    D_c2: tuple = _f(ZERO3, "N.m", "Coulomb friction sphere-floor, diagonal (4-53)")
+    D_v2: tuple = _f(ZERO3, "N.m.s/rad", "viscous friction sphere-floor, diagonal (4-53)")
+    coulomb_width: float = _f(0.01, "rad/s", "width of the saturation that replaces sgn in Coulomb friction")
+    tau_max: float = _f(0.0, "N.m", "motor torque limit per wheel; 0 disables the limit")
+    ripple_amplitude: float = _f(0.0, "N.m", "amplitude of the double-row omni-wheel torque ripple; 0 = off")
+    ripple_switches: float = _f(10.0, "1", "contact-row switches per wheel revolution (2 x rollers per row)")
+
+    def validate(self):
+        """Raise ``ValueError`` naming the first non-physical parameter; return ``self``."""
+        _check_finite(self)
+        _length(self, "j_b", 3)
+        for n in ("D_c1", "D_v1", "D_c2", "D_v2"):
+            _length(self, n, 3)
+        _positive(self, "m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "coulomb_width",
+                  "ripple_switches")
+        _nonnegative(self, "D_c1", "D_v1", "D_c2", "D_v2", "tau_max", "ripple_amplitude")
+        j = self.j_b
+        for i in range(3):
+            if j[i] > j[(i + 1) % 3] + j[(i + 2) % 3]:
+                raise ValueError(f"parameter 'j_b' violates the triangle inequality: j_b[{i + 1}] = {j[i]} > "
+                                 f"j_b[{(i + 1) % 3 + 1}] + j_b[{(i + 2) % 3 + 1}] = {j[(i + 1) % 3] + j[(i + 2) % 3]}")
+        if not 0.0 < self.alpha < math.pi / 2:
+            raise ValueError(f"parameter 'alpha' must lie in (0, pi/2) rad, got {self.alpha!r}")
+        return self
+
+    def wheels(self):
+        """Return ``(r_hat, u_hat)`` of the three-omni-wheel layout at ``alpha``."""
+        return omni_wheel_layout(self.alpha)
+
+    def with_(self, **changes):
+        """Copy with changes, validated (``params.with_(m_b=20.0)``)."""
+        return replace(self, **changes).validate()
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Sensor models of section 6-1: noise standard deviations, constant biases, quantisation.
+
+    All noise is white, drawn once per communication point from a seeded generator; all default
+    to off. The accelerometer and magnetometer readings are normalised after bias and noise.
+    """
+
+    gyro_noise: float = _f(0.0, "rad/s", "gyroscope noise standard deviation, per axis")
+    acc_noise: float = _f(0.0, "1", "accelerometer noise std (normalised units), per axis")
+    mag_noise: float = _f(0.0, "1", "magnetometer noise std (normalised units), per axis")
+    enc_noise: float = _f(0.0, "rad", "encoder noise standard deviation, per wheel")
+    gyro_bias: tuple = _f(ZERO3, "rad/s", "constant gyroscope bias (body frame)")
+    acc_bias: tuple = _f(ZERO3, "1", "constant accelerometer bias (normalised units, body frame)")
+    mag_bias: tuple = _f(ZERO3, "1", "constant magnetometer bias (normalised units, body frame)")
+    enc_bias: tuple = _f(ZERO3, "rad", "constant encoder offset per wheel")
+    enc_quantum: float = _f(0.0, "rad", "encoder resolution (quantisation step); 0 = continuous")
+    mag_field: tuple = _f((0.39, 0.0, -0.92), "1", "direction of the magnetic field m (inertial), normalised internally")
+    seed: int = _f(0, "1", "seed of the sensor-noise generator")
+
+    def validate(self):
+        """Raise ``ValueError`` naming the first invalid sensor parameter; return ``self``."""
+        _check_finite(self)
+        for n in ("gyro_bias", "acc_bias", "mag_bias", "enc_bias", "mag_field"):
+            _length(self, n, 3)
+        _nonnegative(self, "gyro_noise", "acc_noise", "mag_noise", "enc_noise", "enc_quantum", "seed")
+        if np.linalg.norm(self.mag_field) == 0.0:
+            raise ValueError("parameter 'mag_field' must be a non-zero vector")
+        return self
+
+    @property
+    def noisy(self):
+        """True if any noise source is on."""
+        return max(self.gyro_noise, self.acc_noise, self.mag_noise, self.enc_noise) > 0.0
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial state: R_b(0) = Rz(theta3) Ry(theta2) Rx(theta1), R_s(0) = I, encoders at zero."""
+
+    theta0: tuple = _f(ZERO3, "rad", "initial attitude angles, used only to build R_b(0)")
+    omega_b0: tuple = _f(ZERO3, "rad/s", "initial body angular velocity (inertial)")
+    omega_s0: tuple = _f(ZERO3, "rad/s", "initial sphere angular velocity (inertial)")
+    p0: tuple = _f((0.0, 0.0), "m", "initial ball-centre position (x, y)")
+
+    def validate(self):
+        _check_finite(self)
+        for n in ("theta0", "omega_b0", "omega_s0"):
+            _length(self, n, 3)
+        _length(self, "p0", 2)
+        return self
+
+
+#: The thesis' named parameter sets. Table 5-1 lists only masses, inertias and p_b^r; r_s, r_w, g
+#: come from Table 7-1 in every set.
+PARAMETER_SETS = {
+    "table5-1-nominal": BallbotParams(),
+    "table5-1-alternative": BallbotParams(m_s=5.0, m_b=20.0, j_s=0.5, j_b=(3.0, 3.0, 1.0), l=1.0),
+    "table7-1": BallbotParams(m_b=12.97, j_b=(1.400, 1.406, 0.1831)),
+}
+
+
+def parameter_set(name):
+    """Return the named :class:`BallbotParams` set, or raise ``ValueError`` listing the names."""
+    try:
+        return PARAMETER_SETS[name]
+    except KeyError:
+        raise ValueError(f"unknown parameter set '{name}'; known: {', '.join(PARAMETER_SETS)}") from None

@@ -1,0 +1,134 @@
+"""One FMI 2.0 co-simulation FMU instance on fmpy's FMU2Slave, addressed by variable name.
+
+The FMU is extracted once per content hash into ``<fmu folder>/.extracted/``, so that
+repeated runs reuse the same folder (and the numba cache of the model code inside it).
+Log messages of the instance are captured in :attr:`FmuInstance.log` (and echoed to ``logging``).
+"""
+from __future__ import annotations
+
+import hashlib
+import logging
+from ctypes import byref
+from pathlib import Path
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+__all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir"]
+
+STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+_log = logging.getLogger("ballbot.fmu")
+
+
+def extracted_dir(path):
+    """Extract ``path`` (once per content hash) and return the folder."""
+    path = Path(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    target = path.parent / ".extracted" / f"{path.stem}-{digest}"
+    if not (target / "modelDescription.xml").exists():
+        target.mkdir(parents=True, exist_ok=True)
+        extract(str(path), unzipdir=str(target))
+    return target
+
+
+class FmuInstance:
+    """An instantiated co-simulation FMU.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.fmu`` file.
+    name : str
+        Instance name (shown in log messages and errors).
+    """
+
+    def __init__(self, path, name):
+        self.path = Path(path)
+        self.name = name
+        self.md = read_model_description(str(self.path), validate=False)
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.log = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(self._callbacks))
+        except ImportError:  # pragma: no cover - fmpy without its logging proxy
+            pass
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=str(extracted_dir(self.path)),
+                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+
+    def _on_log(self, env, instance, status, category, message):
+        text = message.decode("utf-8", "replace")
+        self.log.append((STATUS[status], text))
+        level = logging.WARNING if status in (1, 2) else logging.ERROR if status >= 3 else logging.DEBUG
+        _log.log(level, "%s: %s", self.name, text)
+
+    def vr(self, name):
+        """Value reference of a variable, or ``KeyError`` naming the FMU and variable."""
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise KeyError(f"FMU '{self.name}' ({self.path.name}) has no variable '{name}'") from None
+
+    def set(self, values):
+        """Set variables from a ``{name: value}`` mapping (Real, Integer or Boolean)."""
+        by_type = {}
+        for name, value in values.items():
+            v = self.variables[name]
+            by_type.setdefault(v.type, ([], []))
+            by_type[v.type][0].append(v.valueReference)
+            by_type[v.type][1].append(value)
+        for typ, (vrs, vals) in by_type.items():
+            if typ == "Real":
+                self.slave.setReal(vrs, [float(x) for x in vals])
+            elif typ == "Integer":
+                self.slave.setInteger(vrs, [int(x) for x in vals])
+            elif typ == "Boolean":
+                self.slave.setBoolean(vrs, [bool(x) for x in vals])
+            elif typ == "String":
+                self.slave.setString(vrs, [str(x) for x in vals])
+            else:
+                raise TypeError(f"cannot set {typ} variable of FMU '{self.name}'")
+
+    def get(self, names):
+        """Values of the named variables (list, in order)."""
+        return [self._get_one(n) for n in names]
+
+    def _get_one(self, name):
+        v = self.variables[name]
+        if v.type == "Real":
+            return self.slave.getReal([v.valueReference])[0]
+        if v.type == "Integer":
+            return self.slave.getInteger([v.valueReference])[0]
+        if v.type == "String":
+            return self.slave.getString([v.valueReference])[0].decode("utf-8")
+        return self.slave.getBoolean([v.valueReference])[0]
+
+    def initialize(self, start_time=0.0, parameters=None, stop_time=None):
+        """setupExperiment, enter initialization mode, apply ``parameters``, exit."""
+        self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
+        self.slave.enterInitializationMode()
+        if parameters:
+            self.set(parameters)
+        self.slave.exitInitializationMode()
+
+    def last_error(self):
+        """The last ERROR/FATAL log message of this instance, or ''."""
+        for status, text in reversed(self.log):
+            if status in ("ERROR", "FATAL"):
+                return text
+        return ""
+
+    def free(self):
+        """Terminate (if possible) and free the instance."""
+        try:
+            self.slave.terminate()
+        except FMICallException:
+            pass
+        self.slave.freeInstance()
