@@ -49,21 +49,23 @@ def install_shim(fmu, shim):
     tmp.replace(fmu)
 
 
-def build_all(dest=ROOT / "build" / "fmus", names=None):
-    """Build the FMUs named by script stem (default all); returns the list of FMU paths."""
+def build_fmu(script, packages, dest, shim=None):
+    """Build one FMU from ``script`` shipping the named ``packages`` (folders under the repo root)."""
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        shim = shim or compile_shim(tmp)
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / p for p in packages]))
+        install_shim(fmu, shim)
+    return fmu
+
+
+def build_all(dest=ROOT / "build" / "fmus", names=None):
+    """Build the FMUs named by script stem (default all); returns the list of FMU paths."""
     with tempfile.TemporaryDirectory() as tmp:
         shim = compile_shim(tmp)
-        for script, packages in FMUS.items():
-            if names and Path(script).stem not in names:
-                continue
-            fmu = Path(FmuBuilder.build_FMU(ROOT / "fmus" / script, dest=dest,
-                                            project_files=[ROOT / p for p in packages]))
-            install_shim(fmu, shim)
-            out.append(fmu)
-    return out
+        return [build_fmu(ROOT / "fmus" / script, packages, dest, shim)
+                for script, packages in FMUS.items() if not names or Path(script).stem in names]
 
 
 def main(argv=None):

@@ -26,4 +26,5 @@ class DisturbanceSchedule(Slave):
         self.set_outputs(self._out, list(self.schedule.value(self.t0)))
 
     def step(self, current_time, step_size):
-        self.set_outputs(self._out, list(self.schedule.value(current_time + step_size)))
+        # sampled source: hold the value at the start of the step (see README, master semantics)
+        self.set_outputs(self._out, list(self.schedule.value(current_time)))

@@ -41,7 +41,8 @@ class ReferenceGenerator(Slave):
         self._publish(self.t0)
 
     def step(self, current_time, step_size):
-        self._publish(current_time + step_size)
+        # sampled source: hold the value at the start of the step (see README, master semantics)
+        self._publish(current_time)
 
     def _publish(self, t):
         p, v, a = self.reference.value(t)

@@ -34,7 +34,13 @@ class DisturbanceSchedule:
         return self
 
     def value(self, t):
-        """The torque (N m, inertial) at time ``t`` (s)."""
-        on = (self.shape == "step" and t >= self.start) or \
-             (self.shape == "pulse" and self.start <= t < self.start + self.duration)
+        """The torque (N m, inertial) at time ``t`` (s).
+
+        Switching times are compared with a tolerance of 1e-9 s (relative above 1 s), so that a
+        pulse of duration 0.2 s on a 1 ms grid lasts exactly 200 samples despite rounding.
+        """
+        eps = 1e-9 * max(1.0, abs(t))
+        started = t >= self.start - eps
+        on = (self.shape == "step" and started) or \
+             (self.shape == "pulse" and started and t < self.start + self.duration - eps)
         return tuple(self.amplitude) if on else ZERO3

@@ -24,7 +24,7 @@ _log = logging.getLogger("ballbot.fmu")
 
 def extracted_dir(path):
     """Extract ``path`` (once per content hash) and return the folder."""
-    path = Path(path)
+    path = Path(path).resolve()
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     target = path.parent / ".extracted" / f"{path.stem}-{digest}"
     if not (target / "modelDescription.xml").exists():
@@ -61,7 +61,14 @@ class FmuInstance:
             pass
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=str(extracted_dir(self.path)),
                                modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except FMICallException:
+            raise
+        except Exception as e:   # fmpy raises a plain Exception when fmi2Instantiate returns NULL
+            if str(e) != "Failed to instantiate model":
+                raise
+            raise FMICallException(function="fmi2Instantiate", status=4) from None
 
     def _on_log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace")

@@ -37,3 +37,20 @@ def fmu_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("fmus")
     build_all(d)
     return d
+
+
+@pytest.fixture(scope="session")
+def test_fmu_dir(fmu_dir):
+    """The project's FMUs plus the test-only SampledGain FMU, in one folder."""
+    from pathlib import Path
+
+    from fmus.build import build_fmu
+    build_fmu(Path(__file__).parent / "fmus" / "sampled_gain.py", ("fmus",), fmu_dir)
+    return fmu_dir
+
+
+def write_scenario(tmp_path, text, name="case"):
+    """Write a scenario file and return its path."""
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text)
+    return p

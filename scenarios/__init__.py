@@ -1,0 +1,1 @@
+"""Co-simulation master, scenario files and the ``ballbot`` command."""

@@ -1,0 +1,111 @@
+"""The ``ballbot`` command: build and validate FMUs, list and run scenarios, write the report."""
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from pathlib import Path
+
+from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, scenario_files
+
+DEFAULT_FMUS = Path("build") / "fmus"
+DEFAULT_OUT = Path("results")
+
+
+def _scenario_path(name):
+    p = Path(name)
+    if p.suffix == ".toml" and p.is_file():
+        return p
+    candidate = SCENARIO_DIR / f"{name}.toml"
+    if not candidate.is_file():
+        known = ", ".join(f.stem for f in scenario_files())
+        raise ScenarioError(f"unknown scenario '{name}' (known: {known})")
+    return candidate
+
+
+def cmd_build(args):
+    from fmus.build import build_all
+    for p in build_all(args.fmus):
+        print(p)
+    return 0
+
+
+def cmd_validate(args):
+    from fmpy.validation import validate_fmu
+    fmus = sorted(Path(args.fmus).glob("*.fmu"))
+    if not fmus:
+        print(f"no FMUs in {args.fmus}: run 'ballbot build' first", file=sys.stderr)
+        return 1
+    bad = 0
+    for f in fmus:
+        problems = validate_fmu(str(f))
+        print(f"{f.name}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
+        for p in problems:
+            print(f"  - {p}")
+        bad += bool(problems)
+    return 1 if bad else 0
+
+
+def cmd_list(args):
+    for f in scenario_files():
+        data = tomllib.loads(f.read_text())
+        print(f"{f.stem:24s} {data.get('thesis', ''):8s} {data.get('description', '')}")
+    return 0
+
+
+def cmd_run(args):
+    from .master import run
+    from .results import write_results
+    names = [f.stem for f in scenario_files()] if args.all else args.names
+    if not names:
+        print("name scenarios to run, or --all", file=sys.stderr)
+        return 2
+    scenarios = []
+    try:
+        for n in names:                        # validate everything before anything runs
+            scenarios.append(load_scenario(_scenario_path(n), args.fmus))
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    failed = 0
+    for sc in scenarios:
+        print(f"running {sc.name} ({sc.stop - sc.start:g} s at h = {sc.step:g} s)", file=sys.stderr)
+        result = run(sc, progress=True)
+        summary = write_results(result, args.out, figures=not args.no_figures)
+        verdict = "passed" if summary["passed"] else "FAILED"
+        print(f"{sc.name}: {result.status}, expectations {verdict} -> {Path(args.out) / sc.name}.csv")
+        for name, c in summary["expectations"].items():
+            if not c["passed"]:
+                print(f"  {name} = {c['value']} outside {{min: {c.get('min')}, max: {c.get('max')}}}")
+        if result.status == "error":
+            print(f"  {result.message}")
+        failed += not summary["passed"]
+    return 1 if failed else 0
+
+
+def cmd_report(args):
+    from .results import write_report
+    print(write_report(args.out))
+    return 0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="ballbot", description=__doc__)
+    ap.add_argument("--fmus", default=str(DEFAULT_FMUS), help="folder of the built FMUs (default build/fmus)")
+    ap.add_argument("--out", default=str(DEFAULT_OUT), help="folder for results (default results)")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("build", help="build every FMU").set_defaults(fn=cmd_build)
+    sub.add_parser("validate", help="fmpy validation of every built FMU").set_defaults(fn=cmd_validate)
+    sub.add_parser("list", help="list the scenarios").set_defaults(fn=cmd_list)
+    r = sub.add_parser("run", help="run scenarios")
+    r.add_argument("names", nargs="*", help="scenario names or .toml files")
+    r.add_argument("--all", action="store_true", help="run every scenario")
+    r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    r.set_defaults(fn=cmd_run)
+    sub.add_parser("report", help="write results/report.md").set_defaults(fn=cmd_report)
+    args = ap.parse_args(argv)
+    return args.fn(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

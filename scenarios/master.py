@@ -1,0 +1,215 @@
+r"""The co-simulation master: fixed-step Gauss–Seidel (or Jacobi) over FMI 2.0 co-simulation FMUs.
+
+Semantics (see README, "Master semantics"):
+
+- the grid is :math:`t_k = t_0 + k h`, computed from ``k`` (never accumulated);
+- before the first step every connected input gets its source's output at :math:`t_0`;
+- Gauss–Seidel: at macro step ``k`` the components are stepped in the scenario's order; just
+  before its ``doStep(t_k, h)`` a component's inputs are set from the latest outputs of their
+  sources: outputs after this macro step for sources earlier in the order, outputs at
+  :math:`t_k` for the others. Sampled components (controllers, observers, sources) publish in
+  ``doStep(t_k)`` the value they computed from their inputs at :math:`t_k` and hold it over the
+  step, so the order *sources, observer, controller, plant* is a zero-order-hold digital loop with
+  no extra delay. Jacobi: every input is set from the outputs at :math:`t_k` first;
+- a component with ``period = m h`` is stepped only at ``k % m == 0`` (``doStep(t_k, m h)``) and
+  its outputs are held in between;
+- an error or discard from any FMU ends the run; the message names the component, the time and
+  the status, and the results up to the last completed step are kept.
+"""
+from __future__ import annotations
+
+import ctypes
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .fmu import STATUS, FMICallException, FmuInstance
+
+__all__ = ["run", "RunResult"]
+
+
+@dataclass
+class RunResult:
+    """Recorded signals of a run: ``t`` (s) and ``data[name]`` arrays, with units."""
+
+    scenario: object
+    t: np.ndarray
+    data: dict
+    units: dict
+    status: str = "ok"                  # ok | stopped | error
+    message: str = ""
+    wall_time: float = 0.0
+    logs: dict = field(default_factory=dict)
+
+    def expand(self, ref):
+        """Column names of ``comp.var`` (a vector name gives all its elements)."""
+        if ref in self.data:
+            return [ref]
+        return [n for n in self.data if n.startswith(ref + "[")]
+
+
+class _Port:
+    """Preallocated ctypes buffers for the Real and Boolean variables one component exchanges."""
+
+    def __init__(self, inst, names):
+        self.real = [n for n in names if inst.variables[n].type == "Real"]
+        self.bool = [n for n in names if inst.variables[n].type != "Real"]
+        self.index = {n: ("r", i) for i, n in enumerate(self.real)} | {n: ("b", i) for i, n in enumerate(self.bool)}
+        self.rvr = (ctypes.c_uint * len(self.real))(*[inst.vr(n) for n in self.real])
+        self.rval = (ctypes.c_double * len(self.real))()
+        self.bvr = (ctypes.c_uint * len(self.bool))(*[inst.vr(n) for n in self.bool])
+        self.bval = (ctypes.c_int * len(self.bool))()
+        self.rnp = np.ctypeslib.as_array(self.rval) if self.real else np.zeros(0)
+        self.bnp = np.ctypeslib.as_array(self.bval) if self.bool else np.zeros(0, dtype=np.int32)
+
+    def buffer(self, name):
+        kind, i = self.index[name]
+        return (self.rval if kind == "r" else self.bval), i
+
+
+class _Stepper:
+    """One component at run time: its FMU instance, output and input buffers, input plan."""
+
+    def __init__(self, comp, inst, out_names, in_names):
+        self.comp, self.inst, self.s = comp, inst, inst.slave
+        self.out = _Port(inst, out_names)
+        self.inp = _Port(inst, in_names)
+        self.plan = []       # (dst buffer, dst index, src buffer, src index)
+        self.m = comp.period_steps
+
+    def read(self):
+        s, o = self.s, self.out
+        if o.real:
+            s.fmi2GetReal(s.component, o.rvr, len(o.real), o.rval)
+        if o.bool:
+            s.fmi2GetBoolean(s.component, o.bvr, len(o.bool), o.bval)
+
+    def write(self):
+        for dst, j, src, i in self.plan:
+            dst[j] = src[i]
+        s, p = self.s, self.inp
+        if p.real:
+            s.fmi2SetReal(s.component, p.rvr, len(p.real), p.rval)
+        if p.bool:
+            s.fmi2SetBoolean(s.component, p.bvr, len(p.bool), p.bval)
+
+
+def _progress(scenario, k, n, t0_wall, last):
+    now = time.perf_counter()
+    if now - last < 1.0 and k < n:
+        return last
+    frac = k / n
+    sim = k * scenario.step
+    rtf = sim / max(now - t0_wall, 1e-9)
+    end = "\n" if k >= n else ("\r" if sys.stderr.isatty() else "\n")
+    print(f"  {scenario.name}: {100 * frac:5.1f} %  t = {scenario.start + sim:8.3f} s  "
+          f"({rtf:5.1f}x real time)", end=end, file=sys.stderr, flush=True)
+    return now
+
+
+def run(scenario, progress=False):
+    """Run a validated :class:`~scenarios.scenario.Scenario`; returns a :class:`RunResult`.
+
+    Never raises for an FMU failure: the result then has ``status = "error"`` and a message
+    naming the component, the time and the FMI status, with the samples recorded so far.
+    """
+    sc = scenario
+    needed = {name: set() for name in sc.components}
+    for src, sv, _, _ in sc.connections:
+        needed[src].add(sv)
+    for comp, var in sc.record:
+        needed[comp].add(var)
+    if sc.stop_when:
+        needed[sc.stop_when[0]].add(sc.stop_when[1])
+    inputs = {name: [d for s, sv, dc, d in sc.connections if dc == name] for name in sc.components}
+
+    steppers, logs = [], {}
+    n = sc.n_steps
+    n_rec = n // sc.record_steps + 1
+    rec = np.full((n_rec, len(sc.record)), np.nan)
+    times = np.empty(n_rec)
+    status, message, k_done, row = "ok", "", 0, 0
+    wall0 = time.perf_counter()
+    t = sc.start
+    phase = "instantiation"
+    current = None
+    try:
+        for name, comp in sc.components.items():
+            current = name
+            inst = FmuInstance(comp.fmu, name)
+            st = _Stepper(comp, inst, sorted(needed[name], key=list(comp.variables).index), inputs[name])
+            steppers.append(st)
+            phase = "initialisation"
+            inst.initialize(sc.start, {**comp.parameters, **comp.inputs}, sc.stop)
+            phase = "instantiation"
+        by_name = {st.comp.name: st for st in steppers}
+        for src, sv, dc, d in sc.connections:
+            dst = by_name[dc]
+            dbuf, j = dst.inp.buffer(d)
+            sbuf, i = by_name[src].out.buffer(sv)
+            dst.plan.append((dbuf, j, sbuf, i))
+        record_plan = [(by_name[c].out, *by_name[c].out.buffer(v)) for c, v in sc.record]
+        stop_buf = by_name[sc.stop_when[0]].out.buffer(sc.stop_when[1]) if sc.stop_when else None
+
+        def record(r, t):
+            times[r] = t
+            rec[r] = [buf[i] for _, buf, i in record_plan]
+
+        phase = "step"
+        for st in steppers:
+            current = st.comp.name
+            st.read()
+        for st in steppers:             # initial values of the inputs (outputs at t0)
+            current = st.comp.name
+            st.write()
+        record(0, sc.start)
+        row = 1
+        gauss_seidel = sc.algorithm == "gauss-seidel"
+        last = wall0
+        h = sc.step
+        for k in range(n):
+            t = sc.start + k * h
+            active = [st for st in steppers if k % st.m == 0]
+            if not gauss_seidel:
+                for st in active:
+                    current = st.comp.name
+                    st.write()
+            for st in active:
+                current = st.comp.name
+                if gauss_seidel:
+                    st.write()
+                st.s.fmi2DoStep(st.s.component, t, st.m * h, 1)
+                st.read()
+            k_done = k + 1
+            if k_done % sc.record_steps == 0:
+                record(row, sc.start + k_done * h)
+                row += 1
+            if stop_buf is not None and stop_buf[0][stop_buf[1]]:
+                status, message = "stopped", f"stopped at t = {sc.start + k_done * h:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true"
+                if k_done % sc.record_steps:
+                    record(row, sc.start + k_done * h)
+                    row += 1
+                break
+            if progress:
+                last = _progress(sc, k_done, n, wall0, last)
+    except FMICallException as e:
+        inst = next((s.inst for s in steppers if s.comp.name == current), None)
+        detail = inst.last_error() if inst else ""
+        code = STATUS[e.status] if isinstance(getattr(e, "status", None), int) and e.status < len(STATUS) else str(e)
+        status = "error"
+        message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
+                   + (f": {detail}" if detail else f" ({e})"))
+    finally:
+        for st in steppers:
+            logs[st.comp.name] = list(st.inst.log)
+            st.inst.free()
+    if progress and status != "ok":
+        print(f"  {sc.name}: {message}", file=sys.stderr)
+    names = [f"{c}.{v}" for c, v in sc.record]
+    units = {f"{c}.{v}": (sc.components[c].variables[v].unit or "1") if sc.components[c].variables[v].type == "Real"
+             else "bool" for c, v in sc.record}
+    data = {name: rec[:row, j] for j, name in enumerate(names)}
+    return RunResult(scenario=sc, t=times[:row], data=data, units=units, status=status, message=message,
+                     wall_time=time.perf_counter() - wall0, logs=logs)

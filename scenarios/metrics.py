@@ -1,0 +1,167 @@
+"""Metrics of a scenario run, computed from the recorded signals, and their expectations.
+
+A metric is ``name = {fn = "...", ...arguments}`` in a scenario's ``[metrics]`` table; signals
+are ``component.variable`` (a vector name stands for all its elements). Expectations in
+``[expect]`` bound metrics: ``name = {min = ..., max = ...}``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["METRICS", "compute_metrics", "check_expectations", "validate_metrics"]
+
+
+def _cols(data, refs):
+    return np.column_stack([data[r] for r in refs])
+
+
+def _target(data, target, n):
+    if target is None:
+        return np.zeros(n)
+    if isinstance(target, (int, float)):
+        return np.full(n, float(target))
+    if all(isinstance(x, (int, float)) for x in target):
+        return np.asarray(target, dtype=float)
+    return _cols(data, target)
+
+
+def final(data, t, signal):
+    """Last value of ``signal``."""
+    return float(data[signal[0]][-1])
+
+
+def minimum(data, t, signal):
+    """Smallest value of ``signal`` (e.g. the minimum b3z)."""
+    return float(np.min(data[signal[0]]))
+
+
+def maximum(data, t, signal):
+    """Largest value of ``signal``."""
+    return float(np.max(data[signal[0]]))
+
+
+def max_abs(data, t, signals):
+    """Largest norm over time of the vector ``signals``."""
+    return float(np.max(np.linalg.norm(_cols(data, signals), axis=1)))
+
+
+def relative_drift(data, t, signal):
+    """max |x(t) - x(0)| / |x(0)| (energy conservation)."""
+    x = data[signal[0]]
+    return float(np.max(np.abs(x - x[0])) / abs(x[0]))
+
+
+def max_tilt(data, t, signal):
+    """Largest tilt from upright (deg) from the b3z signal: acos(b3z)."""
+    return float(np.degrees(np.arccos(np.clip(np.min(data[signal[0]]), -1.0, 1.0))))
+
+
+def settling_time(data, t, signals, tol, target=None):
+    """Earliest time after which |x - target| stays within ``tol`` (inf if it never settles)."""
+    x = _cols(data, signals)
+    err = np.linalg.norm(x - _target(data, target, x.shape[1]), axis=1)
+    outside = np.nonzero(err > tol)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return math.inf
+    return float(t[outside[-1] + 1])
+
+
+def final_error(data, t, signals, target=None):
+    """|x(T) - target| at the end of the run."""
+    x = _cols(data, signals)
+    r = _target(data, target, x.shape[1])
+    return float(np.linalg.norm(x[-1] - (r[-1] if r.ndim == 2 else r)))
+
+
+def rms_error(data, t, signals, reference=None):
+    """sqrt(mean |x - reference|^2) over the run (tracking error)."""
+    x = _cols(data, signals)
+    e = x - _target(data, reference, x.shape[1])
+    return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+
+
+def control_effort(data, t, signals):
+    """Integral of |u|^2 dt (trapezoidal), e.g. over the motor torques."""
+    u2 = np.sum(_cols(data, signals) ** 2, axis=1)
+    return float(np.sum(0.5 * (u2[1:] + u2[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+
+
+def end_time(data, t):
+    """Time of the last recorded sample (where a stop_when condition ended the run)."""
+    return float(t[-1])
+
+
+def first_time_below(data, t, signal, value):
+    """First time ``signal`` is below ``value`` (inf if never)."""
+    idx = np.nonzero(data[signal[0]] < value)[0]
+    return float(t[idx[0]]) if len(idx) else math.inf
+
+
+#: name -> (function, names of the signal arguments)
+METRICS = {
+    "final": (final, ("signal",)), "min": (minimum, ("signal",)), "max": (maximum, ("signal",)),
+    "max_abs": (max_abs, ("signals",)), "relative_drift": (relative_drift, ("signal",)),
+    "max_tilt": (max_tilt, ("signal",)), "settling_time": (settling_time, ("signals", "target")),
+    "final_error": (final_error, ("signals", "target")), "rms_error": (rms_error, ("signals", "reference")),
+    "control_effort": (control_effort, ("signals",)), "end_time": (end_time, ()),
+    "first_time_below": (first_time_below, ("signal",)),
+}
+
+
+def _signal_args(spec, arg_names):
+    for a in arg_names:
+        v = spec.get(a)
+        if isinstance(v, str):
+            yield a, [v]
+        elif isinstance(v, list) and v and all(isinstance(x, str) for x in v):
+            yield a, v
+
+
+def validate_metrics(metrics, expect, resolve):
+    """Check metric functions, their arguments and signals; ``resolve(ref)`` -> (comp, [names])."""
+    import inspect
+    for name, spec in metrics.items():
+        if not isinstance(spec, dict) or spec.get("fn") not in METRICS:
+            raise ValueError(f"metric '{name}' needs fn = one of {', '.join(METRICS)}")
+        fn, sig_args = METRICS[spec["fn"]]
+        params = inspect.signature(fn).parameters
+        for a in spec:
+            if a != "fn" and a not in params:
+                raise ValueError(f"metric '{name}': {spec['fn']} takes no argument '{a}'")
+        for a, p in list(params.items())[2:]:
+            if p.default is inspect.Parameter.empty and a not in spec:
+                raise ValueError(f"metric '{name}': {spec['fn']} needs argument '{a}'")
+        for _, refs in _signal_args(spec, sig_args):
+            for ref in refs:
+                resolve(ref)
+    for name, bounds in expect.items():
+        if name not in metrics:
+            raise ValueError(f"expectation '{name}' names no metric of [metrics]")
+        if not isinstance(bounds, dict) or not set(bounds) <= {"min", "max"} or not bounds:
+            raise ValueError(f"expectation '{name}' must be a table with min and/or max")
+
+
+def compute_metrics(metrics, t, data, expand):
+    """Evaluate every metric on the recorded ``data`` (name -> array); ``expand(ref)`` -> names."""
+    out = {}
+    for name, spec in metrics.items():
+        fn, sig_args = METRICS[spec["fn"]]
+        kwargs = {k: v for k, v in spec.items() if k != "fn"}
+        for a, refs in _signal_args(spec, sig_args):
+            kwargs[a] = [n for ref in refs for n in expand(ref)]
+        out[name] = fn(data, t, **kwargs)
+    return out
+
+
+def check_expectations(expect, values):
+    """Return ``{name: {"value", "min", "max", "passed"}}`` for every expectation."""
+    result = {}
+    for name, b in expect.items():
+        v = values[name]
+        ok = (v >= b["min"] if "min" in b else True) and (v <= b["max"] if "max" in b else True)
+        result[name] = {"value": v, **b, "passed": bool(ok)}
+    return result

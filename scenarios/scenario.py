@@ -1,0 +1,280 @@
+"""Scenario files (TOML): components, connections, step, stop time, records, metrics, expectations.
+
+A scenario is validated completely before anything runs; every problem raises
+:class:`ScenarioError` naming the file, the line (where it can be found) and the key. The format
+is documented in ``scenarios/README.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from plant.params import PARAMETER_SETS
+
+__all__ = ["Scenario", "Component", "ScenarioError", "load_scenario", "scenario_files", "SCENARIO_DIR"]
+
+SCENARIO_DIR = Path(__file__).resolve().parent
+TOP_KEYS = {"description", "thesis", "step", "start", "stop", "algorithm", "stop_when", "record",
+            "record_step", "components", "connections", "metrics", "expect", "figures"}
+COMPONENT_KEYS = {"fmu", "parameters", "parameter_set", "inputs", "period"}
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot run, with the file, line and key at fault in its message."""
+
+
+@dataclass
+class Component:
+    """One FMU instance of a scenario."""
+
+    name: str
+    fmu: Path
+    variables: dict                      # name -> fmpy ModelVariable
+    parameters: dict = field(default_factory=dict)
+    inputs: dict = field(default_factory=dict)     # constant input values
+    period_steps: int = 1                # steps of the master per own step (multirate)
+
+
+@dataclass
+class Scenario:
+    """A validated scenario, ready for :func:`scenarios.master.run`."""
+
+    name: str
+    path: Path
+    description: str
+    thesis: str
+    step: float
+    start: float
+    stop: float
+    algorithm: str
+    components: dict                     # name -> Component, in stepping order
+    connections: list                    # (src comp, src var, dst comp, dst var), expanded
+    record: list                         # (comp, var), expanded
+    record_steps: int
+    stop_when: tuple | None
+    metrics: dict
+    expect: dict
+    figures: list
+
+    @property
+    def n_steps(self):
+        return int(round((self.stop - self.start) / self.step))
+
+
+def scenario_files(directory=SCENARIO_DIR):
+    """All scenario files, sorted by name."""
+    return sorted(Path(directory).glob("*.toml"))
+
+
+def _line_of(text, *tokens):
+    """Line number of the first line that contains all ``tokens`` (0 if none)."""
+    for i, line in enumerate(text.splitlines(), 1):
+        if all(t in line for t in tokens):
+            return i
+    return 0
+
+
+class _Ctx:
+    def __init__(self, path, text):
+        self.path, self.text = path, text
+
+    def error(self, key, message, *tokens):
+        line = _line_of(self.text, *(tokens or (key.split(".")[-1],)))
+        where = f"{self.path}:{line}" if line else str(self.path)
+        return ScenarioError(f"{where}: [{key}] {message}")
+
+
+def _expand(variables, name):
+    """``name`` itself, or its elements ``name[...]`` in declaration order."""
+    if name in variables:
+        return [name]
+    return [v for v in variables if v.startswith(name + "[")]
+
+
+def _split(ctx, key, ref, components):
+    comp, _, var = ref.partition(".")
+    if not var:
+        raise ctx.error(key, f"'{ref}' must be written component.variable", ref)
+    if comp not in components:
+        raise ctx.error(key, f"unknown component '{comp}' in '{ref}' (components: {', '.join(components)})", ref)
+    names = _expand(components[comp].variables, var)
+    if not names:
+        raise ctx.error(key, f"component '{comp}' ({components[comp].fmu.name}) has no variable '{var}'", ref)
+    return comp, names
+
+
+def load_scenario(path, fmu_dir):
+    """Read and validate a scenario file against the FMUs in ``fmu_dir``.
+
+    Raises
+    ------
+    ScenarioError
+        For anything that would make the run fail or mean something else than written.
+    """
+    path = Path(path)
+    text = path.read_text()
+    ctx = _Ctx(path, text)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    for key in data:
+        if key not in TOP_KEYS:
+            raise ctx.error(key, f"unknown key '{key}' (allowed: {', '.join(sorted(TOP_KEYS))})", key)
+
+    step = data.get("step")
+    if not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
+        raise ctx.error("step", f"the communication step must be a positive number, got {step!r}", "step")
+    start = float(data.get("start", 0.0))
+    stop = data.get("stop")
+    if not isinstance(stop, (int, float)) or not stop > start:
+        raise ctx.error("stop", f"the stop time must be a number greater than start = {start}, got {stop!r}", "stop")
+    n = (stop - start) / step
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise ctx.error("stop", f"stop - start = {stop - start} is not a multiple of step = {step}", "stop")
+    algorithm = data.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise ctx.error("algorithm", f"unknown algorithm '{algorithm}' (use {' or '.join(ALGORITHMS)})", "algorithm")
+
+    components = {}
+    raw_components = data.get("components")
+    if not isinstance(raw_components, dict) or not raw_components:
+        raise ctx.error("components", "a scenario needs at least one [components.NAME] table", "components")
+    for name, spec in raw_components.items():
+        components[name] = _component(ctx, name, spec, Path(fmu_dir), step)
+
+    connections, driven = [], {}
+    for i, pair in enumerate(data.get("connections", [])):
+        key = f"connections[{i}]"
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+            raise ctx.error(key, f"a connection is a pair [\"comp.output\", \"comp.input\"], got {pair!r}", str(pair[0]) if pair else "connections")
+        (sc, snames), (dc, dnames) = (_split(ctx, key, ref, components) for ref in pair)
+        if len(snames) != len(dnames):
+            raise ctx.error(key, f"'{pair[0]}' has {len(snames)} elements but '{pair[1]}' has {len(dnames)}", pair[0])
+        for s, d in zip(snames, dnames):
+            sv, dv = components[sc].variables[s], components[dc].variables[d]
+            if sv.causality != "output":
+                raise ctx.error(key, f"'{sc}.{s}' is not an output (causality {sv.causality})", pair[0])
+            if dv.causality != "input":
+                raise ctx.error(key, f"'{dc}.{d}' is not an input (causality {dv.causality})", pair[1])
+            if sv.type != dv.type:
+                raise ctx.error(key, f"type mismatch: '{sc}.{s}' is {sv.type} but '{dc}.{d}' is {dv.type}", pair[0])
+            if (dc, d) in driven:
+                raise ctx.error(key, f"input '{dc}.{d}' is connected twice (also from '{driven[(dc, d)]}')", pair[1])
+            if d in components[dc].inputs:
+                raise ctx.error(key, f"input '{dc}.{d}' is both connected and given a constant value", pair[1])
+            driven[(dc, d)] = f"{sc}.{s}"
+            connections.append((sc, s, dc, d))
+    for cname, comp in components.items():
+        for vname, v in comp.variables.items():
+            if v.causality == "input" and (cname, vname) not in driven and vname not in comp.inputs:
+                raise ctx.error(f"components.{cname}", f"input '{cname}.{vname}' is not connected and has no "
+                                f"constant value (add a connection or components.{cname}.inputs)", f"[components.{cname}]")
+
+    record = []
+    for ref in data.get("record", [f"{c}.{v}" for c, comp in components.items() for v, mv in comp.variables.items()
+                                    if mv.causality == "output"]):
+        comp, names = _split(ctx, "record", ref, components)
+        record += [(comp, n) for n in names if components[comp].variables[n].type in ("Real", "Boolean", "Integer")]
+    record_step = data.get("record_step", step)
+    rs = record_step / step
+    if record_step <= 0 or abs(rs - round(rs)) > 1e-9:
+        raise ctx.error("record_step", f"record_step must be a positive multiple of step = {step}", "record_step")
+
+    stop_when = None
+    if "stop_when" in data:
+        comp, names = _split(ctx, "stop_when", data["stop_when"], components)
+        if len(names) != 1 or components[comp].variables[names[0]].type != "Boolean":
+            raise ctx.error("stop_when", f"stop_when must name one Boolean output, got '{data['stop_when']}'", "stop_when")
+        stop_when = (comp, names[0])
+
+    from .metrics import validate_metrics
+    metrics = data.get("metrics", {})
+    expect = data.get("expect", {})
+    try:
+        validate_metrics(metrics, expect, lambda ref: _split(ctx, "metrics", ref, components))
+    except ValueError as e:
+        if isinstance(e, ScenarioError):
+            raise
+        key = str(e).split("'")[1] if "'" in str(e) else "metrics"
+        raise ctx.error(f"metrics.{key}", str(e), key) from None
+    figures = data.get("figures", [])
+    for i, fig in enumerate(figures):
+        for ref in fig.get("signals", []) + fig.get("xy", []):
+            _split(ctx, f"figures[{i}]", ref, components)
+
+    return Scenario(name=path.stem, path=path, description=data.get("description", ""),
+                    thesis=data.get("thesis", ""), step=float(step), start=start, stop=float(stop),
+                    algorithm=algorithm, components=components, connections=connections, record=record,
+                    record_steps=int(round(rs)), stop_when=stop_when, metrics=metrics, expect=expect,
+                    figures=figures)
+
+
+def _component(ctx, name, spec, fmu_dir, step):
+    key = f"components.{name}"
+    if not isinstance(spec, dict):
+        raise ctx.error(key, "a component is a table with at least 'fmu'", f"[components.{name}]")
+    for k in spec:
+        if k not in COMPONENT_KEYS:
+            raise ctx.error(f"{key}.{k}", f"unknown key '{k}' (allowed: {', '.join(sorted(COMPONENT_KEYS))})", k)
+    fmu = fmu_dir / f"{spec.get('fmu', '')}.fmu"
+    if not fmu.is_file():
+        known = ", ".join(sorted(p.stem for p in fmu_dir.glob("*.fmu"))) or "none: run 'ballbot build'"
+        raise ctx.error(f"{key}.fmu", f"unknown FMU '{spec.get('fmu')}' (in {fmu_dir}: {known})", "fmu")
+    md = read_model_description(str(fmu), validate=False)
+    variables = {v.name: v for v in md.modelVariables}
+    comp = Component(name=name, fmu=fmu, variables=variables)
+
+    if "parameter_set" in spec:
+        set_name = spec["parameter_set"]
+        if set_name not in PARAMETER_SETS:
+            raise ctx.error(f"{key}.parameter_set", f"unknown parameter set '{set_name}' "
+                            f"(known: {', '.join(PARAMETER_SETS)})", "parameter_set")
+        comp.parameters.update(_flatten(dataclasses.asdict(PARAMETER_SETS[set_name])))
+    for pname, value in spec.get("parameters", {}).items():
+        flat = _flatten({pname: value})
+        for n, v in flat.items():
+            if n not in variables:
+                raise ctx.error(f"{key}.parameters.{pname}", f"FMU '{fmu.stem}' has no parameter '{n}'", pname)
+            if variables[n].causality != "parameter":
+                raise ctx.error(f"{key}.parameters.{pname}", f"'{n}' of FMU '{fmu.stem}' is not a parameter "
+                                f"(causality {variables[n].causality})", pname)
+        comp.parameters.update(flat)
+    for n in comp.parameters:       # parameter sets may name fields a given FMU does not have
+        if n not in variables:
+            raise ctx.error(f"{key}.parameter_set", f"FMU '{fmu.stem}' has no parameter '{n}' of the set", "parameter_set")
+    for iname, value in spec.get("inputs", {}).items():
+        for n, v in _flatten({iname: value}).items():
+            if n not in variables or variables[n].causality != "input":
+                raise ctx.error(f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'", iname)
+            comp.inputs[n] = v
+    if "period" in spec:
+        period = spec["period"]
+        m = period / step if isinstance(period, (int, float)) else float("nan")
+        if not (m >= 1 and abs(m - round(m)) < 1e-9):
+            raise ctx.error(f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period")
+        comp.period_steps = int(round(m))
+    return comp
+
+
+def _flatten(d):
+    """``{"theta0": [a, b, c]}`` -> ``{"theta0[1]": a, ...}``; nested lists give ``[i,j]``."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, (list, tuple)):
+            for i, x in enumerate(v, 1):
+                if isinstance(x, (list, tuple)):
+                    for j, y in enumerate(x, 1):
+                        out[f"{k}[{i},{j}]"] = y
+                else:
+                    out[f"{k}[{i}]"] = x
+        else:
+            out[k] = v
+    return out

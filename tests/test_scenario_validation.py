@@ -1,0 +1,90 @@
+"""Every scenario validation error names the file, line and key (issue: master, must-show 2)."""
+import re
+
+import pytest
+
+from conftest import write_scenario
+from scenarios.scenario import ScenarioError, load_scenario
+
+PLANT = """
+[components.plant]
+fmu = "BallbotPlant"
+inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
+"""
+PUSH = """
+[components.push]
+fmu = "DisturbanceSchedule"
+"""
+
+CASES = {
+    "non-positive step": ("step = 0.0\nstop = 1.0\n" + PLANT, r":1: \[step\] the communication step must be a positive number, got 0.0"),
+    "negative step": ("step = -0.001\nstop = 1.0\n" + PLANT, r":1: \[step\] .* got -0.001"),
+    "stop before start": ("step = 0.001\nstart = 2.0\nstop = 1.0\n" + PLANT, r":3: \[stop\] the stop time must be .* greater than start"),
+    "stop not on grid": ("step = 0.003\nstop = 1.0\n" + PLANT, r"\[stop\] .* is not a multiple of step"),
+    "unknown top-level key": ("step = 0.001\nstop = 1.0\nstpo_when = 1\n" + PLANT, r":3: \[stpo_when\] unknown key 'stpo_when'"),
+    "unknown FMU": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"BallbotPlnat\"\n",
+                    r":4: \[components.plant.fmu\] unknown FMU 'BallbotPlnat' \(in .*: BallbotPlant, "),
+    "unknown parameter": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_bb = 1.0 }\n",
+                          r":7: \[components.plant.parameters.m_bb\] FMU 'BallbotPlant' has no parameter 'm_bb'"),
+    "not a parameter": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { energy = 1.0 }\n",
+                        r"'energy' of FMU 'BallbotPlant' is not a parameter \(causality output\)"),
+    "unknown parameter set": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameter_set = \"table9\"\n",
+                              r"\[components.plant.parameter_set\] unknown parameter set 'table9'"),
+    "unknown variable in a connection": (
+        "step = 0.001\nstop = 1.0\nconnections = [[\"push.tau_disturbance\", \"plant.tau_dist\"]]\n" + PUSH + PLANT.replace(", tau_dist = [0.0, 0.0, 0.0]", ""),
+        r":3: \[connections\[0\]\] component 'push' \(DisturbanceSchedule.fmu\) has no variable 'tau_disturbance'"),
+    "unknown component": ("step = 0.001\nstop = 1.0\nconnections = [[\"pusher.tau_dist\", \"plant.tau_dist\"]]\n" + PLANT,
+                          r":3: \[connections\[0\]\] unknown component 'pusher'"),
+    "type mismatch": ("step = 0.001\nstop = 1.0\nconnections = [[\"plant.fallen\", \"plant.tau[1]\"]]\n"
+                      + PLANT.replace("tau = [0.0, 0.0, 0.0]", "\"tau[2]\" = 0.0, \"tau[3]\" = 0.0"),
+                      r"type mismatch: 'plant.fallen' is Boolean but 'plant.tau\[1\]' is Real"),
+    "causality: input as source": ("step = 0.001\nstop = 1.0\nconnections = [[\"plant.tau\", \"push.amplitude\"]]\n" + PLANT + PUSH,
+                                   r"'plant.tau\[1\]' is not an output \(causality input\)"),
+    "causality: output as destination": ("step = 0.001\nstop = 1.0\nconnections = [[\"push.tau_dist\", \"plant.omega_b\"]]\n" + PLANT + PUSH,
+                                         r"'plant.omega_b\[1\]' is not an input \(causality output\)"),
+    "shape mismatch": ("step = 0.001\nstop = 1.0\nconnections = [[\"plant.R_b\", \"plant.tau\"]]\n" + PLANT,
+                       r"'plant.R_b' has 9 elements but 'plant.tau' has 3"),
+    "unconnected input": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"BallbotPlant\"\ninputs = { tau = [0.0, 0.0, 0.0] }\n",
+                          r":3: \[components.plant\] input 'plant.tau_dist\[1\]' is not connected and has no constant value"),
+    "duplicate connection": ("step = 0.001\nstop = 1.0\nconnections = [[\"push.tau_dist\", \"plant.tau_dist\"], [\"push.tau_dist\", \"plant.tau_dist\"]]\n"
+                             + PUSH + PLANT.replace(", tau_dist = [0.0, 0.0, 0.0]", ""),
+                             r"\[connections\[1\]\] input 'plant.tau_dist\[1\]' is connected twice \(also from 'push.tau_dist\[1\]'\)"),
+    "connected and constant": ("step = 0.001\nstop = 1.0\nconnections = [[\"push.tau_dist\", \"plant.tau_dist\"]]\n" + PUSH + PLANT,
+                               r"input 'plant.tau_dist\[1\]' is both connected and given a constant value"),
+    "period not a multiple": ("step = 0.001\nstop = 1.0\n" + PLANT + "period = 0.0025\n",
+                              r"\[components.plant.period\] period 0.0025 must be a positive multiple of step"),
+    "unknown component key": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameter = { m_b = 1.0 }\n",
+                              r"\[components.plant.parameter\] unknown key 'parameter'"),
+    "unknown metric function": ("step = 0.001\nstop = 1.0\n" + PLANT + "[metrics]\nx = { fn = \"maximum\", signal = \"plant.energy\" }\n",
+                                r"metric 'x' needs fn = one of"),
+    "metric of an unknown signal": ("step = 0.001\nstop = 1.0\n" + PLANT + "[metrics]\nx = { fn = \"max\", signal = \"plant.enrgy\" }\n",
+                                    r"component 'plant' \(BallbotPlant.fmu\) has no variable 'enrgy'"),
+    "expectation without metric": ("step = 0.001\nstop = 1.0\n" + PLANT + "[expect]\ny = { max = 1.0 }\n",
+                                   r"expectation 'y' names no metric"),
+    "stop_when not Boolean": ("step = 0.001\nstop = 1.0\nstop_when = \"plant.energy\"\n" + PLANT,
+                              r":3: \[stop_when\] stop_when must name one Boolean output"),
+    "not TOML": ("step = = 1\n", r"not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_validation_error(case, tmp_path, fmu_dir):
+    text, pattern = CASES[case]
+    path = write_scenario(tmp_path, text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path, fmu_dir)
+    msg = str(err.value)
+    assert msg.startswith(str(path)), msg
+    assert re.search(pattern, msg), msg
+
+
+def test_a_valid_scenario_loads_and_expands_vectors(tmp_path, fmu_dir):
+    path = write_scenario(tmp_path, "step = 0.001\nstop = 1.0\nconnections = [[\"push.tau_dist\", \"plant.tau_dist\"]]\n"
+                          + PUSH + PLANT.replace(", tau_dist = [0.0, 0.0, 0.0]", "")
+                          + "parameter_set = \"table5-1-alternative\"\nparameters = { theta0 = [0.1, 0.2, 0.3] }\n")
+    sc = load_scenario(path, fmu_dir)
+    assert sc.connections == [("push", f"tau_dist[{i}]", "plant", f"tau_dist[{i}]") for i in (1, 2, 3)]
+    plant = sc.components["plant"]
+    assert plant.parameters["m_b"] == 20.0 and plant.parameters["j_b[3]"] == 1.0
+    assert plant.parameters["theta0[2]"] == 0.2
+    assert list(sc.components) == ["push", "plant"]        # stepping order = file order

@@ -1,0 +1,48 @@
+"""Every shipped scenario runs and meets its own expectations; the ballbot command works."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from scenarios.master import run
+from scenarios.results import evaluate
+from scenarios.scenario import load_scenario, scenario_files
+
+
+@pytest.mark.parametrize("path", scenario_files(), ids=lambda p: p.stem)
+def test_scenario_meets_its_expectations(path, fmu_dir):
+    sc = load_scenario(path, fmu_dir)
+    assert sc.expect, f"{path.name} states no expectations"
+    res = run(sc)
+    assert res.status != "error", res.message
+    _, checks = evaluate(res)
+    failed = {k: c for k, c in checks.items() if not c["passed"]}
+    assert not failed, failed
+
+
+def ballbot(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], cwd=cwd, capture_output=True, text=True)
+
+
+def test_command_line_list_run_report_validate(tmp_path, fmu_dir):
+    out = tmp_path / "results"
+    r = ballbot("list", cwd=tmp_path)
+    assert r.returncode == 0 and "fall-open-loop" in r.stdout and "5-5-1" in r.stdout
+    r = ballbot("--fmus", str(fmu_dir), "validate", cwd=tmp_path)
+    assert r.returncode == 0 and "BallbotPlant.fmu: ok" in r.stdout, r.stdout + r.stderr
+    r = ballbot("--fmus", str(fmu_dir), "--out", str(out), "run", "fall-open-loop", cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert json.loads((out / "fall-open-loop.json").read_text())["passed"]
+    r = ballbot("--out", str(out), "report", cwd=tmp_path)
+    assert r.returncode == 0
+    report = (out / "report.md").read_text()
+    assert "| fall-open-loop | 5-5-1 | stopped | yes |" in report and "fall-open-loop.png" in report
+
+
+def test_command_line_rejects_a_bad_scenario_before_running(tmp_path, fmu_dir):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("step = 0\nstop = 1\n[components.plant]\nfmu = \"BallbotPlant\"\n")
+    r = ballbot("--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "fall-open-loop", str(bad), cwd=tmp_path)
+    assert r.returncode == 2 and "bad.toml:1: [step]" in r.stderr
+    assert not (tmp_path / "r").exists()            # nothing ran
