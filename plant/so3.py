@@ -11,7 +11,54 @@ import numpy as np
 from numba import njit
 
 __all__ = ["hat", "vee", "exp_so3", "dexpinv_so3", "rot_x", "rot_y", "rot_z", "rot_from_theta",
-           "rotation_angle", "orthogonality_error"]
+           "rotation_angle", "orthogonality_error", "mat_vec", "mat_t_vec", "mat_mul", "cross"]
+
+
+# Small dense products as loops: numba would send ``@`` on 3x3 arrays to BLAS, whose call
+# overhead is larger than the arithmetic.
+@njit(cache=True)
+def mat_vec(A, v):
+    """``A @ v`` for a (m, k) matrix and a (k,) vector."""
+    m, k = A.shape
+    out = np.zeros(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(k):
+            s += A[i, j] * v[j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
+def mat_t_vec(A, v):
+    """``A.T @ v`` for a (k, m) matrix and a (k,) vector."""
+    k, m = A.shape
+    out = np.zeros(m)
+    for j in range(k):
+        for i in range(m):
+            out[i] += A[j, i] * v[j]
+    return out
+
+
+@njit(cache=True)
+def mat_mul(A, B):
+    """``A @ B`` for small dense matrices."""
+    m, k = A.shape
+    n = B.shape[1]
+    out = np.zeros((m, n))
+    for i in range(m):
+        for j in range(n):
+            s = 0.0
+            for q in range(k):
+                s += A[i, q] * B[q, j]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True)
+def cross(a, b):
+    """``a x b`` for 3-vectors."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 @njit(cache=True)
@@ -131,7 +178,7 @@ def rot_from_theta(theta):
 
     (see the errata: the label "x-y'-z''" describes this product loosely).
     """
-    return rot_z(theta[2]) @ rot_y(theta[1]) @ rot_x(theta[0])
+    return mat_mul(rot_z(theta[2]), mat_mul(rot_y(theta[1]), rot_x(theta[0])))
 
 
 def rotation_angle(R):
@@ -148,50 +195,3 @@ def orthogonality_error(R):
     r"""Frobenius norm of :math:`R^T R - I` (zero for an exact rotation)."""
     R = np.asarray(R, dtype=float)
     return float(np.linalg.norm(R.T @ R - np.eye(3)))
-
-
-# Small dense products as loops: numba would send ``@`` on 3x3 arrays to BLAS, whose call
-# overhead is larger than the arithmetic.
-@njit(cache=True)
-def mat_vec(A, v):
-    """``A @ v`` for a (m, k) matrix and a (k,) vector."""
-    m, k = A.shape
-    out = np.zeros(m)
-    for i in range(m):
-        s = 0.0
-        for j in range(k):
-            s += A[i, j] * v[j]
-        out[i] = s
-    return out
-
-
-@njit(cache=True)
-def mat_t_vec(A, v):
-    """``A.T @ v`` for a (k, m) matrix and a (k,) vector."""
-    k, m = A.shape
-    out = np.zeros(m)
-    for j in range(k):
-        for i in range(m):
-            out[i] += A[j, i] * v[j]
-    return out
-
-
-@njit(cache=True)
-def mat_mul(A, B):
-    """``A @ B`` for small dense matrices."""
-    m, k = A.shape
-    n = B.shape[1]
-    out = np.zeros((m, n))
-    for i in range(m):
-        for j in range(n):
-            s = 0.0
-            for q in range(k):
-                s += A[i, q] * B[q, j]
-            out[i, j] = s
-    return out
-
-
-@njit(cache=True)
-def cross(a, b):
-    """``a x b`` for 3-vectors."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

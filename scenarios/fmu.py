@@ -50,6 +50,9 @@ class FmuInstance:
         self.md = read_model_description(str(self.path), validate=False)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log = []
+        #: set after an fmi2Fatal: pythonfmu 0.7 has then already released its Python object,
+        #: and a later fmi2FreeInstance would release it again (a crash), so free() skips it
+        self.fatal = False
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -133,9 +136,12 @@ class FmuInstance:
         return ""
 
     def free(self):
-        """Terminate (if possible) and free the instance."""
+        """Terminate (if possible) and free the instance (not after fmi2Fatal, see ``fatal``)."""
+        if self.fatal:
+            return
         try:
             self.slave.terminate()
-        except FMICallException:
-            pass
+        except FMICallException as e:
+            if e.status == 4:
+                return
         self.slave.freeInstance()

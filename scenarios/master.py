@@ -197,6 +197,8 @@ def run(scenario, progress=False):
     except FMICallException as e:
         inst = next((s.inst for s in steppers if s.comp.name == current), None)
         detail = inst.last_error() if inst else ""
+        if inst is not None and e.status == 4:
+            inst.fatal = True
         code = STATUS[e.status] if isinstance(getattr(e, "status", None), int) and e.status < len(STATUS) else str(e)
         status = "error"
         message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
