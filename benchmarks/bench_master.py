@@ -1,5 +1,6 @@
 """Benchmark: master overhead. The same plant + disturbance-schedule system (1) through the
-FMUs and the master, (2) through the same FMUs in a hand-written raw fmpy loop, (3) in-process
+FMUs and the master, (2) through the same FMUs in a hand-written loop of raw FMI calls (no
+status checks, no recording), (3) in-process
 with the library objects. Run: ``python benchmarks/bench_master.py [--seconds 10]``.
 """
 import argparse
@@ -47,6 +48,7 @@ def bench_raw(fmu_dir, seconds):
     plant = FmuInstance(fmu_dir / "BallbotPlant.fmu", "plant")
     plant.initialize(parameters={"theta0[1]": 2.9, "theta0[2]": 0.2, "theta0[3]": 0.1})
     a, b = push.slave, plant.slave
+    ca, cb, da, db = a.component, b.component, a.dll, b.dll     # raw ctypes calls, as the master
     dvr = (ctypes.c_uint * 3)(*[push.vr(f"tau_dist[{i}]") for i in (1, 2, 3)])
     ivr = (ctypes.c_uint * 3)(*[plant.vr(f"tau_dist[{i}]") for i in (1, 2, 3)])
     names = [f"b3[{i}]" for i in (1, 2, 3)] + [f"omega_b[{i}]" for i in (1, 2, 3)] + ["p[1]", "p[2]"]
@@ -56,11 +58,11 @@ def bench_raw(fmu_dir, seconds):
     t = time.perf_counter()
     for k in range(n):
         tk = k * H
-        a.fmi2DoStep(a.component, tk, H, 1)
-        a.fmi2GetReal(a.component, dvr, 3, d)
-        b.fmi2SetReal(b.component, ivr, 3, d)
-        b.fmi2DoStep(b.component, tk, H, 1)
-        b.fmi2GetReal(b.component, ovr, len(names), o)
+        da.fmi2DoStep(ca, tk, H, 1)
+        da.fmi2GetReal(ca, dvr, 3, d)
+        db.fmi2SetReal(cb, ivr, 3, d)
+        db.fmi2DoStep(cb, tk, H, 1)
+        db.fmi2GetReal(cb, ovr, len(names), o)
         _ = o[:]
     dt = (time.perf_counter() - t) / n
     push.free()

@@ -24,7 +24,7 @@ _UNITS = {
     "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2}, "kg.m2": {"kg": 1, "m": 2}, "N.m": {"kg": 1, "m": 2, "s": -2},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1}, "J": {"kg": 1, "m": 2, "s": -2},
-    "1/s": {"s": -1}, "1/s2": {"s": -2}, "W": {"kg": 1, "m": 2, "s": -3},
+    "1/s": {"s": -1}, "1/s2": {"s": -2}, "1/s3": {"s": -3}, "W": {"kg": 1, "m": 2, "s": -3},
 }
 
 
@@ -161,6 +161,10 @@ class Slave(Fmi2Slave):
         vrs = [self.real(f"{name}[{i + 1}]", causality, unit, f"{doc} ({i + 1})", start[i]) for i in range(n)]
         return vrs[0]
 
+    def signals(self, table, causality, prefix=""):
+        """Declare Real variables from a ``(name, unit, doc)`` table; returns the first reference."""
+        return [self.real(prefix + n, causality, u, d) for n, u, d in table][0]
+
     def dataclass_parameters(self, instance, prefix="", exclude=()):
         """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``)."""
         for f in dataclasses.fields(instance):
@@ -168,7 +172,9 @@ class Slave(Fmi2Slave):
                 continue
             v = getattr(instance, f.name)
             name, unit, doc = prefix + f.name, f.metadata["unit"], f.metadata["doc"]
-            if isinstance(v, str):
+            if isinstance(v, bool):
+                self.boolean(name, Fmi2Causality.parameter, doc, v)
+            elif isinstance(v, str):
                 self.string(name, doc, v)
             elif isinstance(v, tuple):
                 self.vector(name, len(v), Fmi2Causality.parameter, unit, doc, v)
@@ -190,12 +196,13 @@ class Slave(Fmi2Slave):
             name = prefix + f.name
             if name in self._by_name:
                 kw[f.name] = self.value(name)
-            else:
+            elif f"{name}[1]" in self._by_name:
                 i, out = 1, []
                 while f"{name}[{i}]" in self._by_name:
                     out.append(float(self.value(f"{name}[{i}]")))
                     i += 1
                 kw[f.name] = tuple(out)
+            # fields the FMU does not declare keep their defaults
         return cls(**kw)
 
     def set_outputs(self, first_vr, values):

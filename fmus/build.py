@@ -16,6 +16,8 @@ FMUS = {
     "ballbot_plant.py": ("plant", "fmus"),
     "disturbance_schedule.py": ("plant", "fmus"),
     "reference_generator.py": ("plant", "controller", "fmus"),
+    "geometric_controller.py": ("plant", "controller", "fmus"),
+    "perfect_observer.py": ("plant", "fmus"),
 }
 
 
@@ -55,9 +57,22 @@ def build_fmu(script, packages, dest, shim=None):
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         shim = shim or compile_shim(tmp)
-        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[ROOT / p for p in packages]))
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[_stage(p, tmp) for p in packages]))
         install_shim(fmu, shim)
     return fmu
+
+
+def _stage(package, tmp):
+    """The folder to ship for ``package``: the library packages as they are; of ``fmus`` only the
+    shared adapter base, so that every FMU ships byte-identical copies (fmus/_slave.py checks)."""
+    if package != "fmus":
+        return ROOT / package
+    staged = Path(tmp) / "stage" / "fmus"
+    if not staged.exists():
+        staged.mkdir(parents=True)
+        for name in ("__init__.py", "_slave.py"):
+            shutil.copy2(ROOT / "fmus" / name, staged / name)
+    return staged
 
 
 def build_all(dest=ROOT / "build" / "fmus", names=None):

@@ -48,19 +48,51 @@ N_PARAMS = 25
 X_RS, X_RB, X_P, X_WS, X_WB, X_PHI = 0, 9, 18, 20, 23, 26
 
 
+@njit(cache=True, error_model="numpy")
+def solve3(A, b):
+    """Solve the 3x3 system ``A x = b`` by cofactors; a singular A gives inf/nan, never an exception.
+
+    (The mass matrix's Schur complement is SPD; a controller's g2 can be singular, Lemma 1.)
+    """
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
+    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
+    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
+    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return np.array([(c00 * b[0] + c10 * b[1] + c20 * b[2]) / det,
+                     (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det,
+                     (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det])
+
+
+@njit(cache=True)
+def sphere_inertia(P):
+    r"""Diagonal of :math:`M_{11} = \mathrm{diag}(a, a, j_s)`, :math:`a = j_s + (m_s + m_b) r_s^2`."""
+    a = P[I_JS] + (P[I_MS] + P[I_MB]) * P[I_RS] * P[I_RS]
+    return np.array([a, a, P[I_JS]])
+
+
+@njit(cache=True)
+def coupling_block(P, b3):
+    r""":math:`M_{12} = m_b\tilde r\tilde\rho = m_b(\rho r^T - (r\cdot\rho) I)`, with :math:`\rho = l b_3`, :math:`r = -r_s e_3`."""
+    mb, l, rs = P[I_MB], P[I_L], P[I_RS]
+    M12 = np.zeros((3, 3))
+    for i in range(3):
+        M12[i, 2] = -mb * rs * l * b3[i]
+        M12[i, i] += mb * rs * l * b3[2]
+    return M12
+
+
 @njit(cache=True)
 def mass_blocks(P, Rb):
     r"""Blocks of :math:`\bar M`: returns ``(m11, M12, M21, M22)`` with ``m11`` the diagonal of M11."""
-    mb, l, rs = P[I_MB], P[I_L], P[I_RS]
-    a = P[I_JS] + (P[I_MS] + mb) * rs * rs
-    m11 = np.array([a, a, P[I_JS]])
+    mb, l = P[I_MB], P[I_L]
     rho = l * Rb[:, 2]
-    # M12 = mb * hat(r) @ hat(rho) = mb * (rho r^T - (r.rho) I), r = (0, 0, -rs)
-    rdot = -rs * rho[2]
-    M12 = np.zeros((3, 3))
-    for i in range(3):
-        M12[i, 2] = -mb * rs * rho[i]
-        M12[i, i] -= mb * rdot
+    M12 = coupling_block(P, Rb[:, 2])
     M21 = M12.T.copy()
     # M22 = Rb Jb Rb^T + mb (|rho|^2 I - rho rho^T)
     M22 = np.empty((3, 3))
@@ -72,7 +104,7 @@ def mass_blocks(P, Rb):
                 s += Rb[i, k] * P[I_JB + k] * Rb[j, k]
             M22[i, j] = s - mb * rho[i] * rho[j]
         M22[i, i] += mb * rr
-    return m11, M12, M21, M22
+    return sphere_inertia(P), M12, M21, M22
 
 
 @njit(cache=True)
@@ -91,10 +123,25 @@ def bias_terms(P, Rb, ws, wb):
 
 
 @njit(cache=True)
-def gravity_body(P, Rb):
-    r""":math:`G_2 = m_b g\,\rho\times e_3`; the sphere's gravity term :math:`G_1` is zero."""
+def gravity_body(P, b3):
+    r""":math:`G_2 = m_b g\,\rho\times e_3` for the body axis ``b3``; the sphere's :math:`G_1` is zero."""
     c = P[I_MB] * P[I_G] * P[I_L]
-    return np.array([c * Rb[1, 2], -c * Rb[0, 2], 0.0])
+    return np.array([c * b3[1], -c * b3[0], 0.0])
+
+
+@njit(cache=True)
+def static_acceleration(P, b3):
+    r"""Sphere acceleration that holds the body still at axis ``b3`` (5-70).
+
+    .. math:: f(b_3) = -(M_{11} + M_{21})^{-1}(G_1 + G_2)
+
+    the dynamic constraint (5-68) with :math:`\omega_b = \dot\omega_b = 0`.
+    """
+    A = coupling_block(P, b3).T.copy()
+    m11 = sphere_inertia(P)
+    for i in range(3):
+        A[i, i] += m11[i]
+    return solve3(A, -gravity_body(P, b3))
 
 
 @njit(cache=True)
@@ -126,24 +173,6 @@ def friction(P, ws, wb):
         Ds[i] = f1 + P[I_DC2 + i] * _sat(ws[i], w) + P[I_DV2 + i] * ws[i]
         Db[i] = -f1
     return Ds, Db
-
-
-@njit(cache=True)
-def solve3(A, b):
-    """Solve the 3x3 system ``A x = b`` by cofactors (A is SPD here, never near singular)."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
-    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
-    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
-    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
-    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    return np.array([(c00 * b[0] + c10 * b[1] + c20 * b[2]) / det,
-                     (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det,
-                     (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det])
 
 
 @njit(cache=True)
@@ -192,7 +221,36 @@ def accelerations(P, W, Rb, ws, wb, phi, tau, tau_dist):
     tau_w = wheel_torque_on_sphere(P, W, Rb, tau + ripple_torque(P, phi))
     h1, h2 = bias_terms(P, Rb, ws, wb)
     Ds, Db = friction(P, ws, wb)
-    return solve_mass(P, Rb, tau_w - h1 - Ds, tau_dist - tau_w - h2 - gravity_body(P, Rb) - Db)
+    return solve_mass(P, Rb, tau_w - h1 - Ds, tau_dist - tau_w - h2 - gravity_body(P, Rb[:, 2]) - Db)
+
+
+@njit(cache=True)
+def partition(P, W, Rb, ws, wb, with_friction):
+    r"""The split (5-6): :math:`\dot\omega_s = f_1 + g_1\tau`, :math:`\dot\omega_b = f_2 + g_2\tau`.
+
+    .. math:: [f_1; f_2] = -\bar M^{-1}(\bar C\dot q_r + \bar G\,[+ D]), \qquad
+              [g_1; g_2] = \bar M^{-1} B
+    """
+    h1, h2 = bias_terms(P, Rb, ws, wb)
+    d1 = -h1
+    d2 = -h2 - gravity_body(P, Rb[:, 2])
+    if with_friction:
+        Ds, Db = friction(P, ws, wb)
+        d1 = d1 - Ds
+        d2 = d2 - Db
+    f1, f2 = solve_mass(P, Rb, d1, d2)
+    n = W.shape[1]
+    g1 = np.empty((3, n))
+    g2 = np.empty((3, n))
+    e = np.zeros(n)
+    for j in range(n):
+        e[:] = 0.0
+        e[j] = 1.0
+        tw = wheel_torque_on_sphere(P, W, Rb, e)
+        a1, a2 = solve_mass(P, Rb, tw, -tw)
+        g1[:, j] = a1
+        g2[:, j] = a2
+    return f1, f2, g1, g2
 
 
 @njit(cache=True)

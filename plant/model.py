@@ -106,7 +106,7 @@ class BallbotModel:
 
     def gravity(self, R_b):
         r"""Gravity vector :math:`\bar G = [0; m_b g\,\rho\times e_3]`, shape (6,)."""
-        return np.concatenate((np.zeros(3), dyn.gravity_body(self.P, _m(R_b))))
+        return np.concatenate((np.zeros(3), dyn.gravity_body(self.P, _m(R_b)[:, 2].copy())))
 
     def friction(self, omega_s, omega_b):
         """Friction vector :math:`D = [D^{0,s}; D^{0,b}]`, shape (6,)."""
@@ -125,19 +125,11 @@ class BallbotModel:
 
         so that :math:`\dot\omega_s = f_1 + g_1\tau`, :math:`\dot\omega_b = f_2 + g_2\tau`.
         """
-        Rb, ws, wb = _m(R_b), _v(omega_s), _v(omega_b)
-        h1, h2 = dyn.bias_terms(self.P, Rb, ws, wb)
-        d1, d2 = -h1, -h2 - dyn.gravity_body(self.P, Rb)
-        if with_friction:
-            Ds, Db = dyn.friction(self.P, ws, wb)
-            d1, d2 = d1 - Ds, d2 - Db
-        f1, f2 = dyn.solve_mass(self.P, Rb, d1, d2)
-        B = self.input_matrix(Rb)
-        g1 = np.empty((3, self.n_wheels))
-        g2 = np.empty((3, self.n_wheels))
-        for j in range(self.n_wheels):
-            g1[:, j], g2[:, j] = dyn.solve_mass(self.P, Rb, B[:3, j].copy(), B[3:, j].copy())
-        return f1, f2, g1, g2
+        return dyn.partition(self.P, self.W, _m(R_b), _v(omega_s), _v(omega_b), bool(with_friction))
+
+    def static_acceleration(self, b3):
+        r"""Sphere acceleration holding the body still at axis ``b3``, :math:`f(b_3)` of (5-70)."""
+        return dyn.static_acceleration(self.P, _v(b3))
 
     def accelerations(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3), phi=None):
         r"""Angular accelerations :math:`(\dot\omega_s, \dot\omega_b)` including friction and ripple."""

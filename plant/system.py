@@ -15,7 +15,7 @@ from .params import BallbotParams, InitialState, SensorParams
 from .sensors import N_NOISE, fill_outputs
 from .so3 import rot_from_theta
 
-__all__ = ["BallbotPlant", "INPUTS", "OUTPUTS", "DEFAULT_H_INT"]
+__all__ = ["BallbotPlant", "INPUTS", "OUTPUTS", "STATE_SIGNALS", "DEFAULT_H_INT"]
 
 #: default internal integration step (s); see docs/benchmarks.md for accuracy and speed
 DEFAULT_H_INT = 1e-3
@@ -48,6 +48,8 @@ OUTPUTS = (_mat("R_b", "body attitude (body to inertial)")
            + _vec("enc", 3, "rad", "wheel encoder angle relative to the body")
            + [("energy", "J", "total energy (kinetic + m_b g l b3z)")])
 OUTPUT_INDEX = {name: i for i, (name, _, _) in enumerate(OUTPUTS)}
+#: the standard state signals that observers estimate and controllers read
+STATE_SIGNALS = [o for o in OUTPUTS if o[0].split("[")[0] in ("R_b", "omega_b", "omega_s", "p", "v", "b3")]
 
 
 class BallbotPlant:

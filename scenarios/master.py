@@ -73,27 +73,47 @@ class _Stepper:
     """One component at run time: its FMU instance, output and input buffers, input plan."""
 
     def __init__(self, comp, inst, out_names, in_names):
-        self.comp, self.inst, self.s = comp, inst, inst.slave
+        self.comp, self.inst = comp, inst
         self.out = _Port(inst, out_names)
         self.inp = _Port(inst, in_names)
         self.plan = []       # (dst buffer, dst index, src buffer, src index)
         self.m = comp.period_steps
 
+        # fmpy's raw ctypes functions (argument types set by fmpy), without its per-call Python
+        # wrapper: the status is checked here, as fmpy does (FMICallException above fmi2Warning)
+        dll = inst.slave.dll
+        self.c = inst.slave.component
+        self._get_real, self._get_bool = dll.fmi2GetReal, dll.fmi2GetBoolean
+        self._set_real, self._set_bool, self._do_step = dll.fmi2SetReal, dll.fmi2SetBoolean, dll.fmi2DoStep
+
     def read(self):
-        s, o = self.s, self.out
+        o = self.out
         if o.real:
-            s.fmi2GetReal(s.component, o.rvr, len(o.real), o.rval)
+            status = self._get_real(self.c, o.rvr, len(o.real), o.rval)
+            if status > 1:
+                raise FMICallException(function="fmi2GetReal", status=status)
         if o.bool:
-            s.fmi2GetBoolean(s.component, o.bvr, len(o.bool), o.bval)
+            status = self._get_bool(self.c, o.bvr, len(o.bool), o.bval)
+            if status > 1:
+                raise FMICallException(function="fmi2GetBoolean", status=status)
 
     def write(self):
         for dst, j, src, i in self.plan:
             dst[j] = src[i]
-        s, p = self.s, self.inp
+        p = self.inp
         if p.real:
-            s.fmi2SetReal(s.component, p.rvr, len(p.real), p.rval)
+            status = self._set_real(self.c, p.rvr, len(p.real), p.rval)
+            if status > 1:
+                raise FMICallException(function="fmi2SetReal", status=status)
         if p.bool:
-            s.fmi2SetBoolean(s.component, p.bvr, len(p.bool), p.bval)
+            status = self._set_bool(self.c, p.bvr, len(p.bool), p.bval)
+            if status > 1:
+                raise FMICallException(function="fmi2SetBoolean", status=status)
+
+    def step(self, t, h):
+        status = self._do_step(self.c, t, h, 1)
+        if status > 1:
+            raise FMICallException(function="fmi2DoStep", status=status)
 
 
 def _progress(scenario, k, n, t0_wall, last):
@@ -180,7 +200,7 @@ def run(scenario, progress=False):
                 current = st.comp.name
                 if gauss_seidel:
                     st.write()
-                st.s.fmi2DoStep(st.s.component, t, st.m * h, 1)
+                st.step(t, st.m * h)
                 st.read()
             k_done = k + 1
             if k_done % sc.record_steps == 0:

@@ -91,6 +91,16 @@ def _figures(result, out):
             ax.axis("equal")
             ax.legend(fontsize=7)
             ax.grid(True)
+        elif spec.get("overlay"):
+            # one axes: the first signal solid, the next ones dashed, colour by element index
+            ax = fig.add_subplot(111)
+            for j, ref in enumerate(spec["signals"]):
+                for i, n in enumerate(result.expand(ref)):
+                    ax.plot(result.t, result.data[n], color=f"C{i}", ls=["-", "--", ":"][min(j, 2)],
+                            label=n.split(".", 1)[1])
+            ax.set_xlabel("time [s]")
+            ax.legend(fontsize=7, ncol=2)
+            ax.grid(True)
         else:
             sigs = spec["signals"]
             axes = fig.subplots(len(sigs), 1, sharex=True, squeeze=False)[:, 0]

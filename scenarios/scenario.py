@@ -110,6 +110,21 @@ def _split(ctx, key, ref, components):
     return comp, names
 
 
+def _bus(ctx, key, pair, components):
+    """``["A", "B"]`` or ``["A", "B.prefix"]``: every input ``prefix + X`` of B fed by output X of A."""
+    src, (dst, _, prefix) = pair[0], pair[1].partition(".")
+    for c in (src, dst):
+        if c not in components:
+            raise ctx.error(key, f"unknown component '{c}' in {pair!r} (components: {', '.join(components)})", c)
+    prefix = prefix + "." if prefix else ""
+    outputs = {n for n, v in components[src].variables.items() if v.causality == "output"}
+    dnames = [n for n, v in components[dst].variables.items()
+              if v.causality == "input" and n.startswith(prefix) and n[len(prefix):] in outputs]
+    if not dnames:
+        raise ctx.error(key, f"no input of '{pair[1]}' matches an output of '{src}' by name", src)
+    return src, [n[len(prefix):] for n in dnames], dst, dnames
+
+
 def load_scenario(path, fmu_dir):
     """Read and validate a scenario file against the FMUs in ``fmu_dir``.
 
@@ -155,7 +170,10 @@ def load_scenario(path, fmu_dir):
         key = f"connections[{i}]"
         if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
             raise ctx.error(key, f"a connection is a pair [\"comp.output\", \"comp.input\"], got {pair!r}", str(pair[0]) if pair else "connections")
-        (sc, snames), (dc, dnames) = (_split(ctx, key, ref, components) for ref in pair)
+        if "." in pair[0]:
+            (sc, snames), (dc, dnames) = (_split(ctx, key, ref, components) for ref in pair)
+        else:
+            sc, snames, dc, dnames = _bus(ctx, key, pair, components)
         if len(snames) != len(dnames):
             raise ctx.error(key, f"'{pair[0]}' has {len(snames)} elements but '{pair[1]}' has {len(dnames)}", pair[0])
         for s, d in zip(snames, dnames):
@@ -237,7 +255,12 @@ def _component(ctx, name, spec, fmu_dir, step):
         if set_name not in PARAMETER_SETS:
             raise ctx.error(f"{key}.parameter_set", f"unknown parameter set '{set_name}' "
                             f"(known: {', '.join(PARAMETER_SETS)})", "parameter_set")
-        comp.parameters.update(_flatten(dataclasses.asdict(PARAMETER_SETS[set_name])))
+        chosen = {n: v for n, v in _flatten(dataclasses.asdict(PARAMETER_SETS[set_name])).items()
+                  if n in variables and variables[n].causality == "parameter"}
+        if not chosen:
+            raise ctx.error(f"{key}.parameter_set", f"FMU '{fmu.stem}' has none of the parameters of set "
+                            f"'{set_name}'", "parameter_set")
+        comp.parameters.update(chosen)      # the set's fields this FMU has (a controller has no tau_max)
     for pname, value in spec.get("parameters", {}).items():
         flat = _flatten({pname: value})
         for n, v in flat.items():
@@ -247,9 +270,6 @@ def _component(ctx, name, spec, fmu_dir, step):
                 raise ctx.error(f"{key}.parameters.{pname}", f"'{n}' of FMU '{fmu.stem}' is not a parameter "
                                 f"(causality {variables[n].causality})", pname)
         comp.parameters.update(flat)
-    for n in comp.parameters:       # parameter sets may name fields a given FMU does not have
-        if n not in variables:
-            raise ctx.error(f"{key}.parameter_set", f"FMU '{fmu.stem}' has no parameter '{n}' of the set", "parameter_set")
     for iname, value in spec.get("inputs", {}).items():
         for n, v in _flatten({iname: value}).items():
             if n not in variables or variables[n].causality != "input":

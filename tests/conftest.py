@@ -54,3 +54,17 @@ def write_scenario(tmp_path, text, name="case"):
     p = tmp_path / f"{name}.toml"
     p.write_text(text)
     return p
+
+
+@pytest.fixture(scope="session")
+def scenario_result(fmu_dir):
+    """Run a shipped scenario once per session: ``scenario_result("push")`` -> RunResult."""
+    from scenarios.master import run
+    from scenarios.scenario import SCENARIO_DIR, load_scenario
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = run(load_scenario(SCENARIO_DIR / f"{name}.toml", fmu_dir))
+        return cache[name]
+    return get

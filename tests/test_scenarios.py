@@ -5,16 +5,14 @@ import sys
 
 import pytest
 
-from scenarios.master import run
 from scenarios.results import evaluate
-from scenarios.scenario import load_scenario, scenario_files
+from scenarios.scenario import scenario_files
 
 
 @pytest.mark.parametrize("path", scenario_files(), ids=lambda p: p.stem)
-def test_scenario_meets_its_expectations(path, fmu_dir):
-    sc = load_scenario(path, fmu_dir)
-    assert sc.expect, f"{path.name} states no expectations"
-    res = run(sc)
+def test_scenario_meets_its_expectations(path, scenario_result):
+    res = scenario_result(path.stem)
+    assert res.scenario.expect, f"{path.name} states no expectations"
     assert res.status != "error", res.message
     _, checks = evaluate(res)
     failed = {k: c for k, c in checks.items() if not c["passed"]}

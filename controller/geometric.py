@@ -1,0 +1,309 @@
+r"""Geometric attitude control (section 5-3) and the shape-space position planner (section 5-4).
+
+Attitude laws (all vectors inertial), with :math:`\dot\omega_b = f_2 + g_2\tau` from the
+controller's own :class:`plant.BallbotModel`:
+
+- computed torque (5-11): :math:`\tau = g_2^{-1}(-f_2 + u)` with
+  :math:`u = \dot\omega_d - k_p R_b e_R - K_d e_\omega` on SO(3) (5-12) or
+  :math:`u = \dot\omega_d - k_p e_{b_3} - K_d e_\omega` on S^2 (5-19);
+- sliding mode on SO(3) (5-44): :math:`S = \alpha e_R + R_b^T e_\omega` (5-32),
+  :math:`\tau = g_2^{-1}(\dot\omega_d - R_b\alpha\dot e_R + \tilde\omega_b e_\omega - f_2
+  - R_b(\eta\,\sigma(S) + kS))`;
+- sliding mode on S^2 (5-56): :math:`S = \alpha e_{b_3} + e_\omega` (5-46),
+  :math:`\tau = g_2^{-1}(\dot\omega_d - \alpha\dot e_{b_3} - f_2 - \eta\,\sigma(S) - kS)`;
+
+with :math:`\sigma` = sgn or sat (boundary layer :math:`\Delta`), standard signs (errata).
+
+Planner: :math:`\dot v_d = -C_p e_p - C_d e_v + \dot v_{traj}\,[- C_i\int e_p]` (5-63),
+:math:`\dot\omega_{s,d} = [-\dot v_{d,y}, \dot v_{d,x}]/r_s` (5-67), saturated at
+:math:`\|f(b_{3,max})\|` (5-76, 5-77), inverted through (5-70) by repeated first-order Taylor
+steps (5-73, 5-74) on the upper half sphere (5-75); optional heading :math:`b_{1,d}` gives
+:math:`R_d = [b_1', b_2', b_{3,d}]` with :math:`b_2' = b_{3,d}\times b_{1,d}/\|\cdot\|`,
+:math:`b_1' = b_2'\times b_{3,d}` (errata). The planner gives no desired body rate:
+:math:`\omega_d = \dot\omega_d = 0`.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from plant import BallbotModel, BallbotParams
+from plant import dynamics as dyn
+from plant.params import _check_finite, _positive
+from plant.so3 import cross, mat_t_vec, mat_vec
+
+from .errors import s2_error_rate, s2_errors, sat, sgn, so3_error_rate, so3_errors
+
+__all__ = ["AttitudeGains", "PlannerParams", "GeometricController", "LAWS", "MANIFOLDS", "SWITCHINGS",
+           "CONTROLLER_OUTPUTS"]
+
+LAWS = ("computed-torque", "sliding-mode")
+MANIFOLDS = ("SO3", "S2")
+SWITCHINGS = ("sgn", "sat")
+
+
+def _f(default, unit, doc):
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class AttitudeGains:
+    """Attitude law and gains; defaults are section 5-5-1's (k_p = 20, K_d = 10 I, alpha = 3,
+    k = 30, eta = 0.1, Delta = 0.05)."""
+
+    law: str = _f("sliding-mode", "-", "computed-torque or sliding-mode")
+    manifold: str = _f("S2", "-", "SO3 (attitude with heading) or S2 (body axis only)")
+    switching: str = _f("sat", "-", "sliding-mode switching: sgn or sat (boundary layer Delta)")
+    k_p: float = _f(20.0, "1/s2", "computed torque: attitude gain k_p (5-12, 5-19)")
+    K_d: tuple = _f((10.0, 10.0, 10.0), "1/s", "computed torque: rate gain K_d, diagonal")
+    alpha_S: float = _f(3.0, "1/s", "sliding surface gain alpha (5-32, 5-46); named apart from the wheel angle alpha")
+    k: float = _f(30.0, "1/s", "sliding mode: linear reaching gain k")
+    eta: float = _f(0.1, "rad/s2", "sliding mode: switching gain eta")
+    Delta: float = _f(0.05, "rad/s", "sliding mode: boundary layer width Delta of sat (5-58)")
+    tau_sat: float = _f(100.0, "N.m", "torque limit of the controller output (warned when hit)")
+
+    def validate(self):
+        for name, allowed in (("law", LAWS), ("manifold", MANIFOLDS), ("switching", SWITCHINGS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"parameter '{name}' must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        _check_finite(self)
+        _positive(self, "k_p", "K_d", "alpha_S", "k", "eta", "Delta", "tau_sat")
+        return self
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Shape-space position planner (section 5-4); defaults are section 5-5-4's C_p = 4, C_d = 2."""
+
+    position_control: bool = _f(False, "-", "false: hold R_d = I (b_d = e3); true: plan b_d from the position reference")
+    C_p: float = _f(4.0, "1/s2", "position gain C_p (5-63)")
+    C_d: float = _f(2.0, "1/s", "velocity gain C_d (5-63)")
+    C_i: float = _f(0.0, "1/s3", "integral gain on the position error (beyond the thesis, section 8-1); 0 = off")
+    max_tilt: float = _f(math.pi / 4, "rad", "maximum tilt of b_d, sets omega_s_dot_max (5-76)")
+    n_iter: int = _f(10, "1", "maximum Taylor-inversion iterations of (5-74); stops earlier at a step below 1e-12")
+    heading: tuple = _f((1.0, 0.0, 0.0), "1", "desired heading b1_d for SO(3) tracking (inertial)")
+
+    def validate(self):
+        _check_finite(self)
+        _positive(self, "C_p", "C_d")
+        if self.C_i < 0:
+            raise ValueError(f"parameter 'C_i' must be >= 0, got {self.C_i!r}")
+        if not 0 < self.max_tilt < math.pi / 2:
+            raise ValueError(f"parameter 'max_tilt' must lie in (0, pi/2) rad, got {self.max_tilt!r}")
+        if self.n_iter < 1:
+            raise ValueError(f"parameter 'n_iter' must be >= 1, got {self.n_iter!r}")
+        h = np.asarray(self.heading, dtype=float)
+        if np.linalg.norm(h[:2]) == 0.0:
+            raise ValueError("parameter 'heading' must have a horizontal component")
+        return self
+
+
+#: real outputs of the controller, in the order of GeometricController.y: (name, unit, doc)
+CONTROLLER_OUTPUTS = (
+    [(f"tau[{i}]", "N.m", f"motor torque {i}") for i in (1, 2, 3)]
+    + [(f"b_d[{i}]", "1", f"desired body axis b_d, component {i}") for i in (1, 2, 3)]
+    + [(f"e_att[{i}]", "1", f"attitude error e_R (SO3) or e_b3 (S2), component {i}") for i in (1, 2, 3)]
+    + [(f"e_omega[{i}]", "rad/s", f"rate error omega_b - omega_d (inertial), component {i}") for i in (1, 2, 3)]
+    + [(f"S[{i}]", "rad/s", f"sliding variable S (0 for computed torque), component {i}") for i in (1, 2, 3)]
+    + [("V1", "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
+       ("V2", "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)")]
+    + [(f"omega_s_dot_d[{i}]", "rad/s2", f"planned sphere acceleration (5-77), component {i}") for i in (1, 2)])
+
+
+@njit(cache=True)
+def _f_xy(P, bx, by):
+    b3 = np.array([bx, by, math.sqrt(max(0.0, 1.0 - bx * bx - by * by))])
+    return dyn.static_acceleration(P, b3)[:2]
+
+
+@njit(cache=True)
+def invert_static_relation(P, wd, n_iter):
+    r"""Solve :math:`f(b_{3,xy}) = \dot\omega_d` for the upper-half-sphere :math:`b_3` (5-73)-(5-75).
+
+    Starts linearised about upright and re-linearises at each new estimate (Jacobian A by
+    central differences of the model's f); stops after ``n_iter`` steps or when the step is
+    below 1e-12.
+    """
+    b = np.zeros(2)
+    d = 1e-6
+    for _ in range(n_iter):
+        f0 = _f_xy(P, b[0], b[1])
+        A = np.empty((2, 2))
+        A[:, 0] = (_f_xy(P, b[0] + d, b[1]) - _f_xy(P, b[0] - d, b[1])) / (2 * d)
+        A[:, 1] = (_f_xy(P, b[0], b[1] + d) - _f_xy(P, b[0], b[1] - d)) / (2 * d)
+        r = wd - f0
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        step = np.array([A[1, 1] * r[0] - A[0, 1] * r[1], -A[1, 0] * r[0] + A[0, 0] * r[1]]) / det
+        b = b + step                                             # (5-74)
+        nb = math.sqrt(b[0] * b[0] + b[1] * b[1])
+        if nb > 0.999:                                           # stay on the upper half sphere
+            b = b * (0.999 / nb)
+        if abs(step[0]) + abs(step[1]) < 1e-12:
+            break
+    return np.array([b[0], b[1], math.sqrt(max(0.0, 1.0 - b[0] * b[0] - b[1] * b[1]))])   # (5-75)
+
+
+@njit(cache=True)
+def attitude_law(P, W, law, manifold, switching, g, use_friction, Rb, ws, wb, Rd, bd, wd, wd_dot):
+    """Torque of the attitude law and its diagnostics ``(tau, e_att, e_w, S, V1, V2)``.
+
+    ``law`` 0 = computed torque, 1 = sliding mode; ``manifold`` 0 = SO(3), 1 = S^2;
+    ``switching`` 0 = sgn, 1 = sat; ``g`` = [k_p, K_d(3), alpha, k, eta, Delta].
+    """
+    f1, f2, g1, g2 = dyn.partition(P, W, Rb, ws, wb, use_friction)
+    kp, Kd, alpha, k, eta, delta = g[0], g[1:4], g[4], g[5], g[6], g[7]
+    e_w = wb - wd                                                   # (3-39)
+    S = np.zeros(3)
+    if manifold == 0:
+        V1, e_att = so3_errors(Rb, Rd)
+        if law == 0:
+            u = wd_dot - kp * mat_vec(Rb, e_att) - Kd * e_w         # (5-12)
+        else:
+            S = alpha * e_att + mat_t_vec(Rb, e_w)                  # (5-32)
+            sw = sgn(S) if switching == 0 else sat(S, delta)
+            u = (wd_dot - alpha * mat_vec(Rb, so3_error_rate(Rb, Rd, e_w)) + cross(wb, e_w)
+                 - mat_vec(Rb, eta * sw + k * S))                   # (5-44)
+    else:
+        b3 = Rb[:, 2].copy()
+        V1, e_att = s2_errors(b3, bd)
+        if law == 0:
+            u = wd_dot - kp * e_att - Kd * e_w                      # (5-19)
+        else:
+            S = alpha * e_att + e_w                                 # (5-46)
+            sw = sgn(S) if switching == 0 else sat(S, delta)
+            u = wd_dot - alpha * s2_error_rate(b3, bd, wb, wd) - eta * sw - k * S   # (5-56)
+    if law == 0:
+        V2 = kp * V1 + 0.5 * np.sum(e_w * e_w)                      # (5-16), (5-23)
+    else:
+        V2 = 0.5 * np.sum(S * S)                                    # (5-45), (5-57)
+    tau = dyn.solve3(g2, u - f2)                                    # (5-11)
+    return tau, e_att, e_w, S, V1, V2
+
+
+@njit(cache=True)
+def attitude_from_axis(b3d, b1d):
+    r""":math:`R_d = [b_1', b_2', b_{3,d}]`, :math:`b_2' = b_{3,d}\times b_{1,d}/\|\cdot\|`,
+    :math:`b_1' = b_2'\times b_{3,d}/\|\cdot\|` (section 5-4; errata: b_2' primed)."""
+    b2 = cross(b3d, b1d)
+    b2 = b2 / math.sqrt(np.sum(b2 * b2))
+    b1 = cross(b2, b3d)
+    b1 = b1 / math.sqrt(np.sum(b1 * b1))
+    R = np.empty((3, 3))
+    R[:, 0], R[:, 1], R[:, 2] = b1, b2, b3d
+    return R
+
+
+class GeometricController:
+    """Geometric attitude controller with the optional shape-space position planner.
+
+    A sampled system: :meth:`update` takes the state and the reference at one sample and
+    returns the torque to hold until the next sample. The model terms come from a
+    :class:`plant.BallbotModel` built from ``model`` (the controller's own parameter set).
+
+    Parameters
+    ----------
+    gains : AttitudeGains
+    planner : PlannerParams
+    model : BallbotParams
+        The controller's model of the robot; mismatch with the plant is a different set.
+    use_friction : bool
+        Include the model's friction in f2 (the thesis' "known friction").
+    warn : callable, optional
+        Receives one-time warnings (domain of Lemma 1, torque saturation).
+    """
+
+    output_names = tuple(n for n, _, _ in CONTROLLER_OUTPUTS)
+
+    def __init__(self, gains=AttitudeGains(), planner=PlannerParams(), model=BallbotParams(),
+                 use_friction=False, warn=None):
+        self.gains = gains.validate()
+        self.planner = planner.validate()
+        self.model = BallbotModel(model)
+        self.use_friction = bool(use_friction)
+        self._warn = warn or logging.getLogger("ballbot.controller").warning
+        g = self.gains
+        self._codes = (LAWS.index(g.law), MANIFOLDS.index(g.manifold), SWITCHINGS.index(g.switching))
+        self._g = np.array([g.k_p, *g.K_d, g.alpha_S, g.k, g.eta, g.Delta])
+        tilt = self.planner.max_tilt
+        #: the maximum sphere acceleration of (5-76), |f(b3_max)| with b3_max at max_tilt
+        self.omega_s_dot_max = float(np.linalg.norm(
+            self.model.static_acceleration(np.array([math.sin(tilt), 0.0, math.cos(tilt)]))))
+        h = np.asarray(self.planner.heading, dtype=float)
+        self._heading = h / np.linalg.norm(h)
+        self.reset()
+
+    def reset(self):
+        """Clear the integral state, the flags and the one-time warnings."""
+        self.integral = np.zeros(2)
+        self.y = np.zeros(len(CONTROLLER_OUTPUTS))     # before the first sample: no torque,
+        self.y[5] = 1.0                                 # b_d = e3
+        self.saturated = False
+        self.out_of_domain = False
+        self.warned = set()
+
+    def _warn_once(self, key, msg):
+        if key not in self.warned:
+            self.warned.add(key)
+            self._warn(msg)
+
+    def plan(self, p, v, p_ref, v_ref, a_ref, dt):
+        """Desired body axis and sphere acceleration from the position reference (5-63)-(5-77)."""
+        pl, rs = self.planner, self.model.params.r_s
+        e_p = np.asarray(p, dtype=float) - p_ref
+        vdot = -pl.C_p * e_p - pl.C_d * (np.asarray(v, dtype=float) - v_ref) + a_ref - pl.C_i * self.integral  # (5-63)
+        wd = np.array([-vdot[1] / rs, vdot[0] / rs])                                  # (5-67)
+        n = float(np.hypot(wd[0], wd[1]))
+        limited = n > self.omega_s_dot_max
+        if limited:
+            wd *= self.omega_s_dot_max / n                                            # (5-77)
+        elif pl.C_i > 0.0:
+            self.integral += e_p * dt          # conditional integration: frozen while saturated
+        return invert_static_relation(self.model.P, wd, pl.n_iter), wd
+
+    def desired_attitude(self, b3d):
+        """R_d = [b1', b2', b3_d] from the heading b1_d (section 5-4, errata)."""
+        return attitude_from_axis(np.ascontiguousarray(b3d, dtype=float), self._heading)
+
+    def update(self, R_b, omega_b, omega_s, p=(0.0, 0.0), v=(0.0, 0.0), p_ref=(0.0, 0.0),
+               v_ref=(0.0, 0.0), a_ref=(0.0, 0.0), dt=1e-3):
+        """One sample: returns the motor torques (N m) and fills :attr:`y` (diagnostics).
+
+        Outside the domain of Lemma 1 (b3z <= 0) the law is still evaluated but the flag
+        ``out_of_domain`` is raised with a warning; a non-finite torque (g2 singular) becomes
+        zero, and any torque beyond ``tau_sat`` is clipped, each with a flag and a warning.
+        """
+        Rb = np.ascontiguousarray(R_b, dtype=float)
+        ws = np.ascontiguousarray(omega_s, dtype=float)
+        wb = np.ascontiguousarray(omega_b, dtype=float)
+        zero = np.zeros(3)
+        if self.planner.position_control:
+            bd, wd_dot_s = self.plan(p, v, np.asarray(p_ref, float), np.asarray(v_ref, float),
+                                     np.asarray(a_ref, float), dt)
+        else:
+            bd, wd_dot_s = np.array([0.0, 0.0, 1.0]), np.zeros(2)
+        Rd = self.desired_attitude(bd) if self.planner.position_control else np.eye(3)
+        law, man, sw = self._codes
+        tau, e_att, e_w, S, V1, V2 = attitude_law(self.model.P, self.model.W, law, man, sw, self._g,
+                                                  self.use_friction, Rb, ws, wb, Rd, bd, zero, zero)
+        self.out_of_domain = bool(Rb[2, 2] <= 0.0)
+        if self.out_of_domain:
+            self._warn_once("domain", f"b3z = {Rb[2, 2]:.3f} <= 0: outside the domain of Lemma 1; "
+                                      "the torque is saturated and the flag out_of_domain is raised")
+        if not np.all(np.isfinite(tau)):
+            self._warn_once("nonfinite", "the attitude law gave a non-finite torque (g2 singular); output set to 0")
+            tau = np.zeros(3)
+            self.out_of_domain = True
+        lim = self.gains.tau_sat
+        self.saturated = bool(np.any(np.abs(tau) > lim))
+        if self.saturated:
+            self._warn_once("tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)")
+            tau = np.clip(tau, -lim, lim)
+        y = self.y
+        y[0:3], y[3:6], y[6:9], y[9:12], y[12:15] = tau, bd, e_att, e_w, S
+        y[15], y[16] = V1, V2
+        y[17:19] = wd_dot_s
+        return tau

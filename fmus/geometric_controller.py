@@ -1,0 +1,54 @@
+"""Controller FMU: geometric computed-torque / sliding-mode attitude control on SO(3) or S^2 with
+the shape-space position planner (adapter over controller.geometric.GeometricController)."""
+from pythonfmu import Fmi2Causality
+
+from controller.geometric import CONTROLLER_OUTPUTS, AttitudeGains, PlannerParams
+from controller.geometric import GeometricController as Law
+from fmus._slave import Fmi2Status, Slave
+from plant import BallbotParams
+from plant.system import STATE_SIGNALS
+
+IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
+#: plant parameters that are not part of the controller's model
+NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
+INPUT_STATE = [s for s in STATE_SIGNALS if not s[0].startswith("b3")]
+REFERENCE = ([(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)]
+             + [(f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)]
+             + [(f"a_ref[{i}]", "m/s2", f"reference acceleration {i}") for i in (1, 2)])
+
+
+class GeometricController(Slave):
+    """Sampled geometric controller (thesis ch. 5): state and reference in, motor torques out."""
+
+    author = "ballbot-fmi"
+    description = "Geometric attitude control (computed torque / sliding mode, SO(3) / S2) with position planner"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.dataclass_parameters(AttitudeGains())
+        self.dataclass_parameters(PlannerParams())
+        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.boolean("use_friction", PAR, "include the model's friction in f2 (known friction)")
+        self._max = self.real("omega_s_dot_max", Fmi2Causality.calculatedParameter, "rad/s2",
+                              "maximum sphere acceleration |f(b3_max)| at max_tilt (5-76)")
+        self._x = self.signals(INPUT_STATE, IN)
+        self._r = self.signals(REFERENCE, IN)
+        self._y = self.signals(CONTROLLER_OUTPUTS, OUT)
+        self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
+        self._dom = self.boolean("out_of_domain", OUT, "b3z <= 0 or g2 singular this sample (Lemma 1)")
+        self.law = None
+
+    def initialize(self):
+        self.law = Law(self.dataclass_value(AttitudeGains), self.dataclass_value(PlannerParams),
+                       self.dataclass_value(BallbotParams), bool(self.value("use_friction")),
+                       warn=lambda m: self.log(m, Fmi2Status.warning))
+        self._vals[self._max] = self.law.omega_s_dot_max
+        self.set_outputs(self._y, self.law.y.tolist())
+
+    def step(self, current_time, step_size):
+        v, x, r = self._vals, self._x, self._r
+        self.law.update([v[x:x + 3], v[x + 3:x + 6], v[x + 6:x + 9]], v[x + 9:x + 12], v[x + 12:x + 15],
+                        v[x + 15:x + 17], v[x + 17:x + 19], v[r:r + 2], v[r + 2:r + 4], v[r + 4:r + 6],
+                        step_size)
+        self.set_outputs(self._y, self.law.y.tolist())
+        v[self._sat], v[self._dom] = self.law.saturated, self.law.out_of_domain
