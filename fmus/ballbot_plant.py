@@ -2,7 +2,7 @@
 from pythonfmu import Fmi2Causality
 
 from fmus._slave import Fmi2Status, Slave
-from plant import BallbotParams, InitialState, SensorParams
+from plant import BallbotParams, InitialState, SensorParams, omni_wheel_layout
 from plant import BallbotPlant as PlantSystem
 from plant.system import DEFAULT_H_INT, INPUTS, OUTPUTS
 
@@ -21,15 +21,28 @@ class BallbotPlant(Slave):
         self.dataclass_parameters(SensorParams())
         self.dataclass_parameters(InitialState())
         self.real("h_int", PAR, "s", "maximum internal integration step (RKMK4)", DEFAULT_H_INT)
+        self.string("wheel_layout", "omni3: three omni-wheels at alpha; custom: the vectors r_hat, u_hat", "omni3")
+        for name, vectors, doc in zip(("r_hat", "u_hat"), omni_wheel_layout(BallbotParams().alpha),
+                                      ("ball centre to contact point", "force direction on the ball")):
+            for j in range(3):
+                for i in range(3):
+                    self.real(f"{name}[{j + 1},{i + 1}]", PAR, "1",
+                              f"custom layout: wheel {j + 1} unit vector, {doc} (body frame), component {i + 1}",
+                              vectors[j][i])
         self._in = [self.real(n, IN, u, d) for n, u, d in INPUTS][0]
         self._out = [self.real(n, OUT, u, d) for n, u, d in OUTPUTS][0]
         self._fallen = self.boolean("fallen", OUT, "body below horizontal (b3z < 0)")
         self.system = None
 
     def initialize(self):
+        layout = self.value("wheel_layout")
+        if layout not in ("omni3", "custom"):
+            raise ValueError(f"parameter 'wheel_layout' must be omni3 or custom, got {layout!r}")
+        wheels = None if layout == "omni3" else tuple(
+            [[float(self.value(f"{n}[{j},{i}]")) for i in (1, 2, 3)] for j in (1, 2, 3)] for n in ("r_hat", "u_hat"))
         self.system = PlantSystem(self.dataclass_value(BallbotParams), self.dataclass_value(SensorParams),
                                   self.dataclass_value(InitialState), float(self.value("h_int")),
-                                  warn=lambda m: self.log(m, Fmi2Status.warning))
+                                  warn=lambda m: self.log(m, Fmi2Status.warning), wheels=wheels)
         self._publish()
 
     def step(self, current_time, step_size):

@@ -29,9 +29,13 @@ def wheel_matrix(r_hat, u_hat):
     if r_hat.shape != u_hat.shape or r_hat.ndim != 2 or r_hat.shape[1] != 3:
         raise ValueError("wheel vectors r_hat and u_hat must both have shape (n, 3)")
     for name, v in (("r_hat", r_hat), ("u_hat", u_hat)):
-        if not np.allclose(np.linalg.norm(v, axis=1), 1.0, atol=1e-12):
-            raise ValueError(f"wheel vectors '{name}' must be unit vectors")
-    return np.ascontiguousarray(np.cross(r_hat, u_hat).T)
+        if not np.all(np.isfinite(v)) or not np.allclose(np.linalg.norm(v, axis=1), 1.0, atol=1e-9):
+            raise ValueError(f"wheel vectors '{name}' must be unit vectors, got {v.tolist()}")
+    W = np.ascontiguousarray(np.cross(r_hat, u_hat).T)
+    if np.linalg.matrix_rank(W, tol=1e-9) < 3:
+        raise ValueError("wheel vectors 'r_hat', 'u_hat' give an input map W of rank < 3: "
+                         "the wheels cannot torque the sphere about every axis")
+    return W
 
 
 def pack_params(p: BallbotParams):

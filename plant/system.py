@@ -65,6 +65,9 @@ class BallbotPlant:
         Validated parameter sets (``ValueError`` naming the parameter at fault).
     h_int : float
         Maximum internal step (s).
+    wheels : tuple of (n, 3) arrays, optional
+        ``(r_hat, u_hat)`` of a general wheel layout (body frame); default: three omni-wheels
+        at ``params.alpha``.
     warn : callable, optional
         Receives one-time warnings (fallen body, torque saturation); default ``logging``.
     """
@@ -73,10 +76,10 @@ class BallbotPlant:
     output_names = tuple(n for n, _, _ in OUTPUTS) + ("fallen",)
 
     def __init__(self, params=BallbotParams(), sensors=SensorParams(), initial=InitialState(),
-                 h_int=DEFAULT_H_INT, warn=None):
+                 h_int=DEFAULT_H_INT, warn=None, wheels=None):
         if not (np.isfinite(h_int) and h_int > 0):
             raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
-        self.model = BallbotModel(params)
+        self.model = BallbotModel(params, *(wheels or (None, None)))
         self.sensors = sensors.validate()
         self.initial = initial.validate()
         self.h_int = float(h_int)

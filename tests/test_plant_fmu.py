@@ -110,3 +110,34 @@ def test_fallen_turns_true_with_one_warning(fmu_dir):
     warnings = [m for s, m in f.log if s == "WARNING"]
     assert len(warnings) == 1 and "below horizontal" in warnings[0]
     f.free()
+
+
+def test_custom_wheel_layout(fmu_dir):
+    """wheel_layout = custom uses r_hat, u_hat. The omni layout turned by 120 deg about z is the
+    same three wheels renumbered (wheel j takes wheel j+1's place), so torques (a, b, c) on it
+    must give the default robot's motion under (c, a, b)."""
+    import numpy as np
+    from plant import omni_wheel_layout
+    from plant.so3 import rot_z
+    r, u = omni_wheel_layout(math.pi / 4)
+    Rz = rot_z(2 * math.pi / 3)
+    params = {"wheel_layout": "custom"}
+    for name, vecs in (("r_hat", r @ Rz.T), ("u_hat", u @ Rz.T)):
+        for j in range(3):
+            for i in range(3):
+                params[f"{name}[{j + 1},{i + 1}]"] = vecs[j, i]
+    f = plant_fmu(fmu_dir, "custom", params)
+    ref = BallbotPlant(warn=lambda m: None)
+    for k in range(100):
+        f.set({"tau[1]": 0.5, "tau[2]": -0.2, "tau[3]": 0.1})
+        f.slave.doStep(k * 1e-3, 1e-3)
+        ref.advance(1e-3, (0.1, 0.5, -0.2))
+    got = dict(zip(REAL_OUTPUTS, f.get(REAL_OUTPUTS)))
+    for name in ("omega_s[1]", "omega_s[2]", "omega_b[1]", "omega_b[2]", "p[1]", "p[2]", "b3[1]", "b3[2]"):
+        assert got[name] == pytest.approx(ref.output(name), abs=1e-12), name
+    f.free()
+    bad = FmuInstance(fmu_dir / "BallbotPlant.fmu", "bad")
+    with pytest.raises(FMICallException):
+        bad.initialize(parameters={"wheel_layout": "custom", "r_hat[1,1]": 2.0})
+    assert "'r_hat'" in bad.last_error()
+    bad.free()
