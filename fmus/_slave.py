@@ -61,6 +61,11 @@ class Slave(Fmi2Slave):
     (``fmus/shim``) turns into the fmi2Error return value; outputs keep their last valid values.
     """
 
+    #: sampled components (controllers, observers, sources) publish in doStep(t, h) the value for
+    #: the sample at t, held over the step; continuous ones (plants) their state at t + h. Written
+    #: to the model description as a vendor annotation that the master uses to time-stamp records.
+    sampled = True
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         if self.resources:
@@ -239,6 +244,10 @@ class Slave(Fmi2Slave):
             unit = SubElement(defs, "Unit", name=u)
             SubElement(unit, "BaseUnit", {k: str(e) for k, e in _UNITS[u].items()})
         root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
+        vendor = Element("VendorAnnotations")
+        tool = SubElement(vendor, "Tool", name="ballbot-fmi")
+        SubElement(tool, "Outputs", timing="sampled" if self.sampled else "continuous")
+        root.insert(list(root).index(root.find("ModelVariables")), vendor)
         # ModelStructure: no output depends directly on an input; initial values depend on
         # parameters only
         root.remove(root.find("ModelStructure"))

@@ -13,6 +13,7 @@ class BallbotPlant(Slave):
     """Ballbot plant (thesis ch. 4, sec. 6-1): inputs tau, tau_dist; standard state and sensor outputs."""
 
     author = "ballbot-fmi"
+    sampled = False
     description = "Coordinate-free 3D ballbot plant with gyroscope, accelerometer, magnetometer and encoders"
 
     def __init__(self, **kwargs):

@@ -18,6 +18,8 @@ FMUS = {
     "reference_generator.py": ("plant", "controller", "fmus"),
     "geometric_controller.py": ("plant", "controller", "fmus"),
     "perfect_observer.py": ("plant", "fmus"),
+    "geometric_observer.py": ("plant", "controller", "observer", "fmus"),
+    "pendulum.py": ("plant", "fmus"),
 }
 
 

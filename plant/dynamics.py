@@ -43,7 +43,8 @@ from .so3 import cross, dexpinv_so3, exp_so3, mat_mul, mat_t_vec, mat_vec
 I_MS, I_MB, I_JS, I_JB, I_L, I_RS, I_RW, I_G = 0, 1, 2, 3, 6, 7, 8, 9
 I_DC1, I_DV1, I_DC2, I_DV2, I_CW = 10, 13, 16, 19, 22
 I_RIPPLE_A, I_RIPPLE_N = 23, 24
-N_PARAMS = 25
+I_FIXED_BALL = 25           # 1: the ball is held fixed, the body is the 3D pendulum of (6-31)
+N_PARAMS = 26
 # state array layout
 X_RS, X_RB, X_P, X_WS, X_WB, X_PHI = 0, 9, 18, 20, 23, 26
 
@@ -254,10 +255,27 @@ def partition(P, W, Rb, ws, wb, with_friction):
 
 
 @njit(cache=True)
+def pendulum_acceleration(P, Rb, wb, tau_dist):
+    r"""The body alone on a fixed ball: the 3D pendulum of (6-31)/(6-32) in the inertial frame.
+
+    .. math:: M_{22}\dot\omega_b + h_2 + G_2 = \tau_{dist}, \qquad
+              M_{22} = R_b(J_b + m_b(l^2 I - l^2 e_3 e_3^T))R_b^T
+
+    i.e. (6-32) with the pendulum's inertia about the pivot (the ball centre) and p = (0, 0, l).
+    """
+    m11, M12, M21, M22 = mass_blocks(P, Rb)
+    h1, h2 = bias_terms(P, Rb, np.zeros(3), wb)
+    return solve3(M22, tau_dist - h2 - gravity_body(P, Rb[:, 2]))
+
+
+@njit(cache=True)
 def _stage(P, W, Rs0, Rb0, ths, thb, ws, wb, phi, tau, tau_dist):
     """Derivatives of the RKMK stage variables (Theta_s, Theta_b, p, omega_s, omega_b, phi)."""
     Rb = mat_mul(exp_so3(thb), Rb0)
-    ws_dot, wb_dot = accelerations(P, W, Rb, ws, wb, phi, tau, tau_dist)
+    if P[I_FIXED_BALL] > 0.0:
+        ws_dot, wb_dot = np.zeros(3), pendulum_acceleration(P, Rb, wb, tau_dist)
+    else:
+        ws_dot, wb_dot = accelerations(P, W, Rb, ws, wb, phi, tau, tau_dist)
     rs = P[I_RS]
     p_dot = np.array([rs * ws[1], -rs * ws[0]])     # v_k = r~ omega_s (errata)
     return (dexpinv_so3(ths, ws), dexpinv_so3(thb, wb), p_dot, ws_dot, wb_dot,

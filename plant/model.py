@@ -76,14 +76,19 @@ class BallbotModel:
         Validated on construction.
     r_hat, u_hat : (n, 3) array_like, optional
         A general wheel geometry (body frame); default: three omni-wheels at ``params.alpha``.
+    fixed_ball : bool
+        Hold the ball fixed: the body becomes the 3D pendulum of (6-31) about the ball centre
+        (used for the SO(3) observer demonstration of section 6-2-3).
     """
 
-    def __init__(self, params: BallbotParams = BallbotParams(), r_hat=None, u_hat=None):
+    def __init__(self, params: BallbotParams = BallbotParams(), r_hat=None, u_hat=None, fixed_ball=False):
         self.params = params.validate()
+        self.fixed_ball = bool(fixed_ball)
         if r_hat is None and u_hat is None:
             r_hat, u_hat = params.wheels()
         self.W = wheel_matrix(r_hat, u_hat)
         self.P = pack_params(params)
+        self.P[dyn.I_FIXED_BALL] = float(self.fixed_ball)
         #: constant c of Lemma 1, (5-9)
         p = params
         self.lemma1_c = p.l * p.m_b * p.r_s / (p.j_s + (p.m_b + p.m_s) * p.r_s ** 2)

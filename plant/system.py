@@ -68,6 +68,8 @@ class BallbotPlant:
     wheels : tuple of (n, 3) arrays, optional
         ``(r_hat, u_hat)`` of a general wheel layout (body frame); default: three omni-wheels
         at ``params.alpha``.
+    fixed_ball : bool
+        The 3D pendulum of (6-31): the ball is held, only ``tau_dist`` acts on the body.
     warn : callable, optional
         Receives one-time warnings (fallen body, torque saturation); default ``logging``.
     """
@@ -76,10 +78,10 @@ class BallbotPlant:
     output_names = tuple(n for n, _, _ in OUTPUTS) + ("fallen",)
 
     def __init__(self, params=BallbotParams(), sensors=SensorParams(), initial=InitialState(),
-                 h_int=DEFAULT_H_INT, warn=None, wheels=None):
+                 h_int=DEFAULT_H_INT, warn=None, wheels=None, fixed_ball=False):
         if not (np.isfinite(h_int) and h_int > 0):
             raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
-        self.model = BallbotModel(params, *(wheels or (None, None)))
+        self.model = BallbotModel(params, *(wheels or (None, None)), fixed_ball=fixed_ball)
         self.sensors = sensors.validate()
         self.initial = initial.validate()
         self.h_int = float(h_int)

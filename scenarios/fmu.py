@@ -8,15 +8,17 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import zipfile
 from ctypes import byref
 from pathlib import Path
+from xml.etree import ElementTree
 
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-__all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir"]
+__all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing"]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 _log = logging.getLogger("ballbot.fmu")
@@ -31,6 +33,15 @@ def extracted_dir(path):
         target.mkdir(parents=True, exist_ok=True)
         extract(str(path), unzipdir=str(target))
     return target
+
+
+def output_timing(path):
+    """``"sampled"`` or ``"continuous"`` from the FMU's ballbot-fmi vendor annotation (default
+    continuous: FMI's meaning, outputs after doStep(t, h) are values at t + h)."""
+    with zipfile.ZipFile(path) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    node = root.find("VendorAnnotations/Tool[@name='ballbot-fmi']/Outputs")
+    return node.get("timing", "continuous") if node is not None else "continuous"
 
 
 class FmuInstance:
@@ -48,6 +59,8 @@ class FmuInstance:
         self.path = Path(path)
         self.name = name
         self.md = read_model_description(str(self.path), validate=False)
+        #: True if the FMU declares sampled outputs (see fmus/_slave.py), else FMI's usual meaning
+        self.sampled = output_timing(self.path) == "sampled"
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log = []
         #: set after an fmi2Fatal: pythonfmu 0.7 has then already released its Python object,

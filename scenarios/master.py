@@ -13,6 +13,11 @@ Semantics (see README, "Master semantics"):
   no extra delay. Jacobi: every input is set from the outputs at :math:`t_k` first;
 - a component with ``period = m h`` is stepped only at ``k % m == 0`` (``doStep(t_k, m h)``) and
   its outputs are held in between;
+- a recorded row at :math:`t_k` holds every signal's value *at* :math:`t_k`: a continuous
+  component's outputs before its step, a sampled component's (declared in the FMU's
+  ``ballbot-fmi`` vendor annotation) after it. The last row is therefore at the last step's
+  start, ``stop - h``: a sample at the stop time itself would need a step beyond it. A run
+  ended by ``stop_when`` adds the row where the condition became true (sampled outputs held);
 - an error or discard from any FMU ends the run; the message names the component, the time and
   the status, and the results up to the last completed step are kept.
 """
@@ -147,7 +152,7 @@ def run(scenario, progress=False):
 
     steppers, logs = [], {}
     n = sc.n_steps
-    n_rec = n // sc.record_steps + 1
+    n_rec = n // sc.record_steps + 2   # + the row written at a stop or an error
     rec = np.full((n_rec, len(sc.record)), np.nan)
     times = np.empty(n_rec)
     status, message, k_done, row = "ok", "", 0, 0
@@ -170,10 +175,16 @@ def run(scenario, progress=False):
             dbuf, j = dst.inp.buffer(d)
             sbuf, i = by_name[src].out.buffer(sv)
             dst.plan.append((dbuf, j, sbuf, i))
-        record_plan = [(by_name[c].out, *by_name[c].out.buffer(v)) for c, v in sc.record]
+        # a row at t_k holds the continuous components' outputs before their step (the values at
+        # t_k) and the sampled components' outputs after theirs (the sample taken at t_k)
+        record_plan = [(by_name[c].inst.sampled, *by_name[c].out.buffer(v)) for c, v in sc.record]
+        cont = np.array([j for j, p in enumerate(record_plan) if not p[0]], dtype=int)
+        samp = np.array([j for j, p in enumerate(record_plan) if p[0]], dtype=int)
+        cont_plan = [record_plan[j][1:] for j in cont]
+        samp_plan = [record_plan[j][1:] for j in samp]
         stop_buf = by_name[sc.stop_when[0]].out.buffer(sc.stop_when[1]) if sc.stop_when else None
 
-        def record(r, t):
+        def final_row(r, t):
             times[r] = t
             rec[r] = [buf[i] for _, buf, i in record_plan]
 
@@ -184,13 +195,15 @@ def run(scenario, progress=False):
         for st in steppers:             # initial values of the inputs (outputs at t0)
             current = st.comp.name
             st.write()
-        record(0, sc.start)
-        row = 1
+        row = 0
         gauss_seidel = sc.algorithm == "gauss-seidel"
         last = wall0
         h = sc.step
         for k in range(n):
             t = sc.start + k * h
+            take = k % sc.record_steps == 0
+            if take:
+                pre = [buf[i] for buf, i in cont_plan]
             active = [st for st in steppers if k % st.m == 0]
             if not gauss_seidel:
                 for st in active:
@@ -202,15 +215,16 @@ def run(scenario, progress=False):
                     st.write()
                 st.step(t, st.m * h)
                 st.read()
-            k_done = k + 1
-            if k_done % sc.record_steps == 0:
-                record(row, sc.start + k_done * h)
+            if take:
+                times[row] = t
+                rec[row, cont] = pre
+                rec[row, samp] = [buf[i] for buf, i in samp_plan]
                 row += 1
+            k_done = k + 1
             if stop_buf is not None and stop_buf[0][stop_buf[1]]:
                 status, message = "stopped", f"stopped at t = {sc.start + k_done * h:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true"
-                if k_done % sc.record_steps:
-                    record(row, sc.start + k_done * h)
-                    row += 1
+                final_row(row, sc.start + k_done * h)     # the state that met the condition
+                row += 1
                 break
             if progress:
                 last = _progress(sc, k_done, n, wall0, last)
@@ -221,6 +235,9 @@ def run(scenario, progress=False):
             inst.fatal = True
         code = STATUS[e.status] if isinstance(getattr(e, "status", None), int) and e.status < len(STATUS) else str(e)
         status = "error"
+        if phase == "step":             # keep the values at the failing step's start time
+            final_row(row, t)
+            row += 1
         message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
                    + (f": {detail}" if detail else f" ({e})"))
     finally:

@@ -42,9 +42,35 @@ def maximum(data, t, signal):
     return float(np.max(data[signal[0]]))
 
 
-def max_abs(data, t, signals):
-    """Largest norm over time of the vector ``signals``."""
-    return float(np.max(np.linalg.norm(_cols(data, signals), axis=1)))
+def _window(t, after, before=math.inf):
+    return (t >= after - 1e-12) & (t <= before + 1e-12)
+
+
+def max_abs(data, t, signals, after=0.0, before=math.inf):
+    """Largest norm of the vector ``signals`` over ``after`` <= t <= ``before``."""
+    return float(np.max(np.linalg.norm(_cols(data, signals), axis=1)[_window(t, after, before)]))
+
+
+def max_error(data, t, signals, reference, after=0.0, before=math.inf):
+    """Largest |x - reference| over ``after`` <= t <= ``before`` (reference: signals or numbers)."""
+    x = _cols(data, signals)
+    e = np.linalg.norm(x - _target(data, reference, x.shape[1]), axis=1)
+    return float(np.max(e[_window(t, after, before)]))
+
+
+def rotation_error(data, t, signals, reference, after=0.0, before=math.inf):
+    """Largest rotation angle (rad) between two recorded rotation matrices over the window."""
+    A = _cols(data, signals).reshape(-1, 3, 3)
+    B = _cols(data, reference).reshape(-1, 3, 3)
+    Re = np.einsum("kji,kjl->kil", B, A)                       # B^T A
+    s = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), axis=1)
+    angle = np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
+    return float(np.max(angle[_window(t, after, before)]))
+
+
+def max_increase(data, t, signal):
+    """Largest increase of ``signal`` between two samples (<= 0 for a non-increasing signal)."""
+    return float(np.max(np.diff(data[signal[0]]))) if len(t) > 1 else 0.0
 
 
 def relative_drift(data, t, signal):
@@ -77,11 +103,11 @@ def final_error(data, t, signals, target=None):
     return float(np.linalg.norm(x[-1] - (r[-1] if r.ndim == 2 else r)))
 
 
-def rms_error(data, t, signals, reference=None):
-    """sqrt(mean |x - reference|^2) over the run (tracking error)."""
+def rms_error(data, t, signals, reference=None, after=0.0, before=math.inf):
+    """sqrt(mean |x - reference|^2) over the window ``after`` <= t <= ``before``."""
     x = _cols(data, signals)
     e = x - _target(data, reference, x.shape[1])
-    return float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
+    return float(np.sqrt(np.mean(np.sum(e * e, axis=1)[_window(t, after, before)])))
 
 
 def control_effort(data, t, signals):
@@ -105,6 +131,8 @@ def first_time_below(data, t, signal, value):
 METRICS = {
     "final": (final, ("signal",)), "min": (minimum, ("signal",)), "max": (maximum, ("signal",)),
     "max_abs": (max_abs, ("signals",)), "relative_drift": (relative_drift, ("signal",)),
+    "max_error": (max_error, ("signals", "reference")), "rotation_error": (rotation_error, ("signals", "reference")),
+    "max_increase": (max_increase, ("signal",)),
     "max_tilt": (max_tilt, ("signal",)), "settling_time": (settling_time, ("signals", "target")),
     "final_error": (final_error, ("signals", "target")), "rms_error": (rms_error, ("signals", "reference")),
     "control_effort": (control_effort, ("signals",)), "end_time": (end_time, ()),

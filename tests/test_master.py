@@ -88,18 +88,19 @@ def test_sampled_controller_reproduces_zoh_loop_sample_for_sample(tmp_path, test
     assert res.status == "ok", res.message
     wb = np.column_stack([res.data[f"plant.omega_b[{i}]"] for i in (1, 2, 3)])
     ref = python_zoh_loop(m)
-    assert np.max(np.abs(wb - ref)) < 1e-13
-    # and the loop really is closed: the gain output follows the ball rate (held for m steps)
-    y = res.data["gain.y[1]"]
-    assert np.all(y[1:m] == y[1]) and y[1] != 0.0
+    assert len(wb) == 300 and np.max(np.abs(wb - ref[:300])) < 1e-13    # rows t_0 .. t_299
+    # the loop is closed: the row at t_k shows the torque computed from omega_s(t_k), held m steps
+    y, ws = res.data["gain.y[1]"], res.data["plant.omega_s[1]"]
+    np.testing.assert_allclose(y[::m], -0.8 * ws[::m], rtol=0, atol=1e-15)
+    assert np.all(y[:m] == y[0]) and y[m] != y[0]
 
 
 def test_jacobi_adds_exactly_one_step_of_delay(tmp_path, test_fmu_dir):
     res = gain_loop(tmp_path, test_fmu_dir, period=0.001, algorithm="jacobi")
     wb = np.column_stack([res.data[f"plant.omega_b[{i}]"] for i in (1, 2, 3)])
-    delayed = python_zoh_loop(1, delay=True)
+    delayed = python_zoh_loop(1, delay=True)[:300]
     assert np.max(np.abs(wb - delayed)) < 1e-13
-    assert np.max(np.abs(wb - python_zoh_loop(1))) > 1e-6
+    assert np.max(np.abs(wb - python_zoh_loop(1)[:300])) > 1e-6
 
 
 def test_fmu_error_ends_run_with_named_component_time_and_partial_results(tmp_path, test_fmu_dir):
@@ -150,7 +151,7 @@ def test_result_files_have_units_metrics_and_figures(tmp_path, fmu_dir):
     with open(tmp_path / "fall-open-loop.csv") as f:
         rows = list(csv.reader(f))
     assert rows[0][0] == "time" and "plant.b3[3]" in rows[0]
-    assert len(rows) - 1 == len(res.t) and float(rows[-1][0]) == pytest.approx(0.342)
+    assert len(rows) - 1 == len(res.t) and float(rows[-1][0]) == pytest.approx(0.342)   # the row where fallen became true
     data = json.loads((tmp_path / "fall-open-loop.json").read_text())
     assert data["units"]["plant.omega_b[1]"] == "rad/s" and data["units"]["time"] == "s"
     assert data["passed"] and data["metrics"]["t_horizontal"] == pytest.approx(0.342)
@@ -159,7 +160,7 @@ def test_result_files_have_units_metrics_and_figures(tmp_path, fmu_dir):
 
 
 def test_grid_is_not_accumulated(tmp_path, fmu_dir):
-    """t_k = t0 + k h: after 10000 steps of 1e-4 the last time is exactly 1.0 + 1.0."""
+    """t_k = t0 + k h: the rows are exactly 1.0 + k 1e-4 up to the last step's start, 2.0 - 1e-4."""
     path = write_scenario(tmp_path, """
 step = 0.0001
 start = 1.0
@@ -170,4 +171,4 @@ fmu = "BallbotPlant"
 inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
 """)
     res = run(load_scenario(path, fmu_dir))
-    assert res.t[-1] == 2.0 and res.t[5000] == 1.0 + 5000 * 0.0001
+    assert res.t[-1] == 1.0 + 9999 * 0.0001 and res.t[5000] == 1.0 + 5000 * 0.0001 and len(res.t) == 10000

@@ -1,0 +1,205 @@
+r"""Geometric observers (chapter 6): the global observer on SO(3) (6-25) and the ballbot observer.
+
+Both run as sampled systems. At each sample :math:`t_k` the observer first *predicts* its state
+from :math:`t_{k-1}` with its own model (the plant library's equations and RKMK4 integrator,
+with the observer's parameter set and the torque held since :math:`t_{k-1}`), then *corrects* it
+with the measurements at :math:`t_k` over one sample period h (a Lie–Trotter splitting of the
+continuous observer). A correct model is then reproduced exactly: the true state is a fixed point.
+
+Measurements: :math:`R_y` from acc/mag (:mod:`observer.attitude`), :math:`\omega_y = R_y\,\text{gyro}`
+(6-17), encoders :math:`\varphi_y`. Errors (inertial frame): :math:`R_e = R_y^T\hat R`,
+:math:`e_R = \tfrac12(R_e - R_e^T)^\vee`, :math:`e_{\omega_b} = \hat\omega_b - \omega_y`,
+:math:`e_\varphi = \hat\varphi - \varphi_y`.
+
+Derived ballbot observer (``form = "derived"``; docs/observer.md gives the derivation from the
+Lyapunov function (6-34)-(6-36)):
+
+.. math::
+    \dot{\hat R} &= (\hat\omega_b - \alpha L_2 \hat R e_R)^\sim \hat R \\
+    \dot{\hat\omega}_b &= f_b(\hat x, \tau) - L_1 e_{\omega_b} - \alpha \hat R e_R \\
+    \dot{\hat\omega}_s &= f_s(\hat x, \tau) - L_3 \hat R C^{-1} L_4 e_\varphi \\
+    \dot{\hat\varphi} &= C \hat R^T(\hat\omega_s - \hat\omega_b) - L_4 e_\varphi, \qquad
+    C = \tfrac{r_s}{r_w} W^T
+
+(the encoder relation of the errata). ``form = "printed"`` implements (6-50) exactly as printed
+(body-frame :math:`R^T e_\omega` beside inertial terms, :math:`-e_R` without :math:`\hat R`,
+the measured :math:`R_y` for the true R, and :math:`\dot{\hat\varphi} = C\hat R^T\hat\omega_s`);
+it does not converge from the 6-3-1 start (tested). ``kind = "so3"`` is the observer (6-25) for
+the 3D pendulum (the body on a held ball): the body equations above without the sphere, with
+``form = "printed"`` dropping the :math:`-\alpha\hat R e_R` term as (6-25) does.
+
+Position and ball velocity are dead-reckoned from :math:`\hat\omega_s` (not observable).
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from plant import BallbotModel, BallbotParams
+from plant import dynamics as dyn
+from plant.params import _check_finite, _positive
+from plant.so3 import exp_so3, rot_from_theta
+from plant.system import DEFAULT_H_INT
+from controller.errors import so3_errors
+
+from .attitude import measured_attitude, triad
+
+__all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS", "FORMS"]
+
+KINDS = ("ballbot", "so3")
+FORMS = ("derived", "printed")
+ONES = (1.0, 1.0, 1.0)
+
+
+def _f(default, unit, doc):
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass(frozen=True)
+class ObserverGains:
+    """Observer structure and gains; defaults are section 6-3-1's (L1 = 10, alpha = 20, L2 = I,
+    L3 = 10 I, L4 = 20 I); the calibration readings default to the plant's default field."""
+
+    kind: str = _f("ballbot", "-", "ballbot (section 6-3) or so3 (the 3D pendulum observer of 6-2)")
+    form: str = _f("derived", "-", "derived (consistent frames) or printed (the equations as printed)")
+    alpha_obs: float = _f(20.0, "1/s2", "attitude gain alpha of (6-19)/(6-35)")
+    L1: tuple = _f((10.0, 10.0, 10.0), "1/s", "body-rate gain L1, diagonal")
+    L2: tuple = _f((1.0, 1.0, 1.0), "s", "attitude gain L2, diagonal")
+    L3: tuple = _f((10.0, 10.0, 10.0), "1/s", "sphere-rate gain L3, diagonal")
+    L4: tuple = _f((20.0, 20.0, 20.0), "1/s", "encoder gain L4, diagonal")
+    acc_cal: tuple = _f((0.0, 0.0, 1.0), "1", "accelerometer reading at R_b = I (calibration, 6-16)")
+    mag_cal: tuple = _f((0.39, 0.0, -0.92), "1", "magnetometer reading at R_b = I (calibration, 6-16)")
+    theta_hat0: tuple = _f((0.0, 0.0, 0.0), "rad", "initial estimate R_hat(0) = Rz Ry Rx (default I)")
+    init_from_measurement: bool = _f(False, "-", "start from the first sample: R_hat = R_y, omega_hat_b = omega_y, phi_hat = phi_y")
+
+    def validate(self):
+        for name, allowed in (("kind", KINDS), ("form", FORMS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"parameter '{name}' must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        _check_finite(self)
+        _positive(self, "alpha_obs", "L1", "L2", "L3", "L4")
+        if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:
+            raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
+        return self
+
+
+#: diagnostics after the standard state outputs: (name, unit, doc)
+OBSERVER_DIAGNOSTICS = (
+    [(f"e_R[{i}]", "1", f"attitude error e_R of R_y^T R_hat, component {i}") for i in (1, 2, 3)]
+    + [(f"e_omega_b[{i}]", "rad/s", f"body-rate error omega_hat - omega_y (inertial), component {i}") for i in (1, 2, 3)]
+    + [(f"e_phi[{i}]", "rad", f"encoder error phi_hat - phi_y, wheel {i}") for i in (1, 2, 3)]
+    + [("V", "1/s2", "measurable Lyapunov value alpha phi(R_e) + |e_omega_b|^2/2 [+ |e_phi|^2/2] (6-19, 6-34)"),
+       ("att_angle", "rad", "rotation angle between R_hat and the measured R_y")])
+
+
+class GeometricObserver:
+    """Sampled geometric observer; :meth:`update` takes one sample of the sensors.
+
+    Parameters
+    ----------
+    gains : ObserverGains
+    model : BallbotParams
+        The observer's model of the robot (its own parameter set).
+    use_friction : bool
+        Keep the model's friction in the prediction (default: friction left out).
+    h_int : float
+        Internal step of the prediction (as the plant's ``h_int``).
+    """
+
+    def __init__(self, gains=ObserverGains(), model=BallbotParams(), use_friction=False,
+                 h_int=DEFAULT_H_INT, warn=None):
+        self.gains = gains.validate()
+        if not use_friction:
+            z = (0.0, 0.0, 0.0)
+            model = replace(model, D_c1=z, D_v1=z, D_c2=z, D_v2=z)
+        self.model = BallbotModel(replace(model, ripple_amplitude=0.0), fixed_ball=gains.kind == "so3")
+        self.h_int = float(h_int)
+        self._warn = warn or logging.getLogger("ballbot.observer").warning
+        p = self.model.params
+        self.C = (p.r_s / p.r_w) * self.model.W.T                  # encoder map, errata to (6-9)
+        self.C_inv = np.linalg.inv(self.C)
+        self.M0 = triad(np.asarray(gains.acc_cal, float), np.asarray(gains.mag_cal, float))[0]
+        g = self.gains
+        self._L = [np.asarray(v, dtype=float) for v in (g.L1, g.L2, g.L3, g.L4)]
+        self.reset()
+
+    def reset(self):
+        x = np.zeros(dyn.X_PHI + 3)
+        x[dyn.X_RS:dyn.X_RS + 9] = np.eye(3).ravel()
+        x[dyn.X_RB:dyn.X_RB + 9] = rot_from_theta(np.asarray(self.gains.theta_hat0, float)).ravel()
+        self.x = x
+        self.R_y = np.eye(3)
+        self.started = False
+        self.started_correcting = False
+        self.fallback = False
+        self.warned = set()
+        self.diag = np.zeros(len(OBSERVER_DIAGNOSTICS))
+
+    @property
+    def R_hat(self):
+        return self.x[dyn.X_RB:dyn.X_RB + 9].reshape(3, 3)
+
+    def state_outputs(self):
+        """The standard state signals of the estimate: R_b, omega_b, omega_s, p, v, b3."""
+        x, rs = self.x, self.model.params.r_s
+        ws = x[dyn.X_WS:dyn.X_WS + 3]
+        return np.concatenate((x[dyn.X_RB:dyn.X_RB + 9], x[dyn.X_WB:dyn.X_WB + 3], ws, x[dyn.X_P:dyn.X_P + 2],
+                               [rs * ws[1], -rs * ws[0]], x[[dyn.X_RB + 2, dyn.X_RB + 5, dyn.X_RB + 8]]))
+
+    def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3):
+        """One sample: predict over the last period with the held ``tau``, then correct."""
+        tau = np.asarray(tau, dtype=float)
+        tau_dist = np.asarray(tau_dist, dtype=float)
+        if self.started:                                                  # prediction
+            status, x = dyn.advance(self.model.P, self.model.W, self.x, tau, tau_dist, h, self.h_int, 0.0)
+            if status & dyn.ST_STATE_NONFINITE:
+                raise FloatingPointError("the observer's prediction became non-finite")
+            self.x = x
+        self.started = True
+        R_y, ok = measured_attitude(self.M0, np.asarray(acc, float), np.asarray(mag, float))
+        first = not self.started_correcting
+        self.started_correcting = True
+        self.fallback = not ok
+        if ok:
+            self.R_y = R_y
+            if first and self.gains.init_from_measurement:
+                x = self.x
+                x[dyn.X_RB:dyn.X_RB + 9] = R_y.ravel()
+                x[dyn.X_WB:dyn.X_WB + 3] = R_y @ np.asarray(gyro, float)
+                if self.gains.kind == "ballbot":
+                    x[dyn.X_PHI:dyn.X_PHI + 3] = enc
+        elif "fallback" not in self.warned:
+            self.warned.add("fallback")
+            self._warn("accelerometer and magnetometer readings are zero or parallel: keeping the last "
+                       "good attitude (flag attitude_fallback)")
+        self._correct(np.asarray(gyro, float), np.asarray(enc, float), h)
+
+    def _correct(self, gyro, enc, h):
+        g, (L1, L2, L3, L4) = self.gains, self._L
+        x, R_y, a = self.x, self.R_y, g.alpha_obs
+        R = x[dyn.X_RB:dyn.X_RB + 9].reshape(3, 3).copy()
+        w_y = R_y @ gyro                                                  # (6-17)
+        phi_R, e_R = so3_errors(R, R_y)                                   # R_e = R_y^T R_hat
+        e_w = x[dyn.X_WB:dyn.X_WB + 3] - w_y
+        e_phi = x[dyn.X_PHI:dyn.X_PHI + 3] - enc if g.kind == "ballbot" else np.zeros(3)
+        printed = g.form == "printed"
+        Re_R = (R_y if printed else R) @ e_R
+        x[dyn.X_RB:dyn.X_RB + 9] = (exp_so3(-h * a * L2 * Re_R) @ R).ravel()                 # R_hat
+        if printed and g.kind == "ballbot":
+            x[dyn.X_WB:dyn.X_WB + 3] -= h * (L1 * (R.T @ e_w) + e_R)                         # (6-50)
+        elif printed:
+            x[dyn.X_WB:dyn.X_WB + 3] -= h * L1 * e_w                                          # (6-25)
+        else:
+            x[dyn.X_WB:dyn.X_WB + 3] -= h * (L1 * e_w + a * (R @ e_R))                       # derived
+        if g.kind == "ballbot":
+            x[dyn.X_WS:dyn.X_WS + 3] -= h * L3 * (R @ (self.C_inv @ (L4 * e_phi)))            # (6-50)
+            x[dyn.X_PHI:dyn.X_PHI + 3] -= h * L4 * e_phi
+            if printed:       # (6-50) integrates C R_hat^T omega_s, without the body's -omega_b
+                x[dyn.X_PHI:dyn.X_PHI + 3] += h * (self.C @ (R.T @ x[dyn.X_WB:dyn.X_WB + 3]))
+        d = self.diag
+        d[0:3], d[3:6], d[6:9] = e_R, e_w, e_phi
+        d[9] = a * phi_R + 0.5 * (e_w @ e_w) + 0.5 * (e_phi @ e_phi)
+        d[10] = math.atan2(np.linalg.norm(e_R), 1.0 - phi_R)            # angle of R_e: sin/cos from e_R, phi
