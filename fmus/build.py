@@ -20,6 +20,8 @@ FMUS = {
     "perfect_observer.py": ("plant", "fmus"),
     "geometric_observer.py": ("plant", "controller", "observer", "fmus"),
     "pendulum.py": ("plant", "fmus"),
+    "lqr_controller.py": ("plant", "controller", "observer", "fmus"),
+    "kalman_observer.py": ("plant", "controller", "observer", "fmus"),
 }
 
 

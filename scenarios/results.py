@@ -78,7 +78,7 @@ def _figures(result, out):
     specs = sc.figures or [{"title": sc.description or sc.name,
                             "signals": [g for g in _groups(result) if not g.endswith(("R_b", "R_s"))][:8]}]
     paths = []
-    for i, spec in enumerate(specs):
+    for number, spec in enumerate(specs):
         fig = plt.figure(figsize=(8, 6))
         if "xy" in spec:
             ax = fig.add_subplot(111)
@@ -95,9 +95,8 @@ def _figures(result, out):
             # one axes: the first signal solid, the next ones dashed, colour by element index
             ax = fig.add_subplot(111)
             for j, ref in enumerate(spec["signals"]):
-                for i, n in enumerate(result.expand(ref)):
-                    ax.plot(result.t, result.data[n], color=f"C{i}", ls=["-", "--", ":"][min(j, 2)],
-                            label=n.split(".", 1)[1])
+                for e, n in enumerate(result.expand(ref)):
+                    ax.plot(result.t, result.data[n], color=f"C{e}", ls=["-", "--", ":"][min(j, 2)], label=n)
             ax.set_xlabel("time [s]")
             ax.legend(fontsize=7, ncol=2)
             ax.grid(True)
@@ -114,7 +113,7 @@ def _figures(result, out):
             axes[-1].set_xlabel("time [s]")
         fig.suptitle(spec.get("title", sc.name), fontsize=10)
         fig.tight_layout()
-        path = out / f"{sc.name}{'' if i == 0 else f'-{i + 1}'}.png"
+        path = out / f"{sc.name}{'' if number == 0 else f'-{number + 1}'}.png"
         fig.savefig(path, dpi=90)
         plt.close(fig)
         paths.append(path)
@@ -136,6 +135,7 @@ def write_report(out_dir):
         lines += ["", f"## {s['scenario']}", "", s["description"], ""]
         if s["message"]:
             lines += [f"Run: {s['message']}", ""]
+        lines += _side_by_side(s["metrics"])
         for name, c in s["expectations"].items():
             bounds = " and ".join(f"{k} {_fmt(c[k])}" for k in ("min", "max") if k in c)
             lines.append(f"- {name} = {_fmt(c['value'])} (expected {bounds}): {'pass' if c['passed'] else 'FAIL'}")
@@ -144,6 +144,18 @@ def write_report(out_dir):
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _side_by_side(metrics):
+    """Metrics named ``<pipeline>_<metric>`` for two or more pipelines, as one table."""
+    split = [k.split("_", 1) for k in metrics if "_" in k]
+    prefixes = sorted({p for p, _ in split})
+    names = sorted({n for _, n in split}, key=[n for _, n in split].index)
+    if len(prefixes) < 2 or any(f"{p}_{n}" not in metrics for p in prefixes for n in names):
+        return []
+    rows = ["| metric | " + " | ".join(prefixes) + " |", "|---|" + "---|" * len(prefixes)]
+    rows += [f"| {n} | " + " | ".join(_fmt(metrics[f"{p}_{n}"]) for p in prefixes) + " |" for n in names]
+    return rows + [""]
 
 
 def _fmt(v):

@@ -172,3 +172,13 @@ inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
 """)
     res = run(load_scenario(path, fmu_dir))
     assert res.t[-1] == 1.0 + 9999 * 0.0001 and res.t[5000] == 1.0 + 5000 * 0.0001 and len(res.t) == 10000
+
+
+def test_every_figure_gets_its_own_file(tmp_path, fmu_dir):
+    from scenarios.scenario import SCENARIO_DIR
+    res = run(load_scenario(SCENARIO_DIR / "swing-hanging.toml", fmu_dir))
+    res.scenario.figures = [{"title": "a", "signals": ["plant.b3", "plant.omega_b"], "overlay": True},
+                            {"title": "b", "signals": ["plant.energy"]}, {"title": "c", "xy": ["plant.p[1]", "plant.p[2]"]}]
+    summary = write_results(res, tmp_path)
+    assert summary["figures"] == ["swing-hanging.png", "swing-hanging-2.png", "swing-hanging-3.png"]
+    assert all((tmp_path / f).stat().st_size > 5000 for f in summary["figures"])

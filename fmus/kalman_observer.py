@@ -1,0 +1,47 @@
+"""Observer FMU: the steady-state Kalman filter of chapter 7 (adapter over observer.kalman)."""
+from pythonfmu import Fmi2Causality
+
+from controller.linear import KalmanNoise, LinearDesign, LqrWeights
+from observer.kalman import KalmanObserver as Filter
+from fmus._slave import Fmi2Status, Slave
+from plant import BallbotParams
+from plant.system import OUTPUTS, STATE_SIGNALS
+
+IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
+NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
+SENSORS = [o for o in OUTPUTS if o[0].split("[")[0] in ("gyro", "acc", "mag", "enc")]
+
+
+class KalmanObserver(Slave):
+    """Sensors and the held torque in; the standard state estimate out (position dead-reckoned)."""
+
+    author = "ballbot-fmi"
+    description = "Steady-state Kalman filter on the linearised ballbot (thesis 7-2-3, 7-2-5)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.dataclass_parameters(KalmanNoise())
+        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.real("period", PAR, "s", "sampling period of the design (the scenario's period for this FMU)", 0.005)
+        self.vector("acc_cal", 3, PAR, "1", "accelerometer reading at R_b = I (calibration)", (0.0, 0.0, 1.0))
+        self.vector("mag_cal", 3, PAR, "1", "magnetometer reading at R_b = I (calibration)", (0.39, 0.0, -0.92))
+        self.boolean("bias_from_first_sample", PAR, "subtract the first gyroscope sample as its bias (the robot's calibration)")
+        self._s = self.signals(SENSORS, IN)
+        self._u = self.vector("tau", 3, IN, "N.m", "applied motor torque (held since the last sample)")
+        self._x = self.signals(STATE_SIGNALS, OUT)
+        self._fb = self.boolean("attitude_fallback", OUT, "acc/mag unusable this sample: last good attitude kept")
+        self.filter = None
+
+    def initialize(self):
+        design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")), LqrWeights(),
+                              self.dataclass_value(KalmanNoise))
+        cal = lambda n: [float(self.value(f"{n}[{i}]")) for i in (1, 2, 3)]
+        self.filter = Filter(design, cal("acc_cal"), cal("mag_cal"), bool(self.value("bias_from_first_sample")),
+                             warn=lambda m: self.log(m, Fmi2Status.warning))
+        self.set_outputs(self._x, self.filter.state_outputs().tolist())
+
+    def step(self, current_time, step_size):
+        v, s, u = self._vals, self._s, self._u
+        self.filter.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3], step_size)
+        self.set_outputs(self._x, self.filter.state_outputs().tolist())
+        v[self._fb] = self.filter.fallback

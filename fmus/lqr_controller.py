@@ -1,0 +1,48 @@
+"""Controller FMU: the discrete LQR of chapter 7 (adapter over controller.linear.LqrController)."""
+from pythonfmu import Fmi2Causality
+
+from controller.linear import KalmanNoise, LinearDesign, LqrController as Law, LqrWeights
+from fmus._slave import Fmi2Status, Slave
+from plant import BallbotParams
+from plant.system import STATE_SIGNALS
+
+IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
+NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
+INPUT_STATE = [s for s in STATE_SIGNALS if not s[0].startswith("b3")]
+REFERENCE = ([(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)]
+             + [(f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)])
+
+
+class LqrController(Slave):
+    """u = -K x_c at its own period (ZOH design, dlqr); inputs the standard state and reference."""
+
+    author = "ballbot-fmi"
+    description = "Discrete LQR about upright (thesis 7-2-2, 7-2-4), ZOH design at the FMU's period"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.dataclass_parameters(LqrWeights())
+        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.real("period", PAR, "s", "sampling period of the design (the scenario's period for this FMU)", 0.005)
+        self.real("tau_sat", PAR, "N.m", "torque limit of the output (warned when hit)", 100.0)
+        self.integer("delay", "samples of computation delay: 0, or 1 as on the robot", 0)
+        self._x = self.signals(INPUT_STATE, IN)
+        self._r = self.signals(REFERENCE, IN)
+        self._y = self.vector("tau", 3, OUT, "N.m", "motor torque")
+        self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
+        self.law = None
+
+    def initialize(self):
+        design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")),
+                              self.dataclass_value(LqrWeights), KalmanNoise())
+        self.law = Law(design, float(self.value("tau_sat")), int(self.value("delay")),
+                       warn=lambda m: self.log(m, Fmi2Status.warning))
+
+    def step(self, current_time, step_size):
+        if abs(step_size - self.law.design.h) > 1e-9:
+            raise ValueError(f"the LQR was designed for a period of {self.law.design.h} s but is stepped with {step_size} s")
+        v, x, r = self._vals, self._x, self._r
+        tau = self.law.update(v[x:x + 9], v[x + 9:x + 12], v[x + 12:x + 15], v[x + 15:x + 17], v[x + 17:x + 19],
+                              v[r:r + 2], v[r + 2:r + 4])
+        self.set_outputs(self._y, tau.tolist())
+        v[self._sat] = self.law.saturated
