@@ -85,23 +85,26 @@ def zoh(A, B, h):
     return E[:n, :n], E[:n, n:]
 
 
-def _psd(name, M):
-    M = np.asarray(M, dtype=float)
-    if M.ndim != 2 or M.shape[0] != M.shape[1] or not np.all(np.isfinite(M)):
-        raise ValueError(f"matrix '{name}' must be a finite square matrix")
-    if not np.allclose(M, M.T, atol=1e-12 * max(1.0, np.abs(M).max())):
-        raise ValueError(f"matrix '{name}' must be symmetric")
-    return M, np.linalg.eigvalsh(M).min()
+def _weights(q_name, Q, r_name, R):
+    """Validate a (positive semidefinite, positive definite) weight pair; errors name the matrix."""
+    out = []
+    for name, M, strict in ((q_name, Q, False), (r_name, R, True)):
+        M = np.asarray(M, dtype=float)
+        if M.ndim != 2 or M.shape[0] != M.shape[1] or not np.all(np.isfinite(M)):
+            raise ValueError(f"matrix '{name}' must be a finite square matrix")
+        if not np.allclose(M, M.T, atol=1e-12 * max(1.0, np.abs(M).max())):
+            raise ValueError(f"matrix '{name}' must be symmetric")
+        low = np.linalg.eigvalsh(M).min()
+        if (strict and low <= 0) or (not strict and low < -1e-12):
+            kind = "positive definite" if strict else "positive semidefinite"
+            raise ValueError(f"matrix '{name}' must be {kind} (smallest eigenvalue {low:.3g})")
+        out.append(M)
+    return out
 
 
 def dlqr(A, B, Q, R):
     r"""Discrete LQR (MATLAB's dlqr): :math:`K = (R + B^TPB)^{-1}B^TPA` with P from the DARE."""
-    Q, qmin = _psd("Q", Q)
-    R, rmin = _psd("R", R)
-    if qmin < -1e-12:
-        raise ValueError(f"matrix 'Q' must be positive semidefinite (smallest eigenvalue {qmin:.3g})")
-    if rmin <= 0:
-        raise ValueError(f"matrix 'R' must be positive definite (smallest eigenvalue {rmin:.3g})")
+    Q, R = _weights("Q", Q, "R", R)
     try:
         P = scipy.linalg.solve_discrete_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as e:
@@ -118,12 +121,7 @@ def kalman_gain(A, C, Qw, Rv):
     .. math:: P = APA^T + Q - APC^T(CPC^T + R)^{-1}CPA^T, \quad L = APC^T(CPC^T + R)^{-1},
               \quad M = PC^T(CPC^T + R)^{-1}
     """
-    Qw, qmin = _psd("Q_kalman", Qw)
-    Rv, rmin = _psd("R_kalman", Rv)
-    if qmin < -1e-12:
-        raise ValueError(f"matrix 'Q_kalman' must be positive semidefinite (smallest eigenvalue {qmin:.3g})")
-    if rmin <= 0:
-        raise ValueError(f"matrix 'R_kalman' must be positive definite (smallest eigenvalue {rmin:.3g})")
+    Qw, Rv = _weights("Q_kalman", Qw, "R_kalman", Rv)
     try:
         P = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
     except (np.linalg.LinAlgError, ValueError) as e:
