@@ -91,6 +91,25 @@ def _figures(result, out):
             ax.axis("equal")
             ax.legend(fontsize=7)
             ax.grid(True)
+        elif "difference" in spec or "rotation_error" in spec:
+            # estimation errors: a - b elementwise, or the rotation angle between two matrices
+            ax = fig.add_subplot(111)
+            a, b = spec.get("difference") or spec["rotation_error"]
+            A = np.column_stack([result.data[n] for n in result.expand(a)])
+            B = np.column_stack([result.data[n] for n in result.expand(b)])
+            if "difference" in spec:
+                for e, n in enumerate(result.expand(a)):
+                    ax.plot(result.t, A[:, e] - B[:, e], color=f"C{e}", label=f"{n} - {result.expand(b)[e]}")
+                ax.set_ylabel(f"[{result.units[result.expand(a)[0]]}]")
+            else:
+                Re = np.einsum("kji,kjl->kil", B.reshape(-1, 3, 3), A.reshape(-1, 3, 3))
+                s_ = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), 1)
+                ang = np.arctan2(np.linalg.norm(s_, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
+                ax.semilogy(result.t, np.maximum(ang, 1e-16), label=f"angle between {a} and {b}")
+                ax.set_ylabel("[rad]")
+            ax.set_xlabel("time [s]")
+            ax.legend(fontsize=7)
+            ax.grid(True)
         elif spec.get("overlay"):
             # one axes: the first signal solid, the next ones dashed, colour by element index
             ax = fig.add_subplot(111)

@@ -225,7 +225,7 @@ def load_scenario(path, fmu_dir):
         raise ctx.error(f"metrics.{key}", str(e), key) from None
     figures = data.get("figures", [])
     for i, fig in enumerate(figures):
-        for ref in fig.get("signals", []) + fig.get("xy", []):
+        for ref in fig.get("signals", []) + fig.get("xy", []) + fig.get("difference", []) + fig.get("rotation_error", []):
             _split(ctx, f"figures[{i}]", ref, components)
 
     return Scenario(name=path.stem, path=path, description=data.get("description", ""),
