@@ -24,6 +24,7 @@ Semantics (see README, "Master semantics"):
 from __future__ import annotations
 
 import ctypes
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -81,7 +82,7 @@ class _Stepper:
         self.comp, self.inst = comp, inst
         self.out = _Port(inst, out_names)
         self.inp = _Port(inst, in_names)
-        self.plan = []       # (dst buffer, dst index, src buffer, src index)
+        self.plan = []       # (dst array, dst indices, src array, src indices), one per source port
         self.m = comp.period_steps
 
         # fmpy's raw ctypes functions (argument types set by fmpy), without its per-call Python
@@ -104,7 +105,7 @@ class _Stepper:
 
     def write(self):
         for dst, j, src, i in self.plan:
-            dst[j] = src[i]
+            dst[j] = src[i]                 # numpy views of the ctypes buffers, one copy per source
         p = self.inp
         if p.real:
             status = self._set_real(self.c, p.rvr, len(p.real), p.rval)
@@ -170,11 +171,17 @@ def run(scenario, progress=False):
             inst.initialize(sc.start, {**comp.parameters, **comp.inputs}, sc.stop)
             phase = "instantiation"
         by_name = {st.comp.name: st for st in steppers}
+        groups = {}
         for src, sv, dc, d in sc.connections:
-            dst = by_name[dc]
-            dbuf, j = dst.inp.buffer(d)
-            sbuf, i = by_name[src].out.buffer(sv)
-            dst.plan.append((dbuf, j, sbuf, i))
+            dkind, j = by_name[dc].inp.index[d]
+            skind, i = by_name[src].out.index[sv]
+            g = groups.setdefault((dc, dkind, src, skind), ([], []))
+            g[0].append(j)
+            g[1].append(i)
+        for (dc, dkind, src, skind), (js, is_) in groups.items():
+            dport, sport = by_name[dc].inp, by_name[src].out
+            by_name[dc].plan.append((dport.rnp if dkind == "r" else dport.bnp, np.array(js),
+                                     sport.rnp if skind == "r" else sport.bnp, np.array(is_)))
         # a row at t_k holds the continuous components' outputs before their step (the values at
         # t_k) and the sampled components' outputs after theirs (the sample taken at t_k)
         record_plan = [(by_name[c].inst.sampled, *by_name[c].out.buffer(v)) for c, v in sc.record]
@@ -199,12 +206,14 @@ def run(scenario, progress=False):
         gauss_seidel = sc.algorithm == "gauss-seidel"
         last = wall0
         h = sc.step
+        cycle = math.lcm(*(st.m for st in steppers))
+        schedule = [[st for st in steppers if r % st.m == 0] for r in range(cycle)]
         for k in range(n):
             t = sc.start + k * h
             take = k % sc.record_steps == 0
             if take:
                 pre = [buf[i] for buf, i in cont_plan]
-            active = [st for st in steppers if k % st.m == 0]
+            active = schedule[k % cycle]
             if not gauss_seidel:
                 for st in active:
                     current = st.comp.name
