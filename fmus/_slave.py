@@ -7,7 +7,9 @@ carries unit and description, so the FMU never restates them.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
+import pickle
 import sys
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
@@ -51,6 +53,19 @@ def check_shipped_packages(resources):
                                   f"imported from {loaded} ({f.name}); rebuild the FMUs from one source tree")
 
 
+def _detached_copy(obj):
+    """Deep copy of a library object without its ``_warn`` callback (a bound method of the FMU,
+    which must neither be copied nor pickled)."""
+    warn = getattr(obj, "_warn", None)
+    if warn is None:
+        return copy.deepcopy(obj)
+    obj._warn = None
+    try:
+        return copy.deepcopy(obj)
+    finally:
+        obj._warn = warn
+
+
 class Slave(Fmi2Slave):
     """Base FMU: declare variables with :meth:`real`, :meth:`boolean`, :meth:`integer`,
     :meth:`dataclass_parameters`; read them back with :meth:`value` and :meth:`dataclass_value`.
@@ -70,6 +85,8 @@ class Slave(Fmi2Slave):
         super().__init__(**kwargs)
         if self.resources:
             check_shipped_packages(self.resources)
+        #: the library object this FMU adapts; all of its run-time state lives there or in _vals
+        self.component = None
         self._vals = []          # values by value reference
         self._units = {}
         self._real_vrs = set()
@@ -102,6 +119,30 @@ class Slave(Fmi2Slave):
             except (ValueError, FloatingPointError) as e:
                 self.error(f"{e} (doStep at t = {current_time:.6g} s)")
         return True
+
+    def warning(self, message):
+        """Log ``message`` with fmi2Warning status (the library objects' ``warn`` callback)."""
+        self.log(message, Fmi2Status.warning)
+
+    # --- FMU state: everything that changes during a run (variable values, the component with
+    # its integrator state, held outputs, noise generator and one-time-warning flags) ---------
+    def _get_fmu_state(self):
+        return {"vals": list(self._vals), "component": _detached_copy(self.component)}
+
+    def _set_fmu_state(self, state):
+        self._vals[:] = state["vals"]
+        component = copy.deepcopy(state["component"])       # the stored state stays reusable
+        if component is not None and hasattr(component, "_warn"):
+            component._warn = self.warning
+        self.component = component
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        return pickle.loads(data)
 
     def error(self, message):
         """Log ``message`` with fmi2Error status and raise the ``fmu_error`` flag."""

@@ -1,7 +1,7 @@
 """Plant FMU: the coordinate-free 3D ballbot with its sensors (adapter over plant.BallbotPlant)."""
 from pythonfmu import Fmi2Causality
 
-from fmus._slave import Fmi2Status, Slave
+from fmus._slave import Slave
 from plant import BallbotParams, InitialState, SensorParams, omni_wheel_layout
 from plant import BallbotPlant as PlantSystem
 from plant.system import DEFAULT_H_INT, INPUTS, OUTPUTS
@@ -33,7 +33,6 @@ class BallbotPlant(Slave):
         self._in = [self.real(n, IN, u, d) for n, u, d in INPUTS][0]
         self._out = [self.real(n, OUT, u, d) for n, u, d in OUTPUTS][0]
         self._fallen = self.boolean("fallen", OUT, "body below horizontal (b3z < 0)")
-        self.system = None
 
     def initialize(self):
         layout = self.value("wheel_layout")
@@ -41,16 +40,16 @@ class BallbotPlant(Slave):
             raise ValueError(f"parameter 'wheel_layout' must be omni3 or custom, got {layout!r}")
         wheels = None if layout == "omni3" else tuple(
             [[float(self.value(f"{n}[{j},{i}]")) for i in (1, 2, 3)] for j in (1, 2, 3)] for n in ("r_hat", "u_hat"))
-        self.system = PlantSystem(self.dataclass_value(BallbotParams), self.dataclass_value(SensorParams),
+        self.component = PlantSystem(self.dataclass_value(BallbotParams), self.dataclass_value(SensorParams),
                                   self.dataclass_value(InitialState), float(self.value("h_int")),
-                                  warn=lambda m: self.log(m, Fmi2Status.warning), wheels=wheels)
+                                  warn=self.warning, wheels=wheels)
         self._publish()
 
     def step(self, current_time, step_size):
         v, i = self._vals, self._in
-        self.system.advance(step_size, v[i:i + 3], v[i + 3:i + 6])
+        self.component.advance(step_size, v[i:i + 3], v[i + 3:i + 6])
         self._publish()
 
     def _publish(self):
-        self.set_outputs(self._out, self.system.y.tolist())
-        self._vals[self._fallen] = self.system.fallen
+        self.set_outputs(self._out, self.component.y.tolist())
+        self._vals[self._fallen] = self.component.fallen

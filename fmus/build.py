@@ -11,17 +11,18 @@ from pathlib import Path
 from pythonfmu import FmuBuilder
 
 ROOT = Path(__file__).resolve().parents[1]
-#: FMU scripts (in fmus/) and the library packages each ships in its resources
+#: FMU scripts (in fmus/): the library packages each ships in its resources, and whether it
+#: accepts any communication step (the LQR and the Kalman filter are designed for one period)
 FMUS = {
-    "ballbot_plant.py": ("plant", "fmus"),
-    "disturbance_schedule.py": ("plant", "fmus"),
-    "reference_generator.py": ("plant", "controller", "fmus"),
-    "geometric_controller.py": ("plant", "controller", "fmus"),
-    "perfect_observer.py": ("plant", "fmus"),
-    "geometric_observer.py": ("plant", "controller", "observer", "fmus"),
-    "pendulum.py": ("plant", "fmus"),
-    "lqr_controller.py": ("plant", "controller", "observer", "fmus"),
-    "kalman_observer.py": ("plant", "controller", "observer", "fmus"),
+    "ballbot_plant.py": (("plant", "fmus"), True),
+    "disturbance_schedule.py": (("plant", "fmus"), True),
+    "reference_generator.py": (("plant", "controller", "fmus"), True),
+    "geometric_controller.py": (("plant", "controller", "fmus"), True),
+    "perfect_observer.py": (("plant", "fmus"), True),
+    "geometric_observer.py": (("plant", "controller", "observer", "fmus"), True),
+    "pendulum.py": (("plant", "fmus"), True),
+    "lqr_controller.py": (("plant", "controller", "observer", "fmus"), False),
+    "kalman_observer.py": (("plant", "controller", "observer", "fmus"), False),
 }
 
 
@@ -55,13 +56,20 @@ def install_shim(fmu, shim):
     tmp.replace(fmu)
 
 
-def build_fmu(script, packages, dest, shim=None):
-    """Build one FMU from ``script`` shipping the named ``packages`` (folders under the repo root)."""
+def build_fmu(script, packages, dest, shim=None, variable_step=True):
+    """Build one FMU from ``script`` shipping the named ``packages`` (folders under the repo root).
+
+    Capability flags: FMU state get/set and serialisation (fmus/_slave.py captures the whole
+    run-time state), several instances per process, and variable communication steps unless
+    ``variable_step`` is False.
+    """
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         shim = shim or compile_shim(tmp)
-        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[_stage(p, tmp) for p in packages]))
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[_stage(p, tmp) for p in packages],
+                                        canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+                                        canHandleVariableCommunicationStepSize=variable_step))
         install_shim(fmu, shim)
     return fmu
 
@@ -83,8 +91,8 @@ def build_all(dest=ROOT / "build" / "fmus", names=None):
     """Build the FMUs named by script stem (default all); returns the list of FMU paths."""
     with tempfile.TemporaryDirectory() as tmp:
         shim = compile_shim(tmp)
-        return [build_fmu(ROOT / "fmus" / script, packages, dest, shim)
-                for script, packages in FMUS.items() if not names or Path(script).stem in names]
+        return [build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step)
+                for script, (packages, variable_step) in FMUS.items() if not names or Path(script).stem in names]
 
 
 def main(argv=None):

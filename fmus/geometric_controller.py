@@ -4,7 +4,7 @@ from pythonfmu import Fmi2Causality
 
 from controller.geometric import CONTROLLER_OUTPUTS, AttitudeGains, PlannerParams
 from controller.geometric import GeometricController as Law
-from fmus._slave import Fmi2Status, Slave
+from fmus._slave import Slave
 from plant import BallbotParams
 from plant.system import STATE_SIGNALS
 
@@ -36,19 +36,18 @@ class GeometricController(Slave):
         self._y = self.signals(CONTROLLER_OUTPUTS, OUT)
         self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
         self._dom = self.boolean("out_of_domain", OUT, "b3z <= 0 or g2 singular this sample (Lemma 1)")
-        self.law = None
 
     def initialize(self):
-        self.law = Law(self.dataclass_value(AttitudeGains), self.dataclass_value(PlannerParams),
+        self.component = Law(self.dataclass_value(AttitudeGains), self.dataclass_value(PlannerParams),
                        self.dataclass_value(BallbotParams), bool(self.value("use_friction")),
-                       warn=lambda m: self.log(m, Fmi2Status.warning))
-        self._vals[self._max] = self.law.omega_s_dot_max
-        self.set_outputs(self._y, self.law.y.tolist())
+                       warn=self.warning)
+        self._vals[self._max] = self.component.omega_s_dot_max
+        self.set_outputs(self._y, self.component.y.tolist())
 
     def step(self, current_time, step_size):
         v, x, r = self._vals, self._x, self._r
-        self.law.update([v[x:x + 3], v[x + 3:x + 6], v[x + 6:x + 9]], v[x + 9:x + 12], v[x + 12:x + 15],
+        self.component.update([v[x:x + 3], v[x + 3:x + 6], v[x + 6:x + 9]], v[x + 9:x + 12], v[x + 12:x + 15],
                         v[x + 15:x + 17], v[x + 17:x + 19], v[r:r + 2], v[r + 2:r + 4], v[r + 4:r + 6],
                         step_size)
-        self.set_outputs(self._y, self.law.y.tolist())
-        v[self._sat], v[self._dom] = self.law.saturated, self.law.out_of_domain
+        self.set_outputs(self._y, self.component.y.tolist())
+        v[self._sat], v[self._dom] = self.component.saturated, self.component.out_of_domain

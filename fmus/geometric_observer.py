@@ -1,7 +1,7 @@
 """Observer FMU: the geometric observers of chapter 6 (adapter over observer.geometric)."""
 from pythonfmu import Fmi2Causality
 
-from fmus._slave import Fmi2Status, Slave
+from fmus._slave import Slave
 from observer.geometric import OBSERVER_DIAGNOSTICS, ObserverGains
 from observer.geometric import GeometricObserver as Observer
 from plant import BallbotParams
@@ -31,12 +31,11 @@ class GeometricObserver(Slave):
         self._x = self.signals(STATE_SIGNALS, OUT)
         self._d = self.signals(OBSERVER_DIAGNOSTICS, OUT)
         self._fb = self.boolean("attitude_fallback", OUT, "acc/mag unusable this sample: last good attitude kept")
-        self.observer = None
 
     def initialize(self):
-        self.observer = Observer(self.dataclass_value(ObserverGains), self.dataclass_value(BallbotParams),
+        self.component = Observer(self.dataclass_value(ObserverGains), self.dataclass_value(BallbotParams),
                                  bool(self.value("use_friction")), float(self.value("h_int")),
-                                 warn=lambda m: self.log(m, Fmi2Status.warning))
+                                 warn=self.warning)
         self._publish()
 
     def step(self, current_time, step_size):
@@ -44,11 +43,11 @@ class GeometricObserver(Slave):
         for i in range(s, s + 12):
             if v[i] != v[i]:
                 raise ValueError(f"sensor input '{self.vars[i].name}' is not finite")
-        self.observer.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3],
+        self.component.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3],
                              v[u + 3:u + 6], step_size)
         self._publish()
 
     def _publish(self):
-        self.set_outputs(self._x, self.observer.state_outputs().tolist())
-        self.set_outputs(self._d, self.observer.diag.tolist())
-        self._vals[self._fb] = self.observer.fallback
+        self.set_outputs(self._x, self.component.state_outputs().tolist())
+        self.set_outputs(self._d, self.component.diag.tolist())
+        self._vals[self._fb] = self.component.fallback

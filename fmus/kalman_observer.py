@@ -3,7 +3,7 @@ from pythonfmu import Fmi2Causality
 
 from controller.linear import KalmanNoise, LinearDesign, LqrWeights
 from observer.kalman import KalmanObserver as Filter
-from fmus._slave import Fmi2Status, Slave
+from fmus._slave import Slave
 from plant import BallbotParams
 from plant.system import OUTPUTS, STATE_SIGNALS
 
@@ -30,18 +30,17 @@ class KalmanObserver(Slave):
         self._u = self.vector("tau", 3, IN, "N.m", "applied motor torque (held since the last sample)")
         self._x = self.signals(STATE_SIGNALS, OUT)
         self._fb = self.boolean("attitude_fallback", OUT, "acc/mag unusable this sample: last good attitude kept")
-        self.filter = None
 
     def initialize(self):
         design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")), LqrWeights(),
                               self.dataclass_value(KalmanNoise))
         cal = lambda n: [float(self.value(f"{n}[{i}]")) for i in (1, 2, 3)]
-        self.filter = Filter(design, cal("acc_cal"), cal("mag_cal"), bool(self.value("bias_from_first_sample")),
-                             warn=lambda m: self.log(m, Fmi2Status.warning))
-        self.set_outputs(self._x, self.filter.state_outputs().tolist())
+        self.component = Filter(design, cal("acc_cal"), cal("mag_cal"), bool(self.value("bias_from_first_sample")),
+                             warn=self.warning)
+        self.set_outputs(self._x, self.component.state_outputs().tolist())
 
     def step(self, current_time, step_size):
         v, s, u = self._vals, self._s, self._u
-        self.filter.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3], step_size)
-        self.set_outputs(self._x, self.filter.state_outputs().tolist())
-        v[self._fb] = self.filter.fallback
+        self.component.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3], step_size)
+        self.set_outputs(self._x, self.component.state_outputs().tolist())
+        v[self._fb] = self.component.fallback

@@ -2,7 +2,7 @@
 from pythonfmu import Fmi2Causality
 
 from controller.linear import KalmanNoise, LinearDesign, LqrController as Law, LqrWeights
-from fmus._slave import Fmi2Status, Slave
+from fmus._slave import Slave
 from plant import BallbotParams
 from plant.system import STATE_SIGNALS
 
@@ -30,19 +30,18 @@ class LqrController(Slave):
         self._r = self.signals(REFERENCE, IN)
         self._y = self.vector("tau", 3, OUT, "N.m", "motor torque")
         self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
-        self.law = None
 
     def initialize(self):
         design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")),
                               self.dataclass_value(LqrWeights), KalmanNoise())
-        self.law = Law(design, float(self.value("tau_sat")), int(self.value("delay")),
-                       warn=lambda m: self.log(m, Fmi2Status.warning))
+        self.component = Law(design, float(self.value("tau_sat")), int(self.value("delay")),
+                       warn=self.warning)
 
     def step(self, current_time, step_size):
-        if abs(step_size - self.law.design.h) > 1e-9:
-            raise ValueError(f"the LQR was designed for a period of {self.law.design.h} s but is stepped with {step_size} s")
+        if abs(step_size - self.component.design.h) > 1e-9:
+            raise ValueError(f"the LQR was designed for a period of {self.component.design.h} s but is stepped with {step_size} s")
         v, x, r = self._vals, self._x, self._r
-        tau = self.law.update(v[x:x + 9], v[x + 9:x + 12], v[x + 12:x + 15], v[x + 15:x + 17], v[x + 17:x + 19],
+        tau = self.component.update(v[x:x + 9], v[x + 9:x + 12], v[x + 12:x + 15], v[x + 15:x + 17], v[x + 17:x + 19],
                               v[r:r + 2], v[r + 2:r + 4])
         self.set_outputs(self._y, tau.tolist())
-        v[self._sat] = self.law.saturated
+        v[self._sat] = self.component.saturated

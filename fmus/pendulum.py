@@ -1,7 +1,7 @@
 """Plant FMU: the 3D pendulum of (6-31)/(6-32), the ballbot's body on a held ball (section 6-2-3)."""
 from pythonfmu import Fmi2Causality
 
-from fmus._slave import Fmi2Status, Slave
+from fmus._slave import Slave
 from plant import BallbotParams, InitialState, SensorParams
 from plant import BallbotPlant as PlantSystem
 from plant.system import DEFAULT_H_INT, INPUTS, OUTPUTS
@@ -26,20 +26,19 @@ class Pendulum3D(Slave):
         self._in = self.signals([i for i in INPUTS if i[0].startswith("tau_dist")], Fmi2Causality.input)
         self._names = [n for n, _, _ in PENDULUM_OUTPUTS]
         self._out = self.signals(PENDULUM_OUTPUTS, Fmi2Causality.output)
-        self.system = None
 
     def initialize(self):
-        self.system = PlantSystem(self.dataclass_value(BallbotParams), self.dataclass_value(SensorParams),
+        self.component = PlantSystem(self.dataclass_value(BallbotParams), self.dataclass_value(SensorParams),
                                   self.dataclass_value(InitialState), float(self.value("h_int")),
-                                  warn=lambda m: self.log(m, Fmi2Status.warning), fixed_ball=True)
-        self._index = [self.system.output_names.index(n) for n in self._names]
+                                  warn=self.warning, fixed_ball=True)
+        self._index = [self.component.output_names.index(n) for n in self._names]
         self._publish()
 
     def step(self, current_time, step_size):
         i = self._in
-        self.system.advance(step_size, (0.0, 0.0, 0.0), self._vals[i:i + 3])
+        self.component.advance(step_size, (0.0, 0.0, 0.0), self._vals[i:i + 3])
         self._publish()
 
     def _publish(self):
-        y = self.system.y
+        y = self.component.y
         self.set_outputs(self._out, [float(y[j]) for j in self._index])

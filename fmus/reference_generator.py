@@ -25,7 +25,6 @@ class ReferenceGenerator(Slave):
         self._out = self.vector("p_ref", 2, OUT, "m", "desired ball position")
         self.vector("v_ref", 2, OUT, "m/s", "desired ball velocity")
         self.vector("a_ref", 2, OUT, "m/s2", "desired ball acceleration")
-        self.reference = None
         self.t0 = 0.0
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -37,7 +36,7 @@ class ReferenceGenerator(Slave):
             raise ValueError(f"parameter 'n_vertices' must be 2..{MAX_VERTICES}, got {n}")
         vertices = tuple((float(self.value(f"vertices[{i},1]")), float(self.value(f"vertices[{i},2]")))
                          for i in range(1, n + 1))
-        self.reference = self.dataclass_value(Reference, vertices=vertices).validate()
+        self.component = self.dataclass_value(Reference, vertices=vertices).validate()
         self._publish(self.t0)
 
     def step(self, current_time, step_size):
@@ -45,5 +44,5 @@ class ReferenceGenerator(Slave):
         self._publish(current_time)
 
     def _publish(self, t):
-        p, v, a = self.reference.value(t)
+        p, v, a = self.component.value(t)
         self.set_outputs(self._out, [*p, *v, *a])
