@@ -279,6 +279,10 @@ class GeometricController:
         Rb = np.ascontiguousarray(R_b, dtype=float)
         ws = np.ascontiguousarray(omega_s, dtype=float)
         wb = np.ascontiguousarray(omega_b, dtype=float)
+        for name, value in (("R_b", Rb), ("omega_b", wb), ("omega_s", ws), ("p", p), ("v", v),
+                            ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref)):
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"input '{name}' of the controller is not finite: {np.asarray(value).tolist()}")
         zero = np.zeros(3)
         if self.planner.position_control:
             bd, wd_dot_s = self.plan(p, v, np.asarray(p_ref, float), np.asarray(v_ref, float),
@@ -291,8 +295,8 @@ class GeometricController:
                                                   self.use_friction, Rb, ws, wb, Rd, bd, zero, zero)
         self.out_of_domain = bool(Rb[2, 2] <= 0.0)
         if self.out_of_domain:
-            self._warn_once("domain", f"b3z = {Rb[2, 2]:.3f} <= 0: outside the domain of Lemma 1; "
-                                      "the torque is saturated and the flag out_of_domain is raised")
+            self._warn_once("domain", f"b3z = {Rb[2, 2]:.3f} <= 0: outside the domain of Lemma 1; the torque "
+                                      "is kept finite and within tau_sat, and the flag out_of_domain is raised")
         if not np.all(np.isfinite(tau)):
             self._warn_once("nonfinite", "the attitude law gave a non-finite torque (g2 singular); output set to 0")
             tau = np.zeros(3)

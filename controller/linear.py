@@ -178,11 +178,11 @@ class KalmanNoise:
         _positive(self, "gyro_std", "theta_std", "enc_std", "accel_std")
         return self
 
-    def matrices(self, B_o_d, h):
+    def matrices(self, r_s, h):
         self.validate()
         Rv = np.diag([self.gyro_std ** 2] * 3 + [self.theta_std ** 2] * 3 + [self.enc_std ** 2] * 3)
         G = np.zeros((12, 6))
-        G[0:2, 0:2] = np.eye(2) * h              # ball acceleration disturbance on v
+        G[0:2, 0:2] = np.eye(2) * h * r_s        # the sphere's angular-acceleration disturbance, on v (m/s)
         G[2, 2] = h
         G[3:6, 3:6] = np.eye(3) * h              # body angular-acceleration disturbance
         Qw = (self.accel_std ** 2) * (G @ G.T) + 1e-12 * np.eye(12)
@@ -201,7 +201,7 @@ class LinearDesign:
         self.Ad_o, self.Bd_o = zoh(self.A_o, self.B_o, h)
         Q, R = weights.matrices()
         self.K, self.P_lqr = dlqr(self.Ad_c, self.Bd_c, Q, R)
-        self.Qw, self.Rv = noise.matrices(self.Bd_o, h)
+        self.Qw, self.Rv = noise.matrices(params.r_s, h)
         self.P, self.L, self.M = kalman_gain(self.Ad_o, self.C_o, self.Qw, self.Rv)
 
 
@@ -222,6 +222,9 @@ class LqrController:
         self._previous = np.zeros(3)      # the torque computed at the last sample (delay = 1)
 
     def update(self, R_b, omega_b, omega_s, p, v, p_ref=(0.0, 0.0), v_ref=(0.0, 0.0)):
+        for name, value in (("R_b", R_b), ("omega_b", omega_b), ("p", p), ("v", v), ("p_ref", p_ref), ("v_ref", v_ref)):
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"input '{name}' of the LQR is not finite: {np.asarray(value).tolist()}")
         x = self.x_c
         x[0:2] = np.subtract(v, v_ref)
         x[2:5] = omega_b

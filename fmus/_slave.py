@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
+import math
 import pickle
 import sys
 from pathlib import Path
@@ -30,12 +32,22 @@ _UNITS = {
 }
 
 
+#: content hashes of the library sources in use in this process: {package: {file: sha256}}
+_SOURCES = {}
+
+
+def _hash(path):
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def check_shipped_packages(resources):
     """Refuse to run if a package this FMU ships was already imported from different sources.
 
     All FMUs run in the host's one Python, and a package name can be imported only once: an FMU
     whose ``plant/`` differs from the ``plant`` another FMU (or the host) already loaded would
-    silently run foreign model code. Raises ``ImportError`` naming the package and both places.
+    silently run foreign model code. Each shipped file is compared with the same file of the
+    package in use; hashes are remembered, since an importer may delete the folder an FMU was
+    first loaded from. Raises ``ImportError`` naming the package, the file and both places.
     """
     for pkg in Path(resources).iterdir():
         if pkg.name == "pythonfmu" or not (pkg / "__init__.py").exists():
@@ -44,13 +56,17 @@ def check_shipped_packages(resources):
         if mod is None or getattr(mod, "__file__", None) is None:
             continue
         loaded = Path(mod.__file__).parent
-        if loaded.resolve() == pkg.resolve():
-            continue
-        for f in pkg.glob("*.py"):
-            other = loaded / f.name
-            if not other.exists() or other.read_bytes() != f.read_bytes():
-                raise ImportError(f"package '{pkg.name}' shipped in {pkg} differs from the one already "
-                                  f"imported from {loaded} ({f.name}); rebuild the FMUs from one source tree")
+        known = _SOURCES.setdefault(pkg.name, {})
+        for f in sorted(pkg.glob("*.py")):
+            if f.name not in known:
+                source = loaded / f.name
+                if not source.exists():
+                    raise ImportError(f"package '{pkg.name}' in use (from {loaded}) has no {f.name}, or its "
+                                      f"folder was removed: cannot check this FMU's copy in {pkg}")
+                known[f.name] = _hash(source)
+            if known[f.name] != _hash(f):
+                raise ImportError(f"package '{pkg.name}' shipped in {pkg} differs from the one already imported "
+                                  f"from {loaded} ({f.name}); rebuild the FMUs from one source tree")
 
 
 def _detached_copy(obj):
@@ -71,7 +87,7 @@ class Slave(Fmi2Slave):
     :meth:`dataclass_parameters`; read them back with :meth:`value` and :meth:`dataclass_value`.
 
     Subclasses implement :meth:`initialize` (build the library object from the parameters) and
-    :meth:`step`. A ``ValueError``/``FloatingPointError`` from either is logged with fmi2Error
+    :meth:`step`. A ``ValueError``, ``TypeError`` or ``ArithmeticError`` from either is logged with fmi2Error
     status and raises the ``fmu_error`` flag (value reference 0), which the status shim
     (``fmus/shim``) turns into the fmi2Error return value; outputs keep their last valid values.
     """
@@ -107,7 +123,7 @@ class Slave(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self.initialize()
-        except (ValueError, TypeError) as e:
+        except (ValueError, TypeError, ArithmeticError) as e:
             self.error(str(e))
 
     def do_step(self, current_time, step_size):
@@ -116,7 +132,7 @@ class Slave(Fmi2Slave):
         else:
             try:
                 self.step(current_time, step_size)
-            except (ValueError, FloatingPointError) as e:
+            except (ValueError, TypeError, ArithmeticError) as e:
                 self.error(f"{e} (doStep at t = {current_time:.6g} s)")
         return True
 
@@ -250,6 +266,14 @@ class Slave(Fmi2Slave):
                 kw[f.name] = tuple(out)
             # fields the FMU does not declare keep their defaults
         return cls(**kw)
+
+    def finite_inputs(self, first_vr, n):
+        """The ``n`` Real values from ``first_vr`` on, or ``ValueError`` naming a non-finite one."""
+        values = self._vals[first_vr:first_vr + n]
+        for i, v in enumerate(values):
+            if not math.isfinite(v):
+                raise ValueError(f"input '{self.vars[first_vr + i].name}' is not finite: {v}")
+        return values
 
     def set_outputs(self, first_vr, values):
         """Write consecutive Real outputs starting at ``first_vr`` (one slice assignment)."""

@@ -67,11 +67,21 @@ def build_fmu(script, packages, dest, shim=None, variable_step=True):
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         shim = shim or compile_shim(tmp)
-        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[_stage(p, tmp) for p in packages],
+        files = [_stage(p, tmp) for p in packages] + [_requirements(packages, tmp)]
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=files,
                                         canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                                         canHandleVariableCommunicationStepSize=variable_step))
         install_shim(fmu, shim)
     return fmu
+
+
+def _requirements(packages, tmp):
+    """resources/requirements.txt for ``pythonfmu deploy``: what the FMU's host Python needs."""
+    req = ["numpy>=1.26", "numba>=0.59"] + (["scipy>=1.10"] if "controller" in packages else [])   # controller/linear.py
+    path = Path(tmp) / "req" / "requirements.txt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(req) + "\n")
+    return path
 
 
 def _stage(package, tmp):

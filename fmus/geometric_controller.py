@@ -45,9 +45,8 @@ class GeometricController(Slave):
         self.set_outputs(self._y, self.component.y.tolist())
 
     def step(self, current_time, step_size):
-        v, x, r = self._vals, self._x, self._r
-        self.component.update([v[x:x + 3], v[x + 3:x + 6], v[x + 6:x + 9]], v[x + 9:x + 12], v[x + 12:x + 15],
-                        v[x + 15:x + 17], v[x + 17:x + 19], v[r:r + 2], v[r + 2:r + 4], v[r + 4:r + 6],
-                        step_size)
+        x, r = self.finite_inputs(self._x, 19), self.finite_inputs(self._r, 6)
+        self.component.update([x[0:3], x[3:6], x[6:9]], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4],
+                              r[4:6], step_size)
         self.set_outputs(self._y, self.component.y.tolist())
-        v[self._sat], v[self._dom] = self.component.saturated, self.component.out_of_domain
+        self._vals[self._sat], self._vals[self._dom] = self.component.saturated, self.component.out_of_domain

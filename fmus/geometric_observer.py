@@ -39,12 +39,8 @@ class GeometricObserver(Slave):
         self._publish()
 
     def step(self, current_time, step_size):
-        v, s, u = self._vals, self._s, self._u
-        for i in range(s, s + 12):
-            if v[i] != v[i]:
-                raise ValueError(f"sensor input '{self.vars[i].name}' is not finite")
-        self.component.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3],
-                             v[u + 3:u + 6], step_size)
+        y, u = self.finite_inputs(self._s, 12), self.finite_inputs(self._u, 6)
+        self.component.update(y[0:3], y[3:6], y[6:9], y[9:12], u[0:3], u[3:6], step_size)
         self._publish()
 
     def _publish(self):

@@ -40,7 +40,7 @@ class KalmanObserver(Slave):
         self.set_outputs(self._x, self.component.state_outputs().tolist())
 
     def step(self, current_time, step_size):
-        v, s, u = self._vals, self._s, self._u
-        self.component.update(v[s:s + 3], v[s + 3:s + 6], v[s + 6:s + 9], v[s + 9:s + 12], v[u:u + 3], step_size)
+        y, u = self.finite_inputs(self._s, 12), self.finite_inputs(self._u, 3)
+        self.component.update(y[0:3], y[3:6], y[6:9], y[9:12], u, step_size)
         self.set_outputs(self._x, self.component.state_outputs().tolist())
-        v[self._fb] = self.component.fallback
+        self._vals[self._fb] = self.component.fallback

@@ -40,8 +40,7 @@ class LqrController(Slave):
     def step(self, current_time, step_size):
         if abs(step_size - self.component.design.h) > 1e-9:
             raise ValueError(f"the LQR was designed for a period of {self.component.design.h} s but is stepped with {step_size} s")
-        v, x, r = self._vals, self._x, self._r
-        tau = self.component.update(v[x:x + 9], v[x + 9:x + 12], v[x + 12:x + 15], v[x + 15:x + 17], v[x + 17:x + 19],
-                              v[r:r + 2], v[r + 2:r + 4])
+        x, r = self.finite_inputs(self._x, 19), self.finite_inputs(self._r, 4)
+        tau = self.component.update(x[0:9], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4])
         self.set_outputs(self._y, tau.tolist())
-        v[self._sat] = self.component.saturated
+        self._vals[self._sat] = self.component.saturated

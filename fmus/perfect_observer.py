@@ -21,4 +21,4 @@ class PerfectObserver(Slave):
         self.step(0.0, 0.0)
 
     def step(self, current_time, step_size):
-        self.set_outputs(self._out, self._vals[self._in:self._in + self._n])
+        self.set_outputs(self._out, self.finite_inputs(self._in, self._n))

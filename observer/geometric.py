@@ -112,6 +112,8 @@ class GeometricObserver:
     def __init__(self, gains=ObserverGains(), model=BallbotParams(), use_friction=False,
                  h_int=DEFAULT_H_INT, warn=None):
         self.gains = gains.validate()
+        if not (math.isfinite(h_int) and h_int > 0):
+            raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
         if not use_friction:
             z = (0.0, 0.0, 0.0)
             model = replace(model, D_c1=z, D_v1=z, D_c2=z, D_v2=z)
@@ -155,6 +157,9 @@ class GeometricObserver:
         tau_dist = np.asarray(tau_dist, dtype=float)
         if self.started:                                                  # prediction
             status, x = dyn.advance(self.model.P, self.model.W, self.x, tau, tau_dist, h, self.h_int, 0.0)
+            if status & (dyn.ST_TAU_NONFINITE | dyn.ST_DIST_NONFINITE):
+                raise ValueError(f"the observer's torque input is not finite: tau = {tau.tolist()}, "
+                                 f"tau_dist = {tau_dist.tolist()}")
             if status & dyn.ST_STATE_NONFINITE:
                 raise FloatingPointError("the observer's prediction became non-finite")
             self.x = x

@@ -1,5 +1,7 @@
 """The steady-state Kalman filter of chapter 7 (7-2-3, 7-2-5) on the linear design of
 :mod:`controller.linear`."""
+import math
+
 import numpy as np
 
 from controller.linear import LinearDesign, euler_from_rotation
@@ -41,6 +43,9 @@ class KalmanObserver:
         d = self.design
         if abs(h - d.h) > 1e-9 * d.h:
             raise ValueError(f"the Kalman filter was designed for a period of {d.h} s but is stepped with {h} s")
+        for name, value in (("gyro", gyro), ("acc", acc), ("mag", mag), ("enc", enc), ("tau", tau)):
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"input '{name}' of the Kalman filter is not finite: {np.asarray(value).tolist()}")
         if self.started:
             self.x = d.Ad_o @ self.x + d.Bd_o @ np.asarray(tau, float)
         R_y, ok = measured_attitude(self.M0, np.asarray(acc, float), np.asarray(mag, float))
@@ -54,6 +59,7 @@ class KalmanObserver:
         if self.bias_from_first_sample and not self.started:
             self.gyro_bias = gyro.copy()
         y = np.concatenate((gyro - self.gyro_bias, euler_from_rotation(self.R_y), enc))
+        y[5] = self.x[8] + math.remainder(y[5] - self.x[8], 2 * math.pi)    # heading: no 2 pi jumps
         self.x = self.x + d.M @ (y - d.C_o @ self.x)
         if self.started:
             self.p = self.p + h * self.x[0:2]                                   # (7-23)

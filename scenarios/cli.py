@@ -83,6 +83,17 @@ def cmd_run(args):
     return 1 if failed else 0
 
 
+def cmd_export_ssp(args):
+    from .ssp import export_ssp
+    try:
+        sc = load_scenario(_scenario_path(args.name), args.fmus)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(export_ssp(sc, args.output or Path(args.out) / f"{sc.name}.ssp"))
+    return 0
+
+
 def cmd_report(args):
     from .results import write_report
     print(write_report(args.out))
@@ -103,6 +114,10 @@ def main(argv=None):
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     r.set_defaults(fn=cmd_run)
     sub.add_parser("report", help="write results/report.md").set_defaults(fn=cmd_report)
+    e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package")
+    e.add_argument("name", help="scenario name or .toml file")
+    e.add_argument("-o", "--output", help="the .ssp file (default results/NAME.ssp)")
+    e.set_defaults(fn=cmd_export_ssp)
     args = ap.parse_args(argv)
     return args.fn(args)
 

@@ -145,12 +145,14 @@ def load_scenario(path, fmu_dir):
             raise ctx.error(key, f"unknown key '{key}' (allowed: {', '.join(sorted(TOP_KEYS))})", key)
 
     step = data.get("step")
-    if not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
+    if not _number(step) or step <= 0:
         raise ctx.error("step", f"the communication step must be a positive number, got {step!r}", "step")
-    start = float(data.get("start", 0.0))
+    start = data.get("start", 0.0)
+    if not _number(start):
+        raise ctx.error("start", f"the start time must be a finite number, got {start!r}", "start")
     stop = data.get("stop")
-    if not isinstance(stop, (int, float)) or not stop > start:
-        raise ctx.error("stop", f"the stop time must be a number greater than start = {start}, got {stop!r}", "stop")
+    if not _number(stop) or not stop > start:
+        raise ctx.error("stop", f"the stop time must be a finite number greater than start = {start}, got {stop!r}", "stop")
     n = (stop - start) / step
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         raise ctx.error("stop", f"stop - start = {stop - start} is not a multiple of step = {step}", "stop")
@@ -196,14 +198,24 @@ def load_scenario(path, fmu_dir):
                 raise ctx.error(f"components.{cname}", f"input '{cname}.{vname}' is not connected and has no "
                                 f"constant value (add a connection or components.{cname}.inputs)", f"[components.{cname}]")
 
+    n_steps = int(round(n))
+    for cname, comp in components.items():
+        if n_steps % comp.period_steps:
+            raise ctx.error(f"components.{cname}.period", f"stop - start = {stop - start} is not a multiple of the "
+                            f"period {comp.period_steps * step} of '{cname}'", "period")
     record = []
     for ref in data.get("record", [f"{c}.{v}" for c, comp in components.items() for v, mv in comp.variables.items()
-                                    if mv.causality == "output"]):
+                                    if mv.causality == "output" and mv.type in ("Real", "Boolean")]):
         comp, names = _split(ctx, "record", ref, components)
-        record += [(comp, n) for n in names if components[comp].variables[n].type in ("Real", "Boolean", "Integer")]
+        for n in names:
+            v = components[comp].variables[n]
+            if v.causality != "output" or v.type not in ("Real", "Boolean"):
+                raise ctx.error("record", f"'{comp}.{n}' is a {v.type} {v.causality}: only Real and Boolean "
+                                "outputs are recorded", ref)
+            record.append((comp, n))
     record_step = data.get("record_step", step)
-    rs = record_step / step
-    if record_step <= 0 or abs(rs - round(rs)) > 1e-9:
+    rs = record_step / step if _number(record_step) else float("nan")
+    if not rs >= 1 or abs(rs - round(rs)) > 1e-9:
         raise ctx.error("record_step", f"record_step must be a positive multiple of step = {step}", "record_step")
 
     stop_when = None
@@ -229,8 +241,9 @@ def load_scenario(path, fmu_dir):
             _split(ctx, f"figures[{i}]", ref, components)
 
     return Scenario(name=path.stem, path=path, description=data.get("description", ""),
-                    thesis=data.get("thesis", ""), step=float(step), start=start, stop=float(stop),
-                    algorithm=algorithm, components=components, connections=connections, record=record,
+                    thesis=data.get("thesis", ""), step=float(step), start=float(start), stop=float(stop),
+                    algorithm=algorithm, components=components,
+                    connections=connections, record=record,
                     record_steps=int(round(rs)), stop_when=stop_when, metrics=metrics, expect=expect,
                     figures=figures)
 
@@ -269,19 +282,37 @@ def _component(ctx, name, spec, fmu_dir, step):
             if variables[n].causality != "parameter":
                 raise ctx.error(f"{key}.parameters.{pname}", f"'{n}' of FMU '{fmu.stem}' is not a parameter "
                                 f"(causality {variables[n].causality})", pname)
+            _check_value(ctx, f"{key}.parameters.{pname}", pname, variables[n], v)
         comp.parameters.update(flat)
     for iname, value in spec.get("inputs", {}).items():
         for n, v in _flatten({iname: value}).items():
             if n not in variables or variables[n].causality != "input":
                 raise ctx.error(f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'", iname)
+            _check_value(ctx, f"{key}.inputs.{iname}", iname, variables[n], v)
             comp.inputs[n] = v
     if "period" in spec:
         period = spec["period"]
-        m = period / step if isinstance(period, (int, float)) else float("nan")
+        m = period / step if _number(period) else float("nan")
         if not (m >= 1 and abs(m - round(m)) < 1e-9):
             raise ctx.error(f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period")
         comp.period_steps = int(round(m))
     return comp
+
+
+def _number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+_PY_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+
+
+def _check_value(ctx, key, token, var, value):
+    """A value given in a scenario must have the FMU variable's type."""
+    ok = isinstance(value, _PY_TYPES.get(var.type, ())) and not (var.type in ("Real", "Integer") and isinstance(value, bool))
+    if ok and var.type == "Real" and not math.isfinite(value):
+        ok = False
+    if not ok:
+        raise ctx.error(key, f"'{var.name}' is {var.type}; the value {value!r} is not", token)
 
 
 def _flatten(d):

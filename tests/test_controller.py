@@ -157,3 +157,20 @@ def test_outside_lemma1_the_torque_stays_finite_saturated_and_flagged(b3z):
 def test_bad_law_names_and_gains_are_named(field, value):
     with pytest.raises(ValueError, match=f"'{field}'"):
         GeometricController(AttitudeGains(**{field: value}))
+
+
+def test_non_finite_state_is_an_error_not_a_torque(fmu_dir):
+    ctrl = GeometricController(planner=PlannerParams(position_control=True))
+    with pytest.raises(ValueError, match="'R_b'"):
+        ctrl.update(np.full((3, 3), np.nan), np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="'p'"):
+        ctrl.update(np.eye(3), np.zeros(3), np.zeros(3), p=(np.nan, 0.0))
+    from scenarios.fmu import FMICallException, FmuInstance
+    f = FmuInstance(fmu_dir / "GeometricController.fmu", "ctrl")
+    f.initialize()
+    f.set({"R_b[1,1]": 1.0, "R_b[2,2]": 1.0, "R_b[3,3]": 1.0, "omega_b[2]": float("inf")})
+    with pytest.raises(FMICallException) as err:
+        f.slave.doStep(0.0, 1e-3)
+    assert err.value.status == 3 and "input 'omega_b[2]' is not finite" in f.last_error()
+    assert all(np.isfinite(f.get(["tau[1]", "tau[2]", "tau[3]", "V1", "b_d[1]"])))
+    f.free()

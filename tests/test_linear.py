@@ -144,3 +144,33 @@ def test_lqr_fmu_checks_its_period(fmu_dir):
         g.initialize(parameters={"gyro_std": -1.0})
     assert "'gyro_std'" in g.last_error()
     g.free()
+
+
+def test_non_finite_inputs_of_the_linear_pipeline_are_errors():
+    from controller.linear import LqrController
+    from observer.kalman import KalmanObserver
+    d = LinearDesign(NOMINAL, 0.005)
+    with pytest.raises(ValueError, match="'omega_b'"):
+        LqrController(d).update(np.eye(3), [np.nan, 0, 0], np.zeros(3), [0, 0], [0, 0])
+    kf = KalmanObserver(d)
+    with pytest.raises(ValueError, match="'gyro'"):
+        kf.update([np.nan, 0, 0], [0, 0, 1], [0.39, 0, -0.92], [0, 0, 0], [0, 0, 0], 0.005)
+    with pytest.raises(ValueError, match="'tau'"):
+        kf.update([0, 0, 0], [0, 0, 1], [0.39, 0, -0.92], [0, 0, 0], [np.inf, 0, 0], 0.005)
+    assert np.all(np.isfinite(kf.state_outputs()))
+
+
+def test_kalman_heading_does_not_jump_at_pi():
+    """A heading crossing +-pi (atan2 jumps by 2 pi) must not make the estimate jump."""
+    from observer.kalman import KalmanObserver
+    d = LinearDesign(NOMINAL, 0.005)
+    kf = KalmanObserver(d)
+    m0 = np.array([0.39, 0, -0.92]) / np.linalg.norm([0.39, 0, -0.92])
+    headings = np.concatenate((np.full(3000, 3.0), np.linspace(3.0, 3.4, 400), np.full(2000, 3.4)))
+    estimates = []
+    for psi in headings:
+        R = rot_from_theta(np.array([0.0, 0.0, psi]))
+        kf.update([0, 0, 0], R.T @ [0, 0, 1], R.T @ m0, [0, 0, 0], [0, 0, 0], 0.005)
+        estimates.append(kf.x[8])
+    assert np.max(np.abs(np.diff(estimates))) < 0.05                 # no 2 pi jump
+    assert abs(math.remainder(estimates[-1] - 3.4, 2 * math.pi)) < 0.02

@@ -142,3 +142,12 @@ def test_observer_fmu_flags_a_fallback_and_rejects_bad_gains(fmu_dir):
         g.initialize(parameters={"L3[2]": 0.0})
     assert err.value.status == 3 and "'L3'" in g.last_error()
     g.free()
+
+
+def test_bad_step_and_non_finite_torque_are_errors():
+    with pytest.raises(ValueError, match="'h_int'"):
+        GeometricObserver(h_int=0.0)
+    obs = GeometricObserver()
+    obs.update(np.zeros(3), [0, 0, 1.0], [0.39, 0, -0.92], np.zeros(3))
+    with pytest.raises(ValueError, match="torque input is not finite"):
+        obs.update(np.zeros(3), [0, 0, 1.0], [0.39, 0, -0.92], np.zeros(3), tau=[np.nan, 0, 0])

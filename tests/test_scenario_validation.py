@@ -64,6 +64,16 @@ CASES = {
     "stop_when not Boolean": ("step = 0.001\nstop = 1.0\nstop_when = \"plant.energy\"\n" + PLANT,
                               r":3: \[stop_when\] stop_when must name one Boolean output"),
     "not TOML": ("step = = 1\n", r"not valid TOML"),
+    "infinite stop": ("step = 0.001\nstop = inf\n" + PLANT, r"\[stop\] the stop time must be a finite number"),
+    "text start": ("step = 0.001\nstart = \"zero\"\nstop = 1.0\n" + PLANT, r":2: \[start\] the start time must be a finite number"),
+    "wrong parameter type": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_b = \"heavy\" }\n",
+                             r"\[components.plant.parameters.m_b\] 'm_b' is Real; the value 'heavy' is not"),
+    "wrong input type": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"BallbotPlant\"\ninputs = { tau = [0.0, true, 0.0], tau_dist = [0.0, 0.0, 0.0] }\n",
+                         r"'tau\[2\]' is Real; the value True is not"),
+    "recording an input": ("step = 0.001\nstop = 1.0\nrecord = [\"plant.tau\"]\n" + PLANT,
+                           r":3: \[record\] 'plant.tau\[1\]' is a Real input: only Real and Boolean outputs are recorded"),
+    "stop off a component's period": ("step = 0.001\nstop = 1.002\n" + PLANT + "period = 0.005\n",
+                                      r"\[components.plant.period\] stop - start = 1.002 is not a multiple of the period"),
 }
 
 
