@@ -279,10 +279,6 @@ class GeometricController:
         Rb = np.ascontiguousarray(R_b, dtype=float)
         ws = np.ascontiguousarray(omega_s, dtype=float)
         wb = np.ascontiguousarray(omega_b, dtype=float)
-        for name, value in (("R_b", Rb), ("omega_b", wb), ("omega_s", ws), ("p", p), ("v", v),
-                            ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref)):
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"input '{name}' of the controller is not finite: {np.asarray(value).tolist()}")
         zero = np.zeros(3)
         if self.planner.position_control:
             bd, wd_dot_s = self.plan(p, v, np.asarray(p_ref, float), np.asarray(v_ref, float),
@@ -293,6 +289,12 @@ class GeometricController:
         law, man, sw = self._codes
         tau, e_att, e_w, S, V1, V2 = attitude_law(self.model.P, self.model.W, law, man, sw, self._g,
                                                   self.use_friction, Rb, ws, wb, Rd, bd, zero, zero)
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(bd)) and math.isfinite(V2)):
+            # cheap on the fast path: only a non-finite result looks at the inputs
+            for name, value in (("R_b", Rb), ("omega_b", wb), ("omega_s", ws), ("p", p), ("v", v),
+                                ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref)):
+                if not np.all(np.isfinite(value)):
+                    raise ValueError(f"input '{name}' of the controller is not finite: {np.asarray(value).tolist()}")
         self.out_of_domain = bool(Rb[2, 2] <= 0.0)
         if self.out_of_domain:
             self._warn_once("domain", f"b3z = {Rb[2, 2]:.3f} <= 0: outside the domain of Lemma 1; the torque "

@@ -45,7 +45,8 @@ class GeometricController(Slave):
         self.set_outputs(self._y, self.component.y.tolist())
 
     def step(self, current_time, step_size):
-        x, r = self.finite_inputs(self._x, 19), self.finite_inputs(self._r, 6)
+        v, x, r = self._vals, self._x, self._r          # the law checks its inputs (ValueError)
+        x, r = v[x:x + 19], v[r:r + 6]
         self.component.update([x[0:3], x[3:6], x[6:9]], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4],
                               r[4:6], step_size)
         self.set_outputs(self._y, self.component.y.tolist())

@@ -156,7 +156,7 @@ def run(scenario, progress=False):
     n_rec = n // sc.record_steps + 2   # + the row written at a stop or an error
     rec = np.full((n_rec, len(sc.record)), np.nan)
     times = np.empty(n_rec)
-    status, message, k_done, row = "ok", "", 0, 0
+    status, message, k_done, row, pre = "ok", "", 0, 0, None
     wall0 = time.perf_counter()
     t = sc.start
     phase = "instantiation"
@@ -211,8 +211,7 @@ def run(scenario, progress=False):
         for k in range(n):
             t = sc.start + k * h
             take = k % sc.record_steps == 0
-            if take:
-                pre = [buf[i] for buf, i in cont_plan]
+            pre = [buf[i] for buf, i in cont_plan]      # the continuous outputs at t_k
             active = schedule[k % cycle]
             if not gauss_seidel:
                 for st in active:
@@ -244,8 +243,10 @@ def run(scenario, progress=False):
             inst.fatal = True
         code = STATUS[e.status] if isinstance(getattr(e, "status", None), int) and e.status < len(STATUS) else str(e)
         status = "error"
-        if phase == "step":             # keep the values at the failing step's start time
-            final_row(row, t)
+        if phase == "step" and pre is not None:   # the values at the failing step's start time
+            times[row] = t
+            rec[row, cont] = pre
+            rec[row, samp] = [buf[i] for buf, i in samp_plan]
             row += 1
         message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
                    + (f": {detail}" if detail else f" ({e})"))
