@@ -94,6 +94,28 @@ def cmd_export_ssp(args):
     return 0
 
 
+def cmd_sweep(args):
+    from .sweep import SWEEP_DIR, load_sweep, run_sweep, write_sweep
+    path = Path(args.spec)
+    if not path.is_file():
+        path = SWEEP_DIR / f"{args.spec}.toml"
+    try:
+        sweep = load_sweep(path, args.fmus)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    n = len(sweep.samples) * len(sweep.pipelines)
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'one per core'} worker(s)"
+    print(f"sweep {sweep.name}: {n} runs on {where}", file=sys.stderr)
+    rows, seconds = run_sweep(sweep, args.fmus, workers=args.workers, scheduler=args.scheduler, progress=True)
+    summary, figures = write_sweep(sweep, rows, seconds, Path(args.out) / "sweeps", where)
+    print(f"{n} runs in {seconds:.1f} s ({n / seconds:.2f} runs/s); success rate: "
+          + ", ".join(f"{k} {100 * v:.0f} %" for k, v in summary["success_rate"].items()))
+    for f in summary["failed_runs"][:10]:
+        print(f"  failed: {f['pipeline']} run {f['run']}: {f['status']}: {f['message']}")
+    return 0
+
+
 def cmd_report(args):
     from .results import write_report
     print(write_report(args.out))
@@ -114,6 +136,11 @@ def main(argv=None):
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     r.set_defaults(fn=cmd_run)
     sub.add_parser("report", help="write results/report.md").set_defaults(fn=cmd_report)
+    w = sub.add_parser("sweep", help="run a sweep spec (scenarios/sweeps/NAME.toml or a file)")
+    w.add_argument("spec")
+    w.add_argument("--workers", type=int, help="local worker processes (default one per core; 1 = serial)")
+    w.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
+    w.set_defaults(fn=cmd_sweep)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package")
     e.add_argument("name", help="scenario name or .toml file")
     e.add_argument("-o", "--output", help="the .ssp file (default results/NAME.ssp)")

@@ -46,16 +46,20 @@ def _window(t, after, before=math.inf):
     return (t >= after - 1e-12) & (t <= before + 1e-12)
 
 
+def _max(values):
+    return float(np.max(values)) if values.size else math.nan     # nan: an empty window
+
+
 def max_abs(data, t, signals, after=0.0, before=math.inf):
     """Largest norm of the vector ``signals`` over ``after`` <= t <= ``before``."""
-    return float(np.max(np.linalg.norm(_cols(data, signals), axis=1)[_window(t, after, before)]))
+    return _max(np.linalg.norm(_cols(data, signals), axis=1)[_window(t, after, before)])
 
 
 def max_error(data, t, signals, reference, after=0.0, before=math.inf):
     """Largest |x - reference| over ``after`` <= t <= ``before`` (reference: signals or numbers)."""
     x = _cols(data, signals)
     e = np.linalg.norm(x - _target(data, reference, x.shape[1]), axis=1)
-    return float(np.max(e[_window(t, after, before)]))
+    return _max(e[_window(t, after, before)])
 
 
 def rotation_error(data, t, signals, reference, after=0.0, before=math.inf):
@@ -65,7 +69,7 @@ def rotation_error(data, t, signals, reference, after=0.0, before=math.inf):
     Re = np.einsum("kji,kjl->kil", B, A)                       # B^T A
     s = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), axis=1)
     angle = np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
-    return float(np.max(angle[_window(t, after, before)]))
+    return _max(angle[_window(t, after, before)])
 
 
 def max_increase(data, t, signal):
@@ -106,8 +110,8 @@ def final_error(data, t, signals, target=None):
 def rms_error(data, t, signals, reference=None, after=0.0, before=math.inf):
     """sqrt(mean |x - reference|^2) over the window ``after`` <= t <= ``before``."""
     x = _cols(data, signals)
-    e = x - _target(data, reference, x.shape[1])
-    return float(np.sqrt(np.mean(np.sum(e * e, axis=1)[_window(t, after, before)])))
+    e = np.sum((x - _target(data, reference, x.shape[1])) ** 2, axis=1)[_window(t, after, before)]
+    return float(np.sqrt(np.mean(e))) if e.size else math.nan
 
 
 def control_effort(data, t, signals):

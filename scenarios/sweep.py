@@ -1,0 +1,336 @@
+"""Sweeps: one or more scenarios (pipelines) over a grid or a random sample of overrides.
+
+A sweep spec (TOML, validated before anything runs) names the pipelines, the overrides and how
+to sample them; ``ballbot sweep SPEC`` runs every (pipeline, sample) pair serially, on local
+worker processes (default: one per core) or on a Dask cluster (``--scheduler ADDRESS``), and
+writes ``results/sweeps/NAME.csv`` (one row per run: overrides, status, error, metrics), a JSON
+summary and figures. Every run is independent and reproducible from its overrides (noise seeds
+included), so the result does not depend on where it ran; a failing or diverging run is a row
+with its status and message, never dropped.
+
+Spec::
+
+    description = "..."
+    stop = 3.0                                   # optional: shorter horizon than the scenarios'
+    pipelines = { smc-s2 = "attitude-smc-s2", lqr = "combo-perfect-lqr" }
+    success = { metric = "min_b3z", min = 0.0 }   # or a list of such; plus: the run did not fail
+    [sample]
+    kind = "grid"                                # or "random" with n and seed
+    [[vary]]                                     # initial tilt (deg) and its direction (deg):
+    name = "tilt"                                #   R_b(0) = exp(tilt (cos d, sin d, 0))
+    values = [0, 10, 20]
+    [[vary]]
+    name = "direction"
+    values = [0, 90]
+    [[vary]]
+    target = "plant.tau_max"                     # any parameter or constant input
+    values = [0.0, 5.0]                          # grid values, or for random sampling:
+    # dist = "uniform", spread = 0.3             #   scenario value x U(1 - spread, 1 + spread)
+    # dist = "normal", spread = 0.1              #   scenario value x N(1, spread)
+    # dist = "seed"                              #   a different integer per run
+    # targets = ["plant.j_b[1]", "plant.j_b[2]"] # several variables, one factor (dist only)
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import itertools
+import json
+import math
+import os
+import time
+import tomllib
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import SCENARIO_DIR, ScenarioError, load_scenario
+
+__all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
+
+SWEEP_DIR = SCENARIO_DIR / "sweeps"
+SPECIAL = ("tilt", "direction")
+
+
+@dataclass
+class Sweep:
+    name: str
+    path: Path
+    description: str
+    pipelines: dict            # label -> scenario path
+    stop: float | None
+    samples: list              # list of {key: value}; keys: "tilt", "direction" or "comp.var"
+    success: list              # conditions {metric, min, max} a successful run meets
+
+
+def _err(path, key, msg):
+    return ScenarioError(f"{path}: [{key}] {msg}")
+
+
+def load_sweep(path, fmu_dir):
+    """Read and validate a sweep spec; every pipeline and target is checked against the FMUs."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    for key in data:
+        if key not in ("description", "stop", "pipelines", "success", "sample", "vary"):
+            raise _err(path, key, f"unknown key '{key}'")
+    pipes = data.get("pipelines")
+    if not isinstance(pipes, dict) or not pipes:
+        raise _err(path, "pipelines", "a sweep needs pipelines = { label = \"scenario\", ... }")
+    scenarios = {}
+    for label, name in pipes.items():
+        p = SCENARIO_DIR / f"{name}.toml"
+        if not p.is_file():
+            raise _err(path, f"pipelines.{label}", f"unknown scenario '{name}'")
+        scenarios[label] = load_scenario(p, fmu_dir)
+    stop = data.get("stop")
+    if stop is not None and not (isinstance(stop, (int, float)) and math.isfinite(stop) and stop > 0):
+        raise _err(path, "stop", f"stop must be a positive number, got {stop!r}")
+    sample = data.get("sample", {"kind": "grid"})
+    kind = sample.get("kind", "grid")
+    if kind not in ("grid", "random"):
+        raise _err(path, "sample.kind", f"kind must be grid or random, got {kind!r}")
+    vary = data.get("vary", [])
+    if not vary:
+        raise _err(path, "vary", "a sweep needs at least one [[vary]] entry")
+    for i, v in enumerate(vary):
+        if "targets" in v:                       # several variables scaled by one factor
+            if not (isinstance(v["targets"], list) and v["targets"] and v.get("dist") in ("uniform", "normal")):
+                raise _err(path, f"vary[{i}].targets", "targets = [...] takes dist = uniform or normal")
+            v["target"] = v["targets"][0]
+        key = v.get("name") or v.get("target")
+        if key is None or (v.get("name") and v["name"] not in SPECIAL):
+            raise _err(path, f"vary[{i}]", f"give target = \"comp.var\" or name = one of {', '.join(SPECIAL)}")
+        for target in v.get("targets", [v["target"]] if "target" in v else []):
+            comp, _, var = target.partition(".")
+            for label, sc in scenarios.items():
+                if comp not in sc.components or var not in sc.components[comp].variables:
+                    raise _err(path, f"vary[{i}].target", f"pipeline '{label}' has no '{target}'")
+                if sc.components[comp].variables[var].causality not in ("parameter", "input"):
+                    raise _err(path, f"vary[{i}].target", f"'{target}' is not a parameter or input")
+        if kind == "grid" and not (isinstance(v.get("values"), list) and v["values"]):
+            raise _err(path, f"vary[{i}].values", "a grid needs a non-empty list of values")
+        if kind == "random" and "values" not in v and v.get("dist") not in ("uniform", "normal", "seed"):
+            raise _err(path, f"vary[{i}].dist", "random sampling needs values or dist = uniform, normal or seed")
+    if kind == "grid":
+        keys = [v.get("name") or v["target"] for v in vary]
+        samples = [dict(zip(keys, combo)) for combo in itertools.product(*(v["values"] for v in vary))]
+    else:
+        n, seed = sample.get("n"), sample.get("seed", 0)
+        if not isinstance(n, int) or n < 1:
+            raise _err(path, "sample.n", f"random sampling needs n >= 1, got {n!r}")
+        rng = np.random.default_rng(seed)
+        first = next(iter(scenarios.values()))
+        samples = []
+        for k in range(n):
+            s = {}
+            for v in vary:
+                key = v.get("name") or v["target"]
+                if "values" in v:
+                    s[key] = v["values"][int(rng.integers(len(v["values"])))]
+                elif v["dist"] == "seed":
+                    s[key] = int(seed * 100003 + k)
+                else:
+                    f = rng.uniform(1 - v["spread"], 1 + v["spread"]) if v["dist"] == "uniform" else rng.normal(1, v["spread"])
+                    for target in v.get("targets", [key]):
+                        comp, _, var = target.partition(".")
+                        base = first.components[comp].parameters.get(var, first.components[comp].variables[var].start)
+                        s[target] = float(base) * float(f)
+            samples.append(s)
+    success = data.get("success", {"metric": "min_b3z", "min": 0.0})
+    success = success if isinstance(success, list) else [success]
+    for cond in success:
+        if not isinstance(cond, dict) or "metric" not in cond or not ({"min", "max"} & set(cond)):
+            raise _err(path, "success", "each success condition is { metric = \"...\", min = ..., max = ... }")
+        for label, sc in scenarios.items():
+            if cond["metric"] not in sc.metrics:
+                raise _err(path, "success.metric", f"pipeline '{label}' has no metric '{cond['metric']}'")
+    return Sweep(path.stem, path, data.get("description", ""), {k: sc.path for k, sc in scenarios.items()},
+                 float(stop) if stop is not None else None, samples, success)
+
+
+@lru_cache(maxsize=None)
+def _scenario(path, fmu_dir):
+    return load_scenario(Path(path), fmu_dir)
+
+
+def run_one(task):
+    """One run (in any process): ``(scenario path, fmu dir, overrides, stop)`` -> row dict."""
+    from controller.linear import euler_from_rotation
+    from plant.so3 import exp_so3
+    from .master import run
+    from .results import evaluate
+    path, fmu_dir, overrides, stop = task
+    sc = copy.deepcopy(_scenario(str(path), str(fmu_dir)))
+    if stop is not None:
+        sc.stop = sc.start + round((stop) / sc.step) * sc.step
+    plant = sc.components["plant"] if "plant" in sc.components else None
+    try:
+        if "tilt" in overrides:
+            d = math.radians(overrides.get("direction", 0.0))
+            R = exp_so3(math.radians(overrides["tilt"]) * np.array([math.cos(d), math.sin(d), 0.0]))
+            for i, a in enumerate(euler_from_rotation(R)):
+                plant.parameters[f"theta0[{i + 1}]"] = float(a)
+        for key, value in overrides.items():
+            if key in SPECIAL:
+                continue
+            comp, _, var = key.partition(".")
+            target = sc.components[comp]
+            (target.inputs if var in target.inputs else target.parameters)[var] = value
+        res = run(sc)
+        values, _ = evaluate(res)
+        return {"status": res.status, "message": res.message, **values}
+    except Exception as e:          # a broken run is a row, never a lost sweep
+        return {"status": "exception", "message": f"{type(e).__name__}: {e}"}
+
+
+def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False):
+    """Run every (pipeline, sample); returns ``(rows, seconds)`` with rows in a fixed order."""
+    tasks = [(label, k, (str(path), str(fmu_dir), s, sweep.stop))
+             for label, path in sweep.pipelines.items() for k, s in enumerate(sweep.samples)]
+    t0 = time.perf_counter()
+    args = [t for _, _, t in tasks]
+    if scheduler is not None:
+        from distributed import Client
+        client = scheduler if hasattr(scheduler, "map") else Client(scheduler)
+        outs = _progress(client.gather(client.map(run_one, args, pure=False)), len(args), t0, progress)
+    elif workers == 1:
+        outs = _progress(map(run_one, args), len(args), t0, progress)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx) as pool:
+            outs = _progress(pool.map(run_one, args, chunksize=1), len(args), t0, progress)
+    seconds = time.perf_counter() - t0
+    rows = []
+    for (label, k, (_, _, s, _)), out in zip(tasks, outs):
+        ok = out["status"] in ("ok", "stopped") and all(_meets(out.get(c["metric"]), c) for c in sweep.success)
+        rows.append({"pipeline": label, "run": k, **s, **out, "success": ok})
+    return rows, seconds
+
+
+def _progress(results, n, t0, show):
+    """Collect ``results`` in order, printing the progress every 10 % when ``show``."""
+    import sys
+    out = []
+    for r in results:
+        out.append(r)
+        if show and (len(out) % max(1, n // 10) == 0 or len(out) == n):
+            print(f"  {len(out)}/{n} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    return out
+
+
+def _meets(value, bounds):
+    if value is None or not isinstance(value, (int, float)) or math.isnan(value):
+        return False
+    return (value >= bounds["min"] if "min" in bounds else True) and (value <= bounds["max"] if "max" in bounds else True)
+
+
+def write_sweep(sweep, rows, seconds, out_dir, workers_label):
+    """CSV of every run, JSON summary, figures (region of attraction or distributions)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out / f"{sweep.name}.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, columns)
+        w.writeheader()
+        w.writerows(rows)
+    summary = {"sweep": sweep.name, "description": sweep.description, "runs": len(rows), "seconds": seconds,
+               "runs_per_second": len(rows) / seconds if seconds > 0 else None, "executor": workers_label,
+               "success_rate": {p: float(np.mean([r["success"] for r in rows if r["pipeline"] == p]))
+                                for p in sweep.pipelines},
+               "failed_runs": [{"pipeline": r["pipeline"], "run": r["run"], "status": r["status"], "message": r["message"]}
+                               for r in rows if r["status"] not in ("ok", "stopped")]}
+    figures = []
+    if any("tilt" in r for r in rows):
+        summary["region_of_attraction"] = roa = region_of_attraction(rows, sweep)
+        figures.append(_roa_figure(sweep, roa, out))
+    else:
+        figures.append(_distribution_figure(sweep, rows, out))
+    summary["metrics"] = {p: {k: _stats([r[k] for r in rows if r["pipeline"] == p and r["status"] in ("ok", "stopped")
+                                         and isinstance(r.get(k), float)])
+                              for k in sorted({k for r in rows if r["pipeline"] == p for k, v in r.items()
+                                               if isinstance(v, float) and "." not in k and k not in SPECIAL})}
+                          for p in sweep.pipelines}
+    (out / f"{sweep.name}.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary, figures
+
+
+def _stats(values):
+    v = np.array([x for x in values if math.isfinite(x)])
+    if not v.size:
+        return None
+    return {"mean": float(v.mean()), "p05": float(np.percentile(v, 5)), "p50": float(np.median(v)),
+            "p95": float(np.percentile(v, 95)), "n": int(v.size)}
+
+
+def _distribution_figure(sweep, rows, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    pipes = list(sweep.pipelines)
+    names = [m for m in ("min_b3z", "max_tilt", "effort") if any(m in r for r in rows)]
+    fig, axes = plt.subplots(1, 1 + len(names), figsize=(4 + 4 * len(names), 4), squeeze=False)
+    ax = axes[0, 0]
+    rates = [100 * np.mean([r["success"] for r in rows if r["pipeline"] == p]) for p in pipes]
+    ax.bar(range(len(pipes)), rates, color=[f"C{i}" for i in range(len(pipes))])
+    ax.set_xticks(range(len(pipes)), pipes, rotation=20, fontsize=8)
+    ax.set_ylabel("success rate [%]")
+    for ax, m in zip(axes[0, 1:], names):
+        for i, p in enumerate(pipes):
+            v = [r[m] for r in rows if r["pipeline"] == p and isinstance(r.get(m), float) and math.isfinite(r[m])]
+            if v:
+                ax.hist(v, bins=25, alpha=0.5, color=f"C{i}", label=p)
+        ax.set_xlabel(m)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{sweep.name}: success rate and metric distributions", fontsize=10)
+    fig.tight_layout()
+    path = out / f"{sweep.name}-distributions.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def region_of_attraction(rows, sweep):
+    """{pipeline [+ other grid values]: {direction: largest tilt recovered from with all smaller ones}}."""
+    groups = {}
+    extra = [k for k in rows[0] if "." in k]            # other varied parameters split the maps
+    for r in rows:
+        key = r["pipeline"] + "".join(f" {k}={r[k]}" for k in extra)
+        groups.setdefault(key, {}).setdefault(float(r.get("direction", 0.0)), []).append((float(r["tilt"]), r["success"]))
+    roa = {}
+    for key, by_dir in groups.items():
+        roa[key] = {}
+        for d, pairs in sorted(by_dir.items()):
+            best = 0.0
+            for tilt, ok in sorted(pairs):
+                if not ok:
+                    break
+                best = tilt
+            roa[key][d] = best
+    return roa
+
+
+def _roa_figure(sweep, roa, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig = plt.figure(figsize=(8, 7))
+    ax = fig.add_subplot(111, projection="polar")
+    for e, (key, by_dir) in enumerate(roa.items()):
+        d = np.radians(list(by_dir) + [list(by_dir)[0]])
+        t = list(by_dir.values()) + [list(by_dir.values())[0]]
+        ax.plot(d, t, color=f"C{e % 10}", ls="-" if e < 10 else "--", label=key)
+    ax.set_title(f"{sweep.name}: largest recoverable tilt (deg) by tilt direction", fontsize=10)
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(1.0, 0.0))
+    fig.tight_layout()
+    path = out / f"{sweep.name}-roa.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

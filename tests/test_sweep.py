@@ -1,0 +1,90 @@
+"""Sweeps: identical results serially, on local workers and on a Dask cluster; failures kept."""
+import json
+import sys
+
+import pytest
+
+from scenarios.scenario import ScenarioError
+from scenarios.sweep import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
+
+TINY = """
+description = "tiny"
+stop = 0.2
+pipelines = { smc = "attitude-smc-s2", lqr = "combo-perfect-lqr" }
+success = { metric = "min_b3z", min = 0.0 }
+[sample]
+kind = "grid"
+[[vary]]
+name = "tilt"
+values = [10.0, 70.0]
+[[vary]]
+name = "direction"
+values = [45.0]
+[[vary]]
+target = "plant.m_b"
+values = [12.93, -1.0]
+"""
+
+
+def _same(a, b):
+    return json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory, fmu_dir):
+    path = tmp_path_factory.mktemp("sweep") / "tiny.toml"
+    path.write_text(TINY)
+    return load_sweep(path, fmu_dir)
+
+
+def test_serial_local_workers_and_dask_give_identical_rows(tiny, fmu_dir, capsys):
+    from distributed import Client, LocalCluster
+    serial, t1 = run_sweep(tiny, fmu_dir, workers=1)
+    local, t2 = run_sweep(tiny, fmu_dir, workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        dask, t3 = run_sweep(tiny, fmu_dir, scheduler=client)
+    assert len(serial) == 8 and _same(serial, local) and _same(serial, dask)
+    with capsys.disabled():
+        print(f"\n  tiny sweep, 8 runs: serial {8 / t1:.2f} runs/s, 2 local workers {8 / t2:.2f} runs/s "
+              f"(with process start-up), Dask LocalCluster {8 / t3:.2f} runs/s")
+
+
+def test_failed_runs_are_rows_with_their_error(tiny, fmu_dir, tmp_path):
+    rows, seconds = run_sweep(tiny, fmu_dir, workers=1)
+    bad = [r for r in rows if r["plant.m_b"] == -1.0]
+    assert len(bad) == 4 and all(r["status"] == "error" and "'m_b' must be > 0" in r["message"] for r in bad)
+    assert not any(r["success"] for r in bad)
+    good = {(r["pipeline"], r["tilt"]): r["success"] for r in rows if r["plant.m_b"] == 12.93}
+    assert good[("smc", 10.0)] and good[("lqr", 10.0)]
+    summary, figures = write_sweep(tiny, rows, seconds, tmp_path, "serial")
+    assert len(summary["failed_runs"]) == 4 and (tmp_path / "tiny.csv").read_text().count("\n") == 9
+    assert figures and figures[0].stat().st_size > 10000
+
+
+def test_region_of_attraction_stops_at_the_first_failure():
+    rows = [{"pipeline": "a", "tilt": t, "direction": 0.0, "success": ok}
+            for t, ok in ((0.0, True), (10.0, True), (20.0, False), (30.0, True))]
+    assert region_of_attraction(rows, None) == {"a": {0.0: 10.0}}
+
+
+@pytest.mark.parametrize("text, pattern", [
+    ("pipelines = { a = \"no-such-scenario\" }\n[[vary]]\nname = \"tilt\"\nvalues = [1.0]\n", "unknown scenario"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\ntarget = \"plant.mass\"\nvalues = [1.0]\n", "has no 'plant.mass'"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"yaw\"\nvalues = [1.0]\n", "name = one of tilt, direction"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\n[[vary]]\ntarget = \"plant.m_b\"\ndist = \"uniform\"\nspread = 0.1\n", "needs n >= 1"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\nn = 3\n[[vary]]\ntarget = \"plant.m_b\"\n", "needs values or dist"),
+])
+def test_sweep_spec_errors(tmp_path, fmu_dir, text, pattern):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ScenarioError, match=pattern):
+        load_sweep(p, fmu_dir)
+
+
+def test_shipped_sweeps_validate(fmu_dir):
+    assert len(load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir).samples) == 18 * 12 * 2
+    mc = load_sweep(SWEEP_DIR / "mc-uncertainty.toml", fmu_dir)
+    assert len(mc.samples) == 200 and len(mc.pipelines) == 3
+    j = [(s["plant.j_b[1]"], s["plant.j_b[2]"], s["plant.j_b[3]"]) for s in mc.samples]
+    assert all(a <= b + c and b <= a + c for a, b, c in j)           # one factor keeps them physical
