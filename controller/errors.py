@@ -16,7 +16,6 @@ S^2, with :math:`b_3 = R e_3`:
 
 (5-5) and the last line of the derivation in 5-3-3, as corrected in the errata.
 """
-import math
 
 import numpy as np
 from numba import njit

@@ -26,14 +26,14 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from plant import BallbotModel, BallbotParams
 from plant import dynamics as dyn
-from plant.params import _check_finite, _positive
+from plant.params import _check_finite, _f, _one_of, _positive
 from plant.so3 import cross, mat_t_vec, mat_vec
 
 from .errors import s2_error_rate, s2_errors, sat, sgn, so3_error_rate, so3_errors
@@ -44,10 +44,6 @@ __all__ = ["AttitudeGains", "PlannerParams", "GeometricController", "LAWS", "MAN
 LAWS = ("computed-torque", "sliding-mode")
 MANIFOLDS = ("SO3", "S2")
 SWITCHINGS = ("sgn", "sat")
-
-
-def _f(default, unit, doc):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)
@@ -68,8 +64,7 @@ class AttitudeGains:
 
     def validate(self):
         for name, allowed in (("law", LAWS), ("manifold", MANIFOLDS), ("switching", SWITCHINGS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"parameter '{name}' must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+            _one_of(self, name, allowed)
         _check_finite(self)
         _positive(self, "k_p", "K_d", "alpha_S", "k", "eta", "Delta", "tau_sat")
         return self

@@ -18,13 +18,13 @@ library's blocks at :math:`R_b = I`:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
 from plant import BallbotModel, BallbotParams
-from plant.params import _positive
+from plant.params import _f, _positive
 
 __all__ = ["linear_models", "zoh", "dlqr", "kalman_gain", "euler_from_rotation", "LinearDesign",
            "LqrWeights", "KalmanNoise", "dare_residual", "LqrController"]
@@ -136,10 +136,6 @@ def dare_residual(A, C, Qw, Rv, P):
     APC = A @ P @ C.T
     res = A @ P @ A.T + Qw - APC @ np.linalg.solve(C @ P @ C.T + Rv, APC.T) - P
     return float(np.max(np.abs(res)) / max(1.0, np.max(np.abs(P))))
-
-
-def _f(default, unit, doc):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)

@@ -12,18 +12,14 @@ Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from plant.params import _check_finite
+from plant.params import _check_finite, _f, _one_of
 
 __all__ = ["Reference", "KINDS", "MAX_VERTICES"]
 
 KINDS = ("setpoint", "circle", "segments")
 MAX_VERTICES = 8
-
-
-def _f(default, unit, doc):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)
@@ -39,8 +35,7 @@ class Reference:
     t_delta: float = _f(3.0, "s", "time between two vertices")
 
     def validate(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"parameter 'kind' must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        _one_of(self, "kind", KINDS)
         _check_finite(self)
         if self.kind == "segments":
             if not 2 <= len(self.vertices) <= MAX_VERTICES:

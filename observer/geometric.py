@@ -34,13 +34,13 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from plant import BallbotModel, BallbotParams
 from plant import dynamics as dyn
-from plant.params import _check_finite, _positive
+from plant.params import _check_finite, _f, _one_of, _positive
 from plant.so3 import exp_so3, rot_from_theta
 from plant.system import DEFAULT_H_INT
 from controller.errors import so3_errors
@@ -52,10 +52,6 @@ __all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS"
 KINDS = ("ballbot", "so3")
 FORMS = ("derived", "printed")
 ONES = (1.0, 1.0, 1.0)
-
-
-def _f(default, unit, doc):
-    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)
@@ -76,9 +72,8 @@ class ObserverGains:
     init_from_measurement: bool = _f(False, "-", "start from the first sample: R_hat = R_y, omega_hat_b = omega_y, phi_hat = phi_y")
 
     def validate(self):
-        for name, allowed in (("kind", KINDS), ("form", FORMS)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"parameter '{name}' must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        _one_of(self, "kind", KINDS)
+        _one_of(self, "form", FORMS)
         _check_finite(self)
         _positive(self, "alpha_obs", "L1", "L2", "L3", "L4")
         if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:

@@ -1,10 +1,9 @@
 """Disturbance-torque schedules for the plant's ``tau_dist`` input (the thesis' "push", 5-5-5)."""
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from .params import ZERO3, _check_finite, _length
+from .params import ZERO3, _check_finite, _f, _length, _one_of
 
 __all__ = ["DisturbanceSchedule", "SHAPES"]
 
@@ -19,14 +18,13 @@ class DisturbanceSchedule:
               \text{pulse: } t_0 \le t < t_0 + \Delta t \\ 0 & \text{otherwise} \end{cases}
     """
 
-    shape: str = field(default="none", metadata={"unit": "-", "doc": "none, step or pulse"})
-    start: float = field(default=1.0, metadata={"unit": "s", "doc": "time the torque starts"})
-    duration: float = field(default=0.2, metadata={"unit": "s", "doc": "length of a pulse"})
-    amplitude: tuple = field(default=ZERO3, metadata={"unit": "N.m", "doc": "torque on the body, inertial frame"})
+    shape: str = _f("none", "-", "none, step or pulse")
+    start: float = _f(1.0, "s", "time the torque starts")
+    duration: float = _f(0.2, "s", "length of a pulse")
+    amplitude: tuple = _f(ZERO3, "N.m", "torque on the body, inertial frame")
 
     def validate(self):
-        if self.shape not in SHAPES:
-            raise ValueError(f"parameter 'shape' must be one of {', '.join(SHAPES)}, got {self.shape!r}")
+        _one_of(self, "shape", SHAPES)
         _check_finite(self)
         _length(self, "amplitude", 3)
         if self.shape == "pulse" and not self.duration > 0:

@@ -51,6 +51,11 @@ def _check_finite(obj):
             raise ValueError(f"parameter '{f.name}' must be finite, got {v!r}")
 
 
+def _one_of(obj, name, allowed):
+    if getattr(obj, name) not in allowed:
+        raise ValueError(f"parameter '{name}' must be one of {', '.join(allowed)}, got {getattr(obj, name)!r}")
+
+
 def _positive(obj, *names):
     for n in names:
         v = np.asarray(getattr(obj, n), dtype=float)

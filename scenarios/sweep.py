@@ -25,10 +25,14 @@ Spec::
     [[vary]]
     target = "plant.tau_max"                     # any parameter or constant input
     values = [0.0, 5.0]                          # grid values, or for random sampling:
-    # dist = "uniform", spread = 0.3             #   scenario value x U(1 - spread, 1 + spread)
-    # dist = "normal", spread = 0.1              #   scenario value x N(1, spread)
+    # dist = "uniform", spread = 0.3             #   base x U(1 - spread, 1 + spread)
+    # dist = "normal", spread = 0.1              #   base x N(1, spread)
     # dist = "seed"                              #   a different integer per run
     # targets = ["plant.j_b[1]", "plant.j_b[2]"] # several variables, one factor (dist only)
+
+Every pipeline runs the same samples: the base of a random factor is the value in the *first*
+pipeline's scenario, and the drawn value is set in every pipeline, so all pipelines meet the
+same drawn robots (a pipeline whose scenario has a different value gets the drawn one).
 """
 from __future__ import annotations
 
@@ -38,6 +42,7 @@ import itertools
 import json
 import math
 import os
+import sys
 import time
 import tomllib
 from dataclasses import dataclass
@@ -217,7 +222,6 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False):
 
 def _progress(results, n, t0, show):
     """Collect ``results`` in order, printing the progress every 10 % when ``show``."""
-    import sys
     out = []
     for r in results:
         out.append(r)

@@ -1,7 +1,6 @@
 """FMU state: get/set and serialise capture everything, bit for bit, for every FMU (noise on)."""
 import math
 
-import numpy as np
 import pytest
 from fmpy import read_model_description
 

@@ -6,7 +6,7 @@ import pytest
 import scipy.signal
 
 from conftest import ref_params
-from controller.linear import (KalmanNoise, LinearDesign, LqrWeights, dare_residual, dlqr, euler_from_rotation,
+from controller.linear import (LinearDesign, LqrWeights, dare_residual, dlqr, euler_from_rotation,
                                kalman_gain, linear_models, zoh)
 from plant import PARAMETER_SETS, BallbotModel
 from plant.so3 import rot_from_theta, vee

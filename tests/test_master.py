@@ -1,7 +1,6 @@
 """The co-simulation master: analytic coupling, ZOH semantics, multirate, errors, result files."""
 import csv
 import json
-import math
 
 import numpy as np
 import pytest
@@ -147,7 +146,7 @@ def test_result_files_have_units_metrics_and_figures(tmp_path, fmu_dir):
     from scenarios.scenario import SCENARIO_DIR
     sc = load_scenario(SCENARIO_DIR / "fall-open-loop.toml", fmu_dir)
     res = run(sc)
-    summary = write_results(res, tmp_path)
+    write_results(res, tmp_path)
     with open(tmp_path / "fall-open-loop.csv") as f:
         rows = list(csv.reader(f))
     assert rows[0][0] == "time" and "plant.b3[3]" in rows[0]

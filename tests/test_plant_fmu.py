@@ -103,7 +103,7 @@ def test_non_finite_input_fails_the_step_and_keeps_outputs(fmu_dir):
 
 def test_fallen_turns_true_with_one_warning(fmu_dir):
     f = plant_fmu(fmu_dir, "fall", initial_parameters(THESIS_551))
-    t, h = 0.0, 1e-3
+    h = 1e-3
     for k in range(500):
         f.slave.doStep(k * h, h)
     assert f.get(["fallen"]) == [True]
@@ -116,7 +116,6 @@ def test_custom_wheel_layout(fmu_dir):
     """wheel_layout = custom uses r_hat, u_hat. The omni layout turned by 120 deg about z is the
     same three wheels renumbered (wheel j takes wheel j+1's place), so torques (a, b, c) on it
     must give the default robot's motion under (c, a, b)."""
-    import numpy as np
     from plant import omni_wheel_layout
     from plant.so3 import rot_z
     r, u = omni_wheel_layout(math.pi / 4)

@@ -1,6 +1,5 @@
 """Sweeps: identical results serially, on local workers and on a Dask cluster; failures kept."""
 import json
-import sys
 
 import pytest
 
