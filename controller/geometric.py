@@ -29,12 +29,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from plant import BallbotModel, BallbotParams
-from plant import dynamics as dyn
 from plant.params import _check_finite, _f, _one_of, _positive
-from plant.so3 import cross, mat_t_vec, mat_vec
+from plant.model import solve3
+from plant.so3 import cross
 
 from .errors import s2_error_rate, s2_errors, sat, sgn, so3_error_rate, so3_errors
 
@@ -109,61 +108,28 @@ CONTROLLER_OUTPUTS = (
     + [(f"omega_s_dot_d[{i}]", "rad/s2", f"planned sphere acceleration (5-77), component {i}") for i in (1, 2)])
 
 
-@njit(cache=True)
-def _f_xy(P, bx, by):
-    b3 = np.array([bx, by, math.sqrt(max(0.0, 1.0 - bx * bx - by * by))])
-    return dyn.static_acceleration(P, b3)[:2]
-
-
-@njit(cache=True)
-def invert_static_relation(P, wd, n_iter):
-    r"""Solve :math:`f(b_{3,xy}) = \dot\omega_d` for the upper-half-sphere :math:`b_3` (5-73)-(5-75).
-
-    Starts linearised about upright and re-linearises at each new estimate (Jacobian A by
-    central differences of the model's f); stops after ``n_iter`` steps or when the step is
-    below 1e-12.
-    """
-    b = np.zeros(2)
-    d = 1e-6
-    for _ in range(n_iter):
-        f0 = _f_xy(P, b[0], b[1])
-        A = np.empty((2, 2))
-        A[:, 0] = (_f_xy(P, b[0] + d, b[1]) - _f_xy(P, b[0] - d, b[1])) / (2 * d)
-        A[:, 1] = (_f_xy(P, b[0], b[1] + d) - _f_xy(P, b[0], b[1] - d)) / (2 * d)
-        r = wd - f0
-        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-        step = np.array([A[1, 1] * r[0] - A[0, 1] * r[1], -A[1, 0] * r[0] + A[0, 0] * r[1]]) / det
-        b = b + step                                             # (5-74)
-        nb = math.sqrt(b[0] * b[0] + b[1] * b[1])
-        if nb > 0.999:                                           # stay on the upper half sphere
-            b = b * (0.999 / nb)
-        if abs(step[0]) + abs(step[1]) < 1e-12:
-            break
-    return np.array([b[0], b[1], math.sqrt(max(0.0, 1.0 - b[0] * b[0] - b[1] * b[1]))])   # (5-75)
-
-
-@njit(cache=True)
-def attitude_law(P, W, law, manifold, switching, g, use_friction, Rb, ws, wb, Rd, bd, wd, wd_dot):
+def attitude_law(model, law, manifold, switching, g, use_friction, Rb, ws, wb, Rd, bd, wd, wd_dot):
     """Torque of the attitude law and its diagnostics ``(tau, e_att, e_w, S, V1, V2)``.
 
-    ``law`` 0 = computed torque, 1 = sliding mode; ``manifold`` 0 = SO(3), 1 = S^2;
-    ``switching`` 0 = sgn, 1 = sat; ``g`` = [k_p, K_d(3), alpha, k, eta, Delta].
+    ``model`` is the controller's :class:`plant.BallbotModel`; ``law`` 0 = computed torque,
+    1 = sliding mode; ``manifold`` 0 = SO(3), 1 = S^2; ``switching`` 0 = sgn, 1 = sat;
+    ``g`` = [k_p, K_d(3), alpha, k, eta, Delta].
     """
-    f1, f2, g1, g2 = dyn.partition(P, W, Rb, ws, wb, use_friction)
+    f1, f2, g1, g2 = model.partition(Rb, ws, wb, use_friction)
     kp, Kd, alpha, k, eta, delta = g[0], g[1:4], g[4], g[5], g[6], g[7]
     e_w = wb - wd                                                   # (3-39)
     S = np.zeros(3)
     if manifold == 0:
         V1, e_att = so3_errors(Rb, Rd)
         if law == 0:
-            u = wd_dot - kp * mat_vec(Rb, e_att) - Kd * e_w         # (5-12)
+            u = wd_dot - kp * (Rb @ e_att) - Kd * e_w        # (5-12)
         else:
-            S = alpha * e_att + mat_t_vec(Rb, e_w)                  # (5-32)
+            S = alpha * e_att + Rb.T @ e_w               # (5-32)
             sw = sgn(S) if switching == 0 else sat(S, delta)
-            u = (wd_dot - alpha * mat_vec(Rb, so3_error_rate(Rb, Rd, e_w)) + cross(wb, e_w)
-                 - mat_vec(Rb, eta * sw + k * S))                   # (5-44)
+            u = (wd_dot - alpha * (Rb @ so3_error_rate(Rb, Rd, e_w)) + cross(wb, e_w)
+                 - Rb @ (eta * sw + k * S))                         # (5-44)
     else:
-        b3 = Rb[:, 2].copy()
+        b3 = Rb[:, 2]
         V1, e_att = s2_errors(b3, bd)
         if law == 0:
             u = wd_dot - kp * e_att - Kd * e_w                      # (5-19)
@@ -172,21 +138,20 @@ def attitude_law(P, W, law, manifold, switching, g, use_friction, Rb, ws, wb, Rd
             sw = sgn(S) if switching == 0 else sat(S, delta)
             u = wd_dot - alpha * s2_error_rate(b3, bd, wb, wd) - eta * sw - k * S   # (5-56)
     if law == 0:
-        V2 = kp * V1 + 0.5 * np.sum(e_w * e_w)                      # (5-16), (5-23)
+        V2 = kp * V1 + 0.5 * float(e_w @ e_w)                       # (5-16), (5-23)
     else:
-        V2 = 0.5 * np.sum(S * S)                                    # (5-45), (5-57)
-    tau = dyn.solve3(g2, u - f2)                                    # (5-11)
+        V2 = 0.5 * float(S @ S)                                     # (5-45), (5-57)
+    tau = solve3(g2, u - f2)                                        # (5-11)
     return tau, e_att, e_w, S, V1, V2
 
 
-@njit(cache=True)
 def attitude_from_axis(b3d, b1d):
     r""":math:`R_d = [b_1', b_2', b_{3,d}]`, :math:`b_2' = b_{3,d}\times b_{1,d}/\|\cdot\|`,
     :math:`b_1' = b_2'\times b_{3,d}/\|\cdot\|` (section 5-4; errata: b_2' primed)."""
     b2 = cross(b3d, b1d)
-    b2 = b2 / math.sqrt(np.sum(b2 * b2))
+    b2 = b2 / math.sqrt(float(b2 @ b2))
     b1 = cross(b2, b3d)
-    b1 = b1 / math.sqrt(np.sum(b1 * b1))
+    b1 = b1 / math.sqrt(float(b1 @ b1))
     R = np.empty((3, 3))
     R[:, 0], R[:, 1], R[:, 2] = b1, b2, b3d
     return R
@@ -257,7 +222,7 @@ class GeometricController:
             wd *= self.omega_s_dot_max / n                                            # (5-77)
         elif pl.C_i > 0.0:
             self.integral += e_p * dt          # conditional integration: frozen while saturated
-        return invert_static_relation(self.model.P, wd, pl.n_iter), wd
+        return self.model.invert_static_relation(wd, pl.n_iter), wd
 
     def desired_attitude(self, b3d):
         """R_d = [b1', b2', b3_d] from the heading b1_d (section 5-4, errata)."""
@@ -282,7 +247,7 @@ class GeometricController:
             bd, wd_dot_s = np.array([0.0, 0.0, 1.0]), np.zeros(2)
         Rd = self.desired_attitude(bd) if self.planner.position_control else np.eye(3)
         law, man, sw = self._codes
-        tau, e_att, e_w, S, V1, V2 = attitude_law(self.model.P, self.model.W, law, man, sw, self._g,
+        tau, e_att, e_w, S, V1, V2 = attitude_law(self.model, law, man, sw, self._g,
                                                   self.use_friction, Rb, ws, wb, Rd, bd, zero, zero)
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(bd)) and math.isfinite(V2)):
             # cheap on the fast path: only a non-finite result looks at the inputs

@@ -12,7 +12,6 @@ the measured inertial body rate is :math:`\omega_y = R_y\,\text{gyro}` (6-17).
 import math
 
 import numpy as np
-from numba import njit
 
 from plant.so3 import cross
 
@@ -22,7 +21,6 @@ __all__ = ["triad", "measured_attitude", "PARALLEL_TOL"]
 PARALLEL_TOL = 1e-6
 
 
-@njit(cache=True)
 def triad(v_a, v_m):
     """``(M, ok)``: the frame [a1 a2 a3] of (6-12)-(6-15); ``ok`` is False for a zero reading or
     parallel readings (then M is the identity and must not be used)."""
@@ -43,7 +41,6 @@ def triad(v_a, v_m):
     return M, True
 
 
-@njit(cache=True)
 def measured_attitude(M0, acc, mag):
     """``(R_y, ok)`` with R_y = M(0) M(t)^T (errata to (6-16)); ``M0`` is the calibration triad."""
     M, ok = triad(acc, mag)

@@ -39,10 +39,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from plant import BallbotModel, BallbotParams
-from plant import dynamics as dyn
+from plant import _core as dyn
 from plant.params import _check_finite, _f, _one_of, _positive
 from plant.so3 import exp_so3, rot_from_theta
-from plant.system import DEFAULT_H_INT
+from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
 from controller.errors import so3_errors
 
 from .attitude import measured_attitude, triad
@@ -112,7 +112,7 @@ class GeometricObserver:
         if not use_friction:
             z = (0.0, 0.0, 0.0)
             model = replace(model, D_c1=z, D_v1=z, D_c2=z, D_v2=z)
-        self.model = BallbotModel(replace(model, ripple_amplitude=0.0), fixed_ball=gains.kind == "so3")
+        self.model = BallbotModel(replace(model, ripple_amplitude=0.0, tau_max=0.0), fixed_ball=gains.kind == "so3")
         self.h_int = float(h_int)
         self._warn = warn or logging.getLogger("ballbot.observer").warning
         p = self.model.params
@@ -151,13 +151,15 @@ class GeometricObserver:
         tau = np.asarray(tau, dtype=float)
         tau_dist = np.asarray(tau_dist, dtype=float)
         if self.started:                                                  # prediction
-            status, x = dyn.advance(self.model.P, self.model.W, self.x, tau, tau_dist, h, self.h_int, 0.0)
+            status = self.model.advance(self.x, tau, tau_dist, h, self.h_int, MAX_SUBSTEPS)
             if status & (dyn.ST_TAU_NONFINITE | dyn.ST_DIST_NONFINITE):
                 raise ValueError(f"the observer's torque input is not finite: tau = {tau.tolist()}, "
                                  f"tau_dist = {tau_dist.tolist()}")
+            if status & dyn.ST_TOO_MANY_SUBSTEPS:
+                raise ValueError(f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
+                                 f"internal steps for the period of {h:g} s")
             if status & dyn.ST_STATE_NONFINITE:
                 raise FloatingPointError("the observer's prediction became non-finite")
-            self.x = x
         self.started = True
         R_y, ok = measured_attitude(self.M0, np.asarray(acc, float), np.asarray(mag, float))
         first = not self.started_correcting

@@ -1,18 +1,34 @@
 r"""Model API of the ballbot for simulation and for model-based controllers and observers.
 
-A controller or observer builds its own :class:`BallbotModel` from its own parameter set; model
-mismatch is a different :class:`~plant.params.BallbotParams`, never a copy of this code.
+The equations are implemented once, in C (``plant/csrc/ballbot_model.c``, thesis chapter 4);
+this class is their Python face over :mod:`plant._core`. A controller or observer builds its
+own :class:`BallbotModel` from its own parameter set; model mismatch is a different
+:class:`~plant.params.BallbotParams`, never a copy of this code.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
 
-from . import dynamics as dyn
+from . import _core
+from ._core import lib
 from .params import BallbotParams
 
-__all__ = ["BallbotModel", "pack_params", "wheel_matrix", "static_tilt_acceleration"]
+__all__ = ["BallbotModel", "wheel_matrix", "static_tilt_acceleration", "solve3"]
+
+
+def _a(x):
+    return np.ascontiguousarray(x, dtype=float)
+
+
+def solve3(A, b):
+    """Solve the 3x3 system ``A x = b`` by cofactors (the C core's); a singular ``A`` gives
+    inf/nan, never an exception (a controller's g2 can be singular, Lemma 1)."""
+    x = np.empty(3)
+    lib.bb_solve3(_a(A).ctypes, _a(b).ctypes, x.ctypes.data)
+    return x
 
 
 def wheel_matrix(r_hat, u_hat):
@@ -22,35 +38,21 @@ def wheel_matrix(r_hat, u_hat):
     ----------
     r_hat, u_hat : (n, 3) array_like
         Unit vectors (body frame) from the ball centre to each contact point and along each
-        wheel's force on the ball. Any number and layout of wheels is allowed.
+        wheel's force on the ball; 3 to 8 wheels in any layout whose W has rank 3.
+
+    Raises
+    ------
+    ValueError
+        Naming the vectors at fault (not unit, wrong shape, rank of W below 3).
     """
-    r_hat = np.asarray(r_hat, dtype=float)
-    u_hat = np.asarray(u_hat, dtype=float)
+    r_hat, u_hat = _a(r_hat), _a(u_hat)
     if r_hat.shape != u_hat.shape or r_hat.ndim != 2 or r_hat.shape[1] != 3:
         raise ValueError("wheel vectors r_hat and u_hat must both have shape (n, 3)")
-    for name, v in (("r_hat", r_hat), ("u_hat", u_hat)):
-        if not np.all(np.isfinite(v)) or not np.allclose(np.linalg.norm(v, axis=1), 1.0, atol=1e-9):
-            raise ValueError(f"wheel vectors '{name}' must be unit vectors, got {v.tolist()}")
-    W = np.ascontiguousarray(np.cross(r_hat, u_hat).T)
-    if np.linalg.matrix_rank(W, tol=1e-9) < 3:
-        raise ValueError("wheel vectors 'r_hat', 'u_hat' give an input map W of rank < 3: "
-                         "the wheels cannot torque the sphere about every axis")
+    n = r_hat.shape[0]
+    W = np.zeros((3, n))
+    msg = ctypes.create_string_buffer(256)
+    _core.check(lib.bb_wheel_matrix(r_hat.ctypes.data, u_hat.ctypes.data, n, W.ctypes.data, msg, 256), msg)
     return W
-
-
-def pack_params(p: BallbotParams):
-    """Flat float64 parameter array for the compiled kernels (layout in :mod:`plant.dynamics`)."""
-    P = np.zeros(dyn.N_PARAMS)
-    P[dyn.I_MS], P[dyn.I_MB], P[dyn.I_JS] = p.m_s, p.m_b, p.j_s
-    P[dyn.I_JB:dyn.I_JB + 3] = p.j_b
-    P[dyn.I_L], P[dyn.I_RS], P[dyn.I_RW], P[dyn.I_G] = p.l, p.r_s, p.r_w, p.g
-    P[dyn.I_DC1:dyn.I_DC1 + 3] = p.D_c1
-    P[dyn.I_DV1:dyn.I_DV1 + 3] = p.D_v1
-    P[dyn.I_DC2:dyn.I_DC2 + 3] = p.D_c2
-    P[dyn.I_DV2:dyn.I_DV2 + 3] = p.D_v2
-    P[dyn.I_CW] = p.coulomb_width
-    P[dyn.I_RIPPLE_A], P[dyn.I_RIPPLE_N] = p.ripple_amplitude, p.ripple_switches
-    return P
 
 
 def static_tilt_acceleration(p: BallbotParams, tilt):
@@ -59,7 +61,8 @@ def static_tilt_acceleration(p: BallbotParams, tilt):
     .. math:: |f(b_3)| = \frac{m_b g l \sin\theta}{a + m_b r_s l\cos\theta},
               \quad a = j_s + (m_s + m_b) r_s^2
 
-    This is the thesis' maximum sphere acceleration (5-76) when ``tilt`` is the maximum tilt.
+    This is the thesis' maximum sphere acceleration (5-76) when ``tilt`` is the maximum tilt
+    (rad); an independent check of the C core's :meth:`BallbotModel.static_acceleration`.
     """
     a = p.j_s + (p.m_s + p.m_b) * p.r_s ** 2
     return p.m_b * p.g * p.l * math.sin(tilt) / (a + p.m_b * p.r_s * p.l * math.cos(tilt))
@@ -87,8 +90,9 @@ class BallbotModel:
         if r_hat is None and u_hat is None:
             r_hat, u_hat = params.wheels()
         self.W = wheel_matrix(r_hat, u_hat)
-        self.P = pack_params(params)
-        self.P[dyn.I_FIXED_BALL] = float(self.fixed_ball)
+        #: the C core's model struct (``bb_model``); pass ``ctypes.byref(model.c)`` or :attr:`ref`
+        self.c = _core.model_struct(params, self.W, fixed_ball)
+        self.ref = ctypes.addressof(self.c)
         #: constant c of Lemma 1, (5-9)
         p = params
         self.lemma1_c = p.l * p.m_b * p.r_s / (p.j_s + (p.m_b + p.m_s) * p.r_s ** 2)
@@ -97,10 +101,20 @@ class BallbotModel:
     def n_wheels(self):
         return self.W.shape[1]
 
+    def __getstate__(self):
+        return {"params": self.params, "W": self.W, "fixed_ball": self.fixed_ball, "lemma1_c": self.lemma1_c}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.c = _core.model_struct(self.params, self.W, self.fixed_ball)
+        self.ref = ctypes.addressof(self.c)
+
     # --- blocks of the equations of motion -------------------------------------------------
     def mass_blocks(self, R_b):
         """Return ``M11, M12, M21, M22`` (each 3x3) of :math:`\\bar M`."""
-        m11, M12, M21, M22 = dyn.mass_blocks(self.P, np.ascontiguousarray(R_b, dtype=float))
+        m11, M12, M21, M22 = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+        lib.bb_mass_blocks(self.ref, _a(R_b).ctypes, m11.ctypes.data, M12.ctypes.data,
+                           M21.ctypes.data, M22.ctypes.data)
         return np.diag(m11), M12, M21, M22
 
     def mass_matrix(self, R_b):
@@ -110,21 +124,29 @@ class BallbotModel:
 
     def bias(self, R_b, omega_s, omega_b):
         r"""Coriolis/centrifugal vector :math:`\bar C\dot q_r`, shape (6,)."""
-        h1, h2 = dyn.bias_terms(self.P, _m(R_b), _v(omega_s), _v(omega_b))
-        return np.concatenate((h1, h2))
+        h = np.empty(6)
+        lib.bb_bias(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes,
+                    h.ctypes.data, h[3:].ctypes.data)
+        return h
 
     def gravity(self, R_b):
         r"""Gravity vector :math:`\bar G = [0; m_b g\,\rho\times e_3]`, shape (6,)."""
-        return np.concatenate((np.zeros(3), dyn.gravity_body(self.P, _m(R_b)[:, 2].copy())))
+        G = np.zeros(6)
+        lib.bb_gravity_body(self.ref, _a(np.asarray(R_b)[:, 2]).ctypes, G[3:].ctypes.data)
+        return G
 
     def friction(self, omega_s, omega_b):
         """Friction vector :math:`D = [D^{0,s}; D^{0,b}]`, shape (6,)."""
-        return np.concatenate(dyn.friction(self.P, _v(omega_s), _v(omega_b)))
+        D = np.empty(6)
+        lib.bb_friction(self.ref, _a(omega_s).ctypes, _a(omega_b).ctypes, D.ctypes.data,
+                        D[3:].ctypes.data)
+        return D
 
     def input_matrix(self, R_b):
         r""":math:`B = (r_s/r_w)[I; -I] R_b W`, shape (6, n)."""
-        top = (self.params.r_s / self.params.r_w) * (_m(R_b) @ self.W)
-        return np.vstack((top, -top))
+        B = np.empty((6, self.n_wheels))
+        lib.bb_input_matrix(self.ref, _a(R_b).ctypes, B.ctypes.data)
+        return B
 
     def partition(self, R_b, omega_s, omega_b, with_friction=False):
         r"""The split (5-6) of the dynamics: ``f1, f2, g1, g2``.
@@ -132,38 +154,72 @@ class BallbotModel:
         .. math:: \begin{bmatrix} f_1 \\ f_2 \end{bmatrix} = -\bar M^{-1}(\bar C\dot q_r + \bar G [+ D]),
                   \qquad \begin{bmatrix} g_1 \\ g_2 \end{bmatrix} = \bar M^{-1} B
 
-        so that :math:`\dot\omega_s = f_1 + g_1\tau`, :math:`\dot\omega_b = f_2 + g_2\tau`.
+        so that :math:`\dot\omega_s = f_1 + g_1\tau`, :math:`\dot\omega_b = f_2 + g_2\tau`;
+        f1, f2 have shape (3,), g1, g2 shape (3, n).
         """
-        return dyn.partition(self.P, self.W, _m(R_b), _v(omega_s), _v(omega_b), bool(with_friction))
+        n = self.n_wheels
+        f, g = np.empty(6), np.empty((2, 3, n))
+        lib.bb_partition(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes,
+                         int(bool(with_friction)), f.ctypes.data, f[3:].ctypes.data, g.ctypes.data,
+                         g[1].ctypes.data)
+        return f[:3], f[3:], g[0], g[1]
 
     def static_acceleration(self, b3):
         r"""Sphere acceleration holding the body still at axis ``b3``, :math:`f(b_3)` of (5-70)."""
-        return dyn.static_acceleration(self.P, _v(b3))
+        out = np.empty(3)
+        lib.bb_static_acceleration(self.ref, _a(b3).ctypes, out.ctypes.data)
+        return out
+
+    def invert_static_relation(self, omega_s_dot_d, n_iter):
+        r"""The upper-half-sphere :math:`b_3` with :math:`f(b_3)_{xy} = \dot\omega_{s,d}`, (5-73)-(5-75).
+
+        Repeated first-order Taylor steps from upright, re-linearised at each estimate (Jacobian
+        by central differences of f); at most ``n_iter`` steps, fewer once a step is below 1e-12.
+        """
+        b3 = np.empty(3)
+        lib.bb_invert_static_relation(self.ref, _a(omega_s_dot_d).ctypes, int(n_iter), b3.ctypes.data)
+        return b3
 
     def accelerations(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3), phi=None):
         r"""Angular accelerations :math:`(\dot\omega_s, \dot\omega_b)` including friction and ripple."""
-        phi = np.zeros(self.n_wheels) if phi is None else _v(phi)
-        return dyn.accelerations(self.P, self.W, _m(R_b), _v(omega_s), _v(omega_b), phi,
-                                 _v(tau), _v(tau_dist))
+        phi = np.zeros(self.n_wheels) if phi is None else _a(phi)
+        out = np.empty(6)
+        lib.bb_accelerations(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes,
+                             phi.ctypes.data, _a(tau).ctypes, _a(tau_dist).ctypes, out.ctypes.data,
+                             out[3:].ctypes.data)
+        return out[:3], out[3:]
+
+    def pendulum_acceleration(self, R_b, omega_b, tau_dist):
+        r"""The body on the held ball, the 3D pendulum of (6-31)/(6-32):
+        :math:`M_{22}\dot\omega_b + h_2 + G_2 = \tau_{dist}`; returns :math:`\dot\omega_b`."""
+        out = np.empty(3)
+        lib.bb_pendulum_acceleration(self.ref, _a(R_b).ctypes, _a(omega_b).ctypes,
+                                     _a(tau_dist).ctypes, out.ctypes.data)
+        return out
 
     def energy(self, R_b, omega_s, omega_b):
         """Total energy (J): kinetic energy of both bodies plus :math:`m_b g l b_{3,z}`."""
-        return dyn.energy(self.P, _m(R_b), _v(omega_s), _v(omega_b))
+        return lib.bb_energy(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes)
 
     def power(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3)):
         r"""Power of inputs and friction, :math:`\dot q_r^T(B\tau - D) + \tau_{dist}\cdot\omega_b` (W)."""
-        q = np.concatenate((_v(omega_s), _v(omega_b)))
-        return float(q @ (self.input_matrix(R_b) @ _v(tau) - self.friction(omega_s, omega_b))
-                     + _v(tau_dist) @ q[3:])
+        q = np.concatenate((_a(omega_s), _a(omega_b)))
+        return float(q @ (self.input_matrix(R_b) @ _a(tau) - self.friction(omega_s, omega_b))
+                     + _a(tau_dist) @ q[3:])
 
-    def ball_velocity(self, omega_s):
-        r"""Ball-centre velocity :math:`v_k = \tilde r\omega_s` (x, y), (4-32)."""
-        return np.array([self.params.r_s * omega_s[1], -self.params.r_s * omega_s[0]])
+    # --- state and integration -------------------------------------------------------------
+    def initial_state(self, theta0, omega_b0, omega_s0, p0):
+        """State array ``[R_s, R_b, p, omega_s, omega_b, phi]`` with R_s = I, R_b = Rz Ry Rx (theta0)."""
+        x = np.empty(_core.X_PHI + self.n_wheels)
+        lib.bb_initial_state(self.ref, _a(theta0).ctypes, _a(omega_b0).ctypes,
+                             _a(omega_s0).ctypes, _a(p0).ctypes, x.ctypes.data)
+        return x
 
+    def advance(self, x, tau, tau_dist, T, h_max, max_substeps):
+        """Advance the state array ``x`` in place by ``T`` s in equal RKMK4 steps <= ``h_max``.
 
-def _m(R):
-    return np.ascontiguousarray(R, dtype=float)
-
-
-def _v(x):
-    return np.ascontiguousarray(x, dtype=float)
+        Motor torques beyond ``tau_max`` (> 0) are saturated. Returns the C core's status bits
+        (:data:`plant._core.ST_SATURATED` ...); ``x`` is unchanged when an error bit is set.
+        """
+        return lib.bb_advance(self.ref, x.ctypes.data, _a(tau).ctypes, _a(tau_dist).ctypes,
+                              float(T), float(h_max), int(max_substeps))

@@ -6,10 +6,13 @@ message names the offending parameter; the FMU passes the same message to its lo
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
+
+from . import _core
 
 __all__ = ["BallbotParams", "SensorParams", "InitialState", "PARAMETER_SETS", "parameter_set",
            "omni_wheel_layout", "ZERO3"]
@@ -27,17 +30,16 @@ def omni_wheel_layout(alpha):
     Parameters
     ----------
     alpha : float
-        Zenith angle of the contact points (rad); the thesis uses :math:`\pi/4`.
+        Zenith angle of the contact points (rad), in (0, pi/2); the thesis uses :math:`\pi/4`.
 
     Returns
     -------
     r_hat, u_hat : (3, 3) ndarray
         Row ``j`` is :math:`\hat r_j^r` (ball centre to contact point) and :math:`\hat u_j^r`
-        (direction of the wheel's force on the ball), in the body frame.
+        (direction of the wheel's force on the ball), in the body frame (from the C core).
     """
-    s, c, h = math.sin(alpha), math.cos(alpha), math.sqrt(3.0) / 2.0
-    r_hat = np.array([[s, 0.0, c], [-0.5 * s, h * s, c], [-0.5 * s, -h * s, c]])
-    u_hat = np.array([[0.0, 1.0, 0.0], [-h, -0.5, 0.0], [h, -0.5, 0.0]])
+    r_hat, u_hat, msg = np.empty((3, 3)), np.empty((3, 3)), ctypes.create_string_buffer(128)
+    _core.check(_core.lib.bb_omni_layout(float(alpha), r_hat.ctypes.data, u_hat.ctypes.data, msg, 128), msg)
     return r_hat, u_hat
 
 
@@ -102,21 +104,17 @@ class BallbotParams:
     ripple_switches: float = _f(10.0, "1", "contact-row switches per wheel revolution (2 x rollers per row)")
 
     def validate(self):
-        """Raise ``ValueError`` naming the first non-physical parameter; return ``self``."""
+        """Raise ``ValueError`` naming the first non-physical parameter; return ``self``.
+
+        Shapes and finiteness are checked here, the physical rules (positive masses and
+        lengths, the inertia triangle inequality, non-negative friction, ...) by the C core,
+        which the native FMUs share.
+        """
         _check_finite(self)
-        _length(self, "j_b", 3)
-        for n in ("D_c1", "D_v1", "D_c2", "D_v2"):
+        for n in ("j_b", "D_c1", "D_v1", "D_c2", "D_v2"):
             _length(self, n, 3)
-        _positive(self, "m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "coulomb_width",
-                  "ripple_switches")
-        _nonnegative(self, "D_c1", "D_v1", "D_c2", "D_v2", "tau_max", "ripple_amplitude")
-        j = self.j_b
-        for i in range(3):
-            if j[i] > j[(i + 1) % 3] + j[(i + 2) % 3]:
-                raise ValueError(f"parameter 'j_b' violates the triangle inequality: j_b[{i + 1}] = {j[i]} > "
-                                 f"j_b[{(i + 1) % 3 + 1}] + j_b[{(i + 2) % 3 + 1}] = {j[(i + 1) % 3] + j[(i + 2) % 3]}")
-        if not 0.0 < self.alpha < math.pi / 2:
-            raise ValueError(f"parameter 'alpha' must lie in (0, pi/2) rad, got {self.alpha!r}")
+        _core.model_struct(self)
+        omni_wheel_layout(self.alpha)
         return self
 
     def wheels(self):
@@ -149,14 +147,26 @@ class SensorParams:
     seed: int = _f(0, "1", "seed of the sensor-noise generator")
 
     def validate(self):
-        """Raise ``ValueError`` naming the first invalid sensor parameter; return ``self``."""
+        """Raise ``ValueError`` naming the first invalid sensor parameter; return ``self``
+        (shapes and the seed here, the value rules in the C core)."""
         _check_finite(self)
         for n in ("gyro_bias", "acc_bias", "mag_bias", "enc_bias", "mag_field"):
             _length(self, n, 3)
-        _nonnegative(self, "gyro_noise", "acc_noise", "mag_noise", "enc_noise", "enc_quantum", "seed")
-        if np.linalg.norm(self.mag_field) == 0.0:
-            raise ValueError("parameter 'mag_field' must be a non-zero vector")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 63:
+            raise ValueError(f"parameter 'seed' must be an integer in [0, 2**63), got {self.seed!r}")
+        msg = ctypes.create_string_buffer(160)
+        _core.check(_core.lib.bb_sensors_check(3, self.bias().ctypes, self.sigma().ctypes,
+                                               float(self.enc_quantum), np.asarray(self.mag_field, float).ctypes,
+                                               msg, 160), msg)
         return self
+
+    def bias(self):
+        """Biases as the C core lays them out: gyro (3), acc (3), mag (3), enc (one per wheel)."""
+        return np.concatenate([self.gyro_bias, self.acc_bias, self.mag_bias, self.enc_bias]).astype(float)
+
+    def sigma(self):
+        """Noise standard deviations of gyro, acc, mag, enc."""
+        return np.array([self.gyro_noise, self.acc_noise, self.mag_noise, self.enc_noise], dtype=float)
 
     @property
     def noisy(self):

@@ -5,20 +5,22 @@ below are the project's standard signal names (README, "Signals").
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 
 import numpy as np
 
-from . import dynamics as dyn
+from . import _core
+from ._core import lib
 from .model import BallbotModel
 from .params import BallbotParams, InitialState, SensorParams
-from .sensors import N_NOISE, fill_outputs
-from .so3 import rot_from_theta
 
 __all__ = ["BallbotPlant", "INPUTS", "OUTPUTS", "STATE_SIGNALS", "DEFAULT_H_INT"]
 
 #: default internal integration step (s); see docs/benchmarks.md for accuracy and speed
 DEFAULT_H_INT = 1e-3
+#: most internal steps in one advance: a smaller h_int for the step is an error, not a hang
+MAX_SUBSTEPS = 100_000
 
 
 def _vec(name, n, unit, doc):
@@ -86,54 +88,60 @@ class BallbotPlant:
         self.initial = initial.validate()
         self.h_int = float(h_int)
         self._warn = warn or logging.getLogger("ballbot.plant").warning
+        n = self.model.n_wheels
+        self._c_sensors = _core.CSensors()
         s = self.sensors
-        self._bias = np.concatenate([s.gyro_bias, s.acc_bias, s.mag_bias, s.enc_bias]).astype(float)
-        self._sigma = np.array([s.gyro_noise, s.acc_noise, s.mag_noise, s.enc_noise])
-        self._m_hat = np.asarray(s.mag_field, dtype=float) / np.linalg.norm(s.mag_field)
-        self.y = np.zeros(len(OUTPUTS))
-        self._no_noise = np.zeros(N_NOISE)
+        bias = np.concatenate([s.bias(), np.zeros(max(0, n - 3))])
+        lib.bb_sensors_init(ctypes.byref(self._c_sensors), n, bias.ctypes.data, s.sigma().ctypes,
+                            float(s.enc_quantum), np.asarray(s.mag_field, float).ctypes)
+        self.y = np.zeros(41 + n)
         self.reset()
 
     # --- state ---------------------------------------------------------------------------
     def reset(self):
         """Return to the initial state and reseed the noise generator."""
         ini = self.initial
-        x = np.zeros(dyn.X_PHI + self.model.n_wheels)
-        x[dyn.X_RS:dyn.X_RS + 9] = np.eye(3).ravel()
-        x[dyn.X_RB:dyn.X_RB + 9] = rot_from_theta(np.asarray(ini.theta0, dtype=float)).ravel()
-        x[dyn.X_P:dyn.X_P + 2] = ini.p0
-        x[dyn.X_WS:dyn.X_WS + 3] = ini.omega_s0
-        x[dyn.X_WB:dyn.X_WB + 3] = ini.omega_b0
-        self.x = x
+        self.x = self.model.initial_state(ini.theta0, ini.omega_b0, ini.omega_s0, ini.p0)
         self.t = 0.0
-        self.rng = np.random.default_rng(self.sensors.seed)
+        #: state of the sensor-noise generator (xoshiro256**, four 64-bit words)
+        self.rng = np.zeros(4, dtype=np.uint64)
+        lib.bb_rng_seed(self.rng.ctypes.data, int(self.sensors.seed))
         self.warned = set()
         self._update_outputs()
 
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_c_sensors"] = bytes(self._c_sensors)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._c_sensors = _core.CSensors.from_buffer_copy(state["_c_sensors"])
+
     @property
     def R_b(self):
-        return self.x[dyn.X_RB:dyn.X_RB + 9].reshape(3, 3)
+        return self.x[_core.X_RB:_core.X_RB + 9].reshape(3, 3)
 
     @property
     def R_s(self):
-        return self.x[dyn.X_RS:dyn.X_RS + 9].reshape(3, 3)
+        return self.x[_core.X_RS:_core.X_RS + 9].reshape(3, 3)
 
     @property
     def omega_s(self):
-        return self.x[dyn.X_WS:dyn.X_WS + 3]
+        return self.x[_core.X_WS:_core.X_WS + 3]
 
     @property
     def omega_b(self):
-        return self.x[dyn.X_WB:dyn.X_WB + 3]
+        return self.x[_core.X_WB:_core.X_WB + 3]
 
     @property
     def phi(self):
-        return self.x[dyn.X_PHI:]
+        return self.x[_core.X_PHI:]
 
     @property
     def fallen(self):
         """True while the body is below horizontal (:math:`b_{3,z} < 0`)."""
-        return bool(self.x[dyn.X_RB + 8] < 0.0)
+        return bool(self.x[_core.X_RB + 8] < 0.0)
 
     def output(self, name):
         """Value of one output by its standard name."""
@@ -142,36 +150,41 @@ class BallbotPlant:
     # --- simulation ------------------------------------------------------------------------
     def advance(self, h, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0)):
         """Integrate over ``h`` seconds with ``tau`` (N m, per wheel) and ``tau_dist`` (N m,
-        inertial) held constant.
+        inertial) held constant, in RKMK4 steps no longer than ``h_int``.
 
         Raises
         ------
         ValueError
-            For a non-finite input or a non-positive step; the state is left unchanged.
+            For a non-finite input, a non-positive step, or a step needing more than
+            :data:`MAX_SUBSTEPS` internal steps; the state is left unchanged.
         FloatingPointError
             If the integration produced a non-finite state (the state is left unchanged).
         """
         if not (h > 0 and np.isfinite(h)):
             raise ValueError(f"step size must be > 0 and finite, got {h!r}")
-        tau = np.asarray(tau, dtype=float)
-        tau_dist = np.asarray(tau_dist, dtype=float)
-        status, x = dyn.advance(self.model.P, self.model.W, self.x, tau, tau_dist, float(h),
-                                self.h_int, self.model.params.tau_max)
-        if status & (dyn.ST_TAU_NONFINITE | dyn.ST_DIST_NONFINITE):
-            name = "tau" if status & dyn.ST_TAU_NONFINITE else "tau_dist"
+        tau = np.ascontiguousarray(tau, dtype=float)
+        tau_dist = np.ascontiguousarray(tau_dist, dtype=float)
+        if tau.shape != (self.model.n_wheels,) or tau_dist.shape != (3,):
+            raise ValueError(f"input 'tau' needs {self.model.n_wheels} and 'tau_dist' 3 values, got "
+                             f"{tau.tolist()} and {tau_dist.tolist()}")
+        status = self.model.advance(self.x, tau, tau_dist, h, self.h_int, MAX_SUBSTEPS)
+        if status & (_core.ST_TAU_NONFINITE | _core.ST_DIST_NONFINITE):
+            name = "tau" if status & _core.ST_TAU_NONFINITE else "tau_dist"
             bad = tau if name == "tau" else tau_dist
             raise ValueError(f"input '{name}' is not finite: {bad.tolist()} at t = {self.t:.6g} s")
-        if status & dyn.ST_STATE_NONFINITE:
+        if status & _core.ST_TOO_MANY_SUBSTEPS:
+            raise ValueError(f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
+                             f"internal steps for the step of {h:g} s")
+        if status & _core.ST_STATE_NONFINITE:
             raise FloatingPointError(f"the plant state became non-finite during [{self.t:.6g}, "
                                      f"{self.t + h:.6g}] s; reduce h_int or check the inputs")
-        if status & dyn.ST_SATURATED:
+        if status & _core.ST_SATURATED:
             self._warn_once("tau_max", f"motor torque {tau.tolist()} N.m saturated at tau_max = "
                                        f"{self.model.params.tau_max} N.m (t = {self.t:.6g} s; warned once)")
-        self.x = x
         self.t += h
         self._update_outputs()
-        if self.x[dyn.X_RB + 8] < 0.0:
-            self._warn_once("fallen", f"the body is below horizontal (b3z = {self.x[dyn.X_RB + 8]:.3f}) "
+        if self.x[_core.X_RB + 8] < 0.0:
+            self._warn_once("fallen", f"the body is below horizontal (b3z = {self.x[_core.X_RB + 8]:.3f}) "
                                       f"at t = {self.t:.6g} s")
 
     def _warn_once(self, key, msg):
@@ -180,6 +193,5 @@ class BallbotPlant:
             self._warn(msg)
 
     def _update_outputs(self):
-        z = self.rng.standard_normal(N_NOISE) if self.sensors.noisy else self._no_noise
-        fill_outputs(self.model.P, self.x, self._m_hat, self._bias, self._sigma,
-                     self.sensors.enc_quantum, z, self.y)
+        lib.bb_fill_outputs(self.model.ref, ctypes.byref(self._c_sensors), self.rng.ctypes.data,
+                            self.x.ctypes.data, self.y.ctypes.data)

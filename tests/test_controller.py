@@ -6,8 +6,7 @@ import pytest
 
 from conftest import random_rotation
 from controller.errors import s2_error_rate, s2_errors, sat, sgn, so3_error_rate, so3_errors
-from controller.geometric import (AttitudeGains, GeometricController, PlannerParams,
-                                  invert_static_relation)
+from controller.geometric import AttitudeGains, GeometricController, PlannerParams
 from plant import PARAMETER_SETS, BallbotModel, static_tilt_acceleration
 from plant.so3 import exp_so3, hat
 
@@ -99,7 +98,7 @@ def test_planner_inversion_and_maximum_acceleration():
     """(5-74) inverts f exactly; omega_s_dot_max = |f(b3_max)| = 54.5510 rad/s^2 (5-5-6)."""
     model = BallbotModel(NOMINAL)
     for wd in ([10.0, 0.0], [0.0, -30.0], [20.0, 35.0], [-50.0, 10.0]):
-        b3 = invert_static_relation(model.P, np.array(wd), 5)
+        b3 = model.invert_static_relation(np.array(wd), 5)
         assert b3[2] > 0 and np.linalg.norm(b3) == pytest.approx(1.0)
         np.testing.assert_allclose(model.static_acceleration(b3), [*wd, 0.0], atol=1e-8)
     ctrl = GeometricController(planner=PlannerParams(position_control=True, max_tilt=math.pi / 4))

@@ -334,7 +334,6 @@ def test_fixed_ball_is_the_3d_pendulum_of_6_31():
     """With the ball held, the body obeys (6-31) in the body frame with J about the pivot."""
     rng = np.random.default_rng(20)
     model = BallbotModel(NOMINAL, fixed_ball=True)
-    from plant import dynamics as dyn
     p = NOMINAL
     J = np.diag(p.j_b) + p.m_b * p.l ** 2 * np.diag([1.0, 1.0, 0.0])
     pb = np.array([0.0, 0.0, p.l])
@@ -343,7 +342,7 @@ def test_fixed_ball_is_the_3d_pendulum_of_6_31():
         wb = R.T @ w
         wdot_b = np.linalg.solve(J, np.cross(J @ wb, wb) - p.m_b * p.g * np.cross(pb, R.T @ [0, 0, 1])
                                  + R.T @ tau)                                            # (6-31)
-        np.testing.assert_allclose(dyn.pendulum_acceleration(model.P, R, w, tau), R @ wdot_b, atol=1e-12)
+        np.testing.assert_allclose(model.pendulum_acceleration(R, w, tau), R @ wdot_b, atol=1e-12)
     pend = BallbotPlant(initial=InitialState(theta0=(-0.7, 1.05, -1.9), omega_b0=(0.2, 0.1, 0.05)),
                         fixed_ball=True, warn=lambda m: None)
     E0 = pend.output("energy")
