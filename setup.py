@@ -4,12 +4,13 @@ The library (``plant/libballbot.so``, ``.dylib``, ``ballbot.dll``) has no Python
 Python package loads it with ctypes (``plant/_core.py``). Everything else is in pyproject.toml.
 """
 import sys
+from pathlib import Path
 
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
 #: the one set of C flags of the model core, also used for the native FMUs (fmus/native/build.py)
-CFLAGS = ["-O2", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden"]
+CFLAGS = (Path(__file__).parent / "plant" / "csrc" / "cflags.txt").read_text().split()
 
 
 class BuildSharedLibrary(build_ext):
@@ -24,7 +25,10 @@ class BuildSharedLibrary(build_ext):
         return "/".join(package.split(".") + [name]) if package else name
 
 
-setup(ext_modules=[Extension("plant.libballbot", sources=["plant/csrc/ballbot_model.c", "plant/csrc/ballbot_sensors.c"],
-                             include_dirs=["plant/csrc"], extra_compile_args=CFLAGS,
+#: the model core and the control kernels that use it (controller/csrc), in one library
+SOURCES = ["plant/csrc/ballbot_model.c", "plant/csrc/ballbot_sensors.c", "controller/csrc/geometric_control.c"]
+
+setup(ext_modules=[Extension("plant.libballbot", sources=SOURCES, include_dirs=["plant/csrc", "controller/csrc"],
+                             extra_compile_args=CFLAGS,
                              libraries=[] if sys.platform == "win32" else ["m"])],
       cmdclass={"build_ext": BuildSharedLibrary})

@@ -17,37 +17,46 @@ S^2, with :math:`b_3 = R e_3`:
 (5-5) and the last line of the derivation in 5-3-3, as corrected in the errata.
 """
 
+import ctypes
+
 import numpy as np
 
-from plant.so3 import cross, vee
+from ._core import lib
 
 __all__ = ["so3_errors", "so3_error_rate", "s2_errors", "s2_error_rate", "sgn", "sat"]
 
 
+def _a(x):
+    return np.ascontiguousarray(x, dtype=float)
+
+
 def so3_errors(R, Rd):
-    """Return ``(phi, e_R)`` of (3-35), (3-36) for (3, 3) rotations ``R`` and ``Rd``."""
-    Re = Rd.T @ R                                       # (3-34)
-    phi = 0.5 * (3.0 - (Re[0, 0] + Re[1, 1] + Re[2, 2]))  # (3-35)
-    e_R = 0.5 * vee(Re - Re.T)                          # (3-36)
-    return float(phi), e_R
+    """Return ``(phi, e_R)`` of (3-35), (3-36) for (3, 3) rotations ``R`` and ``Rd`` (C kernel)."""
+    phi, e_R = ctypes.c_double(), np.empty(3)
+    lib.bb_so3_errors(_a(R).ctypes, _a(Rd).ctypes, ctypes.byref(phi), e_R.ctypes)
+    return phi.value, e_R
 
 
 def so3_error_rate(R, Rd, e_w):
     r"""Time derivative of e_R for the inertial rate error ``e_w`` (errata to 5-3-3):
     :math:`\dot e_R = \tfrac12(\operatorname{tr}(R_e) I - R_e^T) R^T e_\omega`."""
-    Re = Rd.T @ R
-    ew_b = R.T @ e_w                                    # body-frame rate error R^T e_w
-    return 0.5 * (np.trace(Re) * ew_b - Re.T @ ew_b)
+    out = np.empty(3)
+    lib.bb_so3_error_rate(_a(R).ctypes, _a(Rd).ctypes, _a(e_w).ctypes, out.ctypes)
+    return out
 
 
 def s2_errors(b3, bd):
     """Return ``(phi, e_b3)`` of (5-2) and (5-5) (errata: e_b3 = b_d x b3)."""
-    return 1.0 - float(bd[0] * b3[0] + bd[1] * b3[1] + bd[2] * b3[2]), cross(bd, b3)
+    phi, e = ctypes.c_double(), np.empty(3)
+    lib.bb_s2_errors(_a(b3).ctypes, _a(bd).ctypes, ctypes.byref(phi), e.ctypes)
+    return phi.value, e
 
 
 def s2_error_rate(b3, bd, w, wd):
     """Time derivative of e_b3 for body rate ``w`` and desired rate ``wd`` (both inertial)."""
-    return cross(b3, cross(bd, wd)) - cross(bd, cross(b3, w))
+    out = np.empty(3)
+    lib.bb_s2_error_rate(_a(b3).ctypes, _a(bd).ctypes, _a(w).ctypes, _a(wd).ctypes, out.ctypes)
+    return out
 
 
 def sgn(x):

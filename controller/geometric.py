@@ -24,6 +24,7 @@ steps (5-73, 5-74) on the upper half sphere (5-75); optional heading :math:`b_{1
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 from dataclasses import dataclass
@@ -32,10 +33,8 @@ import numpy as np
 
 from plant import BallbotModel, BallbotParams
 from plant.params import _check_finite, _f, _one_of, _positive
-from plant.model import solve3
-from plant.so3 import cross
 
-from .errors import s2_error_rate, s2_errors, sat, sgn, so3_error_rate, so3_errors
+from ._core import GC_IN, GC_OUT, CGeometricParams, lib
 
 __all__ = ["AttitudeGains", "PlannerParams", "GeometricController", "LAWS", "MANIFOLDS", "SWITCHINGS",
            "CONTROLLER_OUTPUTS"]
@@ -108,55 +107,6 @@ CONTROLLER_OUTPUTS = (
     + [(f"omega_s_dot_d[{i}]", "rad/s2", f"planned sphere acceleration (5-77), component {i}") for i in (1, 2)])
 
 
-def attitude_law(model, law, manifold, switching, g, use_friction, Rb, ws, wb, Rd, bd, wd, wd_dot):
-    """Torque of the attitude law and its diagnostics ``(tau, e_att, e_w, S, V1, V2)``.
-
-    ``model`` is the controller's :class:`plant.BallbotModel`; ``law`` 0 = computed torque,
-    1 = sliding mode; ``manifold`` 0 = SO(3), 1 = S^2; ``switching`` 0 = sgn, 1 = sat;
-    ``g`` = [k_p, K_d(3), alpha, k, eta, Delta].
-    """
-    f1, f2, g1, g2 = model.partition(Rb, ws, wb, use_friction)
-    kp, Kd, alpha, k, eta, delta = g[0], g[1:4], g[4], g[5], g[6], g[7]
-    e_w = wb - wd                                                   # (3-39)
-    S = np.zeros(3)
-    if manifold == 0:
-        V1, e_att = so3_errors(Rb, Rd)
-        if law == 0:
-            u = wd_dot - kp * (Rb @ e_att) - Kd * e_w        # (5-12)
-        else:
-            S = alpha * e_att + Rb.T @ e_w               # (5-32)
-            sw = sgn(S) if switching == 0 else sat(S, delta)
-            u = (wd_dot - alpha * (Rb @ so3_error_rate(Rb, Rd, e_w)) + cross(wb, e_w)
-                 - Rb @ (eta * sw + k * S))                         # (5-44)
-    else:
-        b3 = Rb[:, 2]
-        V1, e_att = s2_errors(b3, bd)
-        if law == 0:
-            u = wd_dot - kp * e_att - Kd * e_w                      # (5-19)
-        else:
-            S = alpha * e_att + e_w                                 # (5-46)
-            sw = sgn(S) if switching == 0 else sat(S, delta)
-            u = wd_dot - alpha * s2_error_rate(b3, bd, wb, wd) - eta * sw - k * S   # (5-56)
-    if law == 0:
-        V2 = kp * V1 + 0.5 * float(e_w @ e_w)                       # (5-16), (5-23)
-    else:
-        V2 = 0.5 * float(S @ S)                                     # (5-45), (5-57)
-    tau = solve3(g2, u - f2)                                        # (5-11)
-    return tau, e_att, e_w, S, V1, V2
-
-
-def attitude_from_axis(b3d, b1d):
-    r""":math:`R_d = [b_1', b_2', b_{3,d}]`, :math:`b_2' = b_{3,d}\times b_{1,d}/\|\cdot\|`,
-    :math:`b_1' = b_2'\times b_{3,d}/\|\cdot\|` (section 5-4; errata: b_2' primed)."""
-    b2 = cross(b3d, b1d)
-    b2 = b2 / math.sqrt(float(b2 @ b2))
-    b1 = cross(b2, b3d)
-    b1 = b1 / math.sqrt(float(b1 @ b1))
-    R = np.empty((3, 3))
-    R[:, 0], R[:, 1], R[:, 2] = b1, b2, b3d
-    return R
-
-
 class GeometricController:
     """Geometric attitude controller with the optional shape-space position planner.
 
@@ -185,91 +135,94 @@ class GeometricController:
         self.model = BallbotModel(model)
         self.use_friction = bool(use_friction)
         self._warn = warn or logging.getLogger("ballbot.controller").warning
-        g = self.gains
-        self._codes = (LAWS.index(g.law), MANIFOLDS.index(g.manifold), SWITCHINGS.index(g.switching))
-        self._g = np.array([g.k_p, *g.K_d, g.alpha_S, g.k, g.eta, g.Delta])
         tilt = self.planner.max_tilt
         #: the maximum sphere acceleration of (5-76), |f(b3_max)| with b3_max at max_tilt
         self.omega_s_dot_max = float(np.linalg.norm(
             self.model.static_acceleration(np.array([math.sin(tilt), 0.0, math.cos(tilt)]))))
-        h = np.asarray(self.planner.heading, dtype=float)
-        self._heading = h / np.linalg.norm(h)
+        self._in = np.zeros(GC_IN)
         self.reset()
+
+    def _c_params(self):
+        """The law, gains and planner as the C kernel's ``bb_geometric_params``."""
+        g, pl = self.gains, self.planner
+        h = np.asarray(pl.heading, dtype=float)
+        return CGeometricParams(
+            law=LAWS.index(g.law), manifold=MANIFOLDS.index(g.manifold), switching=SWITCHINGS.index(g.switching),
+            use_friction=int(self.use_friction), position_control=int(pl.position_control), n_iter=pl.n_iter,
+            k_p=g.k_p, K_d=tuple(g.K_d), alpha=g.alpha_S, k=g.k, eta=g.eta, Delta=g.Delta, C_p=pl.C_p, C_d=pl.C_d,
+            C_i=pl.C_i, omega_s_dot_max=self.omega_s_dot_max, heading=tuple(h / np.linalg.norm(h)))
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in ("_c", "_args")}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind()
 
     def reset(self):
         """Clear the integral state, the flags and the one-time warnings."""
         self.integral = np.zeros(2)
-        self.y = np.zeros(len(CONTROLLER_OUTPUTS))     # before the first sample: no torque,
-        self.y[5] = 1.0                                 # b_d = e3
+        self.y = np.zeros(GC_OUT)        # before the first sample: no torque,
+        self.y[5] = 1.0                  # b_d = e3
         self.saturated = False
         self.out_of_domain = False
         self.warned = set()
+        self._bind()
+
+    def _bind(self):
+        """The C parameter struct and the addresses of the arrays the kernel reads and writes."""
+        self._c = self._c_params()
+        self._args = (self.model.ref, ctypes.addressof(self._c), self._in.ctypes.data, self.integral.ctypes.data,
+                      self.y.ctypes.data)
 
     def _warn_once(self, key, msg):
         if key not in self.warned:
             self.warned.add(key)
             self._warn(msg)
 
-    def plan(self, p, v, p_ref, v_ref, a_ref, dt):
-        """Desired body axis and sphere acceleration from the position reference (5-63)-(5-77)."""
-        pl, rs = self.planner, self.model.params.r_s
-        e_p = np.asarray(p, dtype=float) - p_ref
-        vdot = -pl.C_p * e_p - pl.C_d * (np.asarray(v, dtype=float) - v_ref) + a_ref - pl.C_i * self.integral  # (5-63)
-        wd = np.array([-vdot[1] / rs, vdot[0] / rs])                                  # (5-67)
-        n = float(np.hypot(wd[0], wd[1]))
-        limited = n > self.omega_s_dot_max
-        if limited:
-            wd *= self.omega_s_dot_max / n                                            # (5-77)
-        elif pl.C_i > 0.0:
-            self.integral += e_p * dt          # conditional integration: frozen while saturated
-        return self.model.invert_static_relation(wd, pl.n_iter), wd
-
     def desired_attitude(self, b3d):
         """R_d = [b1', b2', b3_d] from the heading b1_d (section 5-4, errata)."""
-        return attitude_from_axis(np.ascontiguousarray(b3d, dtype=float), self._heading)
+        Rd = np.empty((3, 3))
+        lib.bb_attitude_from_axis(np.ascontiguousarray(b3d, dtype=float).ctypes, ctypes.byref(self._c.heading),
+                                  Rd.ctypes)
+        return Rd
 
     def update(self, R_b, omega_b, omega_s, p=(0.0, 0.0), v=(0.0, 0.0), p_ref=(0.0, 0.0),
                v_ref=(0.0, 0.0), a_ref=(0.0, 0.0), dt=1e-3):
         """One sample: returns the motor torques (N m) and fills :attr:`y` (diagnostics).
 
+        The planner (5-63)-(5-77) gives b_d from the position reference (if ``position_control``),
+        the attitude law the torque; both in one call of the C kernel (controller/csrc).
         Outside the domain of Lemma 1 (b3z <= 0) the law is still evaluated but the flag
         ``out_of_domain`` is raised with a warning; a non-finite torque (g2 singular) becomes
         zero, and any torque beyond ``tau_sat`` is clipped, each with a flag and a warning.
         """
-        Rb = np.ascontiguousarray(R_b, dtype=float)
-        ws = np.ascontiguousarray(omega_s, dtype=float)
-        wb = np.ascontiguousarray(omega_b, dtype=float)
-        zero = np.zeros(3)
-        if self.planner.position_control:
-            bd, wd_dot_s = self.plan(p, v, np.asarray(p_ref, float), np.asarray(v_ref, float),
-                                     np.asarray(a_ref, float), dt)
-        else:
-            bd, wd_dot_s = np.array([0.0, 0.0, 1.0]), np.zeros(2)
-        Rd = self.desired_attitude(bd) if self.planner.position_control else np.eye(3)
-        law, man, sw = self._codes
-        tau, e_att, e_w, S, V1, V2 = attitude_law(self.model, law, man, sw, self._g,
-                                                  self.use_friction, Rb, ws, wb, Rd, bd, zero, zero)
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(bd)) and math.isfinite(V2)):
+        x = self._in
+        x[0:9] = np.ravel(R_b)
+        x[9:12], x[12:15] = omega_s, omega_b
+        x[15:17], x[17:19], x[19:21], x[21:23], x[23:25] = p, v, p_ref, v_ref, a_ref
+        x[25] = dt
+        finite = lib.bb_geometric_update(*self._args)
+        tau = self.y[0:3]
+        if not finite:
             # cheap on the fast path: only a non-finite result looks at the inputs
-            for name, value in (("R_b", Rb), ("omega_b", wb), ("omega_s", ws), ("p", p), ("v", v),
-                                ("p_ref", p_ref), ("v_ref", v_ref), ("a_ref", a_ref)):
-                if not np.all(np.isfinite(value)):
-                    raise ValueError(f"input '{name}' of the controller is not finite: {np.asarray(value).tolist()}")
-        self.out_of_domain = bool(Rb[2, 2] <= 0.0)
+            for name, sl in (("R_b", slice(0, 9)), ("omega_s", slice(9, 12)), ("omega_b", slice(12, 15)),
+                             ("p", slice(15, 17)), ("v", slice(17, 19)), ("p_ref", slice(19, 21)),
+                             ("v_ref", slice(21, 23)), ("a_ref", slice(23, 25))):
+                if not np.all(np.isfinite(x[sl])):
+                    raise ValueError(f"input '{name}' of the controller is not finite: {x[sl].tolist()}")
+        self.out_of_domain = float(x[8]) <= 0.0
         if self.out_of_domain:
-            self._warn_once("domain", f"b3z = {Rb[2, 2]:.3f} <= 0: outside the domain of Lemma 1; the torque "
+            self._warn_once("domain", f"b3z = {x[8]:.3f} <= 0: outside the domain of Lemma 1; the torque "
                                       "is kept finite and within tau_sat, and the flag out_of_domain is raised")
         if not np.all(np.isfinite(tau)):
             self._warn_once("nonfinite", "the attitude law gave a non-finite torque (g2 singular); output set to 0")
-            tau = np.zeros(3)
+            tau[:] = 0.0
             self.out_of_domain = True
         lim = self.gains.tau_sat
-        self.saturated = bool(np.any(np.abs(tau) > lim))
+        t0, t1, t2 = tau.tolist()
+        self.saturated = max(abs(t0), abs(t1), abs(t2)) > lim
         if self.saturated:
             self._warn_once("tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)")
-            tau = np.clip(tau, -lim, lim)
-        y = self.y
-        y[0:3], y[3:6], y[6:9], y[9:12], y[12:15] = tau, bd, e_att, e_w, S
-        y[15], y[16] = V1, V2
-        y[17:19] = wd_dot_s
-        return tau
+            np.clip(tau, -lim, lim, out=tau)
+        return tau.copy()

@@ -1,4 +1,10 @@
-"""Build every FMU of the project into one folder (default ``build/fmus``)."""
+"""Build every FMU of the project into one folder (default ``build/fmus``).
+
+The plant FMUs (BallbotPlant, Pendulum3D) are native C, built by :mod:`fmus.native.build` (FMI 2
+here, FMI 3 in ``fmi3/``); the controllers, observers and sources are pythonfmu FMUs that ship
+the library packages they import, with the compiled model library of each platform they have a
+binary for (linux64: the one ``pip install`` built; win64: cross-compiled with zig).
+"""
 from __future__ import annotations
 
 import argparse
@@ -14,13 +20,11 @@ ROOT = Path(__file__).resolve().parents[1]
 #: FMU scripts (in fmus/): the library packages each ships in its resources, and whether it
 #: accepts any communication step (the LQR and the Kalman filter are designed for one period)
 FMUS = {
-    "ballbot_plant.py": (("plant", "fmus"), True),
     "disturbance_schedule.py": (("plant", "fmus"), True),
     "reference_generator.py": (("plant", "controller", "fmus"), True),
     "geometric_controller.py": (("plant", "controller", "fmus"), True),
     "perfect_observer.py": (("plant", "fmus"), True),
     "geometric_observer.py": (("plant", "controller", "observer", "fmus"), True),
-    "pendulum.py": (("plant", "fmus"), True),
     "lqr_controller.py": (("plant", "controller", "observer", "fmus"), False),
     "kalman_observer.py": (("plant", "controller", "observer", "fmus"), False),
 }
@@ -56,7 +60,20 @@ def install_shim(fmu, shim):
     tmp.replace(fmu)
 
 
-def build_fmu(script, packages, dest, shim=None, variable_step=True):
+def compile_windows_model_library(out_dir):
+    """The model library (setup.py's sources) as ``ballbot.dll`` for the win64 binary of the pythonfmu
+    FMUs, cross-compiled with zig cc."""
+    from fmus.native.build import CORE, CORE_CFLAGS, compiler
+    out = Path(out_dir) / "win64" / "ballbot.dll"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    control = ROOT / "controller" / "csrc"
+    sources = sorted(str(p) for d in (CORE, control) for p in d.glob("*.c"))
+    subprocess.run(compiler("x86_64-windows-gnu") + ["-shared", *CORE_CFLAGS, f"-I{CORE}", f"-I{control}", *sources,
+                   "-o", str(out)], check=True, capture_output=True, cwd=out.parent)
+    return out
+
+
+def build_fmu(script, packages, dest, shim=None, variable_step=True, windows_lib=None):
     """Build one FMU from ``script`` shipping the named ``packages`` (folders under the repo root).
 
     Capability flags: FMU state get/set and serialisation (fmus/_slave.py captures the whole
@@ -67,7 +84,7 @@ def build_fmu(script, packages, dest, shim=None, variable_step=True):
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         shim = shim or compile_shim(tmp)
-        files = [_stage(p, tmp) for p in packages] + [_requirements(packages, tmp)]
+        files = [_stage(p, tmp, windows_lib) for p in packages] + [_requirements(packages, tmp)]
         fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=files,
                                         canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                                         canHandleVariableCommunicationStepSize=variable_step))
@@ -77,32 +94,45 @@ def build_fmu(script, packages, dest, shim=None, variable_step=True):
 
 def _requirements(packages, tmp):
     """resources/requirements.txt for ``pythonfmu deploy``: what the FMU's host Python needs."""
-    req = ["numpy>=1.26", "numba>=0.59"] + (["scipy>=1.10"] if "controller" in packages else [])   # controller/linear.py
+    req = ["numpy>=1.26"] + (["scipy>=1.10"] if "controller" in packages else [])   # controller/linear.py
     path = Path(tmp) / "req" / "requirements.txt"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(req) + "\n")
     return path
 
 
-def _stage(package, tmp):
-    """The folder to ship for ``package``: the library packages as they are; of ``fmus`` only the
-    shared adapter base, so that every FMU ships byte-identical copies (fmus/_slave.py checks)."""
-    if package != "fmus":
-        return ROOT / package
-    staged = Path(tmp) / "stage" / "fmus"
-    if not staged.exists():
-        staged.mkdir(parents=True)
-        for name in ("__init__.py", "_slave.py"):
-            shutil.copy2(ROOT / "fmus" / name, staged / name)
+def _stage(package, tmp, windows_lib=None):
+    """The folder to ship for ``package``: its Python files; for ``plant`` also the compiled model
+    library of each platform (``windows_lib``: the win64 DLL); of ``fmus`` only the shared adapter
+    base, so that every FMU ships byte-identical copies (fmus/_slave.py checks)."""
+    staged = Path(tmp) / "stage" / package
+    if staged.exists():
+        return staged
+    staged.mkdir(parents=True)
+    names = ("__init__.py", "_slave.py") if package == "fmus" else [p.name for p in (ROOT / package).glob("*.py")]
+    for name in names:
+        shutil.copy2(ROOT / package / name, staged / name)
+    if package == "plant":
+        from plant._core import library_path
+        shutil.copy2(library_path(), staged / library_path().name)
+        if windows_lib:
+            shutil.copy2(windows_lib, staged / Path(windows_lib).name)
     return staged
 
 
 def build_all(dest=ROOT / "build" / "fmus", names=None):
-    """Build the FMUs named by script stem (default all); returns the list of FMU paths."""
-    with tempfile.TemporaryDirectory() as tmp:
-        shim = compile_shim(tmp)
-        return [build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step)
-                for script, (packages, variable_step) in FMUS.items() if not names or Path(script).stem in names]
+    """Build the FMUs named by script stem or model name (default all); returns the FMU paths."""
+    from fmus.native.build import MODELS, build_native
+    native = [n for n in MODELS if not names or n in names]
+    out = build_native(dest, native) if native else []
+    scripts = {s: v for s, v in FMUS.items() if not names or Path(s).stem in names}
+    if scripts:
+        with tempfile.TemporaryDirectory() as tmp:
+            shim = compile_shim(tmp)
+            dll = compile_windows_model_library(tmp)
+            out += [build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step, dll)
+                    for script, (packages, variable_step) in scripts.items()]
+    return out
 
 
 def main(argv=None):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import math
 
 import numpy as np
 
@@ -107,16 +108,24 @@ class BallbotPlant:
         self.rng = np.zeros(4, dtype=np.uint64)
         lib.bb_rng_seed(self.rng.ctypes.data, int(self.sensors.seed))
         self.warned = set()
+        self._bind()
         self._update_outputs()
 
+    def _bind(self):
+        """Addresses of the arrays the C core reads and writes (x, y, inputs, noise state)."""
+        self._u = np.zeros(self.model.n_wheels + 3)          # tau, tau_dist as handed to the core
+        self._p = (self.model.ref, self.x.ctypes.data, self._u.ctypes.data, self._u[self.model.n_wheels:].ctypes.data,
+                   ctypes.addressof(self._c_sensors), self.rng.ctypes.data, self.y.ctypes.data)
+
     def __getstate__(self):
-        state = dict(self.__dict__)
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_p", "_u")}
         state["_c_sensors"] = bytes(self._c_sensors)
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._c_sensors = _core.CSensors.from_buffer_copy(state["_c_sensors"])
+        self._bind()
 
     @property
     def R_b(self):
@@ -160,14 +169,15 @@ class BallbotPlant:
         FloatingPointError
             If the integration produced a non-finite state (the state is left unchanged).
         """
-        if not (h > 0 and np.isfinite(h)):
+        if not (h > 0 and math.isfinite(h)):
             raise ValueError(f"step size must be > 0 and finite, got {h!r}")
-        tau = np.ascontiguousarray(tau, dtype=float)
-        tau_dist = np.ascontiguousarray(tau_dist, dtype=float)
-        if tau.shape != (self.model.n_wheels,) or tau_dist.shape != (3,):
-            raise ValueError(f"input 'tau' needs {self.model.n_wheels} and 'tau_dist' 3 values, got "
-                             f"{tau.tolist()} and {tau_dist.tolist()}")
-        status = self.model.advance(self.x, tau, tau_dist, h, self.h_int, MAX_SUBSTEPS)
+        n, u = self.model.n_wheels, self._u
+        if len(tau) != n or len(tau_dist) != 3:
+            raise ValueError(f"input 'tau' needs {n} and 'tau_dist' 3 values, got {list(tau)} and {list(tau_dist)}")
+        u[:n], u[n:] = tau, tau_dist
+        model, x, pu, pd, _, _, _ = self._p
+        status = lib.bb_advance(model, x, pu, pd, float(h), self.h_int, MAX_SUBSTEPS)
+        tau, tau_dist = u[:n], u[n:]
         if status & (_core.ST_TAU_NONFINITE | _core.ST_DIST_NONFINITE):
             name = "tau" if status & _core.ST_TAU_NONFINITE else "tau_dist"
             bad = tau if name == "tau" else tau_dist
@@ -193,5 +203,5 @@ class BallbotPlant:
             self._warn(msg)
 
     def _update_outputs(self):
-        lib.bb_fill_outputs(self.model.ref, ctypes.byref(self._c_sensors), self.rng.ctypes.data,
-                            self.x.ctypes.data, self.y.ctypes.data)
+        model, x, _, _, sensors, rng, y = self._p
+        lib.bb_fill_outputs(model, sensors, rng, x, y)

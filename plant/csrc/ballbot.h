@@ -21,10 +21,12 @@
 extern "C" {
 #endif
 
-#if defined(_WIN32)
-#  define BB_API __declspec(dllexport)
-#else
-#  define BB_API __attribute__((visibility("default")))
+#ifndef BB_API          /* exported from the Python binding's library; -DBB_API= inside an FMU */
+#  if defined(_WIN32)
+#    define BB_API __declspec(dllexport)
+#  else
+#    define BB_API __attribute__((visibility("default")))
+#  endif
 #endif
 
 #define BB_VERSION 1           /* bumped whenever the model's equations or layouts change */

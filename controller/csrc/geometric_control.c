@@ -1,0 +1,188 @@
+/* Geometric attitude control and the shape-space planner; declarations and references in
+ * geometric_control.h. Standard signs of sgn and of e_b3 as in the errata. */
+#include "geometric_control.h"
+
+#include <math.h>
+#include <string.h>
+
+static void cross(const double a[3], const double b[3], double out[3])
+{
+    double x = a[1] * b[2] - a[2] * b[1], y = a[2] * b[0] - a[0] * b[2], z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+
+static double dot(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+static void mat_vec(const double A[9], const double v[3], double out[3])
+{
+    double r[3];
+    for (int i = 0; i < 3; i++) r[i] = A[3 * i] * v[0] + A[3 * i + 1] * v[1] + A[3 * i + 2] * v[2];
+    memcpy(out, r, sizeof r);
+}
+
+static void mat_t_vec(const double A[9], const double v[3], double out[3])
+{
+    double r[3];
+    for (int i = 0; i < 3; i++) r[i] = A[i] * v[0] + A[3 + i] * v[1] + A[6 + i] * v[2];
+    memcpy(out, r, sizeof r);
+}
+
+static void error_rotation(const double R[9], const double Rd[9], double Re[9])
+{
+    for (int i = 0; i < 3; i++)                                   /* R_e = R_d^T R (3-34) */
+        for (int j = 0; j < 3; j++) Re[3 * i + j] = Rd[i] * R[j] + Rd[3 + i] * R[3 + j] + Rd[6 + i] * R[6 + j];
+}
+
+void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3])
+{
+    double Re[9];
+    error_rotation(R, Rd, Re);
+    *phi = 0.5 * (3.0 - (Re[0] + Re[4] + Re[8]));                  /* (3-35) */
+    e_R[0] = 0.5 * (Re[7] - Re[5]);                                /* e_R = 1/2 (R_e - R_e^T)^vee (3-36) */
+    e_R[1] = 0.5 * (Re[2] - Re[6]);
+    e_R[2] = 0.5 * (Re[3] - Re[1]);
+}
+
+void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3])
+{
+    /* e_R' = 1/2 (tr(R_e) I - R_e^T) R^T e_w (errata to 5-3-3) */
+    double Re[9], ew_b[3], t[3];
+    error_rotation(R, Rd, Re);
+    mat_t_vec(R, e_w, ew_b);
+    mat_t_vec(Re, ew_b, t);
+    double tr = Re[0] + Re[4] + Re[8];
+    for (int i = 0; i < 3; i++) out[i] = 0.5 * (tr * ew_b[i] - t[i]);
+}
+
+void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3])
+{
+    *phi = 1.0 - dot(bd, b3);                                      /* (5-2) */
+    cross(bd, b3, e_b3);                                           /* e_b3 = b_d x b3 (5-5, errata) */
+}
+
+void bb_s2_error_rate(const double b3[3], const double bd[3], const double w[3], const double wd[3], double out[3])
+{
+    /* e_b3' = b3~ b_d~ w_d - b_d~ b3~ w (5-3-3, errata) */
+    double a[3], b[3], c[3], d[3];
+    cross(bd, wd, a);
+    cross(b3, a, b);
+    cross(b3, w, c);
+    cross(bd, c, d);
+    for (int i = 0; i < 3; i++) out[i] = b[i] - d[i];
+}
+
+void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9])
+{
+    /* R_d = [b1', b2', b3_d], b2' = b3_d x b1_d / |.|, b1' = b2' x b3_d / |.| (section 5-4, errata) */
+    double b1[3], b2[3];
+    cross(b3d, b1d, b2);
+    double n2 = sqrt(dot(b2, b2));
+    for (int i = 0; i < 3; i++) b2[i] /= n2;
+    cross(b2, b3d, b1);
+    double n1 = sqrt(dot(b1, b1));
+    for (int i = 0; i < 3; i++) {
+        b1[i] /= n1;
+        Rd[3 * i] = b1[i];
+        Rd[3 * i + 1] = b2[i];
+        Rd[3 * i + 2] = b3d[i];
+    }
+}
+
+static double switch_fn(const bb_geometric_params *g, double s)
+{
+    if (g->switching == 0) return s > 0.0 ? 1.0 : (s < 0.0 ? -1.0 : 0.0);     /* standard sgn (errata to 5-41) */
+    double y = s / g->Delta;                                                    /* sat, boundary layer (5-58) */
+    return y > 1.0 ? 1.0 : (y < -1.0 ? -1.0 : y);
+}
+
+void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, const double Rb[9], const double ws[3],
+                     const double wb[3], const double Rd[9], const double bd[3], const double wd[3],
+                     const double wd_dot[3], double out[14])
+{
+    /* out: tau (3), e_att (3), e_w (3), S (3), V1, V2 */
+    double f1[3], f2[3], g1[3 * BB_MAX_WHEELS], g2[3 * BB_MAX_WHEELS];
+    bb_partition(m, Rb, ws, wb, g->use_friction, f1, f2, g1, g2);
+    double e_w[3], e_att[3], S[3] = {0.0, 0.0, 0.0}, u[3], V1, t[3], q[3];
+    for (int i = 0; i < 3; i++) e_w[i] = wb[i] - wd[i];                         /* (3-39) */
+    if (g->manifold == 0) {
+        bb_so3_errors(Rb, Rd, &V1, e_att);
+        if (g->law == 0) {
+            mat_vec(Rb, e_att, t);
+            for (int i = 0; i < 3; i++) u[i] = wd_dot[i] - g->k_p * t[i] - g->K_d[i] * e_w[i];      /* (5-12) */
+        } else {
+            mat_t_vec(Rb, e_w, t);
+            for (int i = 0; i < 3; i++) S[i] = g->alpha * e_att[i] + t[i];                        /* (5-32) */
+            double r[3], c[3], sw[3];
+            bb_so3_error_rate(Rb, Rd, e_w, q);
+            mat_vec(Rb, q, r);
+            cross(wb, e_w, c);
+            for (int i = 0; i < 3; i++) sw[i] = g->eta * switch_fn(g, S[i]) + g->k * S[i];
+            mat_vec(Rb, sw, t);
+            for (int i = 0; i < 3; i++) u[i] = wd_dot[i] - g->alpha * r[i] + c[i] - t[i];          /* (5-44) */
+        }
+    } else {
+        double b3[3] = {Rb[2], Rb[5], Rb[8]};
+        bb_s2_errors(b3, bd, &V1, e_att);
+        if (g->law == 0) {
+            for (int i = 0; i < 3; i++) u[i] = wd_dot[i] - g->k_p * e_att[i] - g->K_d[i] * e_w[i]; /* (5-19) */
+        } else {
+            for (int i = 0; i < 3; i++) S[i] = g->alpha * e_att[i] + e_w[i];                       /* (5-46) */
+            bb_s2_error_rate(b3, bd, wb, wd, q);
+            for (int i = 0; i < 3; i++)
+                u[i] = wd_dot[i] - g->alpha * q[i] - g->eta * switch_fn(g, S[i]) - g->k * S[i];    /* (5-56) */
+        }
+    }
+    double V2 = g->law == 0 ? g->k_p * V1 + 0.5 * dot(e_w, e_w)                   /* (5-16), (5-23) */
+                            : 0.5 * dot(S, S);                                    /* (5-45), (5-57) */
+    for (int i = 0; i < 3; i++) t[i] = u[i] - f2[i];
+    bb_solve3(g2, t, out);                                                        /* tau = g2^-1 (u - f2) (5-11) */
+    memcpy(out + 3, e_att, sizeof e_att);
+    memcpy(out + 6, e_w, sizeof e_w);
+    memcpy(out + 9, S, sizeof S);
+    out[12] = V1;
+    out[13] = V2;
+}
+
+void bb_plan(const bb_model *m, const bb_geometric_params *g, const double p[2], const double v[2],
+             const double p_ref[2], const double v_ref[2], const double a_ref[2], double dt, double integral[2],
+             double b3d[3], double wd[2])
+{
+    double e_p[2], vdot[2];
+    for (int i = 0; i < 2; i++) {
+        e_p[i] = p[i] - p_ref[i];
+        vdot[i] = -g->C_p * e_p[i] - g->C_d * (v[i] - v_ref[i]) + a_ref[i] - g->C_i * integral[i];   /* (5-63) */
+    }
+    wd[0] = -vdot[1] / m->r_s;                                                    /* (5-67) */
+    wd[1] = vdot[0] / m->r_s;
+    double n = hypot(wd[0], wd[1]);
+    if (n > g->omega_s_dot_max) {
+        wd[0] *= g->omega_s_dot_max / n;                                          /* (5-77) */
+        wd[1] *= g->omega_s_dot_max / n;
+    } else if (g->C_i > 0.0) {
+        integral[0] += e_p[0] * dt;                 /* conditional integration: frozen while saturated */
+        integral[1] += e_p[1] * dt;
+    }
+    bb_invert_static_relation(m, wd, g->n_iter, b3d);                             /* (5-73)-(5-75) */
+}
+
+int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],
+                        double integral[2], double y[BB_GC_OUT])
+{
+    const double *Rb = in, *ws = in + 9, *wb = in + 12, *p = in + 15, *v = in + 17, *p_ref = in + 19,
+                 *v_ref = in + 21, *a_ref = in + 23;
+    double bd[3] = {0.0, 0.0, 1.0}, wd_s[2] = {0.0, 0.0}, Rd[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    double zero[3] = {0.0, 0.0, 0.0}, law[14];
+    if (g->position_control) {
+        bb_plan(m, g, p, v, p_ref, v_ref, a_ref, in[25], integral, bd, wd_s);
+        bb_attitude_from_axis(bd, g->heading, Rd);
+    }
+    bb_attitude_law(m, g, Rb, ws, wb, Rd, bd, zero, zero, law);   /* the planner gives omega_d = omega_d' = 0 */
+    memcpy(y, law, 3 * sizeof(double));                           /* tau */
+    memcpy(y + 3, bd, sizeof bd);
+    memcpy(y + 6, law + 3, 11 * sizeof(double));                  /* e_att, e_omega, S, V1, V2 */
+    y[17] = wd_s[0];
+    y[18] = wd_s[1];
+    for (int i = 0; i < BB_GC_OUT; i++)
+        if (!isfinite(y[i])) return 0;
+    return 1;
+}

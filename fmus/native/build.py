@@ -1,0 +1,536 @@
+"""Build the native (Python-free) plant FMUs from one C source: FMI 2.0 and FMI 3.0.
+
+One declaration of the variables (:func:`variables`, from the library's parameter dataclasses
+and signal tables, which carry units and descriptions) gives ``config.h`` (value references,
+storage offsets, start values), both model descriptions and ``documentation/index.html``. The
+C sources are the model core (``plant/csrc``), the FMI layer (``fmu.c``), the model part
+(``plant_fmu.c``) and one file per FMI version (``fmi2.c``, ``fmi3.c``).
+
+Binaries: the host's C compiler for Linux; Windows and macOS cross-compiled with zig
+(``python -m ziglang cc``, the ``ziglang`` package from PyPI). The FMU also ships
+``sources/`` so that a tool can build it for another platform (docs/other-tools.md).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import html
+import math
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, indent, tostring
+
+from plant import PARAMETER_SETS, BallbotParams, InitialState, SensorParams
+from plant.system import DEFAULT_H_INT, INPUTS, MAX_SUBSTEPS, OUTPUTS
+
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+CORE = ROOT / "plant" / "csrc"
+#: the C flags of the model core (setup.py reads the same file), plus hidden core symbols in an FMU
+CORE_CFLAGS = (CORE / "cflags.txt").read_text().split()
+CFLAGS = CORE_CFLAGS + ["-DBB_API="]
+SOURCES = {"core": [CORE / "ballbot.h", CORE / "ballbot_model.c", CORE / "ballbot_sensors.c"],
+           "layer": [HERE / "fmu.h", HERE / "fmu.c", HERE / "plant_fmu.c"]}
+#: binaries folder -> zig target (None: the host compiler), per FMI version
+PLATFORMS = {2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},
+             3: {"x86_64-linux": None, "x86_64-windows": "x86_64-windows-gnu", "x86_64-darwin": "x86_64-macos",
+                 "aarch64-darwin": "aarch64-macos"}}
+EXT = {"linux": ".so", "windows": ".dll", "darwin": ".dylib"}
+PI_2 = math.pi / 2
+
+#: physical bounds written as min/max (the C core enforces the strict ones: > 0)
+BOUNDS = {**{n: (0.0, None) for n in ("m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "D_c1", "D_v1", "D_c2",
+                                      "D_v2", "coulomb_width", "tau_max", "ripple_amplitude", "ripple_switches",
+                                      "gyro_noise", "acc_noise", "mag_noise", "enc_noise", "enc_quantum", "h_int",
+                                      "seed")},
+          "alpha": (0.0, PI_2)}
+#: names the model part (plant_fmu.c) looks up; absent ones get offset -1
+KNOWN = ("fmu_error", "m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "alpha", "D_c1", "D_v1", "D_c2", "D_v2",
+         "coulomb_width", "tau_max", "ripple_amplitude", "ripple_switches", "gyro_noise", "acc_noise",
+         "mag_noise", "enc_noise", "gyro_bias", "acc_bias", "mag_bias", "enc_bias", "enc_quantum", "mag_field",
+         "seed", "theta0", "omega_b0", "omega_s0", "p0", "h_int", "wheel_layout", "r_hat", "u_hat", "tau",
+         "tau_dist", "fallen")
+
+
+@dataclass
+class Var:
+    """One scalar variable (FMI 2 granularity); FMI 3 groups ``name[i]`` / ``name[i,j]`` into arrays."""
+
+    name: str
+    type: str            # Real, Integer, Boolean, String
+    causality: str       # parameter, input, output, local
+    unit: str | None
+    description: str
+    start: object = None
+    offset: int = 0
+
+    @property
+    def base(self):
+        return self.name.split("[")[0]
+
+    @property
+    def index(self):
+        m = re.search(r"\[([\d,]+)\]$", self.name)
+        return tuple(int(i) for i in m.group(1).split(",")) if m else ()
+
+
+@dataclass
+class Model:
+    """What differs between the two plant FMUs."""
+
+    name: str
+    description: str
+    fixed_ball: bool
+    variables: list
+
+
+def _dataclass_vars(instance, exclude=()):
+    out = []
+    for f in dataclasses.fields(instance):
+        if f.name in exclude:
+            continue
+        v, unit, doc = getattr(instance, f.name), f.metadata["unit"], f.metadata["doc"]
+        if isinstance(v, tuple):
+            out += [Var(f"{f.name}[{i + 1}]", "Real", "parameter", unit, f"{doc} ({i + 1})", float(x))
+                    for i, x in enumerate(v)]
+        elif isinstance(v, int) and not isinstance(v, bool):
+            out.append(Var(f.name, "Integer", "parameter", None, doc, v))
+        else:
+            out.append(Var(f.name, "Real", "parameter", unit, doc, float(v)))
+    return out
+
+
+def variables(pendulum):
+    """The variables of BallbotPlant (``pendulum`` False) or Pendulum3D, in value-reference order:
+    the same names, units, causality and order as the earlier pythonfmu FMUs."""
+    out = [Var("fmu_error", "Boolean", "local", None, "true once the FMU has reported an error (the reason is in "
+               "its log)", False)]
+    out += _dataclass_vars(BallbotParams(), ("tau_max", "ripple_amplitude", "ripple_switches", "alpha")
+                           if pendulum else ())
+    out += _dataclass_vars(SensorParams())
+    out += _dataclass_vars(InitialState(), ("omega_s0", "p0") if pendulum else ())
+    out.append(Var("h_int", "Real", "parameter", "s", "maximum internal integration step (RKMK4)", DEFAULT_H_INT))
+    if not pendulum:
+        from plant import omni_wheel_layout
+        out.append(Var("wheel_layout", "String", "parameter", None,
+                       "omni3: three omni-wheels at alpha; custom: the vectors r_hat, u_hat", "omni3"))
+        for name, vectors, doc in zip(("r_hat", "u_hat"), omni_wheel_layout(BallbotParams().alpha),
+                                      ("ball centre to contact point", "force direction on the ball")):
+            out += [Var(f"{name}[{j + 1},{i + 1}]", "Real", "parameter", "1",
+                        f"custom layout: wheel {j + 1} unit vector, {doc} (body frame), component {i + 1}",
+                        float(vectors[j][i])) for j in range(3) for i in range(3)]
+    out += [Var(n, "Real", "input", u, d, 0.0) for n, u, d in INPUTS if not pendulum or n.startswith("tau_dist")]
+    keep = ("R_b", "omega_b", "b3", "gyro", "acc", "mag", "energy")
+    out += [Var(n, "Real", "output", u, d, 0.0) for n, u, d in OUTPUTS if not pendulum or n.split("[")[0] in keep]
+    if not pendulum:
+        out.append(Var("fallen", "Boolean", "output", None, "body below horizontal (b3z < 0)", False))
+    n_str = 0
+    offset = 0
+    for v in out:
+        if v.type == "String":
+            v.offset, n_str = n_str, n_str + 1
+        else:
+            v.offset, offset = offset, offset + 1
+    return out
+
+
+MODELS = {
+    "BallbotPlant": Model("BallbotPlant", "Coordinate-free 3D ballbot plant (thesis ch. 4) with gyroscope, "
+                          "accelerometer, magnetometer and encoders (sec. 6-1); native C, no Python", False,
+                          variables(False)),
+    "Pendulum3D": Model("Pendulum3D", "3D pendulum (thesis 6-31/6-32): the ballbot body about a fixed pivot, with "
+                        "its sensors; native C, no Python", True, variables(True)),
+}
+
+
+def fmi3_groups(vs):
+    """FMI 3 variables: consecutive ``name[i]`` / ``name[i,j]`` scalars as one array each."""
+    groups = []
+    for v in vs:
+        if groups and v.index and groups[-1][0].base == v.base:
+            groups[-1].append(v)
+        else:
+            groups.append([v])
+    return groups
+
+
+def _shape(group):
+    idx = [v.index for v in group]
+    return tuple(max(i[k] for i in idx) for k in range(len(idx[0]))) if idx[0] else ()
+
+
+# --- config.h ----------------------------------------------------------------------------------
+def _c_causality(c):
+    return {"parameter": "C_PARAMETER", "input": "C_INPUT", "output": "C_OUTPUT", "local": "C_LOCAL",
+            "independent": "C_INDEPENDENT"}[c]
+
+
+def _c_type(t):
+    return {"Real": "T_REAL", "Integer": "T_INT", "Boolean": "T_BOOL", "String": "T_STRING"}[t]
+
+
+def config_h(model, tokens):
+    vs = model.variables
+    first = {}
+    for v in vs:
+        first.setdefault(v.base, v.offset)
+    numeric = [v for v in vs if v.type != "String"]
+    strings = [v for v in vs if v.type == "String"]
+    outputs = [v for v in vs if v.causality == "output" and v.type == "Real"]
+    y_index = {n: i for i, (n, _, _) in enumerate(OUTPUTS)}
+    assert [v.offset for v in outputs] == list(range(outputs[0].offset, outputs[0].offset + len(outputs)))
+    lines = [f"/* {model.name}: variables of the native FMU, written by fmus/native/build.py from the Python",
+             " * library's tables (plant/params.py, plant/system.py). Do not edit. */",
+             "#ifndef BALLBOT_CONFIG_H", "#define BALLBOT_CONFIG_H", "",
+             f'#define MODEL_IDENTIFIER "{model.name}"',
+             f"#define FIXED_BALL {int(model.fixed_ball)}",
+             f"#define MAX_SUBSTEPS {MAX_SUBSTEPS}L",
+             f"#define N_STORE {len(numeric)}", f"#define N_STRINGS {len(strings)}",
+             f"#define N_REAL_OUTPUTS {len(outputs)}", f"#define V_OUTPUTS {outputs[0].offset}",
+             "#if defined(FMI_VERSION) && FMI_VERSION == 3",
+             f'#define INSTANTIATION_TOKEN "{tokens[3]}"', "#else",
+             f'#define INSTANTIATION_TOKEN "{tokens[2]}"', "#endif", "",
+             "/* storage offset of each variable (first element of a vector; -1: not in this model) */"]
+    lines += [f"#define V_{n} {first.get(n, -1)}" for n in KNOWN]
+    lines += ["", "#ifdef CONFIG_MODEL_DATA  /* only the model part (plant_fmu.c) needs these */",
+              "static const double START_VALUES[N_STORE] = {"]
+    lines += [f"    {float(v.start)!r},  /* {v.name} */" for v in numeric]
+    lines += ["};"]
+    if strings:
+        lines += ["static const char *const START_STRINGS[N_STRINGS] = {"
+                  + ", ".join(f'"{v.start}"' for v in strings) + "};"]
+    lines += ["/* index of each real output in the core's output vector (bb_fill_outputs) */",
+              "static const int OUTPUT_Y[N_REAL_OUTPUTS] = {" + ", ".join(str(y_index[v.name]) for v in outputs) + "};",
+              "#endif", "", "/* FMI 2: one variable per scalar, value reference = position */", "#define FMI2_VARIABLES { \\"]
+    lines += [f'    {{{i}, "{v.name}", {_c_type(v.type)}, {_c_causality(v.causality)}, {v.offset}, 1}}, \\'
+              for i, v in enumerate(vs)]
+    lines += ["}", "/* FMI 3: time (0), then one variable per array */", "#define FMI3_VARIABLES { \\",
+              '    {0, "time", T_REAL, C_INDEPENDENT, 0, 1}, \\']
+    lines += [f'    {{{i + 1}, "{g[0].base if g[0].index else g[0].name}", {_c_type(g[0].type)}, '
+              f'{_c_causality(g[0].causality)}, {g[0].offset}, {len(g)}}}, \\'
+              for i, g in enumerate(fmi3_groups(vs))]
+    lines += ["}", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+# --- model descriptions ------------------------------------------------------------------------
+def _units():
+    from fmus._slave import _UNITS
+    return _UNITS
+
+
+def _unit_definitions(root, used):
+    defs = SubElement(root, "UnitDefinitions")
+    for u in sorted(used):
+        unit = SubElement(defs, "Unit", name=u)
+        SubElement(unit, "BaseUnit", {k: str(e) for k, e in _units()[u].items()})
+
+
+def _log_categories(root):
+    cats = SubElement(root, "LogCategories")
+    for name, doc in (("logEvents", "informational messages (with debug logging on)"),
+                      ("logStatusWarning", "warnings (torque saturation, body below horizontal)"),
+                      ("logStatusError", "errors: the call or variable at fault and why")):
+        SubElement(cats, "Category", name=name, description=doc)
+
+
+def _bounds(v):
+    lo, hi = BOUNDS.get(v.base, (None, None))
+    out = {}
+    if lo is not None:
+        out["min"] = repr(lo) if v.type == "Real" else str(int(lo))
+    if hi is not None:
+        out["max"] = repr(hi)
+    if v.base == "seed":
+        out["max"] = "2147483647"
+    return out
+
+
+def _fmt(x):
+    return repr(float(x))
+
+
+def model_description_2(model, token, sources):
+    vs = model.variables
+    root = Element("fmiModelDescription", fmiVersion="2.0", modelName=model.name, guid=token,
+                   description=model.description, author="ballbot-fmi", generationTool="ballbot-fmi (fmus/native)",
+                   variableNamingConvention="structured", numberOfEventIndicators="0")
+    cs = SubElement(root, "CoSimulation", modelIdentifier=model.name, needsExecutionTool="false",
+                    canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
+                    maxOutputDerivativeOrder="0", canRunAsynchronuously="false",
+                    canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="false",
+                    canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    files = SubElement(cs, "SourceFiles")
+    for s in sources:
+        if s.endswith(".c"):
+            SubElement(files, "File", name=s)
+    _unit_definitions(root, {v.unit for v in vs if v.unit})
+    _log_categories(root)
+    SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
+    vendor = SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi")
+    SubElement(vendor, "Outputs", timing="continuous")
+    mv = SubElement(root, "ModelVariables")
+    for i, v in enumerate(vs):
+        attrs = dict(name=v.name, valueReference=str(i), description=v.description, causality=v.causality)
+        if v.causality == "parameter":
+            attrs.update(variability="fixed", initial="exact")
+        elif v.causality == "output":
+            attrs.update(variability="continuous" if v.type == "Real" else "discrete", initial="calculated")
+        elif v.causality == "local":
+            attrs.update(variability="discrete")
+        else:
+            attrs.update(variability="continuous")
+        sv = SubElement(mv, "ScalarVariable", attrs)
+        t = {}
+        if v.causality in ("parameter", "input"):
+            t["start"] = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}[v.type](v.start)
+        if v.unit:
+            t["unit"] = v.unit
+        if v.causality == "parameter":
+            t.update(_bounds(v))
+        SubElement(sv, v.type, t)
+    ms = SubElement(root, "ModelStructure")
+    outs = [i + 1 for i, v in enumerate(vs) if v.causality == "output"]
+    params = " ".join(str(i + 1) for i, v in enumerate(vs) if v.causality == "parameter")
+    node = SubElement(ms, "Outputs")
+    for i in outs:
+        SubElement(node, "Unknown", index=str(i), dependencies="")
+    node = SubElement(ms, "InitialUnknowns")
+    for i in outs:
+        SubElement(node, "Unknown", index=str(i), dependencies=params)
+    return _xml(root)
+
+
+def model_description_3(model, token):
+    vs = model.variables
+    root = Element("fmiModelDescription", fmiVersion="3.0", modelName=model.name, instantiationToken=token,
+                   description=model.description, author="ballbot-fmi", generationTool="ballbot-fmi (fmus/native)",
+                   variableNamingConvention="structured")
+    SubElement(root, "CoSimulation", modelIdentifier=model.name, canHandleVariableCommunicationStepSize="true",
+               canGetAndSetFMUState="true", canSerializeFMUState="true", providesDirectionalDerivatives="false",
+               providesAdjointDerivatives="false", hasEventMode="false", providesIntermediateUpdate="false",
+               canReturnEarlyAfterIntermediateUpdate="false", canBeInstantiatedOnlyOncePerProcess="false")
+    _unit_definitions(root, {v.unit for v in vs if v.unit})
+    _log_categories(root)
+    SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
+    mv = SubElement(root, "ModelVariables")
+    SubElement(mv, "Float64", name="time", valueReference="0", causality="independent", variability="continuous",
+               description="simulation time")
+    tag = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+    groups = fmi3_groups(vs)
+    for vr, g in enumerate(groups, start=1):
+        v = g[0]
+        shape = _shape(g)
+        name = v.base if shape else v.name
+        doc = re.sub(r",? (component|row) \d.*$| \(\d+\)$", "", v.description)
+        attrs = dict(name=name, valueReference=str(vr), description=doc, causality=v.causality)
+        if v.causality == "parameter":
+            attrs.update(variability="fixed", initial="exact")
+        elif v.causality in ("output", "local"):
+            attrs.update(variability="continuous" if v.type == "Real" and v.causality == "output" else "discrete")
+        else:
+            attrs.update(variability="continuous")
+        if v.causality in ("parameter", "input") and v.type != "String":
+            conv = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower()}[v.type]
+            attrs["start"] = " ".join(conv(x.start) for x in g)
+        if v.unit:
+            attrs["unit"] = v.unit
+        if v.causality == "parameter" and v.type != "String":
+            attrs.update(_bounds(v))
+        el = SubElement(mv, tag[v.type], attrs)
+        if v.type == "String":
+            SubElement(el, "Start", value=str(v.start))
+        for n in shape:
+            SubElement(el, "Dimension", start=str(n))
+    ms = SubElement(root, "ModelStructure")
+    for vr, g in enumerate(groups, start=1):
+        if g[0].causality == "output":
+            SubElement(ms, "Output", valueReference=str(vr), dependencies="")
+    for vr, g in enumerate(groups, start=1):
+        if g[0].causality == "output":
+            SubElement(ms, "InitialUnknown", valueReference=str(vr))
+    vendor = SubElement(SubElement(root, "Annotations"), "Annotation", type="ballbot-fmi")
+    SubElement(vendor, "Outputs", timing="continuous")
+    return _xml(root)
+
+
+def build_description_3(model, sources):
+    root = Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = SubElement(root, "BuildConfiguration", modelIdentifier=model.name)
+    fs = SubElement(bc, "SourceFileSet", language="C99", compiler="cc", compilerOptions=" ".join(CFLAGS))
+    for s in sources:
+        if s.endswith(".c"):
+            SubElement(fs, "SourceFile", name=s)
+    SubElement(fs, "PreprocessorDefinition", name="FMI_VERSION", value="3")
+    SubElement(fs, "PreprocessorDefinition", name="BB_API", value="")
+    SubElement(bc, "Library", name="m", description="the C maths library (libm; part of the C runtime elsewhere)")
+    return _xml(root)
+
+
+def _xml(root):
+    indent(root, "  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="unicode") + "\n"
+
+
+# --- documentation -------------------------------------------------------------------------------
+EQUATIONS = [
+    ("reduced equations of motion, mass-matrix blocks M11, M12, M21, M22, bias h = C q̇", "(4-55)"),
+    ("friction D of sphere-body and sphere-floor (Coulomb with a saturation of width coulomb_width, viscous)",
+     "(4-52)–(4-54)"),
+    ("input map B = (r_s/r_w)[I; −I] R_b W, wheel matrix W = [r̂_j × û_j]", "(4-43), (4-48)"),
+    ("partition ω̇_s = f1 + g1 τ, ω̇_b = f2 + g2 τ", "(5-6)"),
+    ("static relation f(b3) = −(M11 + M21)⁻¹ G", "(5-70)"),
+    ("3D pendulum about the held ball centre (Pendulum3D)", "(6-31), (6-32)"),
+    ("gyroscope, accelerometer, magnetometer, encoders", "(6-3), (6-5), (6-6), section 6-1"),
+    ("Runge–Kutta–Munthe-Kaas order 4 on SO(3) × SO(3) × R², exact dexp⁻¹", "chapter 3 (Lie-group integration)"),
+]
+
+
+def documentation(model, fmi_version):
+    vs = model.variables
+    rows = "\n".join(f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.causality}</td><td>{v.type}</td>"
+                     f"<td>{html.escape(v.unit or '')}</td><td>{html.escape(str(v.start) if v.causality in ('parameter', 'input') else '')}</td>"
+                     f"<td>{html.escape(v.description)}</td></tr>" for v in vs)
+    names = [f.name for f in dataclasses.fields(BallbotParams) if isinstance(getattr(BallbotParams(), f.name), (float, tuple))]
+    names = [n for n in names if any(v.base == n for v in vs)]
+    sets = "\n".join("<tr><td><code>" + n + "</code></td>" + "".join(
+        f"<td>{html.escape(str(getattr(p, n)))}</td>" for p in PARAMETER_SETS.values()) + "</tr>" for n in names)
+    eq = "\n".join(f"<li>{html.escape(d)}: thesis {html.escape(n)}</li>" for d, n in EQUATIONS)
+    plats = ", ".join(PLATFORMS[fmi_version])
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{model.name}</title>
+<style>body{{font-family:sans-serif;max-width:70em;margin:2em auto}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #bbb;padding:2px 6px;font-size:90%}}</style></head><body>
+<h1>{model.name} (FMI {fmi_version}.0 co-simulation)</h1>
+<p>{html.escape(model.description)}. From the MSc thesis <em>Geometric control of a ballbot</em> (C. Verdier),
+built by the ballbot-fmi project. The binary is plain C: it needs no Python, no other library than the C runtime
+(with libm) and no resources; the same C model core is the project's Python library.</p>
+<h2>What it models</h2><ul>{eq}</ul>
+<p>Inputs are held over each communication step (zero-order hold); the FMU integrates with RKMK4 in equal
+internal steps no longer than <code>h_int</code>; rotations stay on SO(3) to rounding. Outputs after
+<code>doStep(t, h)</code> are the values at t + h. Vectors are inertial unless the description says body frame;
+<code>R_b[i,j]</code> is row i, column j of the body-to-inertial rotation. Sensor noise is white, drawn per
+communication point from a seeded xoshiro256** generator whose state is part of the FMU state.</p>
+<h2>Errors</h2><p>Every illegal call, illegal argument, non-finite value, parameter out of its physical range
+and internal step count beyond {MAX_SUBSTEPS} returns an error status with a log message (category
+logStatusError) naming the call or variable. FMU states are plain data with a versioned header, checked on
+restore.</p>
+<h2>Parameter sets</h2><p>The thesis' sets (Tables 5-1 and 7-1); the start values are <code>table5-1-nominal</code>.</p>
+<table><tr><th>parameter</th>{''.join(f'<th>{k}</th>' for k in PARAMETER_SETS)}</tr>{sets}</table>
+<h2>Variables</h2>
+<table><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
+{rows}</table>
+<h2>Platforms and sources</h2><p>Binaries: {plats}. <code>sources/</code> holds every C file; build with any C99
+compiler, e.g. <code>cc -shared -fPIC {' '.join(CFLAGS)}{' -DFMI_VERSION=3' if fmi_version == 3 else ''}
+-I sources -I &lt;FMI {fmi_version} headers&gt; sources/*.c -lm -o {model.name}.so</code>.</p>
+</body></html>
+"""
+
+
+# --- compile and package -------------------------------------------------------------------------
+def fmi_headers(fmi_version):
+    """Folder of the FMI headers (shipped with fmpy, the project's FMI library)."""
+    import fmpy
+    d = Path(fmpy.__file__).parent / "c-code"
+    if not (d / f"fmi{fmi_version}Functions.h").exists():
+        raise RuntimeError(f"FMI {fmi_version} headers not found in {d}")
+    return d
+
+
+def compiler(target):
+    """Command of the C compiler for a zig target, or the host's ``cc`` for None."""
+    if target is None:
+        cc = shutil.which("cc") or shutil.which("gcc")
+        if cc is None:
+            raise RuntimeError("building the native FMUs needs a C compiler (cc or gcc)")
+        return [cc]
+    try:
+        import ziglang  # noqa: F401
+    except ImportError:
+        raise RuntimeError("cross-compiling the native FMUs needs the 'ziglang' package (pip install ziglang)") from None
+    return [sys.executable, "-m", "ziglang", "cc", "-target", target]
+
+
+def compile_binary(src_dir, model_name, fmi_version, platform, target, out_dir):
+    """Compile ``src_dir/*.c`` into the FMU binary for ``platform``; returns its path."""
+    system = "windows" if "win" in platform else ("darwin" if "darwin" in platform else "linux")
+    out = Path(out_dir) / platform / (model_name + EXT[system])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = compiler(target) + ["-shared"] + (["-fPIC"] if system != "windows" else []) + CFLAGS + [
+        f"-DFMI_VERSION={fmi_version}", f"-I{src_dir}", f"-I{fmi_headers(fmi_version)}",
+        *sorted(str(p) for p in Path(src_dir).glob("*.c")), "-o", str(out)] + (["-lm"] if system == "linux" else [])
+    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=out.parent)
+    for extra in out.parent.iterdir():          # zig writes import libraries and debug files beside a DLL
+        if extra != out:
+            extra.unlink()
+    return out
+
+
+def token(model, fmi_version, sources):
+    """Instantiation token / GUID: a name-based UUID of everything the binary is built from."""
+    h = hashlib.sha256(f"{model.name}:{fmi_version}:".encode())
+    for name, text in sorted(sources.items()):
+        h.update(name.encode() + b"\0" + text.encode())
+    return "{" + str(uuid.UUID(h.hexdigest()[:32])) + "}"
+
+
+def source_files(model, fmi_version):
+    """{file name in sources/: text} before the token is known (config.h gets it afterwards)."""
+    files = {p.name: p.read_text() for p in SOURCES["core"] + SOURCES["layer"]}
+    files[f"fmi{fmi_version}.c"] = (HERE / f"fmi{fmi_version}.c").read_text()
+    return files
+
+
+def build_native_fmu(name, fmi_version, dest, platforms=None):
+    """Build ``name`` (BallbotPlant or Pendulum3D) as an FMI ``fmi_version`` FMU into ``dest``."""
+    model = MODELS[name]
+    platforms = platforms or PLATFORMS[fmi_version]
+    files = source_files(model, fmi_version)
+    tokens = {v: token(model, v, {**files, "config": config_h(model, {2: "", 3: ""})}) for v in (2, 3)}
+    files["config.h"] = config_h(model, tokens)
+    order = ["ballbot_model.c", "ballbot_sensors.c", "fmu.c", "plant_fmu.c", f"fmi{fmi_version}.c"]
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "sources"
+        src.mkdir()
+        for n, text in files.items():
+            (src / n).write_text(text)
+        bins = Path(tmp) / "binaries"
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            built = list(pool.map(lambda p: compile_binary(src, name, fmi_version, p, PLATFORMS[fmi_version][p], bins),
+                                  platforms))
+        md = (model_description_2(model, tokens[2], order) if fmi_version == 2
+              else model_description_3(model, tokens[3]))
+        fmu = dest / f"{name}.fmu"
+        tmp_fmu = fmu.with_suffix(".fmu.tmp")
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", md)
+            for b in built:
+                z.write(b, f"binaries/{b.parent.name}/{b.name}")
+            for n in sorted(files):
+                z.writestr(f"sources/{n}", files[n])
+            if fmi_version == 3:
+                z.writestr("sources/buildDescription.xml", build_description_3(model, order))
+            z.writestr("documentation/index.html", documentation(model, fmi_version))
+        tmp_fmu.replace(fmu)
+    return fmu
+
+
+def build_native(dest, names=None, platforms=None):
+    """Both native FMUs as FMI 2 into ``dest`` and as FMI 3 into ``dest/fmi3``; returns the paths."""
+    out = []
+    for name in MODELS:
+        if names and name not in names:
+            continue
+        out.append(build_native_fmu(name, 2, dest, platforms and platforms.get(2)))
+        out.append(build_native_fmu(name, 3, Path(dest) / "fmi3", platforms and platforms.get(3)))
+    return out

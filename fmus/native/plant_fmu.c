@@ -1,0 +1,140 @@
+/* The model part of the native BallbotPlant and Pendulum3D FMUs: parameters -> bb_model and
+ * bb_sensors (checked by the C core), the initial state, a step, and the outputs. Which model
+ * this is, and where each variable lives, comes from config.h (fmus/native/build.py). */
+#define CONFIG_MODEL_DATA
+#include "fmu.h"
+
+#include <math.h>
+#include <string.h>
+
+#define V(name) (inst->d.v[V_##name])
+/* a parameter the model may not declare (Pendulum3D has no tau_max ...): its value or a default */
+#define PV(name, dflt) (V_##name >= 0 ? inst->d.v[V_##name >= 0 ? V_##name : 0] : (dflt))
+
+enum { WARN_SATURATED = 1, WARN_FALLEN = 2 };
+
+void model_start_values(fmu_data *d)
+{
+    memcpy(d->v, START_VALUES, sizeof START_VALUES);
+#if N_STRINGS > 0
+    for (int i = 0; i < N_STRINGS; i++) strcpy(d->str[i], START_STRINGS[i]);
+#endif
+}
+
+static void vec3(const fmu_instance *inst, int offset, double out[3])
+{
+    for (int i = 0; i < 3; i++) out[i] = offset >= 0 ? inst->d.v[offset + i] : 0.0;
+}
+
+int model_build(fmu_instance *inst)
+{
+    char msg[256];
+    bb_model *m = &inst->model;
+    memset(m, 0, sizeof *m);
+    m->m_s = V(m_s);
+    m->m_b = V(m_b);
+    m->j_s = V(j_s);
+    vec3(inst, V_j_b, m->j_b);
+    m->l = V(l);
+    m->r_s = V(r_s);
+    m->r_w = V(r_w);
+    m->g = V(g);
+    vec3(inst, V_D_c1, m->D_c1);
+    vec3(inst, V_D_v1, m->D_v1);
+    vec3(inst, V_D_c2, m->D_c2);
+    vec3(inst, V_D_v2, m->D_v2);
+    m->coulomb_width = V(coulomb_width);
+    m->ripple_amplitude = PV(ripple_amplitude, 0.0);
+    m->ripple_switches = PV(ripple_switches, 10.0);
+    m->tau_max = PV(tau_max, 0.0);
+    m->fixed_ball = FIXED_BALL;
+    m->n_wheels = 3;
+    if (!bb_model_check(m, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
+    double r_hat[9], u_hat[9];
+#if V_wheel_layout >= 0
+    const char *layout = inst->d.str[V_wheel_layout];
+    if (strcmp(layout, "custom") == 0) {
+        memcpy(r_hat, &inst->d.v[V_r_hat], sizeof r_hat);
+        memcpy(u_hat, &inst->d.v[V_u_hat], sizeof u_hat);
+    } else if (strcmp(layout, "omni3") != 0) {
+        return fmu_error(inst, "parameter 'wheel_layout' must be omni3 or custom, got '%s'", layout), 0;
+    } else
+#endif
+    if (!bb_omni_layout(PV(alpha, 0.7853981633974483), r_hat, u_hat, msg, sizeof msg))
+        return fmu_error(inst, "%s", msg), 0;
+    if (!bb_wheel_matrix(r_hat, u_hat, 3, m->W, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
+    double bias[12], sigma[4] = {V(gyro_noise), V(acc_noise), V(mag_noise), V(enc_noise)}, field[3];
+    vec3(inst, V_gyro_bias, bias);
+    vec3(inst, V_acc_bias, bias + 3);
+    vec3(inst, V_mag_bias, bias + 6);
+    vec3(inst, V_enc_bias, bias + 9);
+    vec3(inst, V_mag_field, field);
+    if (!bb_sensors_check(3, bias, sigma, V(enc_quantum), field, msg, sizeof msg))
+        return fmu_error(inst, "%s", msg), 0;
+    if (!(V(seed) >= 0.0)) return fmu_error(inst, "parameter 'seed' must be >= 0, got %.0f", V(seed)), 0;
+    double h_int = V(h_int);
+    if (!(h_int > 0.0)) return fmu_error(inst, "parameter 'h_int' must be > 0 and finite, got %g", h_int), 0;
+    bb_sensors_init(&inst->sensors, 3, bias, sigma, V(enc_quantum), field);
+    return 1;
+}
+
+void model_outputs(fmu_instance *inst)
+{
+    bb_fill_outputs(&inst->model, &inst->sensors, &inst->d.rng, inst->d.x, inst->y);
+    for (int k = 0; k < N_REAL_OUTPUTS; k++) inst->d.v[V_OUTPUTS + k] = inst->y[OUTPUT_Y[k]];
+#if V_fallen >= 0
+    V(fallen) = inst->d.x[BB_X_RB + 8] < 0.0;
+#endif
+}
+
+int model_initialise(fmu_instance *inst)
+{
+    if (!model_build(inst)) return 0;
+    double theta0[3], wb0[3], ws0[3], p0[2] = {0.0, 0.0};
+    vec3(inst, V_theta0, theta0);
+    vec3(inst, V_omega_b0, wb0);
+    vec3(inst, V_omega_s0, ws0);
+#if V_p0 >= 0
+    p0[0] = V(p0);
+    p0[1] = inst->d.v[V_p0 + 1];
+#endif
+    bb_initial_state(&inst->model, theta0, wb0, ws0, p0, inst->d.x);
+    double e = bb_energy(&inst->model, inst->d.x + BB_X_RB, inst->d.x + BB_X_WS, inst->d.x + BB_X_WB);
+    if (!isfinite(e))
+        return fmu_error(inst, "the initial state (theta0, omega_b0, omega_s0) gives a non-finite energy %g J", e), 0;
+    bb_rng_seed(&inst->d.rng, (uint64_t)V(seed));
+    inst->d.warned = 0;
+    model_outputs(inst);
+    inst->d.dirty = 0;
+    return 1;
+}
+
+int model_step(fmu_instance *inst, double h)
+{
+    double tau[3] = {0.0, 0.0, 0.0}, tau_dist[3];
+    vec3(inst, V_tau, tau);
+    vec3(inst, V_tau_dist, tau_dist);
+    int st = bb_advance(&inst->model, inst->d.x, tau, tau_dist, h, V(h_int), MAX_SUBSTEPS);
+    double t = inst->d.time;
+    if (st & (BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE))
+        return fmu_error(inst, "input '%s' is not finite at t = %g s", st & BB_ST_TAU_NONFINITE ? "tau" : "tau_dist",
+                         t), 0;
+    if (st & BB_ST_TOO_MANY_SUBSTEPS)
+        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %d internal steps for the step of "
+                         "%g s", V(h_int), MAX_SUBSTEPS, h), 0;
+    if (st & BB_ST_STATE_NONFINITE)
+        return fmu_error(inst, "the plant state became non-finite during [%g, %g] s; reduce h_int or check the "
+                         "inputs", t, t + h), 0;
+    if ((st & BB_ST_SATURATED) && !(inst->d.warned & WARN_SATURATED)) {
+        inst->d.warned |= WARN_SATURATED;
+        fmu_log(inst, ST_WARNING, "motor torque [%g, %g, %g] N.m saturated at tau_max = %g N.m (t = %g s; warned "
+                "once)", tau[0], tau[1], tau[2], inst->model.tau_max, t);
+    }
+    model_outputs(inst);
+    if (inst->d.x[BB_X_RB + 8] < 0.0 && !(inst->d.warned & WARN_FALLEN)) {
+        inst->d.warned |= WARN_FALLEN;
+        fmu_log(inst, ST_WARNING, "the body is below horizontal (b3z = %.3f) at t = %g s", inst->d.x[BB_X_RB + 8],
+                t + h);
+    }
+    return 1;
+}
