@@ -5,6 +5,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmus.build import FMUS
+from fmus.native.build import MODELS
 from scenarios.fmu import FmuInstance
 
 NOISY = {"gyro_noise": 0.01, "acc_noise": 0.01, "mag_noise": 0.01, "enc_noise": 0.001, "seed": 3}
@@ -60,7 +61,7 @@ def test_every_fmu_declares_state_support(fmu_dir):
         cs = read_model_description(str(fmu_dir / f"{name}.fmu")).coSimulation
         assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate, name
         assert cs.canHandleVariableCommunicationStepSize == (name not in PERIOD), name
-    assert len(NAMES) == len(FMUS)
+    assert len(NAMES) == len(FMUS) + len(MODELS)
 
 
 @pytest.mark.parametrize("name", NAMES)

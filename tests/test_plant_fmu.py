@@ -87,17 +87,18 @@ def test_bad_parameter_fails_initialisation_with_fmi2Error(fmu_dir, name, value)
     f.free()
 
 
-def test_non_finite_input_fails_the_step_and_keeps_outputs(fmu_dir):
+def test_non_finite_input_is_refused_when_set_and_the_run_goes_on(fmu_dir):
+    """A non-finite input is an fmi2Error at fmi2SetReal, the earliest point; nothing is stored."""
     f = plant_fmu(fmu_dir, "nan", initial_parameters(THESIS_551))
     f.slave.doStep(0.0, 1e-3)
     before = f.get(REAL_OUTPUTS)
-    f.set({"tau[2]": float("nan")})
     with pytest.raises(FMICallException) as err:
-        f.slave.doStep(1e-3, 1e-3)
+        f.set({"tau[2]": float("nan")})
     assert err.value.status == 3
-    assert "input 'tau' is not finite" in f.last_error()
-    after = f.get(REAL_OUTPUTS)
-    assert after == before and np.all(np.isfinite(after))
+    assert "'tau[2]' is not finite" in f.last_error()
+    assert f.get(["tau[2]"]) == [0.0] and f.get(REAL_OUTPUTS) == before
+    f.slave.doStep(1e-3, 1e-3)                                     # the instance works on
+    assert np.all(np.isfinite(f.get(REAL_OUTPUTS)))
     f.free()
 
 
