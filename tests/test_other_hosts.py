@@ -4,8 +4,6 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 
-
-
 def test_every_fmu_validates_with_model_structure(fmu_dir):
     fmus = sorted(fmu_dir.glob("*.fmu"))
     assert len(fmus) >= 9

@@ -1,0 +1,255 @@
+"""Fault injection on the native plant FMUs: every illegal call, argument, parameter, input and FMU
+state is an error status with a log message naming the call or variable, never OK, never a crash,
+and the instance keeps answering (FMI 2 and FMI 3)."""
+import ctypes
+import math
+
+import pytest
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave
+
+from plant import omni_wheel_layout
+from scenarios.fmu import FmuInstance
+
+ERROR = 3
+R_HAT = omni_wheel_layout(math.pi / 4)[0]
+
+
+@pytest.fixture
+def plant(fmu_dir):
+    """A fresh BallbotPlant instance (FMI 2), not yet initialised; freed afterwards."""
+    made = []
+
+    def make(name="plant"):
+        f = FmuInstance(fmu_dir / "BallbotPlant.fmu", name)
+        made.append(f)
+        return f
+    yield make
+    for f in made:
+        f.slave.freeInstance()
+
+
+def expect_error(f, call, *args, says):
+    """``call(*args)`` returns error (an FMICallException with status 3) and logs ``says``."""
+    n = len(f.log)
+    with pytest.raises(FMICallException) as err:
+        call(*args)
+    assert err.value.status == ERROR, err.value
+    text = " | ".join(m for _, m in f.log[n:])
+    assert says in text, text
+
+
+def initialised(f, **parameters):
+    f.initialize(parameters=parameters or None)
+    return f
+
+
+# --- call sequence -------------------------------------------------------------------------------
+def test_calls_out_of_order_are_errors_and_the_instance_goes_on(plant):
+    f = plant()
+    s = f.slave
+    expect_error(f, s.doStep, 0.0, 1e-3, says="fmi2DoStep is not allowed in instantiated mode")
+    expect_error(f, s.getReal, [f.vr("energy")], says="fmi2GetReal is not allowed in instantiated mode")
+    expect_error(f, s.exitInitializationMode, says="fmi2ExitInitializationMode is not allowed in instantiated")
+    expect_error(f, s.terminate, says="fmi2Terminate is not allowed in instantiated mode")
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    expect_error(f, s.enterInitializationMode, says="fmi2EnterInitializationMode is not allowed in initialization")
+    expect_error(f, lambda: s.setupExperiment(startTime=0.0), says="fmi2SetupExperiment is not allowed in initialization")
+    expect_error(f, s.doStep, 0.0, 1e-3, says="fmi2DoStep is not allowed in initialization mode")
+    s.exitInitializationMode()
+    expect_error(f, s.exitInitializationMode, says="fmi2ExitInitializationMode is not allowed in step mode")
+    expect_error(f, lambda: s.setupExperiment(startTime=0.0), says="fmi2SetupExperiment is not allowed in step mode")
+    s.doStep(0.0, 1e-3)                                           # still works after the refusals
+    s.terminate()
+    expect_error(f, s.doStep, 1e-3, 1e-3, says="fmi2DoStep is not allowed in terminated mode")
+    assert f.get(["fmu_error"]) == [True]
+    s.reset()                                                     # reset leads back to a working instance
+    initialised(f)
+    s.doStep(0.0, 1e-3)
+    assert math.isfinite(f.get(["energy"])[0])
+
+
+@pytest.mark.parametrize("t, h, says", [
+    (0.0, 0.0, "step size must be > 0"), (0.0, -1e-3, "step size must be > 0"),
+    (float("nan"), 1e-3, "must be finite"), (0.0, float("inf"), "must be finite"),
+    (-1e-3, 1e-3, "does not continue from the FMU's time"), (5e-3, 1e-3, "does not continue from the FMU's time"),
+])
+def test_bad_step_arguments(plant, t, h, says):
+    f = initialised(plant())
+    expect_error(f, f.slave.doStep, t, h, says=says)
+    f.slave.doStep(0.0, 1e-3)                                     # the time did not move
+
+
+def test_steps_beyond_the_stop_time_and_going_back_through_a_state(plant):
+    f = plant()
+    f.initialize(stop_time=2e-3)
+    s = f.slave
+    s.doStep(0.0, 1e-3)
+    state = s.getFMUstate()
+    s.doStep(1e-3, 1e-3)
+    expect_error(f, s.doStep, 2e-3, 1e-3, says="beyond the stop time")
+    s.setFMUstate(state)                                          # back to t = 1 ms, legally
+    s.doStep(1e-3, 1e-3)
+    s.freeFMUstate(state)
+
+
+# --- variables ------------------------------------------------------------------------------------
+def test_variable_access_errors(plant):
+    f = initialised(plant())
+    s = f.slave
+    expect_error(f, s.getReal, [99999], says="unknown value reference 99999")
+    expect_error(f, s.setReal, [f.vr("energy")], [1.0], says="variable 'energy' is an output")
+    expect_error(f, s.setBoolean, [f.vr("fmu_error")], [False], says="variable 'fmu_error' is a local variable")
+    expect_error(f, s.setReal, [f.vr("m_b")], [20.0], says="parameter 'm_b' is fixed")
+    expect_error(f, s.setReal, [f.vr("seed")], [1.0], says="variable 'seed' (value reference")
+    expect_error(f, s.getInteger, [f.vr("energy")], says="is of type Real, not Integer")
+    expect_error(f, s.setReal, [f.vr("tau[1]")], [float("inf")], says="'tau[1]' is not finite")
+    expect_error(f, s.setString, [f.vr("wheel_layout")], ["x" * 100], says="'wheel_layout' is fixed")
+    assert f.get(["m_b"]) == [12.93]                              # nothing was stored
+    s.doStep(0.0, 1e-3)
+
+
+def test_a_set_call_with_one_bad_value_changes_nothing(plant):
+    f = plant()
+    f.slave.setupExperiment(startTime=0.0)
+    f.slave.enterInitializationMode()
+    expect_error(f, f.slave.setReal, [f.vr("m_b"), f.vr("l")], [20.0, float("nan")], says="'l' is not finite")
+    assert f.get(["m_b", "l"]) == [12.93, 0.4]
+
+
+@pytest.mark.parametrize("parameters, says", [
+    ({"m_b": -1.0}, "parameter 'm_b' must be > 0"),
+    ({"j_b[3]": 5.0}, "'j_b' violates the triangle inequality"),
+    ({"D_v2[2]": -0.1}, "parameter 'D_v2' must be >= 0"),
+    ({"alpha": 2.0}, "parameter 'alpha' must lie in (0, pi/2)"),
+    ({"coulomb_width": 0.0}, "parameter 'coulomb_width' must be > 0"),
+    ({"tau_max": -1.0}, "parameter 'tau_max' must be >= 0"),
+    ({"gyro_noise": -0.1}, "parameter 'gyro_noise' must be >= 0"),
+    ({"mag_field[1]": 0.0, "mag_field[3]": 0.0}, "parameter 'mag_field' must be a non-zero vector"),
+    ({"seed": -1}, "parameter 'seed' must be >= 0"),
+    ({"h_int": 0.0}, "parameter 'h_int' must be > 0"),
+    ({"wheel_layout": "omni4"}, "parameter 'wheel_layout' must be omni3 or custom"),
+    ({"wheel_layout": "custom", "r_hat[1,1]": 2.0}, "wheel vectors 'r_hat' must be unit vectors"),
+    ({"wheel_layout": "custom", **{f"u_hat[{j + 1},{i + 1}]": R_HAT[j][i] for j in range(3) for i in range(3)}},
+     "rank < 3"),                                                 # u_hat = r_hat: W = 0
+    ({"omega_b0[1]": 1e200}, "non-finite energy"),
+])
+def test_invalid_parameters_fail_initialisation_naming_them(plant, parameters, says):
+    f = plant()
+    expect_error(f, f.initialize, 0.0, parameters, says=says)
+    expect_error(f, f.slave.doStep, 0.0, 1e-3, says="not allowed in error (after an earlier error) mode")
+    assert math.isfinite(f.slave.getReal([f.vr("energy")])[0])   # getters still answer
+    f.slave.reset()
+    initialised(f).slave.doStep(0.0, 1e-3)                        # and reset recovers
+
+
+def test_outputs_in_initialization_mode_follow_the_parameters_or_fail(plant):
+    f = plant()
+    s = f.slave
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    f.set({"theta0[1]": 0.3})
+    assert f.get(["b3[2]"])[0] == pytest.approx(-math.sin(0.3), abs=1e-15)
+    f.set({"m_b": -1.0})
+    expect_error(f, s.getReal, [f.vr("b3[2]")], says="parameter 'm_b' must be > 0")
+    f.set({"m_b": 12.93})
+    s.exitInitializationMode()
+
+
+def test_an_h_int_too_small_for_the_step_is_an_error_not_a_hang(plant):
+    f = initialised(plant(), h_int=1e-9)
+    expect_error(f, f.slave.doStep, 0.0, 1e-3, says="parameter 'h_int' = 1e-09 s would take more than 100000")
+
+
+# --- FMU state bytes -------------------------------------------------------------------------------
+def test_fmu_state_bytes_are_checked(plant, fmu_dir):
+    f = initialised(plant(), gyro_noise=0.01)
+    s = f.slave
+    s.doStep(0.0, 1e-3)
+    state = s.getFMUstate()
+    blob = bytes(s.serializeFMUstate(state))
+    cases = {
+        "garbage": (b"\x00" * len(blob), "not a ballbot-fmi FMU state"),
+        "truncated": (blob[:-8], f"a serialized state of this FMU has {len(blob)} bytes"),
+        "pickle": (b"\x80\x04\x95" + blob[3:], "not a ballbot-fmi FMU state"),
+        "other format": (blob[:8] + (99).to_bytes(4, "little") + blob[12:], "the state has format 99"),
+        "other token": (blob[:40] + b"{0" + blob[42:], "belongs to another FMU"),
+        "NaN value": (blob[:-200] + b"\xff" * 8 + blob[-192:], "holds"),
+    }
+    for name, (data, says) in cases.items():
+        expect_error(f, s.deSerializeFMUstate, data, says=says)
+    restored = s.deSerializeFMUstate(blob)                        # the real bytes still restore
+    s.setFMUstate(restored)
+    s.doStep(1e-3, 1e-3)
+    other = FmuInstance(fmu_dir / "Pendulum3D.fmu", "pendulum")   # another model's state is refused
+    other.initialize()
+    expect_error(other, other.slave.deSerializeFMUstate, blob, says="a serialized state of this FMU has")
+    expect_error(other, other.slave.setFMUstate, state, says="was not made by this FMU")
+    other.free()
+    s.freeFMUstate(state)
+    s.freeFMUstate(restored)
+
+
+# --- instantiation ------------------------------------------------------------------------------------
+def _raw_instantiate(fmu_dir, tmp_path, guid=None, fmu_type=1):
+    """fmi2Instantiate called directly: returns (component or None, log messages)."""
+    path = fmu_dir / "BallbotPlant.fmu"
+    md = read_model_description(str(path))
+    d = extract(str(path), unzipdir=str(tmp_path / f"x{guid}{fmu_type}"))   # never over a loaded library
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="BallbotPlant", instanceName="raw")
+    log = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: log.append(msg.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    comp = slave.fmi2Instantiate(b"raw", fmu_type, (guid or md.guid).encode(), b"", ctypes.byref(cb), 0, 1)
+    return slave, comp, log, cb
+
+
+def test_a_wrong_guid_or_model_exchange_is_refused_at_instantiation(fmu_dir, tmp_path):
+    slave, comp, log, _ = _raw_instantiate(fmu_dir, tmp_path, guid="{00000000-0000-0000-0000-000000000000}")
+    assert not comp and "is not this FMU's" in log[-1]
+    slave.freeLibrary()
+    slave, comp, log, _ = _raw_instantiate(fmu_dir, tmp_path, fmu_type=0)
+    assert not comp and "co-simulation only" in log[-1]
+    slave.freeLibrary()
+    slave, comp, log, cb = _raw_instantiate(fmu_dir, tmp_path)
+    assert comp                                                    # no resources needed
+    slave.fmi2FreeInstance(comp)
+    slave.freeLibrary()
+
+
+# --- FMI 3 ------------------------------------------------------------------------------------------
+def test_fmi3_errors_name_the_call_and_arrays_are_checked(fmu_dir, tmp_path):
+    path = fmu_dir / "fmi3" / "BallbotPlant.fmu"
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    log = []
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+                  modelIdentifier="BallbotPlant", instanceName="p3")
+    s.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
+
+    def error(call, *args, says):
+        n = len(log)
+        with pytest.raises(FMICallException) as err:
+            call(*args)
+        assert err.value.status == ERROR and says in " | ".join(log[n:]), log[n:]
+
+    error(s.doStep, 0.0, 1e-3, says="fmi3DoStep is not allowed in instantiated mode")
+    s.enterInitializationMode(startTime=0.0)
+    error(s.setFloat64, [vr["theta0"]], [0.1, 0.2], says="2 values for variables holding 3")
+    error(s.getFloat32, [vr["energy"]], says="no variables of that type")
+    error(s.setFloat64, [vr["R_b"]], [1.0] * 9, says="variable 'R_b' is an output")
+    s.setFloat64([vr["theta0"]], [0.3, 0.0, 0.0])
+    s.exitInitializationMode()
+    assert s.getFloat64([vr["b3"]], 3)[1] == pytest.approx(-math.sin(0.3), abs=1e-15)
+    error(s.setFloat64, [vr["m_b"]], [1.0], says="parameter 'm_b' is fixed")
+    error(s.enterEventMode, says="no event mode")
+    s.doStep(0.0, 1e-3)
+    s.terminate()
+    s.freeInstance()
+    s.freeLibrary()
