@@ -1,7 +1,10 @@
 """Every shipped scenario runs and meets its own expectations; the ballbot command works."""
 import json
+import math
 import subprocess
 import sys
+import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +20,28 @@ def test_scenario_meets_its_expectations(path, scenario_result):
     _, checks = evaluate(res)
     failed = {k: c for k, c in checks.items() if not c["passed"]}
     assert not failed, failed
+
+
+RECORD = json.loads((Path(__file__).parent / "data" / "metrics_before_c_core.json").read_text())["metrics"]
+
+
+def _noisy(path):
+    """True if a component of the scenario has a sensor-noise standard deviation > 0."""
+    comps = tomllib.loads(path.read_text()).get("components", {}).values()
+    return any(k.endswith("_noise") and v for c in comps for k, v in c.get("parameters", {}).items())
+
+
+@pytest.mark.parametrize("path", [p for p in scenario_files() if not _noisy(p)], ids=lambda p: p.stem)
+def test_metrics_equal_the_record_from_before_the_c_core(path, scenario_result):
+    """The C model core changed no physics: every metric of every noise-free scenario equals the
+    one recorded with the earlier numba kernels to 1e-9 relative (1e-12 absolute for metrics at
+    round-off level, e.g. a converged estimation error of 1e-15). Scenarios with sensor noise draw
+    from the C core's own generator (xoshiro256**, not numpy's PCG64), so their noise sequence,
+    and with it their metrics, differ; they are held to their expectations above."""
+    values, _ = evaluate(scenario_result(path.stem))
+    for name, before in RECORD[path.stem].items():
+        now = values[name]
+        assert math.isclose(now, before, rel_tol=1e-9, abs_tol=1e-12), (name, before, now)
 
 
 def ballbot(*args, cwd):
