@@ -111,9 +111,9 @@ def model_struct(p, W=None, fixed_ball=False) -> CModel:
     """
     W = np.zeros((3, 3)) if W is None else np.ascontiguousarray(W, dtype=float)
     m = CModel(m_s=p.m_s, m_b=p.m_b, j_s=p.j_s, l=p.l, r_s=p.r_s, r_w=p.r_w, g=p.g,
-                     coulomb_width=p.coulomb_width, ripple_amplitude=p.ripple_amplitude,
-                     ripple_switches=p.ripple_switches, tau_max=p.tau_max, fixed_ball=int(fixed_ball),
-                     n_wheels=W.shape[1])
+               coulomb_width=p.coulomb_width, ripple_amplitude=p.ripple_amplitude,
+               ripple_switches=p.ripple_switches, tau_max=p.tau_max, fixed_ball=int(fixed_ball),
+               n_wheels=W.shape[1])
     for name in ("j_b", "D_c1", "D_v1", "D_c2", "D_v2"):
         getattr(m, name)[:] = [float(v) for v in getattr(p, name)]
     m.W[:W.size] = W.ravel().tolist()

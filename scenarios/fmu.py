@@ -1,7 +1,7 @@
 """One FMI 2.0 co-simulation FMU instance on fmpy's FMU2Slave, addressed by variable name.
 
 The FMU is extracted once per content hash into ``<fmu folder>/.extracted/``, so that
-repeated runs reuse the same folder (and the numba cache of the model code inside it).
+repeated runs reuse the same folder.
 Log messages of the instance are captured in :attr:`FmuInstance.log` (and echoed to ``logging``).
 """
 from __future__ import annotations

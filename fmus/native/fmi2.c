@@ -238,32 +238,14 @@ static fmi2Status status_query(fmu_instance *inst, const char *call, fmi2StatusK
     return (fmi2Status)fmu_error(inst, "%s: status kind %d is not available (steps never pend)", call, (int)s);
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    INSTANCE(c, "fmi2GetStatus");
-    return status_query(inst, call_name, s, value, 'S');
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
-{
-    INSTANCE(c, "fmi2GetRealStatus");
-    return status_query(inst, call_name, s, value, 'R');
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    INSTANCE(c, "fmi2GetIntegerStatus");
-    return status_query(inst, call_name, s, value, 'I');
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    INSTANCE(c, "fmi2GetBooleanStatus");
-    return status_query(inst, call_name, s, value, 'B');
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    INSTANCE(c, "fmi2GetStringStatus");
-    return status_query(inst, call_name, s, value, 'T');
-}
+#define STATUS(fn, ctype, kind)                                                                         \
+    fmi2Status fn(fmi2Component c, const fmi2StatusKind s, ctype *value)                               \
+    {                                                                                                  \
+        INSTANCE(c, #fn);                                                                              \
+        return status_query(inst, call_name, s, value, kind);                                          \
+    }
+STATUS(fmi2GetStatus, fmi2Status, 'S')
+STATUS(fmi2GetRealStatus, fmi2Real, 'R')
+STATUS(fmi2GetIntegerStatus, fmi2Integer, 'I')
+STATUS(fmi2GetBooleanStatus, fmi2Boolean, 'B')
+STATUS(fmi2GetStringStatus, fmi2String, 'T')
