@@ -29,3 +29,5 @@ for _name, _args in {"bb_so3_errors": [P, P, P, P], "bb_so3_error_rate": [P, P, 
                      "bb_geometric_update": [P, P, P, P, P]}.items():
     _f = getattr(lib, _name)
     _f.restype, _f.argtypes = (ctypes.c_int if _name == "bb_geometric_update" else None), _args
+lib.bb_sgn.restype, lib.bb_sgn.argtypes = c_double, [c_double]
+lib.bb_sat.restype, lib.bb_sat.argtypes = c_double, [c_double, c_double]

@@ -60,10 +60,11 @@ def s2_error_rate(b3, bd, w, wd):
 
 
 def sgn(x):
-    """Standard sign, elementwise: +1 for x > 0 (errata: (5-41) prints it inverted)."""
-    return np.sign(x)
+    """Standard sign, elementwise: +1 for x > 0 (errata: (5-41) prints it inverted); the C kernel's."""
+    return np.array([lib.bb_sgn(float(v)) for v in np.ravel(x)])
 
 
 def sat(x, delta):
-    """Boundary-layer saturation, elementwise: x/delta inside |x| <= delta, sgn(x) outside (5-58)."""
-    return np.clip(np.asarray(x) / delta, -1.0, 1.0)
+    """Boundary-layer saturation, elementwise: x/delta inside |x| <= delta, sgn(x) outside (5-58);
+    the C kernel's."""
+    return np.array([lib.bb_sat(float(v), float(delta)) for v in np.ravel(x)])

@@ -65,13 +65,6 @@ def _positive(obj, *names):
             raise ValueError(f"parameter '{n}' must be > 0, got {getattr(obj, n)!r}")
 
 
-def _nonnegative(obj, *names):
-    for n in names:
-        v = np.asarray(getattr(obj, n), dtype=float)
-        if np.any(v < 0):
-            raise ValueError(f"parameter '{n}' must be >= 0, got {getattr(obj, n)!r}")
-
-
 def _length(obj, name, n):
     if np.shape(getattr(obj, name)) != (n,):
         raise ValueError(f"parameter '{name}' must have {n} elements, got {getattr(obj, name)!r}")

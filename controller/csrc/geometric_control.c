@@ -88,11 +88,17 @@ void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9
     }
 }
 
+double bb_sgn(double s) { return s > 0.0 ? 1.0 : (s < 0.0 ? -1.0 : 0.0); }    /* standard sgn (errata to 5-41) */
+
+double bb_sat(double s, double delta)
+{
+    double y = s / delta;                                                       /* boundary layer (5-58) */
+    return y > 1.0 ? 1.0 : (y < -1.0 ? -1.0 : y);
+}
+
 static double switch_fn(const bb_geometric_params *g, double s)
 {
-    if (g->switching == 0) return s > 0.0 ? 1.0 : (s < 0.0 ? -1.0 : 0.0);     /* standard sgn (errata to 5-41) */
-    double y = s / g->Delta;                                                    /* sat, boundary layer (5-58) */
-    return y > 1.0 ? 1.0 : (y < -1.0 ? -1.0 : y);
+    return g->switching == 0 ? bb_sgn(s) : bb_sat(s, g->Delta);
 }
 
 void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, const double Rb[9], const double ws[3],

@@ -26,6 +26,8 @@ typedef struct {
 /* outputs: tau (3), b_d (3), e_att (3), e_omega (3), S (3), V1, V2, omega_s_dot_d (2) */
 #define BB_GC_OUT 19
 
+BB_API double bb_sgn(double s);                 /* standard sign: +1 for s > 0, 0 at 0 */
+BB_API double bb_sat(double s, double delta);   /* s / delta inside |s| <= delta, sgn(s) outside */
 BB_API void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3]);
 BB_API void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3]);
 BB_API void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3]);
