@@ -101,7 +101,7 @@ def main():
     print(f"{args.repeat} fresh subprocesses per FMU; times from fmpy.extract into a new folder to "
           f"exitInitializationMode done (ms)\n")
     print("| FMU | kind | extraction + instantiation, min (ms) | median (ms) "
-          "| median: extract / instantiate / initialize (ms) |")
+          "| median: extract / read model description / load + instantiate / initialize (ms) |")
     print("|---|---|---|---|---|")
     for name, k, runs in rows:
         if runs is None:
@@ -110,7 +110,7 @@ def main():
         total = [r["total"] * 1e3 for r in runs]
         part = lambda key: statistics.median(r[key] * 1e3 for r in runs)   # noqa: E731
         print(f"| {name} | {k} | {min(total):.1f} | {statistics.median(total):.1f} "
-              f"| {part('extract'):.1f} / {part('describe') + part('instantiate'):.1f} / {part('initialize'):.1f} |")
+              f"| {part('extract'):.1f} / {part('describe'):.1f} / {part('instantiate'):.1f} / {part('initialize'):.1f} |")
     worst = max((max(r["total"] for r in runs) for _, _, runs in rows if runs), default=0.0)
     plant = [statistics.median(r["total"] for r in runs) for n, _, runs in rows
              if runs and n.startswith("BallbotPlant")]

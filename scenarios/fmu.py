@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
+import shutil
+import tempfile
 import zipfile
 from ctypes import byref
 from pathlib import Path
@@ -25,13 +28,23 @@ _log = logging.getLogger("ballbot.fmu")
 
 
 def extracted_dir(path):
-    """Extract ``path`` (once per content hash) and return the folder."""
+    """Extract ``path`` (once per content hash) and return the folder.
+
+    Safe with any number of processes: each extracts into a private temporary folder and
+    renames it into place, which is atomic; a process that loses the race uses the winner's
+    folder, so no process ever loads a library that another is still writing.
+    """
     path = Path(path).resolve()
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     target = path.parent / ".extracted" / f"{path.stem}-{digest}"
-    if not (target / "modelDescription.xml").exists():
-        target.mkdir(parents=True, exist_ok=True)
-        extract(str(path), unzipdir=str(target))
+    if not target.is_dir():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
+        extract(str(path), unzipdir=str(tmp))
+        try:
+            os.rename(tmp, target)
+        except OSError:                      # another process renamed its copy first
+            shutil.rmtree(tmp, ignore_errors=True)
     return target
 
 
