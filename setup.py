@@ -25,10 +25,11 @@ class BuildSharedLibrary(build_ext):
         return "/".join(package.split(".") + [name]) if package else name
 
 
-#: the model core and the control kernels that use it (controller/csrc), in one library
-SOURCES = ["plant/csrc/ballbot_model.c", "plant/csrc/ballbot_sensors.c", "controller/csrc/geometric_control.c"]
+#: the model core and the control and observer kernels that use it, in one library
+KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc"]
+SOURCES = [f"{d}/{f.name}" for d in KERNELS for f in sorted(Path(__file__).parent.joinpath(d).glob("*.c"))]
 
-setup(ext_modules=[Extension("plant.libballbot", sources=SOURCES, include_dirs=["plant/csrc", "controller/csrc"],
+setup(ext_modules=[Extension("plant.libballbot", sources=SOURCES, include_dirs=KERNELS,
                              extra_compile_args=CFLAGS,
                              libraries=[] if sys.platform == "win32" else ["m"])],
       cmdclass={"build_ext": BuildSharedLibrary})

@@ -66,9 +66,9 @@ def compile_windows_model_library(out_dir):
     from fmus.native.build import CORE, CORE_CFLAGS, compiler
     out = Path(out_dir) / "win64" / "ballbot.dll"
     out.parent.mkdir(parents=True, exist_ok=True)
-    control = ROOT / "controller" / "csrc"
-    sources = sorted(str(p) for d in (CORE, control) for p in d.glob("*.c"))
-    subprocess.run(compiler("x86_64-windows-gnu") + ["-shared", *CORE_CFLAGS, f"-I{CORE}", f"-I{control}", *sources,
+    kernels = [ROOT / d / "csrc" for d in ("plant", "controller", "observer")]      # as setup.py
+    sources = sorted(str(p) for d in kernels for p in d.glob("*.c"))
+    subprocess.run(compiler("x86_64-windows-gnu") + ["-shared", *CORE_CFLAGS, *(f"-I{d}" for d in kernels), *sources,
                    "-o", str(out)], check=True, capture_output=True, cwd=out.parent)
     return out
 

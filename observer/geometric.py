@@ -32,6 +32,7 @@ Position and ball velocity are dead-reckoned from :math:`\hat\omega_s` (not obse
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 from dataclasses import dataclass, replace
@@ -41,10 +42,10 @@ import numpy as np
 from plant import BallbotModel, BallbotParams
 from plant import _core as dyn
 from plant.params import _check_finite, _f, _one_of, _positive
-from plant.so3 import exp_so3, rot_from_theta
+from plant.so3 import rot_from_theta
 from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
-from controller.errors import so3_errors
 
+from ._core import CObserverParams, lib
 from .attitude import measured_attitude, triad
 
 __all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS", "FORMS"]
@@ -120,7 +121,9 @@ class GeometricObserver:
         self.C_inv = np.linalg.inv(self.C)
         self.M0 = triad(np.asarray(gains.acc_cal, float), np.asarray(gains.mag_cal, float))[0]
         g = self.gains
-        self._L = [np.asarray(v, dtype=float) for v in (g.L1, g.L2, g.L3, g.L4)]
+        self._c = CObserverParams(kind=KINDS.index(g.kind), form=FORMS.index(g.form), alpha=g.alpha_obs,
+                                  L1=tuple(g.L1), L2=tuple(g.L2), L3=tuple(g.L3), L4=tuple(g.L4),
+                                  C=tuple(self.C.ravel()), C_inv=tuple(self.C_inv.ravel()))
         self.reset()
 
     def reset(self):
@@ -180,28 +183,10 @@ class GeometricObserver:
         self._correct(np.asarray(gyro, float), np.asarray(enc, float), h)
 
     def _correct(self, gyro, enc, h):
-        g, (L1, L2, L3, L4) = self.gains, self._L
-        x, R_y, a = self.x, self.R_y, g.alpha_obs
-        R = x[dyn.X_RB:dyn.X_RB + 9].reshape(3, 3).copy()
-        w_y = R_y @ gyro                                                  # (6-17)
-        phi_R, e_R = so3_errors(R, R_y)                                   # R_e = R_y^T R_hat
-        e_w = x[dyn.X_WB:dyn.X_WB + 3] - w_y
-        e_phi = x[dyn.X_PHI:dyn.X_PHI + 3] - enc if g.kind == "ballbot" else np.zeros(3)
-        printed = g.form == "printed"
-        Re_R = (R_y if printed else R) @ e_R
-        x[dyn.X_RB:dyn.X_RB + 9] = (exp_so3(-h * a * L2 * Re_R) @ R).ravel()                 # R_hat
-        if printed and g.kind == "ballbot":
-            x[dyn.X_WB:dyn.X_WB + 3] -= h * (L1 * (R.T @ e_w) + e_R)                         # (6-50)
-        elif printed:
-            x[dyn.X_WB:dyn.X_WB + 3] -= h * L1 * e_w                                          # (6-25)
-        else:
-            x[dyn.X_WB:dyn.X_WB + 3] -= h * (L1 * e_w + a * (R @ e_R))                       # derived
-        if g.kind == "ballbot":
-            x[dyn.X_WS:dyn.X_WS + 3] -= h * L3 * (R @ (self.C_inv @ (L4 * e_phi)))            # (6-50)
-            x[dyn.X_PHI:dyn.X_PHI + 3] -= h * L4 * e_phi
-            if printed:       # (6-50) integrates C R_hat^T omega_s, without the body's -omega_b
-                x[dyn.X_PHI:dyn.X_PHI + 3] += h * (self.C @ (R.T @ x[dyn.X_WB:dyn.X_WB + 3]))
-        d = self.diag
-        d[0:3], d[3:6], d[6:9] = e_R, e_w, e_phi
-        d[9] = a * phi_R + 0.5 * (e_w @ e_w) + 0.5 * (e_phi @ e_phi)
-        d[10] = math.atan2(np.linalg.norm(e_R), 1.0 - phi_R)            # angle of R_e: sin/cos from e_R, phi
+        """The correction over one period (observer/csrc, docstring of this module)."""
+        lib.bb_observer_correct(ctypes.byref(self._c), self.x.ctypes, self.R_y.ctypes, _a(gyro).ctypes,
+                                _a(enc).ctypes, float(h), self.diag.ctypes)
+
+
+def _a(x):
+    return np.ascontiguousarray(x, dtype=float)

@@ -1,0 +1,122 @@
+/* Attitude from acc/mag and the geometric observers' correction; see geometric_observer.h. */
+#include "geometric_observer.h"
+
+#include <math.h>
+#include <string.h>
+
+static void cross(const double a[3], const double b[3], double out[3])
+{
+    double x = a[1] * b[2] - a[2] * b[1], y = a[2] * b[0] - a[0] * b[2], z = a[0] * b[1] - a[1] * b[0];
+    out[0] = x; out[1] = y; out[2] = z;
+}
+
+static double norm(const double a[3]) { return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]); }
+
+static void mat_vec(const double A[9], const double v[3], double out[3])
+{
+    double r[3];
+    for (int i = 0; i < 3; i++) r[i] = A[3 * i] * v[0] + A[3 * i + 1] * v[1] + A[3 * i + 2] * v[2];
+    memcpy(out, r, sizeof r);
+}
+
+static void mat_t_vec(const double A[9], const double v[3], double out[3])
+{
+    double r[3];
+    for (int i = 0; i < 3; i++) r[i] = A[i] * v[0] + A[3 + i] * v[1] + A[6 + i] * v[2];
+    memcpy(out, r, sizeof r);
+}
+
+static const double EYE[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+int bb_triad(const double v_a[3], const double v_m[3], double M[9])
+{
+    /* a1 = v_a/|v_a|, a2 = v_a x v_m/|.|, a3 = a1 x a2/|.|, M = [a1 a2 a3] (6-12)-(6-15);
+     * returns 0 (and M = I, not to be used) for a zero, non-finite or parallel pair */
+    double na = norm(v_a), nm = norm(v_m), a1[3], a2[3], a3[3], c[3];
+    memcpy(M, EYE, sizeof EYE);
+    if (!(na > 0.0 && nm > 0.0) || !(isfinite(na) && isfinite(nm))) return 0;
+    for (int i = 0; i < 3; i++) a1[i] = v_a[i] / na;
+    cross(v_a, v_m, c);
+    double nc = norm(c);
+    if (nc < BB_PARALLEL_TOL * na * nm) return 0;
+    for (int i = 0; i < 3; i++) a2[i] = c[i] / nc;
+    cross(a1, a2, a3);
+    double n3 = norm(a3);
+    for (int i = 0; i < 3; i++) {
+        M[3 * i] = a1[i];
+        M[3 * i + 1] = a2[i];
+        M[3 * i + 2] = a3[i] / n3;
+    }
+    return 1;
+}
+
+int bb_measured_attitude(const double M0[9], const double acc[3], const double mag[3], double R_y[9])
+{
+    /* R_y = M(0) M(t)^T (errata to (6-16)); 0 (and R_y = I) when the readings give no triad */
+    double M[9];
+    memcpy(R_y, EYE, sizeof EYE);
+    if (!bb_triad(acc, mag, M)) return 0;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) R_y[3 * i + j] = M0[3 * i] * M[3 * j] + M0[3 * i + 1] * M[3 * j + 1] + M0[3 * i + 2] * M[3 * j + 2];
+    return 1;
+}
+
+void bb_observer_correct(const bb_observer_params *g, double *x, const double R_y[9], const double gyro[3],
+                         const double enc[3], double h, double diag[BB_OBS_DIAG])
+{
+    /* one correction over the sample period h (Lie-Trotter splitting after the prediction):
+     *   R^  <- exp(-h alpha L2 (R e_R)~) R^                      (R_y in place of R^ when printed)
+     *   w_b <- w_b - h (L1 e_w + alpha R^ e_R)        derived;  - h (L1 R^T e_w + e_R) (6-50);  - h L1 e_w (6-25)
+     *   w_s <- w_s - h L3 R^ C^-1 L4 e_phi,  phi <- phi - h L4 e_phi (+ h C R^T w_b when printed)   ballbot
+     * with e_R of R_e = R_y^T R^, e_w = w_b^ - R_y gyro (6-17), e_phi = phi^ - enc */
+    double R[9], w_y[3], e_R[3], e_w[3], e_phi[3] = {0.0, 0.0, 0.0}, Re_R[3], th[3], E[9], t[3], u[3];
+    int ballbot = g->kind == 0, printed = g->form == 1;
+    double *Rb = x + BB_X_RB, *wb = x + BB_X_WB, *ws = x + BB_X_WS, *phi = x + BB_X_PHI, a = g->alpha;
+    memcpy(R, Rb, sizeof R);
+    mat_vec(R_y, gyro, w_y);                                           /* (6-17) */
+    double Re[9];
+    for (int i = 0; i < 3; i++)                                        /* R_e = R_y^T R^ */
+        for (int j = 0; j < 3; j++) Re[3 * i + j] = R_y[i] * R[j] + R_y[3 + i] * R[3 + j] + R_y[6 + i] * R[6 + j];
+    double phi_R = 0.5 * (3.0 - (Re[0] + Re[4] + Re[8]));               /* (3-35) */
+    e_R[0] = 0.5 * (Re[7] - Re[5]);                                    /* (3-36) */
+    e_R[1] = 0.5 * (Re[2] - Re[6]);
+    e_R[2] = 0.5 * (Re[3] - Re[1]);
+    for (int i = 0; i < 3; i++) {
+        e_w[i] = wb[i] - w_y[i];
+        if (ballbot) e_phi[i] = phi[i] - enc[i];
+    }
+    mat_vec(printed ? R_y : R, e_R, Re_R);
+    for (int i = 0; i < 3; i++) th[i] = -h * a * g->L2[i] * Re_R[i];
+    bb_exp_so3(th, E);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) Rb[3 * i + j] = E[3 * i] * R[j] + E[3 * i + 1] * R[3 + j] + E[3 * i + 2] * R[6 + j];
+    if (printed && ballbot) {
+        mat_t_vec(R, e_w, t);
+        for (int i = 0; i < 3; i++) wb[i] -= h * (g->L1[i] * t[i] + e_R[i]);              /* (6-50) */
+    } else if (printed) {
+        for (int i = 0; i < 3; i++) wb[i] -= h * g->L1[i] * e_w[i];                       /* (6-25) */
+    } else {
+        mat_vec(R, e_R, t);
+        for (int i = 0; i < 3; i++) wb[i] -= h * (g->L1[i] * e_w[i] + a * t[i]);          /* derived */
+    }
+    if (ballbot) {
+        for (int i = 0; i < 3; i++) u[i] = g->L4[i] * e_phi[i];
+        mat_vec(g->C_inv, u, t);
+        mat_vec(R, t, u);
+        for (int i = 0; i < 3; i++) {
+            ws[i] -= h * g->L3[i] * u[i];                                                 /* (6-50) */
+            phi[i] -= h * g->L4[i] * e_phi[i];
+        }
+        if (printed) {              /* (6-50) integrates C R^T w_s, without the body's -w_b */
+            mat_t_vec(R, wb, t);
+            mat_vec(g->C, t, u);
+            for (int i = 0; i < 3; i++) phi[i] += h * u[i];
+        }
+    }
+    memcpy(diag, e_R, sizeof e_R);
+    memcpy(diag + 3, e_w, sizeof e_w);
+    memcpy(diag + 6, e_phi, sizeof e_phi);
+    diag[9] = a * phi_R + 0.5 * (e_w[0] * e_w[0] + e_w[1] * e_w[1] + e_w[2] * e_w[2])
+              + 0.5 * (e_phi[0] * e_phi[0] + e_phi[1] * e_phi[1] + e_phi[2] * e_phi[2]);
+    diag[10] = atan2(norm(e_R), 1.0 - phi_R);          /* angle of R_e: sin and cos from e_R and phi */
+}
