@@ -11,7 +11,6 @@ import copy
 import dataclasses
 import hashlib
 import math
-import pickle
 import sys
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
@@ -19,6 +18,8 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
+
+from . import _state
 
 __all__ = ["Slave", "Fmi2Status"]
 
@@ -143,22 +144,46 @@ class Slave(Fmi2Slave):
     # --- FMU state: everything that changes during a run (variable values, the component with
     # its integrator state, held outputs, noise generator and one-time-warning flags) ---------
     def _get_fmu_state(self):
-        return {"vals": list(self._vals), "component": _detached_copy(self.component)}
+        return {"identity": self.state_identity(), "vals": list(self._vals),
+                "component": _detached_copy(self.component)}
 
     def _set_fmu_state(self, state):
+        if "invalid" in state:                     # bytes that _fmu_state_from_bytes refused
+            self.error(f"fmi2SetFMUstate: {state['invalid']}")
+            return
+        if state.get("identity") != self.state_identity():
+            self.error(f"fmi2SetFMUstate: the state belongs to another FMU ({state.get('identity')!r}, this FMU "
+                       f"is {self.state_identity()!r})")
+            return
+        if len(state.get("vals", ())) != len(self._vals):
+            self.error(f"fmi2SetFMUstate: the state holds {len(state.get('vals', ()))} variable values, "
+                       f"this FMU has {len(self._vals)}")
+            return
         self._vals[:] = state["vals"]
         component = copy.deepcopy(state["component"])       # the stored state stays reusable
         if component is not None and hasattr(component, "_warn"):
             component._warn = self.warning
         self.component = component
 
+    def state_identity(self):
+        """Who may restore a serialised state: this FMU class and its variable layout (also written
+        to ``resources/fmi_variables.txt`` for the status shim, which checks serialised headers)."""
+        layout = ";".join(f"{v.name}:{type(v).__name__}" for v in self.vars.values())
+        return f"{type(self).__name__}/{hashlib.sha256(layout.encode()).hexdigest()[:16]}"
+
+    # pythonfmu calls these two on the class, so the identity travels in the state itself
     @staticmethod
     def _fmu_state_to_bytes(state):
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        return _state.to_bytes(state, state["identity"])
 
     @staticmethod
     def _fmu_state_from_bytes(data):
-        return pickle.loads(data)
+        """The state, or ``{"invalid": reason}``, which fmi2SetFMUstate reports as an error: no
+        exception may reach pythonfmu, which would turn it into fmi2Fatal."""
+        try:
+            return _state.from_bytes(data)
+        except (ValueError, TypeError, KeyError, AttributeError, RecursionError) as e:
+            return {"invalid": str(e)}
 
     def error(self, message):
         """Log ``message`` with fmi2Error status and raise the ``fmu_error`` flag."""

@@ -109,7 +109,7 @@ def _stage(package, tmp, windows_lib=None):
     if staged.exists():
         return staged
     staged.mkdir(parents=True)
-    names = ("__init__.py", "_slave.py") if package == "fmus" else [p.name for p in (ROOT / package).glob("*.py")]
+    names = ("__init__.py", "_slave.py", "_state.py") if package == "fmus" else [p.name for p in (ROOT / package).glob("*.py")]
     for name in names:
         shutil.copy2(ROOT / package / name, staged / name)
     if package == "plant":
