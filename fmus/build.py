@@ -8,11 +8,13 @@ binary for (linux64: the one ``pip install`` built; win64: cross-compiled with z
 from __future__ import annotations
 
 import argparse
+import hashlib
 import shutil
 import subprocess
 import tempfile
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 from pythonfmu import FmuBuilder
 
@@ -39,17 +41,38 @@ def compile_shim(out_dir):
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         raise RuntimeError("building the FMUs needs a C compiler (cc or gcc) for fmus/shim")
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-o", str(out),
-                    str(SHIM_SOURCE), "-ldl", "-lpthread"], check=True)
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
+                    str(SHIM_SOURCE), "-ldl", "-lpthread", "-lm"], check=True)
     return out
 
 
+def variable_table(model_description):
+    """``resources/fmi_variables.txt`` for the shim: the GUID, the state identity (as
+    ``fmus._slave.Slave.state_identity``) and per variable its value reference, type, causality
+    and variability (one letter each), from the model description's XML text."""
+    root = ElementTree.fromstring(model_description)
+    letters = {"parameter": "p", "calculatedParameter": "c", "input": "i", "output": "o", "local": "l",
+               "independent": "l"}
+    lines, layout = [f"guid {root.get('guid')}"], []
+    for sv in root.find("ModelVariables"):
+        typ = next(iter(sv)).tag
+        layout.append(f"{sv.get('name')}:{typ}")
+        lines.append(f"var {sv.get('valueReference')} {typ[0]} {letters[sv.get('causality', 'local')]} "
+                     f"{sv.get('variability', 'continuous')[0]} {sv.get('name')}")
+    digest = hashlib.sha256(";".join(layout).encode()).hexdigest()[:16]
+    lines.insert(1, f"identity {root.get('modelName')}/{digest}")
+    return "\n".join(lines) + "\n"
+
+
 def install_shim(fmu, shim):
-    """Put the shim in front of pythonfmu's linux64 binary inside ``fmu`` (rewrites the zip)."""
+    """Put the shim in front of pythonfmu's linux64 binary inside ``fmu`` and write the shim's
+    variable table into its resources (rewrites the zip)."""
     with zipfile.ZipFile(fmu) as z:
         entries = [(i, z.read(i.filename)) for i in z.infolist()]
+    md = next(data for info, data in entries if info.filename == "modelDescription.xml")
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("resources/fmi_variables.txt", variable_table(md))
         for info, data in entries:
             name = info.filename
             if name.startswith("binaries/linux64/") and name.endswith(".so"):

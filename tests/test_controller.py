@@ -167,9 +167,10 @@ def test_non_finite_state_is_an_error_not_a_torque(fmu_dir):
     from scenarios.fmu import FMICallException, FmuInstance
     f = FmuInstance(fmu_dir / "GeometricController.fmu", "ctrl")
     f.initialize()
-    f.set({"R_b[1,1]": 1.0, "R_b[2,2]": 1.0, "R_b[3,3]": 1.0, "omega_b[2]": float("inf")})
-    with pytest.raises(FMICallException) as err:
-        f.slave.doStep(0.0, 1e-3)
-    assert err.value.status == 3 and "input 'omega_b' of the controller is not finite: [0.0, inf, 0.0]" in f.last_error()
+    f.set({"R_b[1,1]": 1.0, "R_b[2,2]": 1.0, "R_b[3,3]": 1.0})
+    with pytest.raises(FMICallException) as err:                     # refused where it enters
+        f.set({"omega_b[2]": float("inf")})
+    assert err.value.status == 3 and "the value inf of 'omega_b[2]' is not finite" in f.last_error()
+    f.slave.doStep(0.0, 1e-3)
     assert all(np.isfinite(f.get(["tau[1]", "tau[2]", "tau[3]", "V1", "b_d[1]"])))
     f.free()

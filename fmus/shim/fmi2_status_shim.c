@@ -1,19 +1,34 @@
 /*
- * FMI 2.0 status shim over the pythonfmu 0.7 binary.
+ * FMI 2.0 guard over the pythonfmu 0.7 binary of the project's Python FMUs.
  *
- * pythonfmu 0.7 reports every Python exception as fmi2Fatal (and frees the Python object) and a
- * do_step returning False as fmi2Discard, so an FMU written with it cannot return fmi2Error.
- * This library is installed as binaries/linux64/<modelIdentifier>.so; it loads the pythonfmu
- * binary from <modelIdentifier>.pythonfmu.so beside it and forwards every FMI 2.0 function.
- * After fmi2ExitInitializationMode and fmi2DoStep it reads the Boolean variable with value
- * reference 0 ("fmu_error", set by the Python side after logging an error message) and returns
- * fmi2Error when it is true.
+ * pythonfmu 0.7 reports every Python exception as fmi2Fatal (and frees its Python object, so a
+ * later fmi2FreeInstance double-frees), a do_step returning False as fmi2Discard, and checks no
+ * call sequence. This library is installed as binaries/linux64/<modelIdentifier>.so; it loads
+ * pythonfmu's binary from <modelIdentifier>.pythonfmu.so beside it and wraps every instance:
+ *
+ *  - at instantiation: the resources folder, the GUID and the variable table
+ *    (resources/fmi_variables.txt, written by fmus/build.py from the model description);
+ *  - the FMI 2.0 co-simulation state machine, value references, types, causality and
+ *    variability, finiteness of Real values, doStep arguments (h > 0, the communication point
+ *    continues from the last one): an illegal call is fmi2Error with a log message naming the
+ *    call and the reason, and never reaches Python;
+ *  - after exitInitializationMode, doStep and the FMU-state calls it reads the Boolean variable
+ *    with value reference 0 ("fmu_error", raised by the Python side after logging an error) and
+ *    returns fmi2Error when the call raised it;
+ *  - serialised FMU states carry this shim's header (communication time and phase) before the
+ *    Python side's bytes; foreign bytes are refused before Python sees them;
+ *  - after an fmi2Fatal of the Python side the instance answers every call with fmi2Error and
+ *    fmi2FreeInstance frees only the wrapper (pythonfmu has already released its object).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <math.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 typedef void *fmi2Component;
@@ -27,13 +42,22 @@ typedef char fmi2Byte;
 typedef int fmi2Status; /* fmi2OK 0, fmi2Warning 1, fmi2Discard 2, fmi2Error 3, fmi2Fatal 4 */
 typedef int fmi2Type;
 typedef int fmi2StatusKind;
+typedef void (*fmi2CallbackLogger)(void *, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
+typedef struct {
+    fmi2CallbackLogger logger;
+    void *(*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void *);
+    void *stepFinished;
+    void *componentEnvironment;
+} fmi2CallbackFunctions;
 #define fmi2OK 0
 #define fmi2Warning 1
 #define fmi2Error 3
 #define fmi2Fatal 4
 #define EXPORT __attribute__((visibility("default")))
 
-static void *inner;
+/* --- the pythonfmu binary ------------------------------------------------------------------- */
+static void *inner_lib;
 static pthread_once_t once = PTHREAD_ONCE_INIT;
 
 static void load_inner(void)
@@ -45,85 +69,500 @@ static void load_inner(void)
     if (n < 3 || n + 16 >= sizeof path) return;
     memcpy(path, info.dli_fname, n - 3);                 /* strip ".so" */
     strcpy(path + n - 3, ".pythonfmu.so");
-    inner = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!inner) fprintf(stderr, "fmi2 status shim: cannot load %s: %s\n", path, dlerror());
+    inner_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!inner_lib) fprintf(stderr, "fmi2 shim: cannot load %s: %s\n", path, dlerror());
 }
 
 static void *sym(const char *name)
 {
     pthread_once(&once, load_inner);
-    return inner ? dlsym(inner, name) : NULL;
+    return inner_lib ? dlsym(inner_lib, name) : NULL;
 }
 
-#define FORWARD(ret, fail, name, params, args)          \
-    EXPORT ret name params                              \
-    {                                                   \
-        static ret(*f) params;                          \
-        if (!f) f = (ret(*) params)sym(#name);          \
-        if (!f) return fail;                            \
-        return f args;                                  \
-    }
+__attribute__((destructor)) static void unload_inner(void)
+{
+    /* unloaded with this library, so that pythonfmu's binary never outlives it (its destructors
+       then run while the host's Python is still alive) */
+    if (inner_lib) dlclose(inner_lib);
+    inner_lib = NULL;
+}
 
-static fmi2Status with_error_flag(fmi2Component c, fmi2Status s)
+/* --- wrapper instances ---------------------------------------------------------------------- */
+enum { PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP = 4, PH_TERMINATED = 8, PH_ERROR = 16 };
+#define PH_ANY (PH_INSTANTIATED | PH_INIT | PH_STEP | PH_TERMINATED | PH_ERROR)
+#define MAGIC 0x42425348u                                 /* "BBSH" */
+#define STATE_MAGIC 0x42425353u                           /* "BBSS" */
+
+typedef struct { unsigned vr; char type, causality, variability; char name[64]; } var;
+
+typedef struct {
+    uint32_t magic;
+    fmi2Component inner;
+    int phase, dead;
+    double time, start, stop;
+    int stop_defined;
+    fmi2CallbackLogger logger;
+    void *env;
+    char name[128];
+    char identity[128];
+    size_t n_vars;
+    var *vars;                                            /* indexed by value reference */
+} wrapper;
+
+typedef struct { uint32_t magic; fmi2FMUstate inner; double time; int phase; } state;
+
+static const char *phase_name(int p)
+{
+    switch (p) {
+    case PH_INSTANTIATED: return "instantiated";
+    case PH_INIT: return "initialization";
+    case PH_STEP: return "step";
+    case PH_TERMINATED: return "terminated";
+    default: return "error (after an earlier error)";
+    }
+}
+
+static fmi2Status fail(wrapper *w, const char *fmt, ...)
+{
+    char buf[1024], esc[2100];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    size_t j = 0;
+    for (size_t i = 0; buf[i] && j + 2 < sizeof esc; i++) {      /* the message is a printf format */
+        if (buf[i] == '%') esc[j++] = '%';
+        esc[j++] = buf[i];
+    }
+    esc[j] = 0;
+    if (w && w->logger) w->logger(w->env, w->name, fmi2Error, "logStatusError", esc);
+    return fmi2Error;
+}
+
+static wrapper *unwrap(fmi2Component c) { return c && ((wrapper *)c)->magic == MAGIC ? (wrapper *)c : NULL; }
+
+/* the instance, in one of the phases; else an error naming the call */
+#define GUARD(call, phases)                                                                    \
+    wrapper *w = unwrap(c);                                                                    \
+    if (!w) return fmi2Error;                                                                  \
+    if (w->dead) return fail(w, "%s: the FMU's Python side failed earlier (fatal); free the instance", call); \
+    if (!(w->phase & (phases))) return fail(w, "%s is not allowed in %s mode", call, phase_name(w->phase))
+
+/* a status of the Python side: fatal marks the instance dead */
+static fmi2Status inner_status(wrapper *w, fmi2Status s)
+{
+    if (s == fmi2Fatal) w->dead = 1;
+    return s;
+}
+
+static int error_flag(wrapper *w)
 {
     static fmi2Status (*get)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Boolean *);
     const fmi2ValueReference vr = 0;
     fmi2Boolean flag = 0;
-    if (s > fmi2Warning) return s;
     if (!get) get = (fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Boolean *))sym("fmi2GetBoolean");
-    if (!get || get(c, &vr, 1, &flag) > fmi2Warning) return fmi2Fatal;
-    return flag ? fmi2Error : s;
+    if (!get || get(w->inner, &vr, 1, &flag) > fmi2Warning) return 1;
+    return flag != 0;
 }
 
-FORWARD(const char *, "default", fmi2GetTypesPlatform, (void), ())
-FORWARD(const char *, "2.0", fmi2GetVersion, (void), ())
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
-FORWARD(fmi2Component, NULL, fmi2Instantiate, (fmi2String name, fmi2Type type, fmi2String guid, fmi2String res, const void *cb, fmi2Boolean visible, fmi2Boolean logging), (name, type, guid, res, cb, visible, logging))
+/* a call that may raise the Python side's error flag: error if it was raised by this call */
+static fmi2Status flagged(wrapper *w, int before, fmi2Status s)
+{
+    if (s > fmi2Warning) return inner_status(w, s);
+    return !before && error_flag(w) ? fmi2Error : s;
+}
+
+#define INNER(ret, name, params) static ret(*f) params; if (!f) f = (ret(*) params)sym(#name); if (!f) return fmi2Fatal
+
+/* --- variable table --------------------------------------------------------------------------- */
+static int load_table(wrapper *w, const char *resources, const char *guid)
+{
+    char path[4200], line[512], file_guid[128] = "";
+    const char *dir = resources;
+    if (strncmp(dir, "file://", 7) == 0) dir += 7;
+    if (strncmp(dir, "localhost/", 10) == 0) dir += 9;
+    snprintf(path, sizeof path, "%s/fmi_variables.txt", dir);
+    FILE *f = fopen(path, "r");
+    if (!f) return fail(w, "fmi2Instantiate: the FMU's resources are missing (no %s)", path), 0;
+    size_t cap = 0;
+    while (fgets(line, sizeof line, f)) {
+        unsigned vr;
+        char t, c, v, vname[64];
+        if (sscanf(line, "guid %127s", file_guid) == 1) continue;
+        if (sscanf(line, "identity %127s", w->identity) == 1) continue;
+        if (sscanf(line, "var %u %c %c %c %63s", &vr, &t, &c, &v, vname) != 5) continue;
+        if (vr >= cap) {
+            size_t ncap = (vr + 1) * 2;
+            var *nv = (var *)realloc(w->vars, ncap * sizeof(var));
+            if (!nv) break;
+            memset(nv + cap, 0, (ncap - cap) * sizeof(var));
+            w->vars = nv;
+            cap = ncap;
+        }
+        w->vars[vr] = (var){vr, t, c, v, ""};
+        snprintf(w->vars[vr].name, sizeof w->vars[vr].name, "%s", vname);
+        if (vr + 1 > w->n_vars) w->n_vars = vr + 1;
+    }
+    fclose(f);
+    if (!w->n_vars) return fail(w, "fmi2Instantiate: %s holds no variables", path), 0;
+    if (!guid || strcmp(guid, file_guid) != 0)
+        return fail(w, "fmi2Instantiate: the GUID '%s' is not this FMU's (%s)", guid ? guid : "(null)", file_guid), 0;
+    return 1;
+}
+
+static const var *lookup(wrapper *w, const char *call, fmi2ValueReference vr, char type)
+{
+    static const char *names[] = {"Real", "Integer", "Boolean", "String"};
+    const char *types = "RIBS";
+    if (vr >= w->n_vars || !w->vars[vr].type) {
+        fail(w, "%s: unknown value reference %u", call, vr);
+        return NULL;
+    }
+    const var *v = &w->vars[vr];
+    if (v->type != type) {
+        fail(w, "%s: variable '%s' (value reference %u) is of type %s, not %s", call, v->name, vr,
+             names[strchr(types, v->type) - types], names[strchr(types, type) - types]);
+        return NULL;
+    }
+    return v;
+}
+
+static fmi2Status check_get(wrapper *w, const char *call, const fmi2ValueReference vr[], size_t n, const void *values,
+                            char type)
+{
+    if (n && (!vr || !values)) return fail(w, "%s: null value-reference or value array", call);
+    for (size_t k = 0; k < n; k++)
+        if (!lookup(w, call, vr[k], type)) return fmi2Error;
+    return fmi2OK;
+}
+
+static fmi2Status check_set(wrapper *w, const char *call, const fmi2ValueReference vr[], size_t n, const void *values,
+                            char type)
+{
+    if (n && (!vr || !values)) return fail(w, "%s: null value-reference or value array", call);
+    for (size_t k = 0; k < n; k++) {
+        const var *v = lookup(w, call, vr[k], type);
+        if (!v) return fmi2Error;
+        if (v->causality != 'p' && v->causality != 'i')
+            return fail(w, "%s: variable '%s' is %s and cannot be set", call, v->name,
+                        v->causality == 'o' ? "an output" : (v->causality == 'c' ? "a calculated parameter" : "a local variable"));
+        if (v->causality == 'p' && v->variability == 'f' && !(w->phase & (PH_INSTANTIATED | PH_INIT)))
+            return fail(w, "%s: parameter '%s' is fixed and cannot be set after initialisation", call, v->name);
+        if (type == 'R' && !isfinite(((const fmi2Real *)values)[k]))
+            return fail(w, "%s: the value %g of '%s' is not finite", call, ((const fmi2Real *)values)[k], v->name);
+        if (type == 'S' && !((const fmi2String *)values)[k])
+            return fail(w, "%s: a null string for '%s'", call, v->name);
+    }
+    return fmi2OK;
+}
+
+/* --- the FMI 2.0 functions ------------------------------------------------------------------------ */
+EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
+EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String resources,
+                                     const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logging)
+{
+    wrapper *w = (wrapper *)calloc(1, sizeof(wrapper));
+    if (!w) return NULL;
+    w->magic = MAGIC;
+    w->logger = cb ? cb->logger : NULL;
+    w->env = cb ? cb->componentEnvironment : NULL;
+    snprintf(w->name, sizeof w->name, "%s", name ? name : "?");
+    if (!name || !name[0]) fail(w, "fmi2Instantiate: the instance name must be a non-empty string");
+    else if (type != 1) fail(w, "fmi2Instantiate: this FMU supports co-simulation only");
+    else if (!cb || !cb->logger || !cb->allocateMemory || !cb->freeMemory) fail(w, "fmi2Instantiate: the callbacks logger, allocateMemory and freeMemory are required");
+    else if (!resources) fail(w, "fmi2Instantiate: no resource location");
+    else if (load_table(w, resources, guid)) {
+        fmi2Component (*f)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *, fmi2Boolean,
+                           fmi2Boolean) = (fmi2Component(*)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                                            const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))sym("fmi2Instantiate");
+        w->inner = f ? f(name, type, guid, resources, cb, visible, logging) : NULL;
+        if (w->inner) {
+            w->phase = PH_INSTANTIATED;
+            return w;
+        }
+        fail(w, "fmi2Instantiate: the Python side could not be instantiated (see the messages above)");
+    }
+    free(w->vars);
+    w->magic = 0;
+    free(w);
+    return NULL;
+}
+
 EXPORT void fmi2FreeInstance(fmi2Component c)
 {
+    wrapper *w = unwrap(c);
+    if (!w) return;
     void (*f)(fmi2Component) = (void (*)(fmi2Component))sym("fmi2FreeInstance");
-    if (f) f(c);
+    if (f && !w->dead) f(w->inner);                /* after a fatal error pythonfmu has freed it */
+    free(w->vars);
+    w->magic = 0;
+    free(w);
 }
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1), (c, td, tol, t0, sd, t1))
-FORWARD(fmi2Status, fmi2Fatal, fmi2EnterInitializationMode, (fmi2Component c), (c))
-FORWARD(fmi2Status, fmi2Fatal, fmi2Terminate, (fmi2Component c), (c))
-FORWARD(fmi2Status, fmi2Fatal, fmi2Reset, (fmi2Component c), (c))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
-FORWARD(fmi2Status, fmi2Fatal, fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n), (c, s, b, n))
-FORWARD(fmi2Status, fmi2Fatal, fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s), (c, b, n, s))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference k[], size_t nk, const fmi2Real dk[], fmi2Real du[]), (c, u, nu, k, nk, dk, du))
-FORWARD(fmi2Status, fmi2Fatal, fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]), (c, vr, n, o, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]), (c, vr, n, o, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2CancelStep, (fmi2Component c), (c))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v))
-FORWARD(fmi2Status, fmi2Fatal, fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
+{
+    GUARD("fmi2SetDebugLogging", PH_ANY);
+    if (n && !cat) return fail(w, "fmi2SetDebugLogging: null category array");
+    INNER(fmi2Status, fmi2SetDebugLogging, (fmi2Component, fmi2Boolean, size_t, const fmi2String[]));
+    return inner_status(w, f(w->inner, on, n, cat));
+}
+
+EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
+                                      fmi2Real t1)
+{
+    GUARD("fmi2SetupExperiment", PH_INSTANTIATED);
+    if (!isfinite(t0)) return fail(w, "fmi2SetupExperiment: the start time must be finite, got %g", t0);
+    if (sd && !(isfinite(t1) && t1 >= t0))
+        return fail(w, "fmi2SetupExperiment: the stop time %g s must be finite and not before the start %g s", t1, t0);
+    INNER(fmi2Status, fmi2SetupExperiment, (fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real));
+    fmi2Status s = inner_status(w, f(w->inner, td, tol, t0, sd, t1));
+    if (s <= fmi2Warning) {
+        w->start = w->time = t0;
+        w->stop_defined = sd;
+        w->stop = t1;
+    }
+    return s;
+}
+
+EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    GUARD("fmi2EnterInitializationMode", PH_INSTANTIATED);
+    INNER(fmi2Status, fmi2EnterInitializationMode, (fmi2Component));
+    fmi2Status s = inner_status(w, f(w->inner));
+    if (s <= fmi2Warning) w->phase = PH_INIT;
+    return s;
+}
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    static fmi2Status (*f)(fmi2Component);
-    if (!f) f = (fmi2Status(*)(fmi2Component))sym("fmi2ExitInitializationMode");
-    if (!f) return fmi2Fatal;
-    return with_error_flag(c, f(c));
+    GUARD("fmi2ExitInitializationMode", PH_INIT);
+    INNER(fmi2Status, fmi2ExitInitializationMode, (fmi2Component));
+    fmi2Status s = flagged(w, 0, f(w->inner));
+    w->phase = s <= fmi2Warning ? PH_STEP : PH_ERROR;
+    w->time = w->start;
+    return s;
 }
+
+EXPORT fmi2Status fmi2Terminate(fmi2Component c)
+{
+    GUARD("fmi2Terminate", PH_STEP);
+    INNER(fmi2Status, fmi2Terminate, (fmi2Component));
+    fmi2Status s = inner_status(w, f(w->inner));
+    if (s <= fmi2Warning) w->phase = PH_TERMINATED;
+    return s;
+}
+
+EXPORT fmi2Status fmi2Reset(fmi2Component c)
+{
+    GUARD("fmi2Reset", PH_ANY);
+    INNER(fmi2Status, fmi2Reset, (fmi2Component));
+    fmi2Status s = inner_status(w, f(w->inner));
+    if (s <= fmi2Warning) {
+        w->phase = PH_INSTANTIATED;
+        w->time = w->start = 0.0;
+        w->stop_defined = 0;
+    }
+    return s;
+}
+
+#define GET(fname, ctype, t)                                                                            \
+    EXPORT fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[])         \
+    {                                                                                                  \
+        GUARD(#fname, PH_INIT | PH_STEP | PH_TERMINATED | PH_ERROR);                                   \
+        if (check_get(w, #fname, vr, n, v, t) != fmi2OK) return fmi2Error;                             \
+        INNER(fmi2Status, fname, (fmi2Component, const fmi2ValueReference[], size_t, ctype[]));        \
+        return inner_status(w, f(w->inner, vr, n, v));                                                 \
+    }
+GET(fmi2GetReal, fmi2Real, 'R')
+GET(fmi2GetInteger, fmi2Integer, 'I')
+GET(fmi2GetBoolean, fmi2Boolean, 'B')
+GET(fmi2GetString, fmi2String, 'S')
+
+#define SET(fname, ctype, t)                                                                            \
+    EXPORT fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[])   \
+    {                                                                                                  \
+        GUARD(#fname, PH_INSTANTIATED | PH_INIT | PH_STEP);                                            \
+        if (check_set(w, #fname, vr, n, v, t) != fmi2OK) return fmi2Error;                             \
+        INNER(fmi2Status, fname, (fmi2Component, const fmi2ValueReference[], size_t, const ctype[]));  \
+        return inner_status(w, f(w->inner, vr, n, v));                                                 \
+    }
+SET(fmi2SetReal, fmi2Real, 'R')
+SET(fmi2SetInteger, fmi2Integer, 'I')
+SET(fmi2SetBoolean, fmi2Boolean, 'B')
+SET(fmi2SetString, fmi2String, 'S')
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_state)
 {
-    static fmi2Status (*f)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
-    if (!f) f = (fmi2Status(*)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean))sym("fmi2DoStep");
-    if (!f) return fmi2Fatal;
-    return with_error_flag(c, f(c, t, h, no_set_state));
+    GUARD("fmi2DoStep", PH_STEP);
+    if (!(isfinite(t) && isfinite(h))) return fail(w, "fmi2DoStep: the communication point %g s and step %g s must be finite", t, h);
+    if (!(h > 0.0)) return fail(w, "fmi2DoStep: the communication step size must be > 0, got %g s", h);
+    if (fabs(t - w->time) > 1e-9 * fmax(1.0, fabs(t)))
+        return fail(w, "fmi2DoStep: the communication point t = %.17g s does not continue from the FMU's time %.17g s",
+                    t, w->time);
+    if (w->stop_defined && t + h > w->stop + 1e-9 * fmax(1.0, fabs(w->stop)))
+        return fail(w, "fmi2DoStep: the step to %.17g s goes beyond the stop time %.17g s", t + h, w->stop);
+    INNER(fmi2Status, fmi2DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean));
+    fmi2Status s = flagged(w, 0, f(w->inner, t, h, no_set_state));
+    if (s <= fmi2Warning) w->time = t + h;
+    else if (s == fmi2Error) w->phase = PH_ERROR;
+    return s;
 }
+
+/* --- FMU state ---------------------------------------------------------------------------------- */
+EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
+{
+    GUARD("fmi2GetFMUstate", PH_ANY);
+    if (!out) return fail(w, "fmi2GetFMUstate: null FMU state pointer");
+    state *s = (state *)*out;
+    if (s && s->magic != STATE_MAGIC) return fail(w, "fmi2GetFMUstate: the FMU state was not made by this FMU");
+    INNER(fmi2Status, fmi2GetFMUstate, (fmi2Component, fmi2FMUstate *));
+    fmi2FMUstate inner = s ? s->inner : NULL;
+    fmi2Status st = inner_status(w, f(w->inner, &inner));
+    if (st > fmi2Warning) return st;
+    if (!s && !(s = (state *)calloc(1, sizeof(state)))) return fail(w, "fmi2GetFMUstate: out of memory");
+    *s = (state){STATE_MAGIC, inner, w->time, w->phase};
+    *out = s;
+    return st;
+}
+
+static state *as_state(wrapper *w, const char *call, fmi2FMUstate p)
+{
+    state *s = (state *)p;
+    if (!s || s->magic != STATE_MAGIC) {
+        fail(w, "%s: the FMU state is null, freed or not made by this FMU", call);
+        return NULL;
+    }
+    return s;
+}
+
+EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate p)
+{
+    GUARD("fmi2SetFMUstate", PH_ANY);
+    state *s = as_state(w, "fmi2SetFMUstate", p);
+    if (!s) return fmi2Error;
+    INNER(fmi2Status, fmi2SetFMUstate, (fmi2Component, fmi2FMUstate));
+    fmi2Status st = flagged(w, 0, f(w->inner, s->inner));
+    if (st <= fmi2Warning) {
+        w->time = s->time;
+        w->phase = s->phase;
+    }
+    return st;
+}
+
+EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *p)
+{
+    GUARD("fmi2FreeFMUstate", PH_ANY);
+    if (!p) return fail(w, "fmi2FreeFMUstate: null FMU state pointer");
+    if (!*p) return fmi2OK;
+    state *s = as_state(w, "fmi2FreeFMUstate", *p);
+    if (!s) return fmi2Error;
+    INNER(fmi2Status, fmi2FreeFMUstate, (fmi2Component, fmi2FMUstate *));
+    fmi2Status st = inner_status(w, f(w->inner, &s->inner));
+    s->magic = 0;
+    free(s);
+    *p = NULL;
+    return st;
+}
+
+/* serialised: "BBSHIM1\0", time (double), phase (int32), identity (128 bytes), Python bytes */
+#define HEADER (8 + 8 + 4 + 128)
+
+EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate p, size_t *n)
+{
+    GUARD("fmi2SerializedFMUstateSize", PH_ANY);
+    state *s = as_state(w, "fmi2SerializedFMUstateSize", p);
+    if (!s) return fmi2Error;
+    if (!n) return fail(w, "fmi2SerializedFMUstateSize: null size pointer");
+    INNER(fmi2Status, fmi2SerializedFMUstateSize, (fmi2Component, fmi2FMUstate, size_t *));
+    fmi2Status st = inner_status(w, f(w->inner, s->inner, n));
+    if (st <= fmi2Warning) *n += HEADER;
+    return st;
+}
+
+EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate p, fmi2Byte b[], size_t n)
+{
+    GUARD("fmi2SerializeFMUstate", PH_ANY);
+    state *s = as_state(w, "fmi2SerializeFMUstate", p);
+    if (!s) return fmi2Error;
+    if (!b || n < HEADER) return fail(w, "fmi2SerializeFMUstate: the buffer of %zu bytes is too small", n);
+    memcpy(b, "BBSHIM1", 8);
+    memcpy(b + 8, &s->time, 8);
+    int32_t ph = s->phase;
+    memcpy(b + 16, &ph, 4);
+    memset(b + 20, 0, 128);
+    snprintf(b + 20, 128, "%s", w->identity);
+    INNER(fmi2Status, fmi2SerializeFMUstate, (fmi2Component, fmi2FMUstate, fmi2Byte[], size_t));
+    return inner_status(w, f(w->inner, s->inner, b + HEADER, n - HEADER));
+}
+
+EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *out)
+{
+    GUARD("fmi2DeSerializeFMUstate", PH_ANY);
+    if (!out || !b) return fail(w, "fmi2DeSerializeFMUstate: null pointer");
+    if (n < HEADER || memcmp(b, "BBSHIM1", 8) != 0)
+        return fail(w, "fmi2DeSerializeFMUstate: not a ballbot-fmi FMU state (%zu bytes)", n);
+    double t;
+    int32_t ph;
+    memcpy(&t, b + 8, 8);
+    memcpy(&ph, b + 16, 4);
+    if (!isfinite(t) || (ph != PH_INSTANTIATED && ph != PH_INIT && ph != PH_STEP && ph != PH_TERMINATED && ph != PH_ERROR))
+        return fail(w, "fmi2DeSerializeFMUstate: the state's time or phase is invalid");
+    if (strncmp(b + 20, w->identity, 128) != 0)
+        return fail(w, "fmi2DeSerializeFMUstate: the state belongs to another FMU (%.127s, this FMU is %s)", b + 20,
+                    w->identity);
+    INNER(fmi2Status, fmi2DeSerializeFMUstate, (fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *));
+    fmi2FMUstate inner = NULL;
+    fmi2Status st = inner_status(w, f(w->inner, b + HEADER, n - HEADER, &inner));
+    if (st > fmi2Warning) return st;
+    state *s = (state *)calloc(1, sizeof(state));
+    if (!s) return fail(w, "fmi2DeSerializeFMUstate: out of memory");
+    *s = (state){STATE_MAGIC, inner, t, ph};
+    *out = s;
+    return st;
+}
+
+/* --- not provided ---------------------------------------------------------------------------- */
+EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                               const fmi2ValueReference k[], size_t nk, const fmi2Real dk[], fmi2Real du[])
+{
+    (void)u; (void)nu; (void)k; (void)nk; (void)dk; (void)du;
+    GUARD("fmi2GetDirectionalDerivative", PH_ANY);
+    return fail(w, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = false)");
+}
+
+EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                              const fmi2Integer o[], const fmi2Real v[])
+{
+    (void)vr; (void)n; (void)o; (void)v;
+    GUARD("fmi2SetRealInputDerivatives", PH_ANY);
+    return fail(w, "fmi2SetRealInputDerivatives: inputs are held over a step (canInterpolateInputs = false)");
+}
+
+EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                               const fmi2Integer o[], fmi2Real v[])
+{
+    (void)vr; (void)n; (void)o; (void)v;
+    GUARD("fmi2GetRealOutputDerivatives", PH_ANY);
+    return fail(w, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder = 0)");
+}
+
+EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    GUARD("fmi2CancelStep", PH_ANY);
+    return fail(w, "fmi2CancelStep: steps complete synchronously, there is no pending step");
+}
+
+#define STATUS(fname, ctype)                                                                            \
+    EXPORT fmi2Status fname(fmi2Component c, const fmi2StatusKind k, ctype *v)                          \
+    {                                                                                                  \
+        (void)k; (void)v;                                                                              \
+        GUARD(#fname, PH_ANY);                                                                         \
+        return fail(w, "%s: steps never pend, there is no status to ask for", #fname);                  \
+    }
+STATUS(fmi2GetStatus, fmi2Status)
+STATUS(fmi2GetRealStatus, fmi2Real)
+STATUS(fmi2GetIntegerStatus, fmi2Integer)
+STATUS(fmi2GetBooleanStatus, fmi2Boolean)
+STATUS(fmi2GetStringStatus, fmi2String)
