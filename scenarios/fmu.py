@@ -11,6 +11,7 @@ import logging
 import os
 import shutil
 import tempfile
+import weakref
 import zipfile
 from ctypes import byref
 from pathlib import Path
@@ -24,6 +25,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 __all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing"]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+#: live instances by instance name, for the log messages (see FmuInstance._on_log)
+_INSTANCES = weakref.WeakValueDictionary()
 _log = logging.getLogger("ballbot.fmu")
 
 
@@ -71,6 +74,7 @@ class FmuInstance:
     def __init__(self, path, name):
         self.path = Path(path)
         self.name = name
+        _INSTANCES[name] = self
         self.md = read_model_description(str(self.path), validate=False)
         #: True if the FMU declares sampled outputs (see fmus/_slave.py), else FMI's usual meaning
         self.sampled = output_timing(self.path) == "sampled"
@@ -100,8 +104,12 @@ class FmuInstance:
             raise FMICallException(function="fmi2Instantiate", status=4) from None
 
     def _on_log(self, env, instance, status, category, message):
+        # fmpy's logger proxy keeps one callback for the whole process (the last one added), so
+        # a message is filed under the instance it names
+        name = instance.decode("utf-8", "replace") if instance else self.name
+        target = _INSTANCES.get(name, self)
         text = message.decode("utf-8", "replace")
-        self.log.append((STATUS[status], text))
+        target.log.append((STATUS[status], text))
         level = logging.WARNING if status in (1, 2) else logging.ERROR if status >= 3 else logging.DEBUG
         _log.log(level, "%s: %s", self.name, text)
 
