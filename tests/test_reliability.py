@@ -1,0 +1,61 @@
+"""Processes with many FMUs, threads and concurrent runs: every process exits 0, results intact."""
+import json
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+THREADS = """
+import sys, threading
+from pathlib import Path
+from scenarios.fmu import FmuInstance
+d, errors = Path(sys.argv[1]), []
+def work(name):
+    try:
+        f = FmuInstance(d / f"{name}.fmu", name.lower())
+        f.initialize()
+        for k in range(200):
+            f.slave.doStep(k * 1e-3, 1e-3)
+        f.free()
+    except Exception as e:
+        errors.append(f"{name}: {e!r}")
+threads = [threading.Thread(target=work, args=(n,)) for n in
+           ("BallbotPlant", "GeometricController", "ReferenceGenerator", "PerfectObserver")]
+for t in threads: t.start()
+for t in threads: t.join()
+print(errors)
+sys.exit(1 if errors else 0)
+"""
+
+
+def test_twenty_processes_with_four_fmus_in_four_threads_all_exit_0(fmu_dir):
+    """A native plant and three pythonfmu FMUs, each stepped in its own thread and freed; the
+    process then exits normally (no abort in the libraries' unload at exit)."""
+    def one(_):
+        return subprocess.run([sys.executable, "-c", THREADS, str(fmu_dir)], capture_output=True, text=True,
+                              timeout=300)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        runs = list(pool.map(one, range(20)))
+    bad = [(r.returncode, r.stdout[-500:], r.stderr[-500:]) for r in runs if r.returncode != 0]
+    assert not bad, bad
+
+
+def test_eight_concurrent_runs_on_a_freshly_built_fmu_folder(fmu_dir, tmp_path):
+    """Eight ``ballbot run`` processes start at once on FMUs that were never extracted: the
+    extraction is atomic, every run exits 0 and writes complete, passing results."""
+    fresh = tmp_path / "fmus"
+    fresh.mkdir()
+    for f in fmu_dir.glob("*.fmu"):
+        shutil.copy2(f, fresh / f.name)
+    procs = [subprocess.Popen([sys.executable, "-m", "scenarios.cli", "--fmus", str(fresh), "--out",
+                               str(tmp_path / f"out{k}"), "run", "fall-open-loop", "push"], cwd=tmp_path,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in range(8)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+    assert all(rc == 0 for rc, _ in results), results
+    for k in range(8):
+        for name in ("fall-open-loop", "push"):
+            assert json.loads((tmp_path / f"out{k}" / f"{name}.json").read_text())["passed"]
+    folders = [p.name for p in (fresh / ".extracted").iterdir()]
+    assert not [n for n in folders if n.startswith(".")], folders      # no half-extracted leftovers
+    assert sorted(n.split("-")[0] for n in folders) == ["BallbotPlant", "DisturbanceSchedule", "GeometricController",
+                                                        "PerfectObserver", "ReferenceGenerator"]   # one each
