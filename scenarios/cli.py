@@ -2,10 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import tempfile
 import tomllib
 from pathlib import Path
 
+from .master import STOP, request_stop
 from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, scenario_files
 
 DEFAULT_FMUS = Path("build") / "fmus"
@@ -67,20 +71,53 @@ def cmd_run(args):
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    problem = _unwritable(args.out)
+    if problem:
+        print(f"error: results folder {args.out}: {problem}", file=sys.stderr)
+        return 2
     failed = 0
-    for sc in scenarios:
-        print(f"running {sc.name} ({sc.stop - sc.start:g} s at h = {sc.step:g} s)", file=sys.stderr)
-        result = run(sc, progress=True)
-        summary = write_results(result, args.out, figures=not args.no_figures)
-        verdict = "passed" if summary["passed"] else "FAILED"
-        print(f"{sc.name}: {result.status}, expectations {verdict} -> {Path(args.out) / sc.name}.csv")
-        for name, c in summary["expectations"].items():
-            if not c["passed"]:
-                print(f"  {name} = {c['value']} outside {{min: {c.get('min')}, max: {c.get('max')}}}")
-        if result.status == "error":
-            print(f"  {result.message}")
-        failed += not summary["passed"]
+    with _interrupts():
+        for sc in scenarios:
+            print(f"running {sc.name} ({sc.stop - sc.start:g} s at h = {sc.step:g} s)", file=sys.stderr)
+            result = run(sc, progress=True)
+            summary = write_results(result, args.out, figures=not args.no_figures)
+            verdict = "passed" if summary["passed"] else "FAILED"
+            print(f"{sc.name}: {result.status}, expectations {verdict} -> {Path(args.out) / sc.name}.csv")
+            for name, c in summary["expectations"].items():
+                if not c["evaluated"]:
+                    print(f"  {name}: not evaluated (the run ended early)")
+                elif not c["passed"]:
+                    print(f"  {name} = {c['value']} outside {{min: {c.get('min')}, max: {c.get('max')}}}")
+            if result.status in ("error", "interrupted"):
+                print(f"  {result.message}")
+            failed += not summary["passed"]
+            if result.status == "interrupted":
+                print(f"stopped: {result.message}; the results so far are written", file=sys.stderr)
+                return 128 + STOP[0]
     return 1 if failed else 0
+
+
+def _unwritable(folder):
+    """Why results cannot be written to ``folder`` (created if missing), or ''."""
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        return e.strerror or str(e)
+    return ""
+
+
+@contextlib.contextmanager
+def _interrupts():
+    """SIGINT and SIGTERM end the run in progress after its step (scenarios.master.STOP)."""
+    STOP[0] = 0
+    old = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def cmd_export_ssp(args):
@@ -146,7 +183,14 @@ def main(argv=None):
     e.add_argument("-o", "--output", help="the .ssp file (default results/NAME.ssp)")
     e.set_defaults(fn=cmd_export_ssp)
     args = ap.parse_args(argv)
-    return args.fn(args)
+    try:
+        return args.fn(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (OSError, ValueError, RuntimeError, ImportError) as e:   # a message, never a traceback
+        print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

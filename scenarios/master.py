@@ -33,6 +33,16 @@ import numpy as np
 
 from .fmu import STATUS, FMICallException, FmuInstance
 
+#: set to a signal number by :func:`request_stop` (the CLI's SIGINT/SIGTERM handler): the run ends
+#: after the step in progress, with the samples so far. A flag and not an exception, so that
+#: the interrupt never lands inside an FMU's own Python code.
+STOP = [0]
+
+
+def request_stop(signum, frame=None):
+    """Signal handler: end the current run after its step (and the CLI's batch after it)."""
+    STOP[0] = signum
+
 __all__ = ["run", "RunResult"]
 
 
@@ -139,7 +149,8 @@ def run(scenario, progress=False):
     """Run a validated :class:`~scenarios.scenario.Scenario`; returns a :class:`RunResult`.
 
     Never raises for an FMU failure: the result then has ``status = "error"`` and a message
-    naming the component, the time and the FMI status, with the samples recorded so far.
+    naming the component, the time and the FMI status, with the samples recorded so far. After
+    :func:`request_stop` the run ends with ``status = "interrupted"``, the samples kept likewise.
     """
     sc = scenario
     needed = {name: set() for name in sc.components}
@@ -233,6 +244,11 @@ def run(scenario, progress=False):
                 status, message = "stopped", f"stopped at t = {sc.start + k_done * h:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true"
                 final_row(row, sc.start + k_done * h)     # the state that met the condition
                 row += 1
+                break
+            if STOP[0]:
+                import signal
+                status = "interrupted"
+                message = f"interrupted at t = {sc.start + k_done * h:.6g} s ({signal.Signals(STOP[0]).name})"
                 break
             if progress:
                 last = _progress(sc, k_done, n, wall0, last)

@@ -13,17 +13,22 @@ from .metrics import check_expectations, compute_metrics
 __all__ = ["write_results", "write_report", "evaluate"]
 
 
+#: run statuses whose expectations are not evaluated (the run did not reach its end)
+ENDED_EARLY = ("error", "interrupted")
+
+
 def evaluate(result):
-    """Metrics and expectation checks of a run (a failed run fails every expectation)."""
+    """Metrics and expectation checks of a run. A run that ended early (an error, an interrupt)
+    fails every expectation with ``"evaluated": False``: its metrics describe part of a run."""
     sc = result.scenario
     if len(result.t) < 2:
         values = {name: math.nan for name in sc.metrics}
     else:
         values = compute_metrics(sc.metrics, result.t, result.data, result.expand)
     checks = check_expectations(sc.expect, values)
-    if result.status == "error":
-        for c in checks.values():
-            c["passed"] = False
+    for c in checks.values():
+        c["evaluated"] = result.status not in ENDED_EARLY
+        c["passed"] = c["passed"] and c["evaluated"]
     return values, checks
 
 
@@ -48,7 +53,7 @@ def write_results(result, out_dir, figures=True):
     summary = {
         "scenario": sc.name, "description": sc.description, "thesis": sc.thesis,
         "status": result.status, "message": result.message,
-        "passed": result.status != "error" and all(c["passed"] for c in checks.values()),
+        "passed": result.status not in ENDED_EARLY and all(c["passed"] for c in checks.values()),
         "step": sc.step, "stop": sc.stop, "end_time": float(result.t[-1]) if len(result.t) else sc.start,
         "algorithm": sc.algorithm, "wall_time_s": result.wall_time,
         "metrics": {k: _json_number(v) for k, v in values.items()},
@@ -157,7 +162,9 @@ def write_report(out_dir):
         lines += _side_by_side(s["metrics"])
         for name, c in s["expectations"].items():
             bounds = " and ".join(f"{k} {_fmt(c[k])}" for k in ("min", "max") if k in c)
-            lines.append(f"- {name} = {_fmt(c['value'])} (expected {bounds}): {'pass' if c['passed'] else 'FAIL'}")
+            verdict = "not evaluated (the run ended early)" if not c.get("evaluated", True) else \
+                ("pass" if c["passed"] else "FAIL")
+            lines.append(f"- {name} = {_fmt(c['value'])} (expected {bounds}): {verdict}")
         for fig in s["figures"]:
             lines += ["", f"![{s['scenario']}]({fig})"]
     path = out / "report.md"

@@ -59,3 +59,40 @@ def test_eight_concurrent_runs_on_a_freshly_built_fmu_folder(fmu_dir, tmp_path):
     assert not [n for n in folders if n.startswith(".")], folders      # no half-extracted leftovers
     assert sorted(n.split("-")[0] for n in folders) == ["BallbotPlant", "DisturbanceSchedule", "GeometricController",
                                                         "PerfectObserver", "ReferenceGenerator"]   # one each
+
+
+def _run_and_signal(tmp_path, fmu_dir, signum, out="r"):
+    import signal
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(tmp_path / out),
+                          "run", "position-drift", "push"], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (tmp_path / out).exists() and time.time() < deadline:    # the run has started
+        time.sleep(0.05)
+    time.sleep(1.5)
+    p.send_signal(signum)
+    stdout, stderr = p.communicate(timeout=120)
+    return p.returncode, stdout, stderr
+
+
+def test_ctrl_c_and_sigterm_stop_the_batch_and_keep_the_partial_results(tmp_path, fmu_dir):
+    import signal
+    for signum, code, name in ((signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")):
+        rc, stdout, stderr = _run_and_signal(tmp_path, fmu_dir, signum, out=name)
+        assert rc == code, (rc, stderr[-2000:])
+        assert f"interrupted at t = " in stdout and f"({name})" in stdout
+        assert "Traceback" not in stderr and "FATAL" not in stdout + stderr
+        summary = json.loads((tmp_path / name / "position-drift.json").read_text())
+        assert summary["status"] == "interrupted" and not summary["passed"]
+        assert all(not c["evaluated"] for c in summary["expectations"].values())
+        assert 0 < summary["end_time"] < 30.0
+        assert not (tmp_path / name / "push.json").exists()            # the batch stopped
+
+
+def test_an_unwritable_results_folder_is_refused_before_running(tmp_path, fmu_dir):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(blocker / "r"),
+                        "run", "fall-open-loop"], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 2 and "error: results folder" in r.stderr and "Traceback" not in r.stderr
