@@ -132,7 +132,7 @@ def cmd_export_ssp(args):
 
 
 def cmd_sweep(args):
-    from .sweep import SWEEP_DIR, load_sweep, run_sweep, write_sweep
+    from .sweep import SWEEP_DIR, SweepInterrupted, load_sweep, run_sweep, write_sweep
     path = Path(args.spec)
     if not path.is_file():
         path = SWEEP_DIR / f"{args.spec}.toml"
@@ -144,8 +144,23 @@ def cmd_sweep(args):
     n = len(sweep.samples) * len(sweep.pipelines)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'one per core'} worker(s)"
     print(f"sweep {sweep.name}: {n} runs on {where}", file=sys.stderr)
-    rows, seconds = run_sweep(sweep, args.fmus, workers=args.workers, scheduler=args.scheduler, progress=True)
-    summary, figures = write_sweep(sweep, rows, seconds, Path(args.out) / "sweeps", where)
+    out = Path(args.out) / "sweeps"
+    problem = _unwritable(out)
+    if problem:
+        print(f"error: results folder {out}: {problem}", file=sys.stderr)
+        return 2
+    journal = out / f"{sweep.name}.runs.jsonl"       # one line per finished run
+    if not args.resume:
+        journal.unlink(missing_ok=True)
+    with _interrupts():
+        try:
+            rows, seconds = run_sweep(sweep, args.fmus, workers=args.workers, scheduler=args.scheduler, progress=True,
+                                      journal=journal, timeout=args.timeout)
+        except SweepInterrupted as e:
+            print(f"stopped: {e}", file=sys.stderr)
+            return 128 + STOP[0]
+    summary, figures = write_sweep(sweep, rows, seconds, out, where)
+    journal.unlink()
     print(f"{n} runs in {seconds:.1f} s ({n / seconds:.2f} runs/s); success rate: "
           + ", ".join(f"{k} {100 * v:.0f} %" for k, v in summary["success_rate"].items()))
     for f in summary["failed_runs"][:10]:
@@ -177,6 +192,8 @@ def main(argv=None):
     w.add_argument("spec")
     w.add_argument("--workers", type=int, help="local worker processes (default one per core; 1 = serial)")
     w.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
+    w.add_argument("--resume", action="store_true", help="keep the runs an interrupted sweep finished, run the rest")
+    w.add_argument("--timeout", type=float, help="seconds a run may take before it is stopped and recorded as failed")
     w.set_defaults(fn=cmd_sweep)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package")
     e.add_argument("name", help="scenario name or .toml file")

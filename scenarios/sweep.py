@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .master import STOP
 from .scenario import SCENARIO_DIR, ScenarioError, load_scenario
 
 __all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
@@ -194,40 +195,169 @@ def run_one(task):
         return {"status": "exception", "message": f"{type(e).__name__}: {e}"}
 
 
-def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False):
-    """Run every (pipeline, sample); returns ``(rows, seconds)`` with rows in a fixed order."""
+def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, journal=None, timeout=None):
+    """Run every (pipeline, sample); returns ``(rows, seconds)`` with rows in a fixed order.
+
+    ``journal``: a JSON-lines file that gets one line per run as it finishes; the runs already in
+    it are not run again (``ballbot sweep --resume``). ``timeout`` (s): a run that takes longer
+    is stopped and recorded as failed. On local workers a worker that dies (killed, crashed) is
+    recorded as the failed run it was doing ("worker died: signal 9") and replaced; the sweep
+    goes on. SIGINT/SIGTERM (``scenarios.master.request_stop``) end the sweep after the runs in
+    progress are stopped; the journal keeps every finished run.
+    """
     tasks = [(label, k, (str(path), str(fmu_dir), s, sweep.stop))
              for label, path in sweep.pipelines.items() for k, s in enumerate(sweep.samples)]
+    done = _read_journal(journal, tasks)
+    todo = [i for i in range(len(tasks)) if i not in done]
     t0 = time.perf_counter()
     args = [t for _, _, t in tasks]
-    if scheduler is not None:
-        from distributed import Client
-        client = scheduler if hasattr(scheduler, "map") else Client(scheduler)
-        outs = _progress(client.gather(client.map(run_one, args, pure=False)), len(args), t0, progress)
-    elif workers == 1:
-        outs = _progress(map(run_one, args), len(args), t0, progress)
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx) as pool:
-            outs = _progress(pool.map(run_one, args, chunksize=1), len(args), t0, progress)
+    outs = dict(done)
+    log = open(journal, "a") if journal else None
+    try:
+        if scheduler is not None:
+            results = _dask(scheduler, args, todo)
+        elif workers == 1 and timeout is None:
+            results = ((i, run_one(args[i])) for i in todo)
+        else:
+            results = _local_pool(args, todo, workers or os.cpu_count(), timeout)
+        for n, (i, out) in enumerate(results, start=1):
+            outs[i] = out
+            if log:
+                label, k, _ = tasks[i]
+                log.write(json.dumps({"pipeline": label, "run": k, "out": out}, default=_json_default) + "\n")
+                log.flush()
+            if progress and (n % max(1, len(todo) // 10) == 0 or n == len(todo)):
+                print(f"  {n}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+            if STOP[0]:
+                break
+    finally:
+        if log:
+            log.close()
+    if len(outs) < len(tasks):
+        raise SweepInterrupted(f"sweep {sweep.name} interrupted after {len(outs)} of {len(tasks)} runs"
+                               + (f"; 'ballbot sweep {sweep.name} --resume' runs the other {len(tasks) - len(outs)}"
+                                  if journal else ""))
     seconds = time.perf_counter() - t0
     rows = []
-    for (label, k, (_, _, s, _)), out in zip(tasks, outs):
+    for i, (label, k, (_, _, s, _)) in enumerate(tasks):
+        out = outs[i]
         ok = out["status"] in ("ok", "stopped") and all(_meets(out.get(c["metric"]), c) for c in sweep.success)
         rows.append({"pipeline": label, "run": k, **s, **out, "success": ok})
     return rows, seconds
 
 
-def _progress(results, n, t0, show):
-    """Collect ``results`` in order, printing the progress every 10 % when ``show``."""
-    out = []
-    for r in results:
-        out.append(r)
-        if show and (len(out) % max(1, n // 10) == 0 or len(out) == n):
-            print(f"  {len(out)}/{n} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-    return out
+class SweepInterrupted(Exception):
+    """The sweep was stopped by a signal before every run finished (the journal keeps the rest)."""
+
+
+def _json_default(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"cannot write {type(x).__name__} to the sweep journal")
+
+
+def _read_journal(journal, tasks):
+    """``{task index: out}`` of the runs a journal already holds (none if it does not exist)."""
+    if not journal or not Path(journal).exists():
+        return {}
+    index = {(label, k): i for i, (label, k, _) in enumerate(tasks)}
+    done = {}
+    for line in Path(journal).read_text().splitlines():
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:            # a line cut by an interrupt: that run runs again
+            continue
+        key = (entry.get("pipeline"), entry.get("run"))
+        if key in index and isinstance(entry.get("out"), dict):
+            done[index[key]] = entry["out"]
+    return done
+
+
+def _dask(scheduler, args, todo):
+    from distributed import Client, as_completed
+    client = scheduler if hasattr(scheduler, "map") else Client(scheduler)
+    futures = {client.submit(run_one, args[i], pure=False): i for i in todo}
+    for future in as_completed(futures):
+        yield futures[future], future.result()
+
+
+def _worker(conn):
+    """A sweep worker process: runs tasks from ``conn`` until it receives None."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)         # the parent decides when to stop
+    while True:
+        task = conn.recv()
+        if task is None:
+            return
+        i, arg = task
+        conn.send((i, run_one(arg)))
+
+
+def _local_pool(args, todo, workers, timeout):
+    """Yield ``(index, out)`` for every task in ``todo`` from ``workers`` spawned processes;
+    a dead worker's run and a run past ``timeout`` become failed rows, and the worker is replaced."""
+    import multiprocessing
+    from collections import deque
+    from multiprocessing.connection import wait
+    ctx = multiprocessing.get_context("spawn")
+    pending, busy = deque(todo), {}             # connection -> [process, task index, start time]
+
+    def start():
+        parent, child = ctx.Pipe()
+        p = ctx.Process(target=_worker, args=(child,), daemon=True)
+        p.start()
+        child.close()
+        busy[parent] = [p, None, 0.0]
+        feed(parent)
+
+    def feed(conn):
+        if pending and not STOP[0]:
+            i = pending.popleft()
+            conn.send((i, args[i]))
+            busy[conn][1:] = [i, time.monotonic()]
+        else:
+            conn.send(None)
+            busy[conn][0].join(timeout=10)
+            del busy[conn]
+
+    def replace(conn, message):
+        """Stop the worker behind ``conn``, start another; the failed row of its run, if any."""
+        p, i, _ = busy.pop(conn)
+        p.kill()
+        p.join()
+        conn.close()
+        if pending and not STOP[0]:
+            start()
+        return [] if i is None else [(i, {"status": "failed", "message": message})]
+
+    try:
+        for _ in range(min(workers, len(pending))):
+            start()
+        while busy:
+            if STOP[0]:
+                return
+            ready = wait(list(busy) + [v[0].sentinel for v in busy.values()], timeout=0.2)
+            for conn in list(busy):
+                p, i, t_start = busy[conn]
+                if conn.poll():
+                    try:
+                        j, out = conn.recv()
+                    except (EOFError, OSError):
+                        yield from replace(conn, f"worker died: exit code {p.exitcode}")
+                        continue
+                    yield j, out
+                    feed(conn)
+                elif p.sentinel in ready or not p.is_alive():
+                    p.join()
+                    code = p.exitcode
+                    why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+                    yield from replace(conn, f"worker died: {why}")
+                elif timeout is not None and i is not None and time.monotonic() - t_start > timeout:
+                    yield from replace(conn, f"timeout: the run took longer than {timeout:g} s")
+    finally:
+        for p, _, _ in list(busy.values()):
+            p.kill()
+            p.join()
 
 
 def _meets(value, bounds):

@@ -87,3 +87,83 @@ def test_shipped_sweeps_validate(fmu_dir):
     assert len(mc.samples) == 200 and len(mc.pipelines) == 3
     j = [(s["plant.j_b[1]"], s["plant.j_b[2]"], s["plant.j_b[3]"]) for s in mc.samples]
     assert all(a <= b + c and b <= a + c for a, b, c in j)           # one factor keeps them physical
+
+
+LONG = TINY.replace("stop = 0.2", "stop = 8.0").replace("values = [12.93, -1.0]", "values = [12.93, 13.0]")
+
+
+def _sweep_cli(spec, fmu_dir, out, *extra):
+    import subprocess
+    import sys
+    return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(out), "sweep",
+                             str(spec), "--workers", "2", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _journal_lines(path):
+    return len(path.read_text().splitlines()) if path.exists() else 0
+
+
+def _wait(cond, seconds=120):
+    import time
+    end = time.time() + seconds
+    while not cond() and time.time() < end:
+        time.sleep(0.05)
+    assert cond()
+
+
+def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_dir):
+    import csv
+    import os
+    import signal
+    spec = tmp_path / "long.toml"
+    spec.write_text(LONG)
+    p = _sweep_cli(spec, fmu_dir, tmp_path / "r")
+    journal = tmp_path / "r" / "sweeps" / "long.runs.jsonl"
+    _wait(lambda: _journal_lines(journal) >= 1)
+
+    def workers():
+        out = []
+        for child in open(f"/proc/{p.pid}/task/{p.pid}/children").read().split():
+            cmd = open(f"/proc/{child}/cmdline", "rb").read()
+            if b"spawn_main" in cmd and b"resource_tracker" not in cmd:
+                out.append(int(child))
+        return out
+    _wait(lambda: len(workers()) == 2)
+    os.kill(workers()[0], signal.SIGKILL)
+    _, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr
+    rows = list(csv.DictReader(open(tmp_path / "r" / "sweeps" / "long.csv")))
+    assert len(rows) == 8                                         # every run has its row
+    died = [r for r in rows if r["status"] == "failed"]
+    assert len(died) == 1 and died[0]["message"] == "worker died: signal 9" and died[0]["success"] == "False"
+    assert all(r["status"] == "ok" for r in rows if r not in died)
+    assert not journal.exists()
+
+
+def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, fmu_dir):
+    spec = tmp_path / "long.toml"
+    spec.write_text(LONG)
+    rows, _ = run_sweep(load_sweep(spec, fmu_dir), fmu_dir, workers=2, timeout=0.05)
+    assert len(rows) == 8 and all(r["status"] == "failed" and r["message"].startswith("timeout") for r in rows)
+
+
+def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, fmu_dir):
+    import signal
+    spec = tmp_path / "long.toml"
+    spec.write_text(LONG)
+    whole = _sweep_cli(spec, fmu_dir, tmp_path / "whole")
+    assert whole.wait(timeout=300) == 0
+    p = _sweep_cli(spec, fmu_dir, tmp_path / "part")
+    journal = tmp_path / "part" / "sweeps" / "long.runs.jsonl"
+    _wait(lambda: _journal_lines(journal) >= 2)
+    p.send_signal(signal.SIGINT)
+    _, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130 and "--resume" in stderr and "Traceback" not in stderr, stderr
+    kept = _journal_lines(journal)
+    assert 2 <= kept < 8 and not (tmp_path / "part" / "sweeps" / "long.csv").exists()
+    resumed = _sweep_cli(spec, fmu_dir, tmp_path / "part", "--resume")
+    _, stderr = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, stderr
+    assert f"{8 - kept}/{8 - kept} runs" in stderr                  # only the missing runs ran
+    assert (tmp_path / "part" / "sweeps" / "long.csv").read_text() == (tmp_path / "whole" / "sweeps" / "long.csv").read_text()
