@@ -109,6 +109,7 @@ class Slave(Fmi2Slave):
         self._real_vrs = set()
         self._settable_real = set()
         self._by_name = {}
+        self._parameter_classes = []
         self._add(Boolean, "fmu_error", False, Fmi2Causality.local, Fmi2Variability.discrete, None,
                   "true once the FMU has reported fmi2Error (the reason is in its log)")
 
@@ -252,8 +253,15 @@ class Slave(Fmi2Slave):
         """Declare Real variables from a ``(name, unit, doc)`` table; returns the first reference."""
         return [self.real(prefix + n, causality, u, d) for n, u, d in table][0]
 
-    def dataclass_parameters(self, instance, prefix="", exclude=()):
-        """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``)."""
+    def dataclass_parameters(self, instance, prefix="", exclude=(), validate_at_load=True):
+        """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``).
+
+        ``validate_at_load``: name the class in the model description (vendor annotation), so
+        that a scenario's values for it are checked by its ``validate()`` before any run
+        (scenarios/scenario.py); False where the FMU assembles the object from other variables.
+        """
+        if validate_at_load and not prefix:
+            self._parameter_classes.append(f"{type(instance).__module__}:{type(instance).__qualname__}")
         for f in dataclasses.fields(instance):
             if f.name in exclude:
                 continue
@@ -336,7 +344,8 @@ class Slave(Fmi2Slave):
         root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
         vendor = Element("VendorAnnotations")
         tool = SubElement(vendor, "Tool", name="ballbot-fmi")
-        SubElement(tool, "Outputs", timing="sampled" if self.sampled else "continuous")
+        SubElement(tool, "Component", outputs="sampled" if self.sampled else "continuous",
+                   parameters=" ".join(self._parameter_classes))
         root.insert(list(root).index(root.find("ModelVariables")), vendor)
         # ModelStructure: no output depends directly on an input; initial values depend on
         # parameters only

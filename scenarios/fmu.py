@@ -23,7 +23,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-__all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing"]
+__all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing", "parameter_classes"]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 #: live instances by instance name, for the log messages (see FmuInstance._on_log)
@@ -56,13 +56,26 @@ def extracted_dir(path):
     return target
 
 
+def _annotation(path):
+    """The ``Component`` element of the FMU's ballbot-fmi vendor annotation, or None (an FMU
+    from elsewhere): ``outputs`` (sampled/continuous), ``parameters`` (library classes)."""
+    with zipfile.ZipFile(path) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    return root.find("VendorAnnotations/Tool[@name='ballbot-fmi']/Component")
+
+
+def parameter_classes(path):
+    """The library parameter classes an FMU of this project declares, as ``module:Class`` names
+    (their ``validate()`` checks a scenario's values before a run); none for other FMUs."""
+    node = _annotation(path)
+    return node.get("parameters", "").split() if node is not None else []
+
+
 def output_timing(path):
     """``"sampled"`` or ``"continuous"`` from the FMU's ballbot-fmi vendor annotation (default
     continuous: FMI's meaning, outputs after doStep(t, h) are values at t + h)."""
-    with zipfile.ZipFile(path) as z:
-        root = ElementTree.fromstring(z.read("modelDescription.xml"))
-    node = root.find("VendorAnnotations/Tool[@name='ballbot-fmi']/Outputs")
-    return node.get("timing", "continuous") if node is not None else "continuous"
+    node = _annotation(path)
+    return node.get("outputs", "continuous") if node is not None else "continuous"
 
 
 class FmuInstance:

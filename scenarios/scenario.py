@@ -16,12 +16,16 @@ from fmpy import read_model_description
 
 from plant.params import PARAMETER_SETS
 
+from .fmu import parameter_classes
+
 __all__ = ["Scenario", "Component", "ScenarioError", "load_scenario", "scenario_files", "SCENARIO_DIR"]
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 TOP_KEYS = {"description", "thesis", "step", "start", "stop", "algorithm", "stop_when", "record",
             "record_step", "components", "connections", "metrics", "expect", "figures"}
 COMPONENT_KEYS = {"fmu", "parameters", "parameter_set", "inputs", "period"}
+#: the most memory the recorded samples of one run may take
+MAX_RECORD_BYTES = 2 * 2 ** 30
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
@@ -167,6 +171,9 @@ def load_scenario(path, fmu_dir):
         components[name] = _component(ctx, name, spec, Path(fmu_dir), step)
 
     connections, driven = [], {}
+    if not isinstance(data.get("connections", []), list):
+        raise ctx.error("connections", "connections is a list of [\"source\", \"destination\"] pairs, got "
+                        f"{data['connections']!r}", "connections")
     for i, pair in enumerate(data.get("connections", [])):
         key = f"connections[{i}]"
         if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
@@ -203,6 +210,8 @@ def load_scenario(path, fmu_dir):
             raise ctx.error(f"components.{cname}.period", f"stop - start = {stop - start} is not a multiple of the "
                             f"period {comp.period_steps * step} of '{cname}'", "period")
     record = []
+    if "record" in data and not (isinstance(data["record"], list) and all(isinstance(r, str) for r in data["record"])):
+        raise ctx.error("record", f"record is a list of \"component.variable\" names, got {data['record']!r}", "record")
     for ref in data.get("record", [f"{c}.{v}" for c, comp in components.items() for v, mv in comp.variables.items()
                                     if mv.causality == "output" and mv.type in ("Real", "Boolean")]):
         comp, names = _split(ctx, "record", ref, components)
@@ -216,6 +225,12 @@ def load_scenario(path, fmu_dir):
     rs = record_step / step if _number(record_step) else float("nan")
     if not rs >= 1 or abs(rs - round(rs)) > 1e-9:
         raise ctx.error("record_step", f"record_step must be a positive multiple of step = {step}", "record_step")
+
+    rows = n_steps // int(round(rs)) + 2
+    if rows * max(1, len(record)) * 8 > MAX_RECORD_BYTES:
+        raise ctx.error("stop", f"recording {len(record)} signals for {rows} samples needs "
+                        f"{rows * len(record) * 8 / 2 ** 30:.3g} GiB (the limit is {MAX_RECORD_BYTES / 2 ** 30:g} GiB): "
+                        "shorten the run, record fewer signals or set record_step", "stop")
 
     stop_when = None
     if "stop_when" in data:
@@ -258,7 +273,10 @@ def _component(ctx, name, spec, fmu_dir, step):
     if not fmu.is_file():
         known = ", ".join(sorted(p.stem for p in fmu_dir.glob("*.fmu"))) or "none: run 'ballbot build'"
         raise ctx.error(f"{key}.fmu", f"unknown FMU '{spec.get('fmu')}' (in {fmu_dir}: {known})", "fmu")
-    md = read_model_description(str(fmu), validate=False)
+    try:
+        md = read_model_description(str(fmu), validate=False)
+    except Exception as e:                 # a truncated or foreign file: zipfile, XML, fmpy errors
+        raise ctx.error(f"{key}.fmu", f"{fmu} is not a readable FMU ({type(e).__name__}: {e})", "fmu") from None
     variables = {v.name: v for v in md.modelVariables}
     comp = Component(name=name, fmu=fmu, variables=variables)
 
@@ -274,6 +292,7 @@ def _component(ctx, name, spec, fmu_dir, step):
                             f"'{set_name}'", "parameter_set")
         comp.parameters.update(chosen)      # the set's fields this FMU has (a controller has no tau_max)
     for pname, value in spec.get("parameters", {}).items():
+        _check_shape(ctx, f"{key}.parameters.{pname}", pname, variables, value, fmu.stem)
         flat = _flatten({pname: value})
         for n, v in flat.items():
             if n not in variables:
@@ -284,6 +303,7 @@ def _component(ctx, name, spec, fmu_dir, step):
             _check_value(ctx, f"{key}.parameters.{pname}", pname, variables[n], v)
         comp.parameters.update(flat)
     for iname, value in spec.get("inputs", {}).items():
+        _check_shape(ctx, f"{key}.inputs.{iname}", iname, variables, value, fmu.stem)
         for n, v in _flatten({iname: value}).items():
             if n not in variables or variables[n].causality != "input":
                 raise ctx.error(f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'", iname)
@@ -295,7 +315,67 @@ def _component(ctx, name, spec, fmu_dir, step):
         if not (m >= 1 and abs(m - round(m)) < 1e-9):
             raise ctx.error(f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period")
         comp.period_steps = int(round(m))
+    _validate_library_parameters(ctx, key, spec, comp)
     return comp
+
+
+def _check_shape(ctx, key, token, variables, value, fmu_name):
+    """A list value must give every element of the FMU's vector, and every column of the rows it
+    gives of a matrix (a matrix may give its leading rows only: the ReferenceGenerator's vertices);
+    a scalar variable takes no list."""
+    if not isinstance(value, (list, tuple)):
+        return
+    elements = [n for n in variables if n.startswith(f"{token}[")]
+    if not elements:
+        raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a scalar, got a list of {len(value)}", token)
+    given = set(_flatten({token: value}))
+    matrix = "," in elements[0]
+    rows = {n.split(",")[0] for n in given}
+    wanted = {n for n in elements if n.split(",")[0] in rows} if matrix else set(elements)
+    if given != wanted:
+        what = "rows of" if matrix else "elements,"
+        size = (f"{len({n.split(',')[0] for n in elements})} {what} {len(elements) // len({n.split(',')[0] for n in elements})} columns"
+                if matrix else f"{len(elements)} elements")
+        raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' has {size}; the value gives {len(given)} numbers", token)
+
+
+def _validate_library_parameters(ctx, key, spec, comp):
+    """Check the component's parameter values with the library classes the FMU declares (its
+    vendor annotation): every value the FMU would reject at initialisation is an error here,
+    with the file, line and key of the value at fault."""
+    import importlib
+    for name in parameter_classes(comp.fmu):
+        module, _, cls_name = name.partition(":")
+        if module.split(".")[0] not in ("plant", "controller", "observer"):
+            continue
+        cls = getattr(importlib.import_module(module), cls_name)
+        kw = {}
+        for f in dataclasses.fields(cls):
+            scalar, first = comp.variables.get(f.name), f"{f.name}[1]"
+            if scalar is not None:
+                kw[f.name] = _typed(comp.parameters.get(f.name, scalar.start), scalar.type)
+            elif first in comp.variables:
+                n = sum(1 for v in comp.variables if v.startswith(f"{f.name}["))
+                kw[f.name] = tuple(float(comp.parameters.get(f"{f.name}[{i}]", comp.variables[f"{f.name}[{i}]"].start))
+                                   for i in range(1, n + 1))
+        try:
+            cls(**kw).validate()
+        except (ValueError, TypeError) as e:
+            bad = next((p for p in sorted(spec.get("parameters", {}), key=len, reverse=True)
+                        if f"'{p}'" in str(e) or f"'{p}[" in str(e)), None)
+            where = f"{key}.parameters.{bad}" if bad else (f"{key}.parameter_set" if "parameter_set" in spec else key)
+            raise ctx.error(where, f"{e} (FMU '{comp.fmu.stem}')", bad or "parameter_set") from None
+
+
+def _typed(value, typ):
+    """A model-description start value (a string) or a scenario value as the Python type."""
+    if typ == "Real":
+        return float(value)
+    if typ == "Integer":
+        return int(value)
+    if typ == "Boolean":
+        return value if isinstance(value, bool) else str(value).lower() == "true"
+    return str(value)
 
 
 def _number(x):
@@ -310,6 +390,14 @@ def _check_value(ctx, key, token, var, value):
     ok = isinstance(value, _PY_TYPES.get(var.type, ())) and not (var.type in ("Real", "Integer") and isinstance(value, bool))
     if ok and var.type == "Real" and not math.isfinite(value):
         ok = False
+    if ok and var.type == "Integer" and not -2 ** 31 <= value < 2 ** 31:
+        raise ctx.error(key, f"'{var.name}' is a 32-bit Integer; {value!r} is out of its range", token)
+    if ok and var.type in ("Real", "Integer"):
+        for bound, beyond in (("min", value < float(var.min) if var.min is not None else False),
+                              ("max", value > float(var.max) if var.max is not None else False)):
+            if beyond:
+                raise ctx.error(key, f"'{var.name}' = {value!r} is beyond its {bound} {getattr(var, bound)} "
+                                f"(model description)", token)
     if not ok:
         raise ctx.error(key, f"'{var.name}' is {var.type}; the value {value!r} is not", token)
 

@@ -129,15 +129,18 @@ inputs = { tau_dist = [0.0, 0.0, 0.0] }
 
 
 def test_initialisation_error_is_reported(tmp_path, fmu_dir):
+    """The FMU's own refusal reaches the result (validation catches m_b < 0 before any run, so
+    the value is put in after it, as an FMU from elsewhere would refuse a value)."""
     path = write_scenario(tmp_path, """
 step = 0.001
 stop = 0.01
 [components.plant]
 fmu = "BallbotPlant"
-parameters = { m_b = -3.0 }
 inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
 """)
-    res = run(load_scenario(path, fmu_dir))
+    sc = load_scenario(path, fmu_dir)
+    sc.components["plant"].parameters["m_b"] = -3.0
+    res = run(sc)
     assert res.status == "error"
     assert "component 'plant' returned ERROR in initialisation at t = 0 s: parameter 'm_b' must be > 0" in res.message
 

@@ -16,7 +16,31 @@ PUSH = """
 fmu = "DisturbanceSchedule"
 """
 
+CTRL = """
+[components.ctrl]
+fmu = "GeometricController"
+"""
+
 CASES = {
+    "connections not a list": ("step = 0.001\nstop = 1.0\nconnections = 5\n" + PLANT,
+                               r":3: \[connections\] connections is a list of"),
+    "record not a list": ("step = 0.001\nstop = 1.0\nrecord = \"plant.b3\"\n" + PLANT,
+                          r":3: \[record\] record is a list of"),
+    "record too large": ("step = 0.001\nstop = 1e9\n" + PLANT, r":2: \[stop\] recording 45 signals for .* GiB"),
+    "too short a vector": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { theta0 = [0.1, 0.0] }\n",
+                           r":7: \[components.plant.parameters.theta0\] 'theta0' of FMU 'BallbotPlant' has 3 elements"),
+    "list for a scalar": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_b = [1.0, 2.0] }\n",
+                          r":7: \[components.plant.parameters.m_b\] 'm_b' of FMU 'BallbotPlant' is a scalar"),
+    "negative mass": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_b = -3.0 }\n",
+                      r":7: \[components.plant.parameters.m_b\] 'm_b' = -3.0 is beyond its min 0.0"),
+    "zero mass": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_b = 0.0 }\n",
+                  r":7: \[components.plant.parameters.m_b\] parameter 'm_b' must be > 0"),
+    "inertia triangle": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { j_b = [1.0, 1.0, 5.0] }\n",
+                         r":7: \[components.plant.parameters.j_b\] parameter 'j_b' violates the triangle inequality"),
+    "seed beyond 32 bits": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { seed = 99999999999 }\n",
+                            r":7: \[components.plant.parameters.seed\] 'seed' is a 32-bit Integer"),
+    "misspelt enum": ("step = 0.001\nstop = 1.0\n" + CTRL + "parameters = { law = \"pid\" }\n",
+                      r":6: \[components.ctrl.parameters.law\] parameter 'law' must be one of computed-torque, sliding-mode"),
     "non-positive step": ("step = 0.0\nstop = 1.0\n" + PLANT, r":1: \[step\] the communication step must be a positive number, got 0.0"),
     "negative step": ("step = -0.001\nstop = 1.0\n" + PLANT, r":1: \[step\] .* got -0.001"),
     "stop before start": ("step = 0.001\nstart = 2.0\nstop = 1.0\n" + PLANT, r":3: \[stop\] the stop time must be .* greater than start"),
@@ -98,3 +122,13 @@ def test_a_valid_scenario_loads_and_expands_vectors(tmp_path, fmu_dir):
     assert plant.parameters["m_b"] == 20.0 and plant.parameters["j_b[3]"] == 1.0
     assert plant.parameters["theta0[2]"] == 0.2
     assert list(sc.components) == ["push", "plant"]        # stepping order = file order
+
+
+def test_a_truncated_fmu_is_named(tmp_path, fmu_dir):
+    d = tmp_path / "fmus"
+    d.mkdir()
+    (d / "BallbotPlant.fmu").write_bytes((fmu_dir / "BallbotPlant.fmu").read_bytes()[:5000])
+    path = write_scenario(tmp_path, "step = 0.001\nstop = 1.0\n" + PLANT)
+    with pytest.raises(ScenarioError, match=r":5: \[components.plant.fmu\] .*BallbotPlant.fmu is not a readable FMU "
+                                            r"\(BadZipFile"):
+        load_scenario(path, d)

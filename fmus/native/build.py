@@ -52,6 +52,8 @@ BOUNDS = {**{n: (0.0, None) for n in ("m_s", "m_b", "j_s", "j_b", "l", "r_s", "r
                                       "gyro_noise", "acc_noise", "mag_noise", "enc_noise", "enc_quantum", "h_int",
                                       "seed")},
           "alpha": (0.0, PI_2)}
+#: the library's parameter classes whose fields are the FMUs' parameters (checked at scenario load)
+PARAMETER_CLASSES = (BallbotParams, SensorParams, InitialState)
 #: names the model part (plant_fmu.c) looks up; absent ones get offset -1
 KNOWN = ("fmu_error", "m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "alpha", "D_c1", "D_v1", "D_c2", "D_v2",
          "coulomb_width", "tau_max", "ripple_amplitude", "ripple_switches", "gyro_noise", "acc_noise",
@@ -254,6 +256,11 @@ def _bounds(v):
     return out
 
 
+def _class_names():
+    """The ballbot-fmi vendor annotation's parameter classes (read by scenarios/fmu.py)."""
+    return " ".join(f"{c.__module__}:{c.__qualname__}" for c in PARAMETER_CLASSES)
+
+
 def _fmt(x):
     return repr(float(x))
 
@@ -276,7 +283,7 @@ def model_description_2(model, token, sources):
     _log_categories(root)
     SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
     vendor = SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi")
-    SubElement(vendor, "Outputs", timing="continuous")
+    SubElement(vendor, "Component", outputs="continuous", parameters=_class_names())
     mv = SubElement(root, "ModelVariables")
     for i, v in enumerate(vs):
         attrs = dict(name=v.name, valueReference=str(i), description=v.description, causality=v.causality)
@@ -358,7 +365,7 @@ def model_description_3(model, token):
         if g[0].causality == "output":
             SubElement(ms, "InitialUnknown", valueReference=str(vr))
     vendor = SubElement(SubElement(root, "Annotations"), "Annotation", type="ballbot-fmi")
-    SubElement(vendor, "Outputs", timing="continuous")
+    SubElement(vendor, "Component", outputs="continuous", parameters=_class_names())
     return _xml(root)
 
 
