@@ -194,8 +194,9 @@ class GeometricController:
         The planner (5-63)-(5-77) gives b_d from the position reference (if ``position_control``),
         the attitude law the torque; both in one call of the C kernel (controller/csrc).
         Outside the domain of Lemma 1 (b3z <= 0) the law is still evaluated but the flag
-        ``out_of_domain`` is raised with a warning; a non-finite torque (g2 singular) becomes
-        zero, and any torque beyond ``tau_sat`` is clipped, each with a flag and a warning.
+        ``out_of_domain`` is raised with a warning; there a non-finite torque (g2 singular) becomes
+        zero, and any torque beyond ``tau_sat`` is clipped, each with a flag and a warning. Inside the
+        domain a non-finite result from finite inputs is a ``ValueError`` naming the input out of range.
         """
         x = self._in
         x[0:9] = np.ravel(R_b)
@@ -206,11 +207,16 @@ class GeometricController:
         tau = self.y[0:3]
         if not finite:
             # cheap on the fast path: only a non-finite result looks at the inputs
-            for name, sl in (("R_b", slice(0, 9)), ("omega_s", slice(9, 12)), ("omega_b", slice(12, 15)),
-                             ("p", slice(15, 17)), ("v", slice(17, 19)), ("p_ref", slice(19, 21)),
-                             ("v_ref", slice(21, 23)), ("a_ref", slice(23, 25))):
+            inputs = (("R_b", slice(0, 9)), ("omega_s", slice(9, 12)), ("omega_b", slice(12, 15)),
+                      ("p", slice(15, 17)), ("v", slice(17, 19)), ("p_ref", slice(19, 21)),
+                      ("v_ref", slice(21, 23)), ("a_ref", slice(23, 25)))
+            for name, sl in inputs:
                 if not np.all(np.isfinite(x[sl])):
                     raise ValueError(f"input '{name}' of the controller is not finite: {x[sl].tolist()}")
+            if float(x[8]) > 0.0:        # inside Lemma 1's domain, finite inputs: they were out of range
+                name, sl = max(inputs, key=lambda item: float(np.max(np.abs(x[item[1]]))))
+                raise ValueError(f"the attitude law overflowed: input '{name}' = {x[sl].tolist()} is beyond "
+                                 "the range of the model")
         self.out_of_domain = float(x[8]) <= 0.0
         if self.out_of_domain:
             self._warn_once("domain", f"b3z = {x[8]:.3f} <= 0: outside the domain of Lemma 1; the torque "

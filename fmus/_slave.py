@@ -167,10 +167,12 @@ class Slave(Fmi2Slave):
         self.component = component
 
     def state_identity(self):
-        """Who may restore a serialised state: this FMU class and its variable layout (also written
-        to ``resources/fmi_variables.txt`` for the status shim, which checks serialised headers)."""
+        """Who may restore a serialised state: this FMU class, its variable layout and the model
+        core's version (also written to ``resources/fmi_variables.txt`` for the status shim, which
+        checks serialised headers)."""
+        from plant._core import lib
         layout = ";".join(f"{v.name}:{type(v).__name__}" for v in self.vars.values())
-        return f"{type(self).__name__}/{hashlib.sha256(layout.encode()).hexdigest()[:16]}"
+        return f"{type(self).__name__}/{hashlib.sha256(layout.encode()).hexdigest()[:16]}/core{lib.bb_version()}"
 
     # pythonfmu calls these two on the class, so the identity travels in the state itself
     @staticmethod

@@ -59,8 +59,9 @@ def variable_table(model_description):
         layout.append(f"{sv.get('name')}:{typ}")
         lines.append(f"var {sv.get('valueReference')} {typ[0]} {letters[sv.get('causality', 'local')]} "
                      f"{sv.get('variability', 'continuous')[0]} {sv.get('name')}")
+    from plant._core import lib
     digest = hashlib.sha256(";".join(layout).encode()).hexdigest()[:16]
-    lines.insert(1, f"identity {root.get('modelName')}/{digest}")
+    lines.insert(1, f"identity {root.get('modelName')}/{digest}/core{lib.bb_version()}")
     return "\n".join(lines) + "\n"
 
 
