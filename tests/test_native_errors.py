@@ -179,6 +179,7 @@ def test_fmu_state_bytes_are_checked(plant, fmu_dir):
         "other format": (blob[:8] + (99).to_bytes(4, "little") + blob[12:], "the state has format 99"),
         "other token": (blob[:40] + b"{0" + blob[42:], "belongs to another FMU"),
         "NaN value": (blob[:-200] + b"\xff" * 8 + blob[-192:], "holds"),
+        "R_b not a rotation": (_patched_rotation(blob, fmu_dir / "BallbotPlant.fmu"), "an R_b that is not a rotation"),
     }
     for name, (data, says) in cases.items():
         expect_error(f, s.deSerializeFMUstate, data, says=says)
@@ -192,6 +193,19 @@ def test_fmu_state_bytes_are_checked(plant, fmu_dir):
     other.free()
     s.freeFMUstate(state)
     s.freeFMUstate(restored)
+
+
+def _patched_rotation(blob, fmu):
+    """The state bytes with R_b(1,1) of the model state set to 0 (finite, but not a rotation).
+
+    Layout (fmus/native/fmu.c): a 96-byte header, the numeric variable values (8 bytes each),
+    one 64-byte String slot, then the model state x = [R_s (9), R_b (9), ...]."""
+    import struct
+    md = read_model_description(str(fmu))
+    n_store = sum(1 for v in md.modelVariables if v.type != "String")
+    rb = 96 + 8 * n_store + 64 + 8 * 9
+    assert struct.unpack_from("<d", blob, rb - 72)[0] == 1.0      # R_s(1,1) of the upright start
+    return blob[:rb] + struct.pack("<d", 0.0) + blob[rb + 8:]
 
 
 # --- instantiation ------------------------------------------------------------------------------------

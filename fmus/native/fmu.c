@@ -435,6 +435,10 @@ static const char *check_data(fmu_instance *inst, const fmu_data *d)
     }
     for (int i = 0; i < BB_NX(3); i++)
         if (!isfinite(d->x[i])) return "a non-finite model state";
+    if (d->phase & (PH_STEP | PH_TERMINATED)) {
+        const char *why = model_state_problem(d->x);
+        if (why) return why;
+    }
     if (!(isfinite(d->time) && isfinite(d->start_time) && isfinite(d->stop_time))) return "a non-finite time";
     if ((d->stop_defined | d->dirty) & ~1) return "invalid flags";
     return NULL;

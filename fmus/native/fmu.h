@@ -106,5 +106,6 @@ int model_build(fmu_instance *inst);       /* check parameters, build model and 
 int model_initialise(fmu_instance *inst);  /* model_build, initial state, outputs */
 int model_step(fmu_instance *inst, double h);
 void model_outputs(fmu_instance *inst);
+const char *model_state_problem(const double *x);   /* NULL, or why x is not a state of the model */
 
 #endif
