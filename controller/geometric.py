@@ -205,6 +205,16 @@ class GeometricController:
         x[25] = dt
         finite = lib.bb_geometric_update(*self._args)
         tau = self.y[0:3]
+        if finite < 0:
+            if not np.all(np.isfinite(x[0:9])):
+                raise ValueError(f"input 'R_b' of the controller is not finite: {x[0:9].tolist()}")
+            # not an attitude (e.g. the zeros a host feeds before its first exchange): no torque, flagged
+            self._warn_once("rotation", f"input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): "
+                                        f"{np.round(x[0:9], 6).tolist()}; torque 0 and out_of_domain raised")
+            self.y[:] = 0.0
+            self.y[5] = 1.0
+            self.out_of_domain, self.saturated = True, False
+            return self.y[0:3].copy()
         if not finite:
             # cheap on the fast path: only a non-finite result looks at the inputs
             inputs = (("R_b", slice(0, 9)), ("omega_s", slice(9, 12)), ("omega_b", slice(12, 15)),
@@ -221,9 +231,10 @@ class GeometricController:
         if self.out_of_domain:
             self._warn_once("domain", f"b3z = {x[8]:.3f} <= 0: outside the domain of Lemma 1; the torque "
                                       "is kept finite and within tau_sat, and the flag out_of_domain is raised")
-        if not np.all(np.isfinite(tau)):
-            self._warn_once("nonfinite", "the attitude law gave a non-finite torque (g2 singular); output set to 0")
-            tau[:] = 0.0
+        if not finite:                   # outside the domain: g2 singular
+            self._warn_once("nonfinite", "the attitude law gave a non-finite result outside the domain of Lemma 1 "
+                                         "(g2 singular); the torque and the non-finite diagnostics are set to 0")
+            self.y[~np.isfinite(self.y)] = 0.0
             self.out_of_domain = True
         lim = self.gains.tau_sat
         t0, t1, t2 = tau.tolist()

@@ -37,6 +37,8 @@ class Reference:
     def validate(self):
         _one_of(self, "kind", KINDS)
         _check_finite(self)
+        if self.kind == "circle" and not self.radius > 0:
+            raise ValueError(f"parameter 'radius' must be > 0, got {self.radius!r}")
         if self.kind == "segments":
             if not 2 <= len(self.vertices) <= MAX_VERTICES:
                 raise ValueError(f"parameter 'vertices' needs 2 to {MAX_VERTICES} points, got {len(self.vertices)}")

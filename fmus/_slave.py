@@ -83,6 +83,36 @@ def _detached_copy(obj):
         obj._warn = warn
 
 
+_VALUE_TYPES = {Real: (float,), Integer: (int,), Boolean: (bool,), String: (str,)}
+
+
+def _state_problem(slave, state):
+    """Why a decoded state cannot be this FMU's (a value of the wrong type, a parameter object
+    that its own ``validate()`` refuses), or ''."""
+    for var, value in zip(slave.vars.values(), state["vals"]):
+        ok = isinstance(value, _VALUE_TYPES[type(var)]) and not (type(var) is Integer and isinstance(value, bool))
+        if type(var) is Real and isinstance(value, int) and not isinstance(value, bool):
+            ok = True
+        if not ok:
+            return f"the state's value of '{var.name}' is {value!r}, not a {type(var).__name__}"
+    seen, todo = set(), [state["component"]]
+    while todo:                          # every parameter object in the component must validate
+        obj = todo.pop()
+        if id(obj) in seen or obj is None or isinstance(obj, (int, float, str, bytes)):
+            continue
+        seen.add(id(obj))
+        if dataclasses.is_dataclass(obj) and hasattr(obj, "validate"):
+            try:
+                obj.validate()
+            except (ValueError, TypeError) as e:
+                return f"the state holds invalid parameters: {e}"
+        elif hasattr(obj, "__dict__"):
+            todo.extend(vars(obj).values())
+        elif isinstance(obj, (list, tuple, dict)):
+            todo.extend(obj.values() if isinstance(obj, dict) else obj)
+    return ""
+
+
 class Slave(Fmi2Slave):
     """Base FMU: declare variables with :meth:`real`, :meth:`boolean`, :meth:`integer`,
     :meth:`dataclass_parameters`; read them back with :meth:`value` and :meth:`dataclass_value`.
@@ -159,6 +189,10 @@ class Slave(Fmi2Slave):
         if len(state.get("vals", ())) != len(self._vals):
             self.error(f"fmi2SetFMUstate: the state holds {len(state.get('vals', ()))} variable values, "
                        f"this FMU has {len(self._vals)}")
+            return
+        problem = _state_problem(self, state)
+        if problem:
+            self.error(f"fmi2SetFMUstate: {problem}")
             return
         self._vals[:] = state["vals"]
         component = copy.deepcopy(state["component"])       # the stored state stays reusable
@@ -252,8 +286,11 @@ class Slave(Fmi2Slave):
         return vrs[0]
 
     def signals(self, table, causality, prefix=""):
-        """Declare Real variables from a ``(name, unit, doc)`` table; returns the first reference."""
-        return [self.real(prefix + n, causality, u, d) for n, u, d in table][0]
+        """Declare Real variables from a ``(name, unit, doc)`` table; returns the first reference.
+        Rotation-matrix signals start at the identity (a zero matrix is no attitude)."""
+        def start(n):
+            return 1.0 if n.startswith("R_") and n[4:-1].split(",")[0] == n[4:-1].split(",")[-1] else 0.0
+        return [self.real(prefix + n, causality, u, d, start(n)) for n, u, d in table][0]
 
     def dataclass_parameters(self, instance, prefix="", exclude=(), validate_at_load=True):
         """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``).

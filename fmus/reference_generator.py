@@ -16,7 +16,7 @@ class ReferenceGenerator(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         default = Reference()
-        self.dataclass_parameters(default, exclude=("vertices",), validate_at_load=False)
+        self.dataclass_parameters(default, exclude=("vertices",), validate_at_load=False)   # vertices: see initialize
         self.integer("n_vertices", "number of vertices used (2..8)", len(default.vertices))
         for i in range(MAX_VERTICES):
             xy = default.vertices[i] if i < len(default.vertices) else (0.0, 0.0)

@@ -42,7 +42,10 @@ def cmd_validate(args):
         return 1
     bad = 0
     for f in fmus:
-        problems = validate_fmu(str(f))
+        try:
+            problems = validate_fmu(str(f))
+        except Exception as e:             # not even a zip file
+            problems = [f"cannot read the FMU: {type(e).__name__}: {e}"]
         print(f"{f.name}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
         for p in problems:
             print(f"  - {p}")
@@ -110,9 +113,9 @@ def _unwritable(folder):
 
 @contextlib.contextmanager
 def _interrupts():
-    """SIGINT and SIGTERM end the run in progress after its step (scenarios.master.STOP)."""
+    """SIGINT, SIGTERM and SIGHUP end the run in progress after its step (scenarios.master.STOP)."""
     STOP[0] = 0
-    old = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
     finally:
@@ -174,6 +177,20 @@ def cmd_report(args):
     return 0
 
 
+def _positive_int(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _positive_float(text):
+    value = float(text)
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return value
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="ballbot", description=__doc__)
     ap.add_argument("--fmus", default=str(DEFAULT_FMUS), help="folder of the built FMUs (default build/fmus)")
@@ -190,10 +207,11 @@ def main(argv=None):
     sub.add_parser("report", help="write results/report.md").set_defaults(fn=cmd_report)
     w = sub.add_parser("sweep", help="run a sweep spec (scenarios/sweeps/NAME.toml or a file)")
     w.add_argument("spec")
-    w.add_argument("--workers", type=int, help="local worker processes (default one per core; 1 = serial)")
+    w.add_argument("--workers", type=_positive_int, help="local worker processes (default one per core; 1 = serial)")
     w.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
     w.add_argument("--resume", action="store_true", help="keep the runs an interrupted sweep finished, run the rest")
-    w.add_argument("--timeout", type=float, help="seconds a run may take before it is stopped and recorded as failed")
+    w.add_argument("--timeout", type=_positive_float,
+                   help="seconds a run may take before it is stopped and recorded as failed")
     w.set_defaults(fn=cmd_sweep)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package")
     e.add_argument("name", help="scenario name or .toml file")
@@ -205,7 +223,7 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (OSError, ValueError, RuntimeError, ImportError) as e:   # a message, never a traceback
+    except Exception as e:                 # a message, never a traceback
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
 

@@ -98,9 +98,12 @@ class FmuInstance:
         self.sampled = output_timing(self.path) == "sampled"
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log = []
-        #: set after an fmi2Fatal: pythonfmu 0.7 has then already released its Python object,
-        #: and a later fmi2FreeInstance would release it again (a crash), so free() skips it
+        #: set after an fmi2Fatal: FMI 2.0 allows no further call to the instance, so free() skips it
         self.fatal = False
+        #: set by the master when a call failed: free() then does not call fmi2Terminate (illegal
+        #: in the error state), and after initialize() succeeded only
+        self.failed = False
+        self.initialized = False
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -180,6 +183,7 @@ class FmuInstance:
         if parameters:
             self.set(parameters)
         self.slave.exitInitializationMode()
+        self.initialized = True
 
     def last_error(self):
         """The last ERROR/FATAL log message of this instance, or ''."""
@@ -192,9 +196,10 @@ class FmuInstance:
         """Terminate (if possible) and free the instance (not after fmi2Fatal, see ``fatal``)."""
         if self.fatal:
             return
-        try:
-            self.slave.terminate()
-        except FMICallException as e:
-            if e.status == 4:
-                return
+        if self.initialized and not self.failed:
+            try:
+                self.slave.terminate()
+            except FMICallException as e:
+                if e.status == 4:
+                    return
         self.slave.freeInstance()

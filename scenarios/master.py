@@ -40,8 +40,9 @@ STOP = [0]
 
 
 def request_stop(signum, frame=None):
-    """Signal handler: end the current run after its step (and the CLI's batch after it)."""
-    STOP[0] = signum
+    """Signal handler: end the current run after its step (and the CLI's batch after it); the
+    first signal is the one reported."""
+    STOP[0] = STOP[0] or signum
 
 __all__ = ["run", "RunResult"]
 
@@ -252,20 +253,27 @@ def run(scenario, progress=False):
                 break
             if progress:
                 last = _progress(sc, k_done, n, wall0, last)
-    except FMICallException as e:
+    except Exception as e:               # an FMU that cannot even be loaded (no binary ...) included
         inst = next((s.inst for s in steppers if s.comp.name == current), None)
+        if inst is not None:
+            inst.failed = True
         detail = inst.last_error() if inst else ""
-        if inst is not None and e.status == 4:
+        if inst is not None and getattr(e, "status", None) == 4:
             inst.fatal = True
-        code = STATUS[e.status] if isinstance(getattr(e, "status", None), int) and e.status < len(STATUS) else str(e)
+        status_code = getattr(e, "status", None) if isinstance(e, FMICallException) else None
+        code = STATUS[status_code] if isinstance(status_code, int) and status_code < len(STATUS) \
+            else f"{type(e).__name__}: {e}"
         status = "error"
         if phase == "step" and pre is not None:   # the values at the failing step's start time
             times[row] = t
             rec[row, cont] = pre
             rec[row, samp] = [buf[i] for buf, i in samp_plan]
             row += 1
-        message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
-                   + (f": {detail}" if detail else f" ({e})"))
+        if isinstance(e, FMICallException):
+            message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
+                       + (f": {detail}" if detail else f" ({e})"))
+        else:
+            message = f"component '{current}' failed in {phase} at t = {t:.6g} s: {code}"
     finally:
         for st in steppers:
             logs[st.comp.name] = list(st.inst.log)

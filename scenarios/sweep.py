@@ -97,6 +97,9 @@ def load_sweep(path, fmu_dir):
     stop = data.get("stop")
     if stop is not None and not (isinstance(stop, (int, float)) and math.isfinite(stop) and stop > 0):
         raise _err(path, "stop", f"stop must be a positive number, got {stop!r}")
+    for label, sc in scenarios.items():
+        if stop is not None and round(stop / sc.step) < 1:
+            raise _err(path, "stop", f"stop = {stop} is shorter than one step ({sc.step} s) of pipeline '{label}'")
     sample = data.get("sample", {"kind": "grid"})
     kind = sample.get("kind", "grid")
     if kind not in ("grid", "random"):
@@ -123,6 +126,24 @@ def load_sweep(path, fmu_dir):
             raise _err(path, f"vary[{i}].values", "a grid needs a non-empty list of values")
         if kind == "random" and "values" not in v and v.get("dist") not in ("uniform", "normal", "seed"):
             raise _err(path, f"vary[{i}].dist", "random sampling needs values or dist = uniform, normal or seed")
+        if v.get("dist") in ("uniform", "normal") and "values" not in v:
+            spread = v.get("spread")
+            if not (isinstance(spread, (int, float)) and not isinstance(spread, bool) and math.isfinite(spread)
+                    and 0 < spread < (1 if v["dist"] == "uniform" else math.inf)):
+                raise _err(path, f"vary[{i}].spread", f"dist = {v['dist']} needs a spread in (0, "
+                           f"{'1' if v['dist'] == 'uniform' else 'inf'}), got {spread!r}")
+        values = v.get("values", [])
+        if not isinstance(values, list):
+            raise _err(path, f"vary[{i}].values", f"values is a list, got {values!r}")
+        for x in values:
+            numeric = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            variables = [sc.components[target.partition(".")[0]].variables[target.partition(".")[2]]
+                         for sc in scenarios.values() for target in v.get("targets", [v["target"]] if "target" in v else [])]
+            if key in SPECIAL or any(var.type in ("Real", "Integer") for var in variables):
+                if not numeric:
+                    raise _err(path, f"vary[{i}].values", f"'{key}' takes finite numbers, got {x!r}")
+                if any(var.type == "Integer" for var in variables) and x != int(x):
+                    raise _err(path, f"vary[{i}].values", f"'{key}' is an Integer, got {x!r}")
     if kind == "grid":
         keys = [v.get("name") or v["target"] for v in vary]
         samples = [dict(zip(keys, combo)) for combo in itertools.product(*(v["values"] for v in vary))]
@@ -224,7 +245,8 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
             outs[i] = out
             if log:
                 label, k, _ = tasks[i]
-                log.write(json.dumps({"pipeline": label, "run": k, "out": out}, default=_json_default) + "\n")
+                log.write(json.dumps({"pipeline": label, "run": k, "overrides": tasks[i][2][2], "out": out},
+                                     default=_json_default) + "\n")
                 log.flush()
             if progress and (n % max(1, len(todo) // 10) == 0 or n == len(todo)):
                 print(f"  {n}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
@@ -268,8 +290,11 @@ def _read_journal(journal, tasks):
         except json.JSONDecodeError:            # a line cut by an interrupt: that run runs again
             continue
         key = (entry.get("pipeline"), entry.get("run"))
-        if key in index and isinstance(entry.get("out"), dict):
-            done[index[key]] = entry["out"]
+        i = index.get(key)
+        same = i is not None and json.dumps(entry.get("overrides"), sort_keys=True, default=_json_default) == \
+            json.dumps(tasks[i][2][2], sort_keys=True, default=_json_default)
+        if same and isinstance(entry.get("out"), dict):      # a run of an edited spec runs again
+            done[i] = entry["out"]
     return done
 
 
@@ -285,6 +310,8 @@ def _worker(conn):
     """A sweep worker process: runs tasks from ``conn`` until it receives None."""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)         # the parent decides when to stop
+    from .master import run  # noqa: F401  (imported before "ready": start-up is not run time)
+    conn.send("ready")
     while True:
         task = conn.recv()
         if task is None:
@@ -307,8 +334,7 @@ def _local_pool(args, todo, workers, timeout):
         p = ctx.Process(target=_worker, args=(child,), daemon=True)
         p.start()
         child.close()
-        busy[parent] = [p, None, 0.0]
-        feed(parent)
+        busy[parent] = [p, None, 0.0]             # fed once it says "ready"
 
     def feed(conn):
         if pending and not STOP[0]:
@@ -341,11 +367,14 @@ def _local_pool(args, todo, workers, timeout):
                 p, i, t_start = busy[conn]
                 if conn.poll():
                     try:
-                        j, out = conn.recv()
+                        message = conn.recv()
                     except (EOFError, OSError):
-                        yield from replace(conn, f"worker died: exit code {p.exitcode}")
+                        p.join()
+                        code = p.exitcode
+                        yield from replace(conn, f"worker died: {'signal %d' % -code if code and code < 0 else f'exit code {code}'}")
                         continue
-                    yield j, out
+                    if message != "ready":
+                        yield message
                     feed(conn)
                 elif p.sentinel in ready or not p.is_alive():
                     p.join()

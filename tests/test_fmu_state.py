@@ -6,6 +6,7 @@ from fmpy import read_model_description
 
 from fmus.build import FMUS
 from fmus.native.build import MODELS
+from plant.so3 import rot_from_theta
 from scenarios.fmu import FmuInstance
 
 NOISY = {"gyro_noise": 0.01, "acc_noise": 0.01, "mag_noise": 0.01, "enc_noise": 0.001, "seed": 3}
@@ -30,9 +31,9 @@ def _inputs(f, k):
         if v.causality != "input" or v.type != "Real":
             continue
         base = name.split(".")[-1]
-        if base.startswith("R_b["):
+        if base.startswith("R_b["):                         # a rotation near identity
             i, jj = (int(c) for c in base[4:-1].split(","))
-            values[name] = (1.0 if i == jj else 0.0) + 0.01 * math.sin(0.3 * k + j)
+            values[name] = float(rot_from_theta([0.01 * math.sin(0.3 * k + a) for a in range(3)])[i - 1, jj - 1])
         elif base.startswith("acc[3]"):
             values[name] = 1.0
         elif base.startswith("mag["):

@@ -367,6 +367,8 @@ int fmu_set_state(fmu_instance *inst, const char *call, const void *state)
     if (!s) return ST_ERROR;
     fmu_data keep = inst->d;
     inst->d = s->d;
+    if (inst->d.phase & (PH_INSTANTIATED | PH_INIT))
+        inst->d.dirty = 1;        /* the model is built from the restored parameters at exitInitializationMode */
     if ((inst->d.phase & (PH_STEP | PH_TERMINATED)) && !model_build(inst)) {
         inst->d = keep;
         return ST_ERROR;

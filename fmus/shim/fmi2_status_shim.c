@@ -205,6 +205,20 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
     }
     fclose(f);
     if (!w->n_vars) return fail(w, "fmi2Instantiate: %s holds no variables", path), 0;
+    /* pythonfmu's binary crashes when its slave module is missing: check it first */
+    char module[256] = "", script[4600];
+    snprintf(path, sizeof path, "%s/slavemodule.txt", dir);
+    f = fopen(path, "r");
+    if (f) {
+        if (!fgets(module, sizeof module, f)) module[0] = 0;
+        fclose(f);
+    }
+    module[strcspn(module, "\r\n")] = 0;
+    snprintf(script, sizeof script, "%s/%s.py", dir, module);
+    if (!module[0] || !(f = fopen(script, "r")))
+        return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: no slave module (%s)",
+                    module[0] ? script : path), 0;
+    fclose(f);
     if (!guid || strcmp(guid, file_guid) != 0)
         return fail(w, "fmi2Instantiate: the GUID '%s' is not this FMU's (%s)", guid ? guid : "(null)", file_guid), 0;
     return 1;
