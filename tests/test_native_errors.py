@@ -208,6 +208,29 @@ def _patched_rotation(blob, fmu):
     return blob[:rb] + struct.pack("<d", 0.0) + blob[rb + 8:]
 
 
+def test_a_state_from_initialization_mode_restores_its_parameters(fmu_dir):
+    """A state taken in initialization mode (parameters set, not yet initialised) and restored into
+    another instance gives that instance the state's physics, not its own earlier model."""
+    a = FmuInstance(fmu_dir / "BallbotPlant.fmu", "a")
+    a.slave.setupExperiment(startTime=0.0)
+    a.slave.enterInitializationMode()
+    a.set({"m_b": 20.0, "theta0[1]": 0.3})
+    a.get(["energy"])
+    blob = bytes(a.slave.serializeFMUstate(a.slave.getFMUstate()))
+    b = initialised(FmuInstance(fmu_dir / "BallbotPlant.fmu", "b"))
+    for k in range(5):
+        b.slave.doStep(k * 1e-3, 1e-3)
+    b.slave.setFMUstate(b.slave.deSerializeFMUstate(blob))
+    b.slave.exitInitializationMode()
+    a.slave.exitInitializationMode()
+    for k in range(50):
+        a.slave.doStep(k * 1e-3, 1e-3)
+        b.slave.doStep(k * 1e-3, 1e-3)
+    assert b.get(["m_b"]) == [20.0] and b.get(["b3[2]", "energy"]) == a.get(["b3[2]", "energy"])
+    a.free()
+    b.free()
+
+
 # --- instantiation ------------------------------------------------------------------------------------
 def _raw_instantiate(fmu_dir, tmp_path, guid=None, fmu_type=1):
     """fmi2Instantiate called directly: returns (component or None, log messages)."""

@@ -4,6 +4,7 @@ never fmi2OK, never a crash; no state bytes can run code; the instance keeps ans
 import math
 import pickle
 import shutil
+from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
@@ -102,6 +103,13 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     with pytest.raises(Exception, match="Failed to instantiate"):   # no segfault inside pythonfmu
         bare.instantiate(callbacks=f._callbacks)
     assert "resources are missing" in f.log[-1][1]
+    d3 = extract(str(path), unzipdir=str(tmp_path / "noslave"))
+    (Path(d3) / "resources" / "geometric_controller.py").unlink()   # pythonfmu would segfault here
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=d3, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="no-slave")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        slave.instantiate(callbacks=f._callbacks)
+    assert "no slave module" in f.log[-1][1]
     f.free()
 
 

@@ -96,3 +96,18 @@ def test_an_unwritable_results_folder_is_refused_before_running(tmp_path, fmu_di
     r = subprocess.run([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(blocker / "r"),
                         "run", "fall-open-loop"], cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode == 2 and "error: results folder" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_an_fmu_without_its_binary_ends_the_run_with_a_message(tmp_path, fmu_dir):
+    import zipfile
+    d = tmp_path / "fmus"
+    d.mkdir()
+    with zipfile.ZipFile(fmu_dir / "BallbotPlant.fmu") as src, zipfile.ZipFile(d / "BallbotPlant.fmu", "w") as dst:
+        for item in src.infolist():
+            if not item.filename.startswith("binaries/linux64/"):
+                dst.writestr(item, src.read(item.filename))
+    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "--fmus", str(d), "--out", str(tmp_path / "r"), "run",
+                        "fall-open-loop"], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "component 'plant' failed in instantiation at t = 0 s" in r.stdout
+    assert json.loads((tmp_path / "r" / "fall-open-loop.json").read_text())["status"] == "error"

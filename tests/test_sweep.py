@@ -73,6 +73,12 @@ def test_region_of_attraction_stops_at_the_first_failure():
     ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"yaw\"\nvalues = [1.0]\n", "name = one of tilt, direction"),
     ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\n[[vary]]\ntarget = \"plant.m_b\"\ndist = \"uniform\"\nspread = 0.1\n", "needs n >= 1"),
     ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\nn = 3\n[[vary]]\ntarget = \"plant.m_b\"\n", "needs values or dist"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\nn = 3\n[[vary]]\ntarget = \"plant.m_b\"\n"
+     "dist = \"uniform\"\n", "needs a spread in"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"tilt\"\nvalues = [\"steep\"]\n", "takes finite numbers"),
+    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\ntarget = \"plant.seed\"\nvalues = [1.5]\n", "is an Integer"),
+    ("stop = 0.0005\npipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"tilt\"\nvalues = [1.0]\n",
+     "shorter than one step"),
 ])
 def test_sweep_spec_errors(tmp_path, fmu_dir, text, pattern):
     p = tmp_path / "bad.toml"
@@ -167,3 +173,12 @@ def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, fmu_
     assert resumed.returncode == 0, stderr
     assert f"{8 - kept}/{8 - kept} runs" in stderr                  # only the missing runs ran
     assert (tmp_path / "part" / "sweeps" / "long.csv").read_text() == (tmp_path / "whole" / "sweeps" / "long.csv").read_text()
+
+
+def test_bad_worker_and_timeout_options_are_refused(tmp_path):
+    import subprocess
+    import sys
+    for option in (["--workers", "0"], ["--workers", "-2"], ["--timeout", "0"], ["--timeout", "nan"]):
+        r = subprocess.run([sys.executable, "-m", "scenarios.cli", "sweep", "roa-attitude", *option], cwd=tmp_path,
+                           capture_output=True, text=True)
+        assert r.returncode == 2 and "must be a positive" in r.stderr, (option, r.stderr)
