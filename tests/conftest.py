@@ -68,3 +68,15 @@ def scenario_result(fmu_dir):
             cache[name] = run(load_scenario(SCENARIO_DIR / f"{name}.toml", fmu_dir))
         return cache[name]
     return get
+
+
+def expect_error(f, call, *args, says):
+    """``call(*args)`` returns fmi2Error (an FMICallException with status 3) and the FMU instance
+    ``f`` (scenarios.fmu.FmuInstance) logs a message containing ``says``."""
+    from fmpy.fmi1 import FMICallException
+    n = len(f.log)
+    with pytest.raises(FMICallException) as err:
+        call(*args)
+    assert err.value.status == 3, err.value
+    text = " | ".join(m for _, m in f.log[n:])
+    assert says in text, text

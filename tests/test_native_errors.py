@@ -12,6 +12,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.fmi3 import FMU3Slave
 
 from plant import omni_wheel_layout
+from conftest import expect_error
 from scenarios.fmu import FmuInstance
 
 ERROR = 3
@@ -30,16 +31,6 @@ def plant(fmu_dir):
     yield make
     for f in made:
         f.slave.freeInstance()
-
-
-def expect_error(f, call, *args, says):
-    """``call(*args)`` returns error (an FMICallException with status 3) and logs ``says``."""
-    n = len(f.log)
-    with pytest.raises(FMICallException) as err:
-        call(*args)
-    assert err.value.status == ERROR, err.value
-    text = " | ".join(m for _, m in f.log[n:])
-    assert says in text, text
 
 
 def initialised(f, **parameters):

@@ -11,6 +11,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
+from conftest import expect_error
 from scenarios.fmu import FmuInstance
 
 ERROR = 3
@@ -27,15 +28,6 @@ def controller(fmu_dir):
     yield make
     for f in made:
         f.slave.freeInstance()
-
-
-def expect_error(f, call, *args, says):
-    n = len(f.log)
-    with pytest.raises(FMICallException) as err:
-        call(*args)
-    assert err.value.status == ERROR, err.value
-    text = " | ".join(m for _, m in f.log[n:])
-    assert says in text, text
 
 
 def test_call_sequence_is_enforced(controller):
