@@ -46,10 +46,11 @@ def compile_shim(out_dir):
     return out
 
 
-def variable_table(model_description):
+def variable_table(model_description, packages=()):
     """``resources/fmi_variables.txt`` for the shim: the GUID, the state identity (as
-    ``fmus._slave.Slave.state_identity``) and per variable its value reference, type, causality
-    and variability (one letter each), from the model description's XML text."""
+    ``fmus._slave.Slave.state_identity``), the packages the FMU ships (each must be in its
+    resources) and per variable its value reference, type, causality, variability (one letter
+    each) and name, from the model description's XML text."""
     root = ElementTree.fromstring(model_description)
     letters = {"parameter": "p", "calculatedParameter": "c", "input": "i", "output": "o", "local": "l",
                "independent": "l"}
@@ -62,10 +63,11 @@ def variable_table(model_description):
     from plant._core import lib
     digest = hashlib.sha256(";".join(layout).encode()).hexdigest()[:16]
     lines.insert(1, f"identity {root.get('modelName')}/{digest}/core{lib.bb_version()}")
+    lines[2:2] = [f"package {p}" for p in packages]
     return "\n".join(lines) + "\n"
 
 
-def install_shim(fmu, shim):
+def install_shim(fmu, shim, packages=()):
     """Put the shim in front of pythonfmu's linux64 binary inside ``fmu`` and write the shim's
     variable table into its resources (rewrites the zip)."""
     with zipfile.ZipFile(fmu) as z:
@@ -73,7 +75,7 @@ def install_shim(fmu, shim):
     md = next(data for info, data in entries if info.filename == "modelDescription.xml")
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("resources/fmi_variables.txt", variable_table(md))
+        z.writestr("resources/fmi_variables.txt", variable_table(md, packages))
         for info, data in entries:
             name = info.filename
             if name.startswith("binaries/linux64/") and name.endswith(".so"):
@@ -112,7 +114,7 @@ def build_fmu(script, packages, dest, shim=None, variable_step=True, windows_lib
         fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=files,
                                         canGetAndSetFMUstate=True, canSerializeFMUstate=True,
                                         canHandleVariableCommunicationStepSize=variable_step))
-        install_shim(fmu, shim)
+        install_shim(fmu, shim, packages)
     return fmu
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,11 +77,18 @@ def scenario_files(directory=SCENARIO_DIR):
     return sorted(Path(directory).glob("*.toml"))
 
 
-def _line_of(text, *tokens):
-    """Line number of the first line that contains all ``tokens`` (0 if none)."""
-    for i, line in enumerate(text.splitlines(), 1):
-        if all(t in line for t in tokens):
-            return i
+def _line_of(text, *tokens, table=""):
+    """Line number of the first line that contains all ``tokens`` outside comments, preferring
+    one where the first token is assigned (``token =``) and, for a key under ``components.NAME``,
+    the lines of that component's table (0 if none)."""
+    lines = [line.split("#")[0] if '"' not in line.split("#")[0] else line for line in text.splitlines()]
+    start = next((i for i, line in enumerate(lines) if line.strip() == f"[{table}]"), 0) if table else 0
+    order = list(range(start, len(lines))) + list(range(0, start))
+    assigned = re.compile(rf"(^|[\s{{,]){re.escape(tokens[0])}\s*=") if tokens else None
+    for strict in (True, False):
+        for i in order:
+            if all(t in lines[i] for t in tokens) and (not strict or (assigned and assigned.search(lines[i]))):
+                return i + 1
     return 0
 
 
@@ -89,7 +97,9 @@ class _Ctx:
         self.path, self.text = path, text
 
     def error(self, key, message, *tokens):
-        line = _line_of(self.text, *(tokens or (key.split(".")[-1],)))
+        parts = key.split(".")
+        table = ".".join(parts[:2]) if parts[0] == "components" and len(parts) > 2 else ""
+        line = _line_of(self.text, *(tokens or (parts[-1],)), table=table)
         where = f"{self.path}:{line}" if line else str(self.path)
         return ScenarioError(f"{where}: [{key}] {message}")
 

@@ -102,6 +102,13 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(callbacks=f._callbacks)
     assert "no slave module" in f.log[-1][1]
+    d4 = extract(str(path), unzipdir=str(tmp_path / "nopackage"))
+    shutil.rmtree(Path(d4) / "resources" / "controller")           # the host's copy would be used
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=d4, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="no-package")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        slave.instantiate(callbacks=f._callbacks)
+    assert "the package 'controller' it ships is missing" in f.log[-1][1]
     f.free()
 
 

@@ -132,3 +132,15 @@ def test_a_truncated_fmu_is_named(tmp_path, fmu_dir):
     with pytest.raises(ScenarioError, match=r":5: \[components.plant.fmu\] .*BallbotPlant.fmu is not a readable FMU "
                                             r"\(BadZipFile"):
         load_scenario(path, d)
+
+
+def test_the_line_is_the_assignment_in_the_components_table(tmp_path, fmu_dir):
+    text = ('description = "l and m_b appear here first"\nstep = 0.001\nstop = 1.0\n'
+            '[components.push]\nfmu = "DisturbanceSchedule"\n'
+            '[components.plant]\n# m_b = 12.93 would be the nominal value\nfmu = "BallbotPlnat"\n'
+            'parameters = { l = 0.0 }\n')
+    with pytest.raises(ScenarioError, match=r":8: \[components.plant.fmu\] unknown FMU 'BallbotPlnat'"):
+        load_scenario(write_scenario(tmp_path, text), fmu_dir)
+    text = text.replace("BallbotPlnat", "BallbotPlant") + "inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }\n"
+    with pytest.raises(ScenarioError, match=r":9: \[components.plant.parameters.l\] parameter 'l' must be > 0"):
+        load_scenario(write_scenario(tmp_path, text), fmu_dir)

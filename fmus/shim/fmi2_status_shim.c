@@ -185,10 +185,19 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
     FILE *f = fopen(path, "r");
     if (!f) return fail(w, "fmi2Instantiate: the FMU's resources are missing (no %s)", path), 0;
     size_t cap = 0;
+    char missing[160] = "";
     while (fgets(line, sizeof line, f)) {
         unsigned vr;
-        char t, c, v, vname[64];
+        char t, c, v, vname[64], package[64];
         if (sscanf(line, "guid %127s", file_guid) == 1) continue;
+        if (sscanf(line, "package %63s", package) == 1) {    /* else the host's copy would be imported */
+            char init[4400];
+            FILE *pf;
+            snprintf(init, sizeof init, "%s/%s/__init__.py", dir, package);
+            if (!(pf = fopen(init, "r"))) snprintf(missing, sizeof missing, "%s", package);
+            else fclose(pf);
+            continue;
+        }
         if (sscanf(line, "identity %127s", w->identity) == 1) continue;
         if (sscanf(line, "var %u %c %c %c %63s", &vr, &t, &c, &v, vname) != 5) continue;
         if (vr >= cap) {
@@ -204,6 +213,9 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
         if (vr + 1 > w->n_vars) w->n_vars = vr + 1;
     }
     fclose(f);
+    if (missing[0])
+        return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: the package '%s' it ships is missing",
+                    missing), 0;
     if (!w->n_vars) return fail(w, "fmi2Instantiate: %s holds no variables", path), 0;
     /* pythonfmu's binary crashes when its slave module is missing: check it first */
     char module[256] = "", script[4600];
