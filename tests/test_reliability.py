@@ -111,3 +111,16 @@ def test_an_fmu_without_its_binary_ends_the_run_with_a_message(tmp_path, fmu_dir
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "component 'plant' failed in instantiation at t = 0 s" in r.stdout
     assert json.loads((tmp_path / "r" / "fall-open-loop.json").read_text())["status"] == "error"
+
+
+def test_ctrl_c_while_the_command_starts_is_quiet(tmp_path):
+    import signal
+    import time
+    from pathlib import Path
+    exe = Path(sys.executable).parent / "ballbot"                 # the installed command
+    for delay in (0.05, 0.3):
+        p = subprocess.Popen([str(exe), "list"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        _, stderr = p.communicate(timeout=60)
+        assert p.returncode in (0, 130) and "Traceback" not in stderr, (delay, p.returncode, stderr)
