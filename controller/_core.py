@@ -25,7 +25,6 @@ class CGeometricParams(ctypes.Structure):
 P = c_void_p
 for _name, _args in {"bb_so3_errors": [P, P, P, P], "bb_so3_error_rate": [P, P, P, P], "bb_s2_errors": [P, P, P, P],
                      "bb_s2_error_rate": [P, P, P, P, P], "bb_attitude_from_axis": [P, P, P],
-                     "bb_attitude_law": [P, P, P, P, P, P, P, P, P, P],
                      "bb_geometric_update": [P, P, P, P, P]}.items():
     _f = getattr(lib, _name)
     _f.restype, _f.argtypes = (ctypes.c_int if _name == "bb_geometric_update" else None), _args

@@ -21,19 +21,18 @@ import ctypes
 
 import numpy as np
 
+from plant._core import as_c
+
 from ._core import lib
 
 __all__ = ["so3_errors", "so3_error_rate", "s2_errors", "s2_error_rate", "sgn", "sat"]
 
 
-def _a(x):
-    return np.ascontiguousarray(x, dtype=float)
-
 
 def so3_errors(R, Rd):
     """Return ``(phi, e_R)`` of (3-35), (3-36) for (3, 3) rotations ``R`` and ``Rd`` (C kernel)."""
     phi, e_R = ctypes.c_double(), np.empty(3)
-    lib.bb_so3_errors(_a(R).ctypes, _a(Rd).ctypes, ctypes.byref(phi), e_R.ctypes)
+    lib.bb_so3_errors(as_c(R).ctypes, as_c(Rd).ctypes, ctypes.byref(phi), e_R.ctypes)
     return phi.value, e_R
 
 
@@ -41,21 +40,21 @@ def so3_error_rate(R, Rd, e_w):
     r"""Time derivative of e_R for the inertial rate error ``e_w`` (errata to 5-3-3):
     :math:`\dot e_R = \tfrac12(\operatorname{tr}(R_e) I - R_e^T) R^T e_\omega`."""
     out = np.empty(3)
-    lib.bb_so3_error_rate(_a(R).ctypes, _a(Rd).ctypes, _a(e_w).ctypes, out.ctypes)
+    lib.bb_so3_error_rate(as_c(R).ctypes, as_c(Rd).ctypes, as_c(e_w).ctypes, out.ctypes)
     return out
 
 
 def s2_errors(b3, bd):
     """Return ``(phi, e_b3)`` of (5-2) and (5-5) (errata: e_b3 = b_d x b3)."""
     phi, e = ctypes.c_double(), np.empty(3)
-    lib.bb_s2_errors(_a(b3).ctypes, _a(bd).ctypes, ctypes.byref(phi), e.ctypes)
+    lib.bb_s2_errors(as_c(b3).ctypes, as_c(bd).ctypes, ctypes.byref(phi), e.ctypes)
     return phi.value, e
 
 
 def s2_error_rate(b3, bd, w, wd):
     """Time derivative of e_b3 for body rate ``w`` and desired rate ``wd`` (both inertial)."""
     out = np.empty(3)
-    lib.bb_s2_error_rate(_a(b3).ctypes, _a(bd).ctypes, _a(w).ctypes, _a(wd).ctypes, out.ctypes)
+    lib.bb_s2_error_rate(as_c(b3).ctypes, as_c(bd).ctypes, as_c(w).ctypes, as_c(wd).ctypes, out.ctypes)
     return out
 
 

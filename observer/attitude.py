@@ -11,6 +11,8 @@ the measured inertial body rate is :math:`\omega_y = R_y\,\text{gyro}` (6-17).
 """
 import numpy as np
 
+from plant._core import as_c
+
 from ._core import lib
 
 __all__ = ["triad", "measured_attitude", "PARALLEL_TOL"]
@@ -19,20 +21,17 @@ __all__ = ["triad", "measured_attitude", "PARALLEL_TOL"]
 PARALLEL_TOL = 1e-6
 
 
-def _a(x):
-    return np.ascontiguousarray(x, dtype=float)
-
 
 def triad(v_a, v_m):
     """``(M, ok)``: the frame [a1 a2 a3] of (6-12)-(6-15) (observer/csrc); ``ok`` is False for a
     zero, non-finite or parallel pair of readings (then M is the identity and must not be used)."""
     M = np.empty((3, 3))
-    ok = lib.bb_triad(_a(v_a).ctypes, _a(v_m).ctypes, M.ctypes)
+    ok = lib.bb_triad(as_c(v_a).ctypes, as_c(v_m).ctypes, M.ctypes)
     return M, bool(ok)
 
 
 def measured_attitude(M0, acc, mag):
     """``(R_y, ok)`` with R_y = M(0) M(t)^T (errata to (6-16)); ``M0`` is the calibration triad."""
     R = np.empty((3, 3))
-    ok = lib.bb_measured_attitude(_a(M0).ctypes, _a(acc).ctypes, _a(mag).ctypes, R.ctypes)
+    ok = lib.bb_measured_attitude(as_c(M0).ctypes, as_c(acc).ctypes, as_c(mag).ctypes, R.ctypes)
     return R, bool(ok)

@@ -41,6 +41,7 @@ import numpy as np
 
 from plant import BallbotModel, BallbotParams
 from plant import _core as dyn
+from plant._core import as_c
 from plant.params import _check_finite, _f, _one_of, _positive
 from plant.so3 import rot_from_theta
 from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
@@ -184,9 +185,6 @@ class GeometricObserver:
 
     def _correct(self, gyro, enc, h):
         """The correction over one period (observer/csrc, docstring of this module)."""
-        lib.bb_observer_correct(ctypes.byref(self._c), self.x.ctypes, self.R_y.ctypes, _a(gyro).ctypes,
-                                _a(enc).ctypes, float(h), self.diag.ctypes)
+        lib.bb_observer_correct(ctypes.byref(self._c), self.x.ctypes, self.R_y.ctypes, as_c(gyro).ctypes,
+                                as_c(enc).ctypes, float(h), self.diag.ctypes)
 
-
-def _a(x):
-    return np.ascontiguousarray(x, dtype=float)

@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = ["lib", "CModel", "CSensors", "CRng", "MAX_WHEELS", "X_RS", "X_RB", "X_P", "X_WS", "X_WB", "X_PHI",
            "ST_TAU_NONFINITE", "ST_DIST_NONFINITE", "ST_STATE_NONFINITE", "ST_SATURATED", "ST_TOO_MANY_SUBSTEPS",
-           "library_path", "check", "model_struct"]
+           "library_path", "check", "model_struct", "as_c"]
 
 MAX_WHEELS = 8
 X_RS, X_RB, X_P, X_WS, X_WB, X_PHI = 0, 9, 18, 20, 23, 26
@@ -95,6 +95,11 @@ def _load():
 
 
 lib = _load()
+
+
+def as_c(x):
+    """``x`` as a C-contiguous float64 array (no copy when it already is one), to pass by pointer."""
+    return np.ascontiguousarray(x, dtype=float)
 
 
 def check(ok, buf):

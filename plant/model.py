@@ -13,21 +13,18 @@ import math
 import numpy as np
 
 from . import _core
-from ._core import lib
+from ._core import as_c, lib
 from .params import BallbotParams
 
 __all__ = ["BallbotModel", "wheel_matrix", "static_tilt_acceleration", "solve3"]
 
-
-def _a(x):
-    return np.ascontiguousarray(x, dtype=float)
 
 
 def solve3(A, b):
     """Solve the 3x3 system ``A x = b`` by cofactors (the C core's); a singular ``A`` gives
     inf/nan, never an exception (a controller's g2 can be singular, Lemma 1)."""
     x = np.empty(3)
-    lib.bb_solve3(_a(A).ctypes, _a(b).ctypes, x.ctypes.data)
+    lib.bb_solve3(as_c(A).ctypes, as_c(b).ctypes, x.ctypes.data)
     return x
 
 
@@ -45,7 +42,7 @@ def wheel_matrix(r_hat, u_hat):
     ValueError
         Naming the vectors at fault (not unit, wrong shape, rank of W below 3).
     """
-    r_hat, u_hat = _a(r_hat), _a(u_hat)
+    r_hat, u_hat = as_c(r_hat), as_c(u_hat)
     if r_hat.shape != u_hat.shape or r_hat.ndim != 2 or r_hat.shape[1] != 3:
         raise ValueError("wheel vectors r_hat and u_hat must both have shape (n, 3)")
     n = r_hat.shape[0]
@@ -113,7 +110,7 @@ class BallbotModel:
     def mass_blocks(self, R_b):
         """Return ``M11, M12, M21, M22`` (each 3x3) of :math:`\\bar M`."""
         m11, M12, M21, M22 = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-        lib.bb_mass_blocks(self.ref, _a(R_b).ctypes, m11.ctypes.data, M12.ctypes.data,
+        lib.bb_mass_blocks(self.ref, as_c(R_b).ctypes, m11.ctypes.data, M12.ctypes.data,
                            M21.ctypes.data, M22.ctypes.data)
         return np.diag(m11), M12, M21, M22
 
@@ -125,27 +122,27 @@ class BallbotModel:
     def bias(self, R_b, omega_s, omega_b):
         r"""Coriolis/centrifugal vector :math:`\bar C\dot q_r`, shape (6,)."""
         h = np.empty(6)
-        lib.bb_bias(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes,
+        lib.bb_bias(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes,
                     h.ctypes.data, h[3:].ctypes.data)
         return h
 
     def gravity(self, R_b):
         r"""Gravity vector :math:`\bar G = [0; m_b g\,\rho\times e_3]`, shape (6,)."""
         G = np.zeros(6)
-        lib.bb_gravity_body(self.ref, _a(np.asarray(R_b)[:, 2]).ctypes, G[3:].ctypes.data)
+        lib.bb_gravity_body(self.ref, as_c(np.asarray(R_b)[:, 2]).ctypes, G[3:].ctypes.data)
         return G
 
     def friction(self, omega_s, omega_b):
         """Friction vector :math:`D = [D^{0,s}; D^{0,b}]`, shape (6,)."""
         D = np.empty(6)
-        lib.bb_friction(self.ref, _a(omega_s).ctypes, _a(omega_b).ctypes, D.ctypes.data,
+        lib.bb_friction(self.ref, as_c(omega_s).ctypes, as_c(omega_b).ctypes, D.ctypes.data,
                         D[3:].ctypes.data)
         return D
 
     def input_matrix(self, R_b):
         r""":math:`B = (r_s/r_w)[I; -I] R_b W`, shape (6, n)."""
         B = np.empty((6, self.n_wheels))
-        lib.bb_input_matrix(self.ref, _a(R_b).ctypes, B.ctypes.data)
+        lib.bb_input_matrix(self.ref, as_c(R_b).ctypes, B.ctypes.data)
         return B
 
     def partition(self, R_b, omega_s, omega_b, with_friction=False):
@@ -159,7 +156,7 @@ class BallbotModel:
         """
         n = self.n_wheels
         f, g = np.empty(6), np.empty((2, 3, n))
-        lib.bb_partition(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes,
+        lib.bb_partition(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes,
                          int(bool(with_friction)), f.ctypes.data, f[3:].ctypes.data, g.ctypes.data,
                          g[1].ctypes.data)
         return f[:3], f[3:], g[0], g[1]
@@ -167,7 +164,7 @@ class BallbotModel:
     def static_acceleration(self, b3):
         r"""Sphere acceleration holding the body still at axis ``b3``, :math:`f(b_3)` of (5-70)."""
         out = np.empty(3)
-        lib.bb_static_acceleration(self.ref, _a(b3).ctypes, out.ctypes.data)
+        lib.bb_static_acceleration(self.ref, as_c(b3).ctypes, out.ctypes.data)
         return out
 
     def invert_static_relation(self, omega_s_dot_d, n_iter):
@@ -177,15 +174,15 @@ class BallbotModel:
         by central differences of f); at most ``n_iter`` steps, fewer once a step is below 1e-12.
         """
         b3 = np.empty(3)
-        lib.bb_invert_static_relation(self.ref, _a(omega_s_dot_d).ctypes, int(n_iter), b3.ctypes.data)
+        lib.bb_invert_static_relation(self.ref, as_c(omega_s_dot_d).ctypes, int(n_iter), b3.ctypes.data)
         return b3
 
     def accelerations(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3), phi=None):
         r"""Angular accelerations :math:`(\dot\omega_s, \dot\omega_b)` including friction and ripple."""
-        phi = np.zeros(self.n_wheels) if phi is None else _a(phi)
+        phi = np.zeros(self.n_wheels) if phi is None else as_c(phi)
         out = np.empty(6)
-        lib.bb_accelerations(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes,
-                             phi.ctypes.data, _a(tau).ctypes, _a(tau_dist).ctypes, out.ctypes.data,
+        lib.bb_accelerations(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes,
+                             phi.ctypes.data, as_c(tau).ctypes, as_c(tau_dist).ctypes, out.ctypes.data,
                              out[3:].ctypes.data)
         return out[:3], out[3:]
 
@@ -193,26 +190,26 @@ class BallbotModel:
         r"""The body on the held ball, the 3D pendulum of (6-31)/(6-32):
         :math:`M_{22}\dot\omega_b + h_2 + G_2 = \tau_{dist}`; returns :math:`\dot\omega_b`."""
         out = np.empty(3)
-        lib.bb_pendulum_acceleration(self.ref, _a(R_b).ctypes, _a(omega_b).ctypes,
-                                     _a(tau_dist).ctypes, out.ctypes.data)
+        lib.bb_pendulum_acceleration(self.ref, as_c(R_b).ctypes, as_c(omega_b).ctypes,
+                                     as_c(tau_dist).ctypes, out.ctypes.data)
         return out
 
     def energy(self, R_b, omega_s, omega_b):
         """Total energy (J): kinetic energy of both bodies plus :math:`m_b g l b_{3,z}`."""
-        return lib.bb_energy(self.ref, _a(R_b).ctypes, _a(omega_s).ctypes, _a(omega_b).ctypes)
+        return lib.bb_energy(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes)
 
     def power(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3)):
         r"""Power of inputs and friction, :math:`\dot q_r^T(B\tau - D) + \tau_{dist}\cdot\omega_b` (W)."""
-        q = np.concatenate((_a(omega_s), _a(omega_b)))
-        return float(q @ (self.input_matrix(R_b) @ _a(tau) - self.friction(omega_s, omega_b))
-                     + _a(tau_dist) @ q[3:])
+        q = np.concatenate((as_c(omega_s), as_c(omega_b)))
+        return float(q @ (self.input_matrix(R_b) @ as_c(tau) - self.friction(omega_s, omega_b))
+                     + as_c(tau_dist) @ q[3:])
 
     # --- state and integration -------------------------------------------------------------
     def initial_state(self, theta0, omega_b0, omega_s0, p0):
         """State array ``[R_s, R_b, p, omega_s, omega_b, phi]`` with R_s = I, R_b = Rz Ry Rx (theta0)."""
         x = np.empty(_core.X_PHI + self.n_wheels)
-        lib.bb_initial_state(self.ref, _a(theta0).ctypes, _a(omega_b0).ctypes,
-                             _a(omega_s0).ctypes, _a(p0).ctypes, x.ctypes.data)
+        lib.bb_initial_state(self.ref, as_c(theta0).ctypes, as_c(omega_b0).ctypes,
+                             as_c(omega_s0).ctypes, as_c(p0).ctypes, x.ctypes.data)
         return x
 
     def advance(self, x, tau, tau_dist, T, h_max, max_substeps):
@@ -221,5 +218,5 @@ class BallbotModel:
         Motor torques beyond ``tau_max`` (> 0) are saturated. Returns the C core's status bits
         (:data:`plant._core.ST_SATURATED` ...); ``x`` is unchanged when an error bit is set.
         """
-        return lib.bb_advance(self.ref, x.ctypes.data, _a(tau).ctypes, _a(tau_dist).ctypes,
+        return lib.bb_advance(self.ref, x.ctypes.data, as_c(tau).ctypes, as_c(tau_dist).ctypes,
                               float(T), float(h_max), int(max_substeps))

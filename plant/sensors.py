@@ -40,7 +40,7 @@ def sensor_readings(Rb, wb, phi, m_hat, bias, sigma, quantum, z):
     z : (9 + n,) array_like
         Standard-normal draws (zeros for noise-free readings).
     """
-    a = lambda v: np.ascontiguousarray(v, dtype=float)
+    a = _core.as_c
     phi, bias, sigma, z = a(phi), a(bias), a(sigma), a(z)
     n = phi.shape[0]
     s = _core.CSensors()

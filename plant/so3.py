@@ -9,21 +9,10 @@ import math
 
 import numpy as np
 
-from ._core import lib
+from ._core import as_c, lib
 
 __all__ = ["hat", "vee", "exp_so3", "dexpinv_so3", "rot_x", "rot_y", "rot_z", "rot_from_theta",
-           "rotation_angle", "orthogonality_error", "cross"]
-
-
-def _a(x):
-    return np.ascontiguousarray(x, dtype=float)
-
-
-def cross(a, b):
-    """``a x b`` for 3-vectors (scalar arithmetic: ``np.cross`` costs ~15 µs a call)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+           "rotation_angle", "orthogonality_error"]
 
 
 def hat(a):
@@ -58,7 +47,7 @@ def exp_so3(w):
         Rotation vector (rad).
     """
     R = np.empty((3, 3))
-    lib.bb_exp_so3(_a(w).ctypes, R.ctypes.data)
+    lib.bb_exp_so3(as_c(w).ctypes, R.ctypes.data)
     return R
 
 
@@ -74,7 +63,7 @@ def dexpinv_so3(w, v):
     This is exact (no truncated commutator series), valid for :math:`\theta < 2\pi`.
     """
     out = np.empty(3)
-    lib.bb_dexpinv_so3(_a(w).ctypes, _a(v).ctypes, out.ctypes.data)
+    lib.bb_dexpinv_so3(as_c(w).ctypes, as_c(v).ctypes, out.ctypes.data)
     return out
 
 
@@ -104,7 +93,7 @@ def rot_from_theta(theta):
     (see the errata: the label "x-y'-z''" describes this product loosely).
     """
     R = np.empty((3, 3))
-    lib.bb_rot_from_theta(_a(theta).ctypes, R.ctypes.data)
+    lib.bb_rot_from_theta(as_c(theta).ctypes, R.ctypes.data)
     return R
 
 

@@ -165,11 +165,11 @@ static int error_flag(wrapper *w)
     return flag != 0;
 }
 
-/* a call that may raise the Python side's error flag: error if it was raised by this call */
-static fmi2Status flagged(wrapper *w, int before, fmi2Status s)
+/* a call that may raise the Python side's error flag: error if the flag is up after it */
+static fmi2Status flagged(wrapper *w, fmi2Status s)
 {
     if (s > fmi2Warning) return inner_status(w, s);
-    return !before && error_flag(w) ? fmi2Error : s;
+    return error_flag(w) ? fmi2Error : s;
 }
 
 #define INNER(ret, name, params) static ret(*f) params; if (!f) f = (ret(*) params)sym(#name); if (!f) return fmi2Fatal
@@ -365,7 +365,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     GUARD("fmi2ExitInitializationMode", PH_INIT);
     INNER(fmi2Status, fmi2ExitInitializationMode, (fmi2Component));
-    fmi2Status s = flagged(w, 0, f(w->inner));
+    fmi2Status s = flagged(w, f(w->inner));
     w->phase = s <= fmi2Warning ? PH_STEP : PH_ERROR;
     w->time = w->start;
     return s;
@@ -430,7 +430,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     if (w->stop_defined && t + h > w->stop + 1e-9 * fmax(1.0, fabs(w->stop)))
         return fail(w, "fmi2DoStep: the step to %.17g s goes beyond the stop time %.17g s", t + h, w->stop);
     INNER(fmi2Status, fmi2DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean));
-    fmi2Status s = flagged(w, 0, f(w->inner, t, h, no_set_state));
+    fmi2Status s = flagged(w, f(w->inner, t, h, no_set_state));
     if (s <= fmi2Warning) w->time = t + h;
     else if (s == fmi2Error) w->phase = PH_ERROR;
     return s;
@@ -469,7 +469,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate p)
     state *s = as_state(w, "fmi2SetFMUstate", p);
     if (!s) return fmi2Error;
     INNER(fmi2Status, fmi2SetFMUstate, (fmi2Component, fmi2FMUstate));
-    fmi2Status st = flagged(w, 0, f(w->inner, s->inner));
+    fmi2Status st = flagged(w, f(w->inner, s->inner));
     if (st <= fmi2Warning) {
         w->time = s->time;
         w->phase = s->phase;
