@@ -27,7 +27,7 @@ from plant import BallbotModel, BallbotParams
 from plant.params import _f, _positive
 
 __all__ = ["linear_models", "zoh", "dlqr", "kalman_gain", "euler_from_rotation", "LinearDesign",
-           "LqrWeights", "KalmanNoise", "dare_residual", "LqrController"]
+           "LqrWeights", "LqrOutput", "KalmanNoise", "dare_residual", "LqrController"]
 
 
 def euler_from_rotation(R):
@@ -161,6 +161,21 @@ class LqrWeights:
 
 
 @dataclass(frozen=True)
+class LqrOutput:
+    """What the discrete LQR does with its torque: the limit it clips at, and the samples of
+    computation delay before it is applied (0, or 1 as on the robot, section 7-3)."""
+
+    tau_sat: float = _f(100.0, "N.m", "torque limit of the output (warned when hit)")
+    delay: int = _f(0, "1", "samples of computation delay: 0, or 1 as on the robot")
+
+    def validate(self):
+        _positive(self, "tau_sat")
+        if self.delay not in (0, 1):
+            raise ValueError(f"parameter 'delay' must be 0 or 1 sample, got {self.delay!r}")
+        return self
+
+
+@dataclass(frozen=True)
 class KalmanNoise:
     """Noise model of the Kalman filter: sensor variances from the data sheets (as the plant's
     noisy scenarios), process noise as an acceleration disturbance (docs/linear.md)."""
@@ -206,12 +221,9 @@ class LqrController:
     p - p_{ref}, \theta]` with θ from the attitude input (atan2 forms). ``delay = 1`` outputs the
     torque of the previous sample (the robot's computation delay, section 7-3)."""
 
-    def __init__(self, design: LinearDesign, tau_sat=100.0, delay=0, warn=None):
-        if not tau_sat > 0:
-            raise ValueError(f"parameter 'tau_sat' must be > 0, got {tau_sat!r}")
-        if delay not in (0, 1):
-            raise ValueError(f"parameter 'delay' must be 0 or 1 sample, got {delay!r}")
-        self.design, self.tau_sat, self.delay = design, float(tau_sat), int(delay)
+    def __init__(self, design: LinearDesign, output: LqrOutput = LqrOutput(), warn=None):
+        output.validate()
+        self.design, self.tau_sat, self.delay = design, float(output.tau_sat), int(output.delay)
         self._warn = warn or (lambda m: None)
         self.saturated, self.warned = False, False
         self.x_c = np.zeros(10)

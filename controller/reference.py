@@ -12,9 +12,9 @@ Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from plant.params import _check_finite, _f, _one_of
+from plant.params import _check_finite, _f, _one_of, dataclass_from_values
 
 __all__ = ["Reference", "KINDS", "MAX_VERTICES"]
 
@@ -33,6 +33,17 @@ class Reference:
     rate: float = _f(2 * math.pi / 5, "rad/s", "angular frequency c of the circle (5-78)")
     vertices: tuple = _f(((0.0, 0.0), (3.0, 1.5), (0.0, 3.0)), "m", "vertices of the segments")
     t_delta: float = _f(3.0, "s", "time between two vertices")
+
+    @classmethod
+    def from_parameters(cls, values):
+        """The reference of flat parameter values: the first ``n_vertices`` rows of the vertex
+        table ``vertices[i,1..2]`` (m), every other field by name (the ReferenceGenerator FMU's
+        variables)."""
+        n = values["n_vertices"]
+        if not 2 <= n <= MAX_VERTICES:
+            raise ValueError(f"parameter 'n_vertices' must be 2..{MAX_VERTICES}, got {n!r}")
+        vertices = tuple((float(values[f"vertices[{i},1]"]), float(values[f"vertices[{i},2]"])) for i in range(1, n + 1))
+        return replace(dataclass_from_values(cls, values), vertices=vertices)
 
     def validate(self):
         _one_of(self, "kind", KINDS)

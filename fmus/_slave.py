@@ -19,6 +19,8 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from plant.params import parameters_from_values
+
 from . import _state
 
 __all__ = ["Slave", "Fmi2Status"]
@@ -292,20 +294,20 @@ class Slave(Fmi2Slave):
             return 1.0 if n.startswith("R_") and n[4:-1].split(",")[0] == n[4:-1].split(",")[-1] else 0.0
         return [self.real(prefix + n, causality, u, d, start(n)) for n, u, d in table][0]
 
-    def dataclass_parameters(self, instance, prefix="", exclude=(), validate_at_load=True):
+    def dataclass_parameters(self, instance, exclude=()):
         """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``).
 
-        ``validate_at_load``: name the class in the model description (vendor annotation), so
-        that a scenario's values for it are checked by its ``validate()`` before any run
-        (scenarios/scenario.py); False where the FMU assembles the object from other variables.
+        The class is named in the model description (vendor annotation), so that a scenario's
+        values for it are checked before any run (scenarios/scenario.py) exactly as
+        :meth:`dataclass_value` checks them at initialisation. An excluded field is declared by
+        the FMU itself; the class then assembles it in its ``from_parameters``.
         """
-        if validate_at_load and not prefix:
-            self._parameter_classes.append(f"{type(instance).__module__}:{type(instance).__qualname__}")
+        self._parameter_classes.append(f"{type(instance).__module__}:{type(instance).__qualname__}")
         for f in dataclasses.fields(instance):
             if f.name in exclude:
                 continue
             v = getattr(instance, f.name)
-            name, unit, doc = prefix + f.name, f.metadata["unit"], f.metadata["doc"]
+            name, unit, doc = f.name, f.metadata["unit"], f.metadata["doc"]
             if isinstance(v, bool):
                 self.boolean(name, Fmi2Causality.parameter, doc, v)
             elif isinstance(v, str):
@@ -321,23 +323,11 @@ class Slave(Fmi2Slave):
     def value(self, name):
         return self._vals[self._by_name[name]]
 
-    def dataclass_value(self, cls, prefix="", **given):
-        """Build a ``cls`` instance from the current parameter values and ``given`` fields."""
-        kw = dict(given)
-        for f in dataclasses.fields(cls):
-            if f.name in given:
-                continue
-            name = prefix + f.name
-            if name in self._by_name:
-                kw[f.name] = self.value(name)
-            elif f"{name}[1]" in self._by_name:
-                i, out = 1, []
-                while f"{name}[{i}]" in self._by_name:
-                    out.append(float(self.value(f"{name}[{i}]")))
-                    i += 1
-                kw[f.name] = tuple(out)
-            # fields the FMU does not declare keep their defaults
-        return cls(**kw)
+    def dataclass_value(self, cls):
+        """The validated ``cls`` of the current parameter values (plant.params.parameters_from_values)."""
+        values = {v.name: self._vals[v.value_reference] for v in self.vars.values()
+                  if v.causality == Fmi2Causality.parameter}
+        return parameters_from_values(cls, values)
 
     def finite_inputs(self, first_vr, n):
         """The ``n`` Real values from ``first_vr`` on, or ``ValueError`` naming a non-finite one."""

@@ -21,7 +21,7 @@ class DisturbanceSchedule(Slave):
         self.t0 = start_time
 
     def initialize(self):
-        self.component = self.dataclass_value(Schedule).validate()
+        self.component = self.dataclass_value(Schedule)
         self.set_outputs(self._out, list(self.component.value(self.t0)))
 
     def step(self, current_time, step_size):

@@ -1,7 +1,7 @@
 """Controller FMU: the discrete LQR of chapter 7 (adapter over controller.linear.LqrController)."""
 from pythonfmu import Fmi2Causality
 
-from controller.linear import KalmanNoise, LinearDesign, LqrController as Law, LqrWeights
+from controller.linear import KalmanNoise, LinearDesign, LqrController as Law, LqrOutput, LqrWeights
 from fmus._slave import Slave
 from plant import BallbotParams
 from plant.system import STATE_SIGNALS
@@ -24,8 +24,7 @@ class LqrController(Slave):
         self.dataclass_parameters(LqrWeights())
         self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
         self.real("period", PAR, "s", "sampling period of the design (the scenario's period for this FMU)", 0.005)
-        self.real("tau_sat", PAR, "N.m", "torque limit of the output (warned when hit)", 100.0)
-        self.integer("delay", "samples of computation delay: 0, or 1 as on the robot", 0)
+        self.dataclass_parameters(LqrOutput())
         self._x = self.signals(INPUT_STATE, IN)
         self._r = self.signals(REFERENCE, IN)
         self._y = self.vector("tau", 3, OUT, "N.m", "motor torque")
@@ -34,8 +33,7 @@ class LqrController(Slave):
     def initialize(self):
         design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")),
                               self.dataclass_value(LqrWeights), KalmanNoise())
-        self.component = Law(design, float(self.value("tau_sat")), int(self.value("delay")),
-                       warn=self.warning)
+        self.component = Law(design, self.dataclass_value(LqrOutput), warn=self.warning)
 
     def step(self, current_time, step_size):
         if abs(step_size - self.component.design.h) > 1e-9:

@@ -16,8 +16,8 @@ class ReferenceGenerator(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         default = Reference()
-        self.dataclass_parameters(default, exclude=("vertices",), validate_at_load=False)   # vertices: see initialize
-        self.integer("n_vertices", "number of vertices used (2..8)", len(default.vertices))
+        self.dataclass_parameters(default, exclude=("vertices",))      # vertices: Reference.from_parameters
+        self.integer("n_vertices", f"number of vertices used (2..{MAX_VERTICES})", len(default.vertices))
         for i in range(MAX_VERTICES):
             xy = default.vertices[i] if i < len(default.vertices) else (0.0, 0.0)
             for j in range(2):
@@ -31,12 +31,7 @@ class ReferenceGenerator(Slave):
         self.t0 = start_time
 
     def initialize(self):
-        n = int(self.value("n_vertices"))
-        if not 2 <= n <= MAX_VERTICES:
-            raise ValueError(f"parameter 'n_vertices' must be 2..{MAX_VERTICES}, got {n}")
-        vertices = tuple((float(self.value(f"vertices[{i},1]")), float(self.value(f"vertices[{i},2]")))
-                         for i in range(1, n + 1))
-        self.component = self.dataclass_value(Reference, vertices=vertices).validate()
+        self.component = self.dataclass_value(Reference)
         self._publish(self.t0)
 
     def step(self, current_time, step_size):

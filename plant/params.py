@@ -43,6 +43,36 @@ def omni_wheel_layout(alpha):
     return r_hat, u_hat
 
 
+def dataclass_from_values(cls, values):
+    """A ``cls`` parameter dataclass from flat values by variable name.
+
+    A field ``x`` takes ``values["x"]``, a vector field ``values["x[1]"], values["x[2]"], ...``;
+    a field with neither keeps its default.
+    """
+    kw = {}
+    for f in fields(cls):
+        if f.name in values:
+            kw[f.name] = values[f.name]
+        elif f"{f.name}[1]" in values:
+            n = 1
+            while f"{f.name}[{n + 1}]" in values:
+                n += 1
+            kw[f.name] = tuple(float(values[f"{f.name}[{i}]"]) for i in range(1, n + 1))
+    return cls(**kw)
+
+
+def parameters_from_values(cls, values):
+    """The validated ``cls`` of an FMU's parameter values (``{variable name: value}``).
+
+    A class that an FMU declares through other variables than its fields assembles itself with
+    its ``from_parameters(values)``; any other is built by :func:`dataclass_from_values`. The FMU
+    at initialisation and the scenario validation before a run both come here, so a value is
+    accepted or refused the same way in both.
+    """
+    build = getattr(cls, "from_parameters", None)
+    return (build(values) if build else dataclass_from_values(cls, values)).validate()
+
+
 def _check_finite(obj):
     for f in fields(obj):
         v = getattr(obj, f.name)

@@ -165,7 +165,10 @@ def cmd_sweep(args):
     summary, figures = write_sweep(sweep, rows, seconds, out, where)
     journal.unlink()
     print(f"{n} runs in {seconds:.1f} s ({n / seconds:.2f} runs/s); success rate: "
-          + ", ".join(f"{k} {100 * v:.0f} %" for k, v in summary["success_rate"].items()))
+          + ", ".join(f"{k} {'-' if v is None else f'{100 * v:.0f} %'}" for k, v in summary["success_rate"].items()))
+    if summary["runs_without_outcome"]:
+        print(f"  {summary['runs_without_outcome']} runs ended without an outcome and are left out of the success"
+              " rates; the region of attraction is a lower bound where they cut it")
     for f in summary["failed_runs"][:10]:
         print(f"  failed: {f['pipeline']} run {f['run']}: {f['status']}: {f['message']}")
     return 0

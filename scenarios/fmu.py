@@ -11,7 +11,6 @@ import logging
 import os
 import shutil
 import tempfile
-import threading
 import weakref
 import zipfile
 from ctypes import byref
@@ -28,10 +27,6 @@ __all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 #: live instances by instance name, for the log messages (see FmuInstance._on_log)
 _INSTANCES = weakref.WeakValueDictionary()
-#: one instantiation at a time in a process: a pythonfmu FMU imports its packages when it is
-#: instantiated, and two threads importing the same package from two FMUs' resources interleave
-#: into "partially initialized module" errors
-_INSTANTIATE = threading.Lock()
 _log = logging.getLogger("ballbot.fmu")
 
 
@@ -113,17 +108,16 @@ class FmuInstance:
             addLoggerProxy(byref(self._callbacks))
         except ImportError:  # pragma: no cover - fmpy without its logging proxy
             pass
-        with _INSTANTIATE:
-            self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=str(extracted_dir(self.path)),
-                                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-            try:
-                self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
-            except FMICallException:
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=str(extracted_dir(self.path)),
+                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        try:
+            self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except FMICallException:
+            raise
+        except Exception as e:   # fmpy raises a plain Exception when fmi2Instantiate returns NULL
+            if str(e) != "Failed to instantiate model":
                 raise
-            except Exception as e:   # fmpy raises a plain Exception when fmi2Instantiate returns NULL
-                if str(e) != "Failed to instantiate model":
-                    raise
-                raise FMICallException(function="fmi2Instantiate", status=4) from None
+            raise FMICallException(function="fmi2Instantiate", status=4) from None
 
     def _on_log(self, env, instance, status, category, message):
         # fmpy's logger proxy keeps one callback for the whole process (the last one added), so

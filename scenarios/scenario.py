@@ -99,7 +99,11 @@ class _Ctx:
     def error(self, key, message, *tokens):
         parts = key.split(".")
         table = ".".join(parts[:2]) if parts[0] == "components" and len(parts) > 2 else ""
-        line = _line_of(self.text, *(tokens or (parts[-1],)), table=table)
+        tokens = tokens or (parts[-1],)
+        line = 0
+        if len(parts) > 3 and parts[2] in ("parameters", "inputs"):    # a key in the component's inline table first
+            line = _line_of(self.text, *tokens, parts[2], table=table)
+        line = line or _line_of(self.text, *tokens, table=table)
         where = f"{self.path}:{line}" if line else str(self.path)
         return ScenarioError(f"{where}: [{key}] {message}")
 
@@ -325,6 +329,7 @@ def _component(ctx, name, spec, fmu_dir, step):
         if not (m >= 1 and abs(m - round(m)) < 1e-9):
             raise ctx.error(f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period")
         comp.period_steps = int(round(m))
+    _design_period(ctx, key, comp, step)
     _validate_library_parameters(ctx, key, spec, comp)
     return comp
 
@@ -351,30 +356,40 @@ def _check_shape(ctx, key, token, variables, value, fmu_name):
 
 def _validate_library_parameters(ctx, key, spec, comp):
     """Check the component's parameter values with the library classes the FMU declares (its
-    vendor annotation): every value the FMU would reject at initialisation is an error here,
+    vendor annotation), the way the FMU checks them at initialisation
+    (plant.params.parameters_from_values): every value the FMU would reject is an error here,
     with the file, line and key of the value at fault."""
     import importlib
+
+    from plant.params import parameters_from_values
+    values = {n: _typed(comp.parameters.get(n, v.start), v.type) for n, v in comp.variables.items()
+              if v.causality == "parameter"}
     for name in parameter_classes(comp.fmu):
         module, _, cls_name = name.partition(":")
         if module.split(".")[0] not in ("plant", "controller", "observer"):
             continue
-        cls = getattr(importlib.import_module(module), cls_name)
-        kw = {}
-        for f in dataclasses.fields(cls):
-            scalar, first = comp.variables.get(f.name), f"{f.name}[1]"
-            if scalar is not None:
-                kw[f.name] = _typed(comp.parameters.get(f.name, scalar.start), scalar.type)
-            elif first in comp.variables:
-                n = sum(1 for v in comp.variables if v.startswith(f"{f.name}["))
-                kw[f.name] = tuple(float(comp.parameters.get(f"{f.name}[{i}]", comp.variables[f"{f.name}[{i}]"].start))
-                                   for i in range(1, n + 1))
         try:
-            cls(**kw).validate()
+            parameters_from_values(getattr(importlib.import_module(module), cls_name), values)
         except (ValueError, TypeError) as e:
             bad = next((p for p in sorted(spec.get("parameters", {}), key=len, reverse=True)
                         if f"'{p}'" in str(e) or f"'{p}[" in str(e)), None)
             where = f"{key}.parameters.{bad}" if bad else (f"{key}.parameter_set" if "parameter_set" in spec else key)
             raise ctx.error(where, f"{e} (FMU '{comp.fmu.stem}')", bad or "parameter_set") from None
+
+
+def _design_period(ctx, key, comp, step):
+    """A project FMU's ``period`` parameter is the sampling period its discrete design is made
+    for (the LQR's and the Kalman filter's ZOH models): it takes the component's period; a
+    different value in the file is an error, not a run that fails at its first step."""
+    var = comp.variables.get("period")
+    if var is None or var.causality != "parameter" or not parameter_classes(comp.fmu):
+        return
+    period = comp.period_steps * step
+    given = comp.parameters.get("period")
+    if given is not None and not abs(float(given) - period) <= 1e-9 * period:
+        raise ctx.error(f"{key}.parameters.period", f"parameter 'period' of FMU '{comp.fmu.stem}' is the period its "
+                        f"design is made for and must be the component's period, {period:g} s; got {given!r}", "period")
+    comp.parameters.setdefault("period", period)
 
 
 def _typed(value, typ):

@@ -58,6 +58,9 @@ __all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
 
 SWEEP_DIR = SCENARIO_DIR / "sweeps"
 SPECIAL = ("tilt", "direction")
+#: statuses of runs that ended without an outcome: their worker died, they timed out or raised
+#: outside the master; they say nothing about the controller and are counted apart
+NO_OUTCOME = ("failed", "exception")
 
 
 @dataclass
@@ -404,18 +407,21 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         w = csv.DictWriter(f, columns)
         w.writeheader()
         w.writerows(rows)
+    judged = [r for r in rows if r["status"] not in NO_OUTCOME]
     summary = {"sweep": sweep.name, "description": sweep.description, "runs": len(rows), "seconds": seconds,
                "runs_per_second": len(rows) / seconds if seconds > 0 else None, "executor": workers_label,
-               "success_rate": {p: float(np.mean([r["success"] for r in rows if r["pipeline"] == p]))
-                                for p in sweep.pipelines},
+               "success_rate": {p: _rate([r["success"] for r in judged if r["pipeline"] == p]) for p in sweep.pipelines},
+               "runs_without_outcome": len(rows) - len(judged),
                "failed_runs": [{"pipeline": r["pipeline"], "run": r["run"], "status": r["status"], "message": r["message"]}
                                for r in rows if r["status"] not in ("ok", "stopped")]}
     figures = []
     if any("tilt" in r for r in rows):
-        summary["region_of_attraction"] = roa = region_of_attraction(rows, sweep)
-        figures.append(_roa_figure(sweep, roa, out))
+        roa, cut = region_of_attraction(rows, sweep)
+        summary["region_of_attraction"] = roa
+        summary["region_of_attraction_cut_by_runs_without_outcome"] = cut
+        figures.append(_roa_figure(sweep, roa, cut, out))
     else:
-        figures.append(_distribution_figure(sweep, rows, out))
+        figures.append(_distribution_figure(sweep, judged, out))
     summary["metrics"] = {p: {k: _stats([r[k] for r in rows if r["pipeline"] == p and r["status"] in ("ok", "stopped")
                                          and isinstance(r.get(k), float)])
                               for k in sorted({k for r in rows if r["pipeline"] == p for k, v in r.items()
@@ -423,6 +429,11 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
                           for p in sweep.pipelines}
     (out / f"{sweep.name}.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary, figures
+
+
+def _rate(successes):
+    """Fraction of successes, None without runs (every run of the pipeline had no outcome)."""
+    return float(np.mean(successes)) if successes else None
 
 
 def _stats(values):
@@ -441,7 +452,8 @@ def _distribution_figure(sweep, rows, out):
     names = [m for m in ("min_b3z", "max_tilt", "effort") if any(m in r for r in rows)]
     fig, axes = plt.subplots(1, 1 + len(names), figsize=(4 + 4 * len(names), 4), squeeze=False)
     ax = axes[0, 0]
-    rates = [100 * np.mean([r["success"] for r in rows if r["pipeline"] == p]) for p in pipes]
+    rates = [_rate([r["success"] for r in rows if r["pipeline"] == p]) for p in pipes]
+    rates = [np.nan if x is None else 100 * x for x in rates]     # no bar for a pipeline without outcomes
     ax.bar(range(len(pipes)), rates, color=[f"C{i}" for i in range(len(pipes))])
     ax.set_xticks(range(len(pipes)), pipes, rotation=20, fontsize=8)
     ax.set_ylabel("success rate [%]")
@@ -461,26 +473,36 @@ def _distribution_figure(sweep, rows, out):
 
 
 def region_of_attraction(rows, sweep):
-    """{pipeline [+ other grid values]: {direction: largest tilt recovered from with all smaller ones}}."""
+    """Largest tilt recovered from, with every smaller tilt, per pipeline and direction.
+
+    Returns ``(roa, cut)``: ``roa[key][direction]`` is that tilt (deg), ``key`` the pipeline plus
+    the other varied values. A run without an outcome (status in ``NO_OUTCOME``) cannot decide
+    the boundary: where one comes before the first tilt that was not recovered, the walk stops
+    there and ``cut[key][direction]`` holds that run's tilt and message, so the value is a lower
+    bound, not the region's edge.
+    """
     groups = {}
     extra = [k for k in rows[0] if "." in k]            # other varied parameters split the maps
     for r in rows:
         key = r["pipeline"] + "".join(f" {k}={r[k]}" for k in extra)
-        groups.setdefault(key, {}).setdefault(float(r.get("direction", 0.0)), []).append((float(r["tilt"]), r["success"]))
-    roa = {}
+        groups.setdefault(key, {}).setdefault(float(r.get("direction", 0.0)), []).append(r)
+    roa, cut = {}, {}
     for key, by_dir in groups.items():
         roa[key] = {}
-        for d, pairs in sorted(by_dir.items()):
+        for d, runs in sorted(by_dir.items()):
             best = 0.0
-            for tilt, ok in sorted(pairs):
-                if not ok:
+            for r in sorted(runs, key=lambda r: float(r["tilt"])):
+                if r.get("status") in NO_OUTCOME:
+                    cut.setdefault(key, {})[d] = {"tilt": float(r["tilt"]), "message": r.get("message", "")}
                     break
-                best = tilt
+                if not r["success"]:
+                    break
+                best = float(r["tilt"])
             roa[key][d] = best
-    return roa
+    return roa, cut
 
 
-def _roa_figure(sweep, roa, out):
+def _roa_figure(sweep, roa, cut, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -490,6 +512,9 @@ def _roa_figure(sweep, roa, out):
         d = np.radians(list(by_dir) + [list(by_dir)[0]])
         t = list(by_dir.values()) + [list(by_dir.values())[0]]
         ax.plot(d, t, color=f"C{e % 10}", ls="-" if e < 10 else "--", label=key)
+        if key in cut:                     # lower bounds only: a run without an outcome stopped the walk
+            ax.plot(np.radians(list(cut[key])), [by_dir[c] for c in cut[key]], "x", color=f"C{e % 10}", ms=9,
+                    label=f"{key}: cut by a run without outcome")
     ax.set_title(f"{sweep.name}: largest recoverable tilt (deg) by tilt direction", fontsize=10)
     ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(1.0, 0.0))
     fig.tight_layout()

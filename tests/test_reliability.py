@@ -31,13 +31,58 @@ sys.exit(1 if errors else 0)
 def test_twenty_processes_with_four_fmus_in_four_threads_all_exit_0(fmu_dir):
     """A native plant and three pythonfmu FMUs, each stepped in its own thread and freed; the
     process then exits normally (no abort in the libraries' unload at exit)."""
+    _all_processes_exit_0(THREADS, fmu_dir, 20)
+
+
+def _all_processes_exit_0(script, fmu_dir, n):
+    """Run ``script`` in ``n`` Python processes (two at a time); every one must exit 0."""
     def one(_):
-        return subprocess.run([sys.executable, "-c", THREADS, str(fmu_dir)], capture_output=True, text=True,
+        return subprocess.run([sys.executable, "-c", script, str(fmu_dir)], capture_output=True, text=True,
                               timeout=300)
     with ThreadPoolExecutor(max_workers=2) as pool:
-        runs = list(pool.map(one, range(20)))
+        runs = list(pool.map(one, range(n)))
     bad = [(r.returncode, r.stdout[-500:], r.stderr[-500:]) for r in runs if r.returncode != 0]
     assert not bad, bad
+
+
+PLAIN_FMPY = """
+import sys, threading
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+paths, errors = sorted(Path(sys.argv[1]).glob("*.fmu")), []
+start = threading.Barrier(len(paths))
+def work(k, path):
+    try:
+        md = read_model_description(str(path))
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), instanceName=path.stem,
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+        start.wait()
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        for i in range(20):
+            s.doStep(i * 5e-3, 5e-3)
+        if k % 2:                          # half are freed (fmpy then unloads the library), half left to the exit
+            s.terminate()
+            s.freeInstance()
+    except Exception as e:
+        errors.append(f"{path.stem}: {e!r}")
+threads = [threading.Thread(target=work, args=(k, p)) for k, p in enumerate(paths)]
+for t in threads: t.start()
+for t in threads: t.join()
+print(errors)
+sys.exit(1 if errors else 0)
+"""
+
+
+def test_every_fmu_instantiated_at_once_through_plain_fmpy_then_the_process_exits_0(fmu_dir):
+    """All FMUs of the project, instantiated at the same moment from their own threads through
+    fmpy alone (no lock of ours in the host): the guard serialises pythonfmu's imports, and the
+    exit, with some instances freed and unloaded and others never freed, does not abort."""
+    assert len(list(fmu_dir.glob("*.fmu"))) >= 9
+    _all_processes_exit_0(PLAIN_FMPY, fmu_dir, 12)
 
 
 def test_eight_concurrent_runs_on_a_freshly_built_fmu_folder(fmu_dir, tmp_path):

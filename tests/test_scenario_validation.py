@@ -21,7 +21,30 @@ CTRL = """
 fmu = "GeometricController"
 """
 
+LQR = """
+[components.ctrl]
+fmu = "LqrController"
+period = 0.005
+"""
+
+REF = """
+[components.ref]
+fmu = "ReferenceGenerator"
+"""
+
 CASES = {
+    "LQR delay": ("step = 0.001\nstop = 1.0\n" + LQR + "parameters = { delay = 2 }\n",
+                  r":7: \[components.ctrl.parameters.delay\] parameter 'delay' must be 0 or 1 sample, got 2"),
+    "LQR torque limit": ("step = 0.001\nstop = 1.0\n" + LQR + "parameters = { tau_sat = -1.0 }\n",
+                         r":7: \[components.ctrl.parameters.tau_sat\] parameter 'tau_sat' must be > 0"),
+    "design period off the component's": ("step = 0.001\nstop = 1.0\n" + LQR + "parameters = { period = 0.01 }\n",
+                                          r":7: \[components.ctrl.parameters.period\] parameter 'period' of FMU "
+                                          r"'LqrController' is the period its design is made for and must be the "
+                                          r"component's period, 0.005 s; got 0.01"),
+    "misspelt reference kind": ("step = 0.001\nstop = 1.0\n" + REF + "parameters = { kind = \"circel\" }\n",
+                                r":6: \[components.ref.parameters.kind\] parameter 'kind' must be one of setpoint, circle"),
+    "too many vertices": ("step = 0.001\nstop = 1.0\n" + REF + "parameters = { kind = \"segments\", n_vertices = 9 }\n",
+                          r":6: \[components.ref.parameters.n_vertices\] parameter 'n_vertices' must be 2..8, got 9"),
     "connections not a list": ("step = 0.001\nstop = 1.0\nconnections = 5\n" + PLANT,
                                r":3: \[connections\] connections is a list of"),
     "record not a list": ("step = 0.001\nstop = 1.0\nrecord = \"plant.b3\"\n" + PLANT,

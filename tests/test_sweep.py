@@ -62,9 +62,22 @@ def test_failed_runs_are_rows_with_their_error(tiny, fmu_dir, tmp_path):
 
 
 def test_region_of_attraction_stops_at_the_first_failure():
-    rows = [{"pipeline": "a", "tilt": t, "direction": 0.0, "success": ok}
+    rows = [{"pipeline": "a", "tilt": t, "direction": 0.0, "success": ok, "status": "ok"}
             for t, ok in ((0.0, True), (10.0, True), (20.0, False), (30.0, True))]
-    assert region_of_attraction(rows, None) == {"a": {0.0: 10.0}}
+    assert region_of_attraction(rows, None) == ({"a": {0.0: 10.0}}, {})
+
+
+def test_a_run_without_an_outcome_cuts_the_region_of_attraction_and_is_marked():
+    """A killed run is neither recovered nor fallen: the boundary found below it is a lower bound,
+    and the summary names the run that cut it."""
+    rows = [{"pipeline": "a", "tilt": t, "direction": d, "success": ok, "status": st, "message": m}
+            for d in (0.0, 90.0)
+            for t, ok, st, m in ((0.0, True, "ok", ""), (10.0, False, "failed", "worker died: signal 9"),
+                                 (20.0, True, "ok", ""), (30.0, False, "stopped", ""))]
+    rows[-3:] = [dict(r, status="ok", success=True) for r in rows[-3:-1]] + [rows[-1]]   # direction 90: no fault
+    roa, cut = region_of_attraction(rows, None)
+    assert roa == {"a": {0.0: 0.0, 90.0: 20.0}}
+    assert cut == {"a": {0.0: {"tilt": 10.0, "message": "worker died: signal 9"}}}
 
 
 @pytest.mark.parametrize("text, pattern", [
@@ -145,6 +158,11 @@ def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_di
     assert len(died) == 1 and died[0]["message"] == "worker died: signal 9" and died[0]["success"] == "False"
     assert all(r["status"] == "ok" for r in rows if r not in died)
     assert not journal.exists()
+    summary = json.loads((tmp_path / "r" / "sweeps" / "long.json").read_text())
+    assert summary["runs_without_outcome"] == 1                  # left out of the success rates
+    assert set(summary["success_rate"].values()) == {1.0}
+    (key, by_dir), = summary["region_of_attraction_cut_by_runs_without_outcome"].items()
+    assert key.startswith(died[0]["pipeline"]) and list(by_dir.values())[0]["message"] == "worker died: signal 9"
 
 
 def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, fmu_dir):

@@ -57,8 +57,24 @@ typedef struct {
 #define EXPORT __attribute__((visibility("default")))
 
 /* --- the pythonfmu binary ------------------------------------------------------------------- */
+/* pythonfmu 0.7 keeps its interpreter state in a namespace-scope shared_ptr that its C++ static
+   destructor releases and its ELF destructor (onLibraryUnload) releases again: the second release
+   decrements a reference count in freed memory whenever the state is still held at unload, and
+   glibc later aborts ("corrupted double-linked list"). Its exported finalizePythonInterpreter()
+   releases the state once and leaves the pointer empty, which makes both later releases no-ops.
+   The guard therefore keeps pythonfmu's binary loaded for the life of the process (RTLD_NODELETE:
+   no dlclose from inside a destructor, which glibc handles badly) and calls that function from
+   an exit handler registered after the binary's own, so it runs first: at exit, or when the host
+   unloads this library. */
 static void *inner_lib;
+static void (*inner_finalize)(void);
 static pthread_once_t once = PTHREAD_ONCE_INIT;
+
+static void finalize_inner(void)
+{
+    if (inner_finalize) inner_finalize();
+    inner_finalize = NULL;
+}
 
 static void load_inner(void)
 {
@@ -69,8 +85,13 @@ static void load_inner(void)
     if (n < 3 || n + 16 >= sizeof path) return;
     memcpy(path, info.dli_fname, n - 3);                 /* strip ".so" */
     strcpy(path + n - 3, ".pythonfmu.so");
-    inner_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!inner_lib) fprintf(stderr, "fmi2 shim: cannot load %s: %s\n", path, dlerror());
+    inner_lib = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
+    if (!inner_lib) {
+        fprintf(stderr, "fmi2 shim: cannot load %s: %s\n", path, dlerror());
+        return;
+    }
+    *(void **)&inner_finalize = dlsym(inner_lib, "finalizePythonInterpreter");
+    if (inner_finalize) atexit(finalize_inner);
 }
 
 static void *sym(const char *name)
@@ -79,12 +100,78 @@ static void *sym(const char *name)
     return inner_lib ? dlsym(inner_lib, name) : NULL;
 }
 
-__attribute__((destructor)) static void unload_inner(void)
+/* --- one instantiation at a time in the process ---------------------------------------------- */
+/* pythonfmu imports each FMU's slave module after putting its resources folder first on sys.path;
+   two FMUs instantiated at once from two threads import the shared packages of each other's
+   folder half-initialised ("partially initialized module"). Every FMU carries its own copy of this
+   guard, so the lock that serialises instantiations is a Python RLock kept in sys, created once
+   with dict.setdefault under the GIL. Python's C API is looked up in the host; before the
+   interpreter exists (a C host's first instantiation) there is nothing to lock. */
+#define LOCK_NAME "_fmi2_guard_instantiate_lock"
+typedef void PyObject;
+typedef struct {
+    int (*is_initialized)(void);
+    int (*gil_ensure)(void);
+    void (*gil_release)(int);
+    PyObject *(*add_module)(const char *);
+    PyObject *(*module_dict)(PyObject *);
+    PyObject *(*dict_get)(PyObject *, const char *);
+    PyObject *(*dict_setdefault)(PyObject *, PyObject *, PyObject *);
+    PyObject *(*import)(const char *);
+    PyObject *(*call_method)(PyObject *, const char *, const char *, ...);
+    PyObject *(*unicode)(const char *);
+    void (*incref)(PyObject *);
+    void (*decref)(PyObject *);
+    void (*err_clear)(void);
+} python_api;
+
+static int python_api_of_host(python_api *py)
 {
-    /* unloaded with this library, so that pythonfmu's binary never outlives it (its destructors
-       then run while the host's Python is still alive) */
-    if (inner_lib) dlclose(inner_lib);
-    inner_lib = NULL;
+    static const char *names[] = {"Py_IsInitialized", "PyGILState_Ensure", "PyGILState_Release",
+                                  "PyImport_AddModule", "PyModule_GetDict", "PyDict_GetItemString",
+                                  "PyDict_SetDefault", "PyImport_ImportModule", "PyObject_CallMethod",
+                                  "PyUnicode_FromString", "Py_IncRef", "Py_DecRef", "PyErr_Clear"};
+    void **slot = (void **)py;
+    for (size_t k = 0; k < sizeof names / sizeof *names; k++)
+        if (!(slot[k] = dlsym(RTLD_DEFAULT, names[k]))) return 0;
+    return py->is_initialized();
+}
+
+static PyObject *lock_instantiation(python_api *py)
+{
+    if (!python_api_of_host(py)) return NULL;
+    int gil = py->gil_ensure();
+    PyObject *sys_dict = py->module_dict(py->add_module("sys"));
+    PyObject *lock = py->dict_get(sys_dict, LOCK_NAME);             /* borrowed */
+    if (!lock) {
+        PyObject *thread = py->import("_thread");
+        PyObject *fresh = thread ? py->call_method(thread, "RLock", NULL) : NULL;
+        PyObject *key = py->unicode(LOCK_NAME);
+        if (fresh && key) lock = py->dict_setdefault(sys_dict, key, fresh);
+        if (key) py->decref(key);
+        if (fresh) py->decref(fresh);
+        if (thread) py->decref(thread);
+    }
+    if (lock) {
+        py->incref(lock);
+        PyObject *r = py->call_method(lock, "acquire", NULL);      /* waits with the GIL released */
+        if (r) py->decref(r);
+        else py->decref(lock), lock = NULL;
+    }
+    py->err_clear();
+    py->gil_release(gil);
+    return lock;
+}
+
+static void unlock_instantiation(python_api *py, PyObject *lock)
+{
+    if (!lock) return;
+    int gil = py->gil_ensure();
+    PyObject *r = py->call_method(lock, "release", NULL);
+    if (r) py->decref(r);
+    py->decref(lock);
+    py->err_clear();
+    py->gil_release(gil);
 }
 
 /* --- wrapper instances ---------------------------------------------------------------------- */
@@ -303,7 +390,10 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
         fmi2Component (*f)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *, fmi2Boolean,
                            fmi2Boolean) = (fmi2Component(*)(fmi2String, fmi2Type, fmi2String, fmi2String,
                                                             const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))sym("fmi2Instantiate");
+        python_api py;
+        PyObject *lock = lock_instantiation(&py);
         w->inner = f ? f(name, type, guid, resources, cb, visible, logging) : NULL;
+        unlock_instantiation(&py, lock);
         if (w->inner) {
             w->phase = PH_INSTANTIATED;
             return w;
