@@ -138,6 +138,16 @@ def dare_residual(A, C, Qw, Rv, P):
     return float(np.max(np.abs(res)) / max(1.0, np.max(np.abs(P))))
 
 
+def _squares_representable(obj, names, what):
+    """``ValueError`` naming the first field whose square (a weight or a variance) is zero or
+    overflows in floating point, which the Riccati solvers would turn into a division by zero."""
+    for n in names:
+        v = float(getattr(obj, n))
+        if not 1e-150 < v < 1e150:
+            raise ValueError(f"parameter '{n}' = {v!r}: the {what.format(n)} is not a representable positive "
+                             "number (keep it within 1e-150..1e150)")
+
+
 @dataclass(frozen=True)
 class LqrWeights:
     """Bryson's rule: Q = diag(1/x_max^2), R = diag(1/tau_max^2) (docs/linear.md says why)."""
@@ -150,7 +160,9 @@ class LqrWeights:
     tau_rms: float = _f(2.0, "N.m", "acceptable motor torque")
 
     def validate(self):
-        _positive(self, "v_max", "omega_max", "p_max", "theta_max", "heading_max", "tau_rms")
+        names = ("v_max", "omega_max", "p_max", "theta_max", "heading_max", "tau_rms")
+        _positive(self, *names)
+        _squares_representable(self, names, "1/{}^2 of Bryson's rule")
         return self
 
     def matrices(self):
@@ -186,7 +198,9 @@ class KalmanNoise:
     accel_std: float = _f(2.0, "rad/s2", "process noise: unmodelled angular acceleration")
 
     def validate(self):
-        _positive(self, "gyro_std", "theta_std", "enc_std", "accel_std")
+        names = ("gyro_std", "theta_std", "enc_std", "accel_std")
+        _positive(self, *names)
+        _squares_representable(self, names, "variance {}^2")
         return self
 
     def matrices(self, r_s, h):

@@ -88,6 +88,14 @@ def _detached_copy(obj):
 _VALUE_TYPES = {Real: (float,), Integer: (int,), Boolean: (bool,), String: (str,)}
 
 
+def _reason(e):
+    """The message of an exception for the FMU log: its text for the expected kinds (invalid
+    values, overflow), with the exception's type for anything else."""
+    if isinstance(e, (ValueError, TypeError, ArithmeticError)) and str(e):
+        return str(e)
+    return f"internal error {type(e).__name__}: {e}"
+
+
 def _state_problem(slave, state):
     """Why a decoded state cannot be this FMU's (a value of the wrong type, a parameter object
     that its own ``validate()`` refuses), or ''."""
@@ -120,8 +128,8 @@ class Slave(Fmi2Slave):
     :meth:`dataclass_parameters`; read them back with :meth:`value` and :meth:`dataclass_value`.
 
     Subclasses implement :meth:`initialize` (build the library object from the parameters) and
-    :meth:`step`. A ``ValueError``, ``TypeError`` or ``ArithmeticError`` from either is logged with fmi2Error
-    status and raises the ``fmu_error`` flag (value reference 0), which the status shim
+    :meth:`step`. An exception from either (a ``ValueError`` or ``ArithmeticError`` with its
+    message, anything else as an internal error) is logged with fmi2Error status and raises the ``fmu_error`` flag (value reference 0), which the status shim
     (``fmus/shim``) turns into the fmi2Error return value; outputs keep their last valid values.
     """
 
@@ -140,6 +148,7 @@ class Slave(Fmi2Slave):
         self._units = {}
         self._real_vrs = set()
         self._settable_real = set()
+        self._real_outputs = []
         self._by_name = {}
         self._parameter_classes = []
         self._add(Boolean, "fmu_error", False, Fmi2Causality.local, Fmi2Variability.discrete, None,
@@ -157,8 +166,9 @@ class Slave(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self.initialize()
-        except (ValueError, TypeError, ArithmeticError) as e:
-            self.error(str(e))
+            self._check_outputs("exitInitializationMode")
+        except Exception as e:             # never to pythonfmu, which would make it fmi2Fatal
+            self.error(_reason(e))
 
     def do_step(self, current_time, step_size):
         if self._vals[0]:
@@ -166,9 +176,18 @@ class Slave(Fmi2Slave):
         else:
             try:
                 self.step(current_time, step_size)
-            except (ValueError, TypeError, ArithmeticError) as e:
-                self.error(f"{e} (doStep at t = {current_time:.6g} s)")
+                self._check_outputs(f"doStep at t = {current_time:.6g} s")
+            except Exception as e:
+                self.error(f"{_reason(e)} (doStep at t = {current_time:.6g} s)")
         return True
+
+    def _check_outputs(self, call):
+        """``ValueError`` naming the first Real output that is not finite after ``call``: a value
+        that overflows inside the library is an error there, never an fmi2OK with inf or NaN."""
+        for vr in self._real_outputs:
+            if not math.isfinite(self._vals[vr]):
+                raise ValueError(f"output '{self.vars[vr].name}' is {self._vals[vr]} after {call}: an input or "
+                                 "parameter is beyond what the model can represent")
 
     def warning(self, message):
         """Log ``message`` with fmi2Warning status (the library objects' ``warn`` callback)."""
@@ -181,6 +200,12 @@ class Slave(Fmi2Slave):
                 "component": _detached_copy(self.component)}
 
     def _set_fmu_state(self, state):
+        try:
+            self._restore(state)
+        except Exception as e:                     # a state whose contents do not fit this FMU
+            self.error(f"fmi2SetFMUstate: the state does not fit this FMU ({_reason(e)})")
+
+    def _restore(self, state):
         if "invalid" in state:                     # bytes that _fmu_state_from_bytes refused
             self.error(f"fmi2SetFMUstate: {state['invalid']}")
             return
@@ -195,6 +220,10 @@ class Slave(Fmi2Slave):
         problem = _state_problem(self, state)
         if problem:
             self.error(f"fmi2SetFMUstate: {problem}")
+            return
+        if None not in (self.component, state["component"]) and type(state["component"]) is not type(self.component):
+            self.error(f"fmi2SetFMUstate: the state holds a {type(state['component']).__name__}, this FMU a "
+                       f"{type(self.component).__name__}")
             return
         self._vals[:] = state["vals"]
         component = copy.deepcopy(state["component"])       # the stored state stays reusable
@@ -244,6 +273,8 @@ class Slave(Fmi2Slave):
             self._real_vrs.add(vr)
             if settable:
                 self._settable_real.add(vr)
+            if causality == Fmi2Causality.output:
+                self._real_outputs.append(vr)
         self._by_name[name] = vr
         return vr
 

@@ -64,6 +64,7 @@ def variable_table(model_description, packages=()):
     digest = hashlib.sha256(";".join(layout).encode()).hexdigest()[:16]
     lines.insert(1, f"identity {root.get('modelName')}/{digest}/core{lib.bb_version()}")
     lines[2:2] = [f"package {p}" for p in packages]
+    lines.append(f"end {len(layout)} variables")            # the guard refuses a truncated table
     return "\n".join(lines) + "\n"
 
 

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import difflib
+import os
 import signal
 import sys
 import tempfile
@@ -12,19 +14,47 @@ from pathlib import Path
 from .master import STOP, request_stop
 from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, scenario_files
 
-DEFAULT_FMUS = Path("build") / "fmus"
+#: the project this command belongs to (the source checkout of an editable install)
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = Path("results")
+
+
+def default_fmus():
+    """``$BALLBOT_FMUS``, else the project's ``build/fmus``: the same folder from any working
+    directory, where ``ballbot build`` puts the FMUs."""
+    return os.environ.get("BALLBOT_FMUS") or str(PROJECT_ROOT / "build" / "fmus")
 
 
 def _scenario_path(name):
     p = Path(name)
-    if p.suffix == ".toml" and p.is_file():
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ScenarioError(f"no scenario file {p.resolve()}")
         return p
     candidate = SCENARIO_DIR / f"{name}.toml"
     if not candidate.is_file():
-        known = ", ".join(f.stem for f in scenario_files())
-        raise ScenarioError(f"unknown scenario '{name}' (known: {known})")
+        known = [f.stem for f in scenario_files()]
+        close = difflib.get_close_matches(name, known, n=3)
+        hint = f"; did you mean {' or '.join(close)}?" if close else f" (known: {', '.join(known)})"
+        raise ScenarioError(f"unknown scenario '{name}' in {SCENARIO_DIR}{hint}")
     return candidate
+
+
+def _load(args, name, overrides=None, stop=None):
+    """The validated scenario ``name`` (or .toml file) against the FMUs of ``--fmus``."""
+    path = _scenario_path(name)
+    problem = _load_problem(args)
+    if problem:
+        raise ScenarioError(problem)
+    return load_scenario(path, args.fmus, overrides, stop)
+
+
+def _load_problem(args):
+    """Why no scenario can run with the FMUs of ``--fmus``, or ''."""
+    folder = Path(args.fmus)
+    if not folder.is_dir() or not any(folder.glob("*.fmu")):
+        return f"no FMUs in {folder.resolve()}: run 'ballbot build' (it builds into {default_fmus()}), or give --fmus"
+    return ""
 
 
 def cmd_build(args):
@@ -54,10 +84,16 @@ def cmd_validate(args):
 
 
 def cmd_list(args):
-    for f in scenario_files():
-        data = tomllib.loads(f.read_text())
-        print(f"{f.stem:24s} {data.get('thesis', ''):8s} {data.get('description', '')}")
+    data = {f.stem: tomllib.loads(f.read_text()) for f in scenario_files()}
+    rows = [(name, str(d.get("thesis", "")), d.get("description", "")) for name, d in data.items()]
+    print(_table(("scenario", "thesis", "description"), rows))
     return 0
+
+
+def _table(header, rows):
+    """Plain-text table with each column as wide as its widest cell."""
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header) - 1)]
+    return "\n".join("  ".join(f"{str(c):{w}s}" for c, w in zip(r, widths)) + "  " + str(r[-1]) for r in [header, *rows])
 
 
 def cmd_run(args):
@@ -67,10 +103,13 @@ def cmd_run(args):
     if not names:
         print("name scenarios to run, or --all", file=sys.stderr)
         return 2
+    if (args.set or args.stop is not None) and len(names) != 1:
+        print("--set and --stop apply to one scenario: name exactly one", file=sys.stderr)
+        return 2
     scenarios = []
     try:
         for n in names:                        # validate everything before anything runs
-            scenarios.append(load_scenario(_scenario_path(n), args.fmus))
+            scenarios.append(_load(args, n, dict(args.set), args.stop))
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -124,13 +163,16 @@ def _interrupts():
 
 
 def cmd_export_ssp(args):
-    from .ssp import export_ssp
+    """Write the SSP package; what it cannot carry is a warning on stderr (and in the package)."""
+    from .ssp import SspExportError, export_ssp
     try:
-        sc = load_scenario(_scenario_path(args.name), args.fmus)
-    except ScenarioError as e:
+        sc = _load(args, args.name)
+        path = export_ssp(sc, args.output or Path(args.out) / f"{sc.name}.ssp",
+                          warn=lambda m: print(f"warning: {sc.name}.ssp: {m}", file=sys.stderr))
+    except (ScenarioError, SspExportError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(export_ssp(sc, args.output or Path(args.out) / f"{sc.name}.ssp"))
+    print(path)
     return 0
 
 
@@ -180,6 +222,41 @@ def cmd_report(args):
     return 0
 
 
+def cmd_docs(args):
+    from .doctables import TABLES, update
+    problem = _load_problem(args)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    stale = update(args.fmus, check=args.check)
+    for name in stale:
+        print(f"{'stale' if args.check else 'rewritten'}: table '{name}' in docs/{TABLES[name].doc}")
+    if not stale:
+        print(f"all {len(TABLES)} tables agree with fresh runs")
+    return 1 if stale and args.check else 0
+
+
+def _assignment(text):
+    """``comp.variable=value`` -> ``("comp.variable", value)``; the value is read as a TOML value
+    (numbers, true/false, [lists], "strings"), or else taken as a string."""
+    ref, sep, value = text.partition("=")
+    if not sep or "." not in ref or not value.strip():
+        raise argparse.ArgumentTypeError(f"write component.variable=value, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return ref.strip(), parsed
+
+
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("ballbot-fmi")
+    except PackageNotFoundError:                # run from a checkout that was never installed
+        return "unknown (not installed)"
+
+
 def _positive_int(text):
     value = int(text)
     if value < 1:
@@ -195,20 +272,27 @@ def _positive_float(text):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="ballbot", description=__doc__)
-    ap.add_argument("--fmus", default=str(DEFAULT_FMUS), help="folder of the built FMUs (default build/fmus)")
-    ap.add_argument("--out", default=str(DEFAULT_OUT), help="folder for results (default results)")
+    # the global options are accepted before and after the subcommand
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--fmus", default=argparse.SUPPRESS,
+                        help=f"folder of the built FMUs (default $BALLBOT_FMUS or {default_fmus()})")
+    common.add_argument("--out", default=argparse.SUPPRESS, help="folder for results (default ./results)")
+    ap = argparse.ArgumentParser(prog="ballbot", description=__doc__, parents=[common])
+    ap.add_argument("--version", action="version", version=f"ballbot-fmi {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("build", help="build every FMU").set_defaults(fn=cmd_build)
-    sub.add_parser("validate", help="fmpy validation of every built FMU").set_defaults(fn=cmd_validate)
-    sub.add_parser("list", help="list the scenarios").set_defaults(fn=cmd_list)
-    r = sub.add_parser("run", help="run scenarios")
+    sub.add_parser("build", help="build every FMU", parents=[common]).set_defaults(fn=cmd_build)
+    sub.add_parser("validate", help="fmpy validation of every built FMU", parents=[common]).set_defaults(fn=cmd_validate)
+    sub.add_parser("list", help="list the scenarios", parents=[common]).set_defaults(fn=cmd_list)
+    r = sub.add_parser("run", help="run scenarios", parents=[common])
     r.add_argument("names", nargs="*", help="scenario names or .toml files")
     r.add_argument("--all", action="store_true", help="run every scenario")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    r.add_argument("--set", action="append", type=_assignment, default=[], metavar="COMP.VAR=VALUE",
+                   help="replace a parameter or input value of the scenario (repeatable; validated like the file's)")
+    r.add_argument("--stop", type=float, help="replace the scenario's stop time (s)")
     r.set_defaults(fn=cmd_run)
-    sub.add_parser("report", help="write results/report.md").set_defaults(fn=cmd_report)
-    w = sub.add_parser("sweep", help="run a sweep spec (scenarios/sweeps/NAME.toml or a file)")
+    sub.add_parser("report", help="write results/report.md", parents=[common]).set_defaults(fn=cmd_report)
+    w = sub.add_parser("sweep", help="run a sweep spec (scenarios/sweeps/NAME.toml or a file)", parents=[common])
     w.add_argument("spec")
     w.add_argument("--workers", type=_positive_int, help="local worker processes (default one per core; 1 = serial)")
     w.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
@@ -216,16 +300,24 @@ def main(argv=None):
     w.add_argument("--timeout", type=_positive_float,
                    help="seconds a run may take before it is stopped and recorded as failed")
     w.set_defaults(fn=cmd_sweep)
-    e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package")
+    d = sub.add_parser("docs", help="write the tables of numbers in docs/ from fresh runs", parents=[common])
+    d.add_argument("--check", action="store_true", help="only compare: exit 1 naming the tables that differ")
+    d.set_defaults(fn=cmd_docs)
+    e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package", parents=[common])
     e.add_argument("name", help="scenario name or .toml file")
     e.add_argument("-o", "--output", help="the .ssp file (default results/NAME.ssp)")
     e.set_defaults(fn=cmd_export_ssp)
     args = ap.parse_args(argv)
+    args.fmus = getattr(args, "fmus", None) or default_fmus()
+    args.out = getattr(args, "out", None) or str(DEFAULT_OUT)
     try:
         return args.fn(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:                # the reader of the output went away (| head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except Exception as e:                 # a message, never a traceback
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 1

@@ -281,8 +281,7 @@ def run(scenario, progress=False):
     if progress and status != "ok":
         print(f"  {sc.name}: {message}", file=sys.stderr)
     names = [f"{c}.{v}" for c, v in sc.record]
-    units = {f"{c}.{v}": (sc.components[c].variables[v].unit or "1") if sc.components[c].variables[v].type == "Real"
-             else "bool" for c, v in sc.record}
+    units = {name: sc.unit(name) for name in names}
     data = {name: rec[:row, j] for j, name in enumerate(names)}
     return RunResult(scenario=sc, t=times[:row], data=data, units=units, status=status, message=message,
                      wall_time=time.perf_counter() - wall0, logs=logs)

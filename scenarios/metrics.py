@@ -131,17 +131,36 @@ def first_time_below(data, t, signal, value):
     return float(t[idx[0]]) if len(idx) else math.inf
 
 
-#: name -> (function, names of the signal arguments)
+def chatter(data, t, signals, after=0.0):
+    r"""RMS of the sample-to-sample change of a vector signal over the recorded samples after
+    ``after``: :math:`\sqrt{\operatorname{mean}_k \lVert u_{k+1} - u_k \rVert^2}`. For the
+    motor torques, what a motor must follow from one sample to the next (0 for a smooth or a
+    constant torque, about twice the amplitude for a torque that flips sign every sample)."""
+    x = _cols(data, signals)[t >= after]
+    return float(np.sqrt(np.mean(np.sum(np.diff(x, axis=0) ** 2, axis=1)))) if len(x) > 1 else math.nan
+
+
+#: name -> (function, names of the signal arguments, unit of the value: ``{u}`` is the unit of
+#: the first signal)
 METRICS = {
-    "final": (final, ("signal",)), "min": (minimum, ("signal",)), "max": (maximum, ("signal",)),
-    "max_abs": (max_abs, ("signals",)), "relative_drift": (relative_drift, ("signal",)),
-    "max_error": (max_error, ("signals", "reference")), "rotation_error": (rotation_error, ("signals", "reference")),
-    "max_increase": (max_increase, ("signal",)),
-    "max_tilt": (max_tilt, ("signal",)), "settling_time": (settling_time, ("signals", "target")),
-    "final_error": (final_error, ("signals", "target")), "rms_error": (rms_error, ("signals", "reference")),
-    "control_effort": (control_effort, ("signals",)), "end_time": (end_time, ()),
-    "first_time_below": (first_time_below, ("signal",)),
+    "final": (final, ("signal",), "{u}"), "min": (minimum, ("signal",), "{u}"), "max": (maximum, ("signal",), "{u}"),
+    "max_abs": (max_abs, ("signals",), "{u}"), "relative_drift": (relative_drift, ("signal",), "1"),
+    "max_error": (max_error, ("signals", "reference"), "{u}"),
+    "rotation_error": (rotation_error, ("signals", "reference"), "rad"),
+    "max_increase": (max_increase, ("signal",), "{u}"),
+    "max_tilt": (max_tilt, ("signal",), "deg"), "settling_time": (settling_time, ("signals", "target"), "s"),
+    "final_error": (final_error, ("signals", "target"), "{u}"),
+    "rms_error": (rms_error, ("signals", "reference"), "{u}"),
+    "control_effort": (control_effort, ("signals",), "({u})2.s"), "end_time": (end_time, (), "s"),
+    "first_time_below": (first_time_below, ("signal",), "s"), "chatter": (chatter, ("signals",), "{u}"),
 }
+
+
+def metric_unit(spec, unit_of):
+    """Unit of a metric's value; ``unit_of(ref)`` gives the unit of a recorded signal reference."""
+    _, sig_args, rule = METRICS[spec["fn"]]
+    refs = next((refs for _, refs in _signal_args(spec, sig_args[:1])), None)
+    return rule.format(u=unit_of(refs[0])) if "{u}" in rule else rule
 
 
 def _signal_args(spec, arg_names):
@@ -159,7 +178,7 @@ def validate_metrics(metrics, expect, resolve):
     for name, spec in metrics.items():
         if not isinstance(spec, dict) or spec.get("fn") not in METRICS:
             raise ValueError(f"metric '{name}' needs fn = one of {', '.join(METRICS)}")
-        fn, sig_args = METRICS[spec["fn"]]
+        fn, sig_args, _ = METRICS[spec["fn"]]
         params = inspect.signature(fn).parameters
         for a in spec:
             if a != "fn" and a not in params:
@@ -175,13 +194,16 @@ def validate_metrics(metrics, expect, resolve):
             raise ValueError(f"expectation '{name}' names no metric of [metrics]")
         if not isinstance(bounds, dict) or not set(bounds) <= {"min", "max"} or not bounds:
             raise ValueError(f"expectation '{name}' must be a table with min and/or max")
+        for k, v in bounds.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+                raise ValueError(f"expectation '{name}': {k} must be a number, got {v!r}")
 
 
 def compute_metrics(metrics, t, data, expand):
     """Evaluate every metric on the recorded ``data`` (name -> array); ``expand(ref)`` -> names."""
     out = {}
     for name, spec in metrics.items():
-        fn, sig_args = METRICS[spec["fn"]]
+        fn, sig_args, _ = METRICS[spec["fn"]]
         kwargs = {k: v for k, v in spec.items() if k != "fn"}
         for a, refs in _signal_args(spec, sig_args):
             kwargs[a] = [n for ref in refs for n in expand(ref)]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import check_expectations, compute_metrics
+from .metrics import check_expectations, compute_metrics, metric_unit
 
 __all__ = ["write_results", "write_report", "evaluate"]
 
@@ -54,9 +54,11 @@ def write_results(result, out_dir, figures=True):
         "scenario": sc.name, "description": sc.description, "thesis": sc.thesis,
         "status": result.status, "message": result.message,
         "passed": result.status not in ENDED_EARLY and all(c["passed"] for c in checks.values()),
+        "overrides": sc.overrides,
         "step": sc.step, "stop": sc.stop, "end_time": float(result.t[-1]) if len(result.t) else sc.start,
         "algorithm": sc.algorithm, "wall_time_s": result.wall_time,
         "metrics": {k: _json_number(v) for k, v in values.items()},
+        "metric_units": {k: metric_unit(spec, sc.unit) for k, spec in sc.metrics.items()},
         "expectations": {k: {kk: _json_number(vv) for kk, vv in c.items()} for k, c in checks.items()},
         "units": {"time": "s", **result.units},
         "figures": [p.name for p in pngs],
@@ -105,13 +107,13 @@ def _figures(result, out):
             if "difference" in spec:
                 for e, n in enumerate(result.expand(a)):
                     ax.plot(result.t, A[:, e] - B[:, e], color=f"C{e}", label=f"{n} - {result.expand(b)[e]}")
-                ax.set_ylabel(f"[{result.units[result.expand(a)[0]]}]")
+                ax.set_ylabel(f"{a} - {b} [{result.units[result.expand(a)[0]]}]")
             else:
                 Re = np.einsum("kji,kjl->kil", B.reshape(-1, 3, 3), A.reshape(-1, 3, 3))
                 s_ = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), 1)
                 ang = np.arctan2(np.linalg.norm(s_, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
                 ax.semilogy(result.t, np.maximum(ang, 1e-16), label=f"angle between {a} and {b}")
-                ax.set_ylabel("[rad]")
+                ax.set_ylabel("rotation angle [rad]")
             ax.set_xlabel("time [s]")
             ax.legend(fontsize=7)
             ax.grid(True)
@@ -121,6 +123,8 @@ def _figures(result, out):
             for j, ref in enumerate(spec["signals"]):
                 for e, n in enumerate(result.expand(ref)):
                     ax.plot(result.t, result.data[n], color=f"C{e}", ls=["-", "--", ":"][min(j, 2)], label=n)
+            units = dict.fromkeys(result.units[result.expand(ref)[0]] for ref in spec["signals"])
+            ax.set_ylabel(f"{', '.join(spec['signals'])} [{', '.join(units)}]", fontsize=8)
             ax.set_xlabel("time [s]")
             ax.legend(fontsize=7, ncol=2)
             ax.grid(True)
@@ -152,19 +156,20 @@ def write_report(out_dir):
              "| scenario | thesis | status | passed | end time [s] | metrics |",
              "|---|---|---|---|---|---|"]
     for s in summaries:
-        metrics = "; ".join(f"{k} = {_fmt(v)}" for k, v in s["metrics"].items())
+        metrics = "; ".join(f"{k} = {_fmt(v, s['metric_units'][k])}" for k, v in s["metrics"].items())
         lines.append(f"| {s['scenario']} | {s['thesis']} | {s['status']} | {'yes' if s['passed'] else '**no**'} "
                      f"| {s['end_time']:.3f} | {metrics} |")
     for s in summaries:
         lines += ["", f"## {s['scenario']}", "", s["description"], ""]
         if s["message"]:
             lines += [f"Run: {s['message']}", ""]
-        lines += _side_by_side(s["metrics"])
+        lines += _side_by_side(s["metrics"], s["metric_units"])
         for name, c in s["expectations"].items():
-            bounds = " and ".join(f"{k} {_fmt(c[k])}" for k in ("min", "max") if k in c)
+            unit = s["metric_units"][name]
+            bounds = " and ".join(f"{k} {_fmt(c[k], unit)}" for k in ("min", "max") if k in c)
             verdict = "not evaluated (the run ended early)" if not c.get("evaluated", True) else \
                 ("pass" if c["passed"] else "FAIL")
-            lines.append(f"- {name} = {_fmt(c['value'])} (expected {bounds}): {verdict}")
+            lines.append(f"- {name} = {_fmt(c['value'], unit)} (expected {bounds}): {verdict}")
         for fig in s["figures"]:
             lines += ["", f"![{s['scenario']}]({fig})"]
     path = out / "report.md"
@@ -172,21 +177,22 @@ def write_report(out_dir):
     return path
 
 
-def _side_by_side(metrics):
+def _side_by_side(metrics, units):
     """Metrics named ``<pipeline>_<metric>`` for two or more pipelines, as one table."""
     split = [k.split("_", 1) for k in metrics if "_" in k]
     prefixes = sorted({p for p, _ in split})
     names = sorted({n for _, n in split}, key=[n for _, n in split].index)
     if len(prefixes) < 2 or any(f"{p}_{n}" not in metrics for p in prefixes for n in names):
         return []
-    rows = ["| metric | " + " | ".join(prefixes) + " |", "|---|" + "---|" * len(prefixes)]
-    rows += [f"| {n} | " + " | ".join(_fmt(metrics[f"{p}_{n}"]) for p in prefixes) + " |" for n in names]
+    rows = ["| metric | unit | " + " | ".join(prefixes) + " |", "|---|---|" + "---|" * len(prefixes)]
+    rows += [f"| {n} | {units[f'{prefixes[0]}_{n}']} | " + " | ".join(_fmt(metrics[f"{p}_{n}"]) for p in prefixes) + " |"
+             for n in names]
     return rows + [""]
 
 
-def _fmt(v):
+def _fmt(v, unit=""):
+    """A metric value for the report, with its unit (none for dimensionless values)."""
     if v is None:
         return "n/a"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
+    text = f"{v:.4g}" if isinstance(v, float) else str(v)
+    return f"{text} {unit}" if unit and unit != "1" else text

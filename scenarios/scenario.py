@@ -7,6 +7,7 @@ is documented in ``scenarios/README.md``.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
 import tomllib
@@ -66,10 +67,29 @@ class Scenario:
     metrics: dict
     expect: dict
     figures: list
+    overrides: dict = field(default_factory=dict)   # values given on the command line (--set, --stop)
+
+    def unit(self, ref):
+        """Unit of the signal ``comp.var`` (of its first element for a vector): "1" for a Real
+        without one, "bool" for a Boolean."""
+        comp, _, var = ref.partition(".")
+        variables = self.components[comp].variables
+        v = variables[_expand(variables, var)[0]]
+        return (v.unit or "1") if v.type == "Real" else "bool"
 
     @property
     def n_steps(self):
         return int(round((self.stop - self.start) / self.step))
+
+
+def read_text(path):
+    """The UTF-8 text of a scenario or sweep file, or ``ScenarioError`` naming the file."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {e.start}: {e.reason})") from None
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot be read ({e.strerror or e})") from None
 
 
 def scenario_files(directory=SCENARIO_DIR):
@@ -95,8 +115,11 @@ def _line_of(text, *tokens, table=""):
 class _Ctx:
     def __init__(self, path, text):
         self.path, self.text = path, text
+        self.cli = {}                        # key -> the command-line option that gave its value
 
     def error(self, key, message, *tokens):
+        if key in self.cli:
+            return ScenarioError(f"{self.path}: [{self.cli[key]}] {message}")
         parts = key.split(".")
         table = ".".join(parts[:2]) if parts[0] == "components" and len(parts) > 2 else ""
         tokens = tokens or (parts[-1],)
@@ -113,6 +136,16 @@ def _expand(variables, name):
     if name in variables:
         return [name]
     return [v for v in variables if v.startswith(name + "[")]
+
+
+def _recorded(ctx, key, ref, components, record):
+    """:func:`_split`, and every element of ``ref`` must be recorded (metrics and figures are
+    computed from the record)."""
+    comp, names = _split(ctx, key, ref, components)
+    missing = [n for n in names if (comp, n) not in record]
+    if missing:
+        raise ctx.error(key, f"'{comp}.{missing[0]}' is not recorded: add '{ref}' to record", ref)
+    return comp, names
 
 
 def _split(ctx, key, ref, components):
@@ -142,8 +175,16 @@ def _bus(ctx, key, pair, components):
     return src, [n[len(prefix):] for n in dnames], dst, dnames
 
 
-def load_scenario(path, fmu_dir):
+def load_scenario(path, fmu_dir, overrides=None, stop=None):
     """Read and validate a scenario file against the FMUs in ``fmu_dir``.
+
+    Parameters
+    ----------
+    path : path of the scenario's TOML file.
+    fmu_dir : folder of the FMUs that components name by model (``fmu = "BallbotPlant"``).
+    overrides : ``{"comp.variable": value}``, parameter or input values that replace the file's
+        (``ballbot run --set``); validated like the file's, errors name the option.
+    stop : stop time (s) that replaces the file's (``ballbot run --stop``).
 
     Raises
     ------
@@ -151,7 +192,7 @@ def load_scenario(path, fmu_dir):
         For anything that would make the run fail or mean something else than written.
     """
     path = Path(path)
-    text = path.read_text()
+    text = read_text(path)
     ctx = _Ctx(path, text)
     try:
         data = tomllib.loads(text)
@@ -160,6 +201,7 @@ def load_scenario(path, fmu_dir):
     for key in data:
         if key not in TOP_KEYS:
             raise ctx.error(key, f"unknown key '{key}' (allowed: {', '.join(sorted(TOP_KEYS))})", key)
+    given = _command_line_values(ctx, data, overrides or {}, stop)
 
     step = data.get("step")
     if not _number(step) or step <= 0:
@@ -182,7 +224,7 @@ def load_scenario(path, fmu_dir):
     if not isinstance(raw_components, dict) or not raw_components:
         raise ctx.error("components", "a scenario needs at least one [components.NAME] table", "components")
     for name, spec in raw_components.items():
-        components[name] = _component(ctx, name, spec, Path(fmu_dir), step)
+        components[name] = _component(ctx, name, spec, Path(fmu_dir), step, given.get(name, {}))
 
     connections, driven = [], {}
     if not isinstance(data.get("connections", []), list):
@@ -257,7 +299,7 @@ def load_scenario(path, fmu_dir):
     metrics = data.get("metrics", {})
     expect = data.get("expect", {})
     try:
-        validate_metrics(metrics, expect, lambda ref: _split(ctx, "metrics", ref, components))
+        validate_metrics(metrics, expect, lambda ref: _recorded(ctx, "metrics", ref, components, record))
     except ValueError as e:
         if isinstance(e, ScenarioError):
             raise
@@ -266,9 +308,10 @@ def load_scenario(path, fmu_dir):
     figures = data.get("figures", [])
     for i, fig in enumerate(figures):
         for ref in fig.get("signals", []) + fig.get("xy", []) + fig.get("difference", []) + fig.get("rotation_error", []):
-            _split(ctx, f"figures[{i}]", ref, components)
+            _recorded(ctx, f"figures[{i}]", ref, components, record)
 
     return Scenario(name=path.stem, path=path, description=data.get("description", ""),
+                    overrides={**({"stop": float(stop)} if stop is not None else {}), **(overrides or {})},
                     thesis=data.get("thesis", ""), step=float(step), start=float(start), stop=float(stop),
                     algorithm=algorithm, components=components,
                     connections=connections, record=record,
@@ -276,21 +319,36 @@ def load_scenario(path, fmu_dir):
                     figures=figures)
 
 
-def _component(ctx, name, spec, fmu_dir, step):
+def _command_line_values(ctx, data, overrides, stop):
+    """Put ``--stop`` into ``data`` and sort ``--set comp.variable=value`` by component; the
+    errors of these values name the option, not a line of the file."""
+    if stop is not None:
+        data["stop"] = stop
+        ctx.cli["stop"] = f"--stop {stop!r}"
+    by_component = {}
+    names = list(data.get("components") or {})
+    for ref, value in overrides.items():
+        comp, _, var = ref.partition(".")
+        if not var or comp not in names:
+            raise ScenarioError(f"{ctx.path}: [--set {ref}] " + (f"unknown component '{comp}'{_did_you_mean(comp, names)} "
+                                f"(components: {', '.join(names)})" if var else "write --set component.variable=value"))
+        by_component.setdefault(comp, {})[var] = value
+    return by_component
+
+
+def _did_you_mean(name, candidates):
+    close = difflib.get_close_matches(name, list(candidates), n=1)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _component(ctx, name, spec, fmu_dir, step, given=None):
     key = f"components.{name}"
     if not isinstance(spec, dict):
         raise ctx.error(key, "a component is a table with at least 'fmu'", f"[components.{name}]")
     for k in spec:
         if k not in COMPONENT_KEYS:
             raise ctx.error(f"{key}.{k}", f"unknown key '{k}' (allowed: {', '.join(sorted(COMPONENT_KEYS))})", k)
-    fmu = fmu_dir / f"{spec.get('fmu', '')}.fmu"
-    if not fmu.is_file():
-        known = ", ".join(sorted(p.stem for p in fmu_dir.glob("*.fmu"))) or "none: run 'ballbot build'"
-        raise ctx.error(f"{key}.fmu", f"unknown FMU '{spec.get('fmu')}' (in {fmu_dir}: {known})", "fmu")
-    try:
-        md = read_model_description(str(fmu), validate=False)
-    except Exception as e:                 # a truncated or foreign file: zipfile, XML, fmpy errors
-        raise ctx.error(f"{key}.fmu", f"{fmu} is not a readable FMU ({type(e).__name__}: {e})", "fmu") from None
+    fmu, md = _fmu_of(ctx, key, spec.get("fmu"), fmu_dir)
     variables = {v.name: v for v in md.modelVariables}
     comp = Component(name=name, fmu=fmu, variables=variables)
 
@@ -305,22 +363,31 @@ def _component(ctx, name, spec, fmu_dir, step):
             raise ctx.error(f"{key}.parameter_set", f"FMU '{fmu.stem}' has none of the parameters of set "
                             f"'{set_name}'", "parameter_set")
         comp.parameters.update(chosen)      # the set's fields this FMU has (a controller has no tau_max)
+    for table in ("parameters", "inputs"):
+        if not isinstance(spec.get(table, {}), dict):
+            raise ctx.error(f"{key}.{table}", f"{table} is a table {{ name = value, ... }}, got {spec[table]!r}", table)
+    spec = _with_command_line_values(ctx, key, spec, variables, given or {})
     for pname, value in spec.get("parameters", {}).items():
         _check_shape(ctx, f"{key}.parameters.{pname}", pname, variables, value, fmu.stem)
         flat = _flatten({pname: value})
         for n, v in flat.items():
             if n not in variables:
-                raise ctx.error(f"{key}.parameters.{pname}", f"FMU '{fmu.stem}' has no parameter '{n}'", pname)
+                params = [v.name for v in variables.values() if v.causality == "parameter"]
+                raise ctx.error(f"{key}.parameters.{pname}", f"FMU '{fmu.stem}' has no parameter "
+                                f"'{n}'{_did_you_mean(n, params)}", pname)
             if variables[n].causality != "parameter":
                 raise ctx.error(f"{key}.parameters.{pname}", f"'{n}' of FMU '{fmu.stem}' is not a parameter "
                                 f"(causality {variables[n].causality})", pname)
             _check_value(ctx, f"{key}.parameters.{pname}", pname, variables[n], v)
         comp.parameters.update(flat)
+    _count_rows(ctx, key, spec, variables, comp)
     for iname, value in spec.get("inputs", {}).items():
         _check_shape(ctx, f"{key}.inputs.{iname}", iname, variables, value, fmu.stem)
         for n, v in _flatten({iname: value}).items():
             if n not in variables or variables[n].causality != "input":
-                raise ctx.error(f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'", iname)
+                inputs = [v.name for v in variables.values() if v.causality == "input"]
+                raise ctx.error(f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'{_did_you_mean(n, inputs)}",
+                                iname)
             _check_value(ctx, f"{key}.inputs.{iname}", iname, variables[n], v)
             comp.inputs[n] = v
     if "period" in spec:
@@ -334,6 +401,74 @@ def _component(ctx, name, spec, fmu_dir, step):
     return comp
 
 
+def _fmu_of(ctx, key, ref, fmu_dir):
+    """The FMU file a component names and its model description.
+
+    ``fmu = "BallbotPlant"`` is a model of ``fmu_dir``; ``fmu = "path/to/X.fmu"`` any FMI 2.0
+    co-simulation FMU (from any tool), relative to the scenario file. It must be readable, be
+    FMI 2.0 co-simulation and carry a binary for this platform.
+    """
+    from fmpy import platform, supported_platforms
+    if not isinstance(ref, str) or not ref:
+        raise ctx.error(f"{key}.fmu", f"fmu names a model of {fmu_dir} or an .fmu file, got {ref!r}", "fmu")
+    if ref.endswith(".fmu"):
+        fmu = (ctx.path.parent / ref).resolve()
+        if not fmu.is_file():
+            raise ctx.error(f"{key}.fmu", f"no FMU file {fmu}", "fmu")
+    else:
+        fmu = fmu_dir / f"{ref}.fmu"
+        if not fmu.is_file():
+            known = [p.stem for p in fmu_dir.glob("*.fmu")]
+            listing = ", ".join(sorted(known)) or "none: run 'ballbot build'"
+            raise ctx.error(f"{key}.fmu", f"unknown FMU '{ref}'{_did_you_mean(ref, known)} (in {fmu_dir}: {listing})", "fmu")
+    try:
+        md = read_model_description(str(fmu), validate=False)
+        platforms = supported_platforms(str(fmu))
+    except Exception as e:                 # a truncated or foreign file: zipfile, XML, fmpy errors
+        raise ctx.error(f"{key}.fmu", f"{fmu} is not a readable FMU ({type(e).__name__}: {e})", "fmu") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise ctx.error(f"{key}.fmu", f"{fmu.name} is FMI {md.fmiVersion} "
+                        f"{'co-simulation' if md.coSimulation else 'model exchange only'}: the master runs FMI 2.0 "
+                        "co-simulation FMUs", "fmu")
+    if platform not in platforms:
+        raise ctx.error(f"{key}.fmu", f"{fmu.name} has no binary for {platform} (it has: "
+                        f"{', '.join(platforms) or 'none'})", "fmu")
+    return fmu, md
+
+
+def _count_rows(ctx, key, spec, variables, comp):
+    """A matrix parameter ``X`` given by its leading rows, beside an Integer parameter ``n_X``
+    (the ReferenceGenerator's ``vertices`` and ``n_vertices``): ``n_X`` is the number of rows
+    given, and a different ``n_X`` in the file is an error (no silent default rows, no ignored
+    ones)."""
+    for pname, value in spec.get("parameters", {}).items():
+        count = f"n_{pname}"
+        var = variables.get(count)
+        if not (var is not None and var.type == "Integer" and isinstance(value, list) and value
+                and all(isinstance(r, list) for r in value)):
+            continue
+        given = spec["parameters"].get(count)
+        if given is not None and given != len(value):
+            raise ctx.error(f"{key}.parameters.{count}", f"'{count}' = {given!r} but {len(value)} rows of '{pname}' "
+                            "are given", count)
+        comp.parameters[count] = len(value)
+
+
+def _with_command_line_values(ctx, key, spec, variables, given):
+    """``spec`` with the ``--set`` values of this component added to its parameters or inputs
+    (by the variable's causality; an unknown name is checked as a parameter)."""
+    if not given:
+        return spec
+    spec = {**spec, "parameters": dict(spec.get("parameters", {})), "inputs": dict(spec.get("inputs", {}))}
+    for var, value in given.items():
+        base = var.split("[")[0]
+        kind = "inputs" if any(n == var or n.startswith(base + "[") for n, v in variables.items()
+                               if v.causality == "input" and n.split("[")[0] == base) else "parameters"
+        spec[kind][var] = value
+        ctx.cli[f"{key}.{kind}.{var}"] = f"--set {key.split('.', 1)[1]}.{var}"
+    return spec
+
+
 def _check_shape(ctx, key, token, variables, value, fmu_name):
     """A list value must give every element of the FMU's vector, and every column of the rows it
     gives of a matrix (a matrix may give its leading rows only: the ReferenceGenerator's vertices);
@@ -342,7 +477,9 @@ def _check_shape(ctx, key, token, variables, value, fmu_name):
         return
     elements = [n for n in variables if n.startswith(f"{token}[")]
     if not elements:
-        raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a scalar, got a list of {len(value)}", token)
+        if token in variables:
+            raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a scalar, got a list of {len(value)}", token)
+        return                             # an unknown name: reported by the caller with its elements
     given = set(_flatten({token: value}))
     matrix = "," in elements[0]
     rows = {n.split(",")[0] for n in given}
@@ -380,12 +517,18 @@ def _validate_library_parameters(ctx, key, spec, comp):
 def _design_period(ctx, key, comp, step):
     """A project FMU's ``period`` parameter is the sampling period its discrete design is made
     for (the LQR's and the Kalman filter's ZOH models): it takes the component's period; a
-    different value in the file is an error, not a run that fails at its first step."""
+    different value in the file is an error, not a run that fails at its first step. Given on the
+    command line (``--set ctrl.period=0.001``), it sets the component's period as well."""
     var = comp.variables.get("period")
     if var is None or var.causality != "parameter" or not parameter_classes(comp.fmu):
         return
-    period = comp.period_steps * step
     given = comp.parameters.get("period")
+    if given is not None and f"{key}.parameters.period" in ctx.cli:    # --set comp.period=T: sampled and designed at T
+        m = given / step if _number(given) else float("nan")
+        if not (m >= 1 and abs(m - round(m)) < 1e-9):
+            raise ctx.error(f"{key}.parameters.period", f"period {given!r} must be a positive multiple of step = {step}")
+        comp.period_steps = int(round(m))
+    period = comp.period_steps * step
     if given is not None and not abs(float(given) - period) <= 1e-9 * period:
         raise ctx.error(f"{key}.parameters.period", f"parameter 'period' of FMU '{comp.fmu.stem}' is the period its "
                         f"design is made for and must be the component's period, {period:g} s; got {given!r}", "period")

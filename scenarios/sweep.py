@@ -45,14 +45,15 @@ import os
 import sys
 import time
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from .master import STOP
-from .scenario import SCENARIO_DIR, ScenarioError, load_scenario
+from .metrics import metric_unit
+from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, read_text
 
 __all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
 
@@ -72,6 +73,7 @@ class Sweep:
     stop: float | None
     samples: list              # list of {key: value}; keys: "tilt", "direction" or "comp.var"
     success: list              # conditions {metric, min, max} a successful run meets
+    units: dict = field(default_factory=dict)   # metric -> unit, from the pipelines' scenarios
 
 
 def _err(path, key, msg):
@@ -82,7 +84,7 @@ def load_sweep(path, fmu_dir):
     """Read and validate a sweep spec; every pipeline and target is checked against the FMUs."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(read_text(path))
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
     for key in data:
@@ -180,8 +182,11 @@ def load_sweep(path, fmu_dir):
         for label, sc in scenarios.items():
             if cond["metric"] not in sc.metrics:
                 raise _err(path, "success.metric", f"pipeline '{label}' has no metric '{cond['metric']}'")
+    units = {"tilt": "deg", "direction": "deg"}
+    for sc in scenarios.values():
+        units.update({m: metric_unit(spec, sc.unit) for m, spec in sc.metrics.items()})
     return Sweep(path.stem, path, data.get("description", ""), {k: sc.path for k, sc in scenarios.items()},
-                 float(stop) if stop is not None else None, samples, success)
+                 float(stop) if stop is not None else None, samples, success, units)
 
 
 @lru_cache(maxsize=None)
@@ -411,7 +416,7 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
     summary = {"sweep": sweep.name, "description": sweep.description, "runs": len(rows), "seconds": seconds,
                "runs_per_second": len(rows) / seconds if seconds > 0 else None, "executor": workers_label,
                "success_rate": {p: _rate([r["success"] for r in judged if r["pipeline"] == p]) for p in sweep.pipelines},
-               "runs_without_outcome": len(rows) - len(judged),
+               "runs_without_outcome": len(rows) - len(judged), "units": sweep.units,
                "failed_runs": [{"pipeline": r["pipeline"], "run": r["run"], "status": r["status"], "message": r["message"]}
                                for r in rows if r["status"] not in ("ok", "stopped")]}
     figures = []
@@ -456,13 +461,15 @@ def _distribution_figure(sweep, rows, out):
     rates = [np.nan if x is None else 100 * x for x in rates]     # no bar for a pipeline without outcomes
     ax.bar(range(len(pipes)), rates, color=[f"C{i}" for i in range(len(pipes))])
     ax.set_xticks(range(len(pipes)), pipes, rotation=20, fontsize=8)
+    ax.set_xlabel("pipeline")
     ax.set_ylabel("success rate [%]")
     for ax, m in zip(axes[0, 1:], names):
         for i, p in enumerate(pipes):
             v = [r[m] for r in rows if r["pipeline"] == p and isinstance(r.get(m), float) and math.isfinite(r[m])]
             if v:
                 ax.hist(v, bins=25, alpha=0.5, color=f"C{i}", label=p)
-        ax.set_xlabel(m)
+        ax.set_xlabel(f"{m} [{sweep.units.get(m, '1')}]")
+        ax.set_ylabel("runs [count]")
         ax.legend(fontsize=7)
     fig.suptitle(f"{sweep.name}: success rate and metric distributions", fontsize=10)
     fig.tight_layout()
@@ -515,7 +522,9 @@ def _roa_figure(sweep, roa, cut, out):
         if key in cut:                     # lower bounds only: a run without an outcome stopped the walk
             ax.plot(np.radians(list(cut[key])), [by_dir[c] for c in cut[key]], "x", color=f"C{e % 10}", ms=9,
                     label=f"{key}: cut by a run without outcome")
-    ax.set_title(f"{sweep.name}: largest recoverable tilt (deg) by tilt direction", fontsize=10)
+    ax.set_xlabel("tilt direction [deg]")
+    ax.set_ylabel("largest recoverable tilt [deg]", labelpad=28)
+    ax.set_title(f"{sweep.name}: largest recoverable tilt by tilt direction", fontsize=10)
     ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(1.0, 0.0))
     fig.tight_layout()
     path = out / f"{sweep.name}-roa.png"

@@ -4,6 +4,7 @@ never fmi2OK, never a crash; no state bytes can run code; the instance keeps ans
 import math
 import pickle
 import shutil
+import struct
 from pathlib import Path
 
 import pytest
@@ -112,6 +113,15 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     f.free()
 
 
+def _with_checksum(b):
+    """Serialised guard state ``b`` with its FNV-1a 64 checksum recomputed (bytes 148..156 hold it,
+    over bytes 8..148 and the body; written independently of fmus/shim)."""
+    h = 0xcbf29ce484222325
+    for x in b[8:148] + b[156:]:
+        h = ((h ^ x) * 0x100000001b3) % 2 ** 64
+    return b[:148] + struct.pack("<Q", h) + b[156:]
+
+
 def test_state_bytes_cannot_run_code_and_foreign_bytes_are_errors(controller, tmp_path):
     f = controller()
     f.initialize(parameters={"position_control": True})
@@ -128,8 +138,11 @@ def test_state_bytes_cannot_run_code_and_foreign_bytes_are_errors(controller, tm
     expect_error(f, s.deSerializeFMUstate, evil, says="not a ballbot-fmi FMU state")
     expect_error(f, s.deSerializeFMUstate, b"\0" * 300, says="not a ballbot-fmi FMU state")
     expect_error(f, s.deSerializeFMUstate, blob[:100], says="")     # truncated
-    # a valid shim header with a pickle body: refused by the Python side, reported at fmi2SetFMUstate
-    forged = s.deSerializeFMUstate(blob[:148] + evil)
+    expect_error(f, s.deSerializeFMUstate, blob[:-1], says="altered or truncated (checksum)")
+    expect_error(f, s.deSerializeFMUstate, blob[:8] + struct.pack("<d", 5.0) + blob[16:], says="checksum")   # time
+    expect_error(f, s.deSerializeFMUstate, blob[:156] + evil, says="altered or truncated (checksum)")
+    # a forger who recomputes the checksum: the Python side refuses the pickle body at fmi2SetFMUstate
+    forged = s.deSerializeFMUstate(_with_checksum(blob[:156] + evil))
     expect_error(f, s.setFMUstate, forged, says="not a ballbot-fmi FMU state")
     assert not marker.exists()
     s.freeFMUstate(forged)
@@ -148,3 +161,91 @@ def test_another_fmus_state_is_refused(fmu_dir, controller):
     blob = bytes(other.slave.serializeFMUstate(other.slave.getFMUstate()))
     expect_error(f, f.slave.deSerializeFMUstate, blob, says="belongs to another FMU")
     other.free()
+
+
+def test_a_state_of_another_fmu_cannot_be_restored_or_freed_through_this_one(fmu_dir, controller):
+    """Every FMU carries its own copy of the guard, which owns the states it made."""
+    f = controller()
+    f.initialize()
+    other = FmuInstance(fmu_dir / "PerfectObserver.fmu", "obs")
+    other.initialize()
+    theirs = other.slave.getFMUstate()
+    expect_error(f, f.slave.setFMUstate, theirs, says="not made by this FMU")
+    expect_error(f, f.slave.freeFMUstate, theirs, says="not made by this FMU")
+    other.slave.setFMUstate(theirs)                                 # still theirs, still valid
+    other.slave.freeFMUstate(theirs)
+    other.free()
+
+
+def test_illegal_boolean_and_string_values_are_errors(controller):
+    f = controller()
+    s = f.slave
+    expect_error(f, s.setBoolean, [f.vr("position_control")], [2], says="neither fmi2True (1) nor fmi2False (0)")
+    from ctypes import c_char_p, c_uint
+    raw = (c_char_p * 1)(b"\xff\xfe")                                # fmpy would encode a str first
+    expect_error(f, s.fmi2SetString, s.component, (c_uint * 1)(f.vr("law")), 1, raw,
+                 says="the value for 'law' is not valid UTF-8")
+    s.setString([f.vr("law")], ["computed-torque"])                # the instance keeps working
+    f.initialize()
+
+
+def test_a_state_taken_after_an_error_restores_into_error_mode(controller):
+    f = controller()
+    f.initialize()
+    s = f.slave
+    good = s.getFMUstate()
+    s.setReal([f.vr("omega_b[1]")], [1e300])
+    expect_error(f, s.doStep, 0.0, 1e-3, says="omega_b")
+    broken = s.getFMUstate()
+    s.setFMUstate(good)
+    s.setReal([f.vr("omega_b[1]")], [0.0])
+    s.doStep(0.0, 1e-3)                                              # back before the error
+    s.setFMUstate(broken)                                            # legal: fmi2OK, this FMU's state
+    expect_error(f, s.doStep, 1e-3, 1e-3, says="fmi2DoStep is not allowed in error")
+    for st in (good, broken):
+        s.freeFMUstate(st)
+
+
+def test_a_non_finite_output_is_an_error_of_the_step_that_made_it(fmu_dir):
+    """The observer's Lyapunov value overflows for a gyro reading of 1e300 rad/s, which is finite
+    on input: the step that computes it is refused, not the next one."""
+    f = FmuInstance(fmu_dir / "GeometricObserver.fmu", "obs")
+    f.initialize()
+    f.slave.setReal([f.vr("gyro[1]")], [1e300])
+    expect_error(f, f.slave.doStep, 0.0, 1e-3, says="after doStep at t = 0 s: an input or parameter is beyond")
+    f.free()
+
+
+@pytest.mark.parametrize("fmu, parameter, value", [("LqrController", "theta_max", 1e-300),
+                                                    ("LqrController", "tau_rms", 1e300),
+                                                    ("KalmanObserver", "gyro_std", 1e300)])
+def test_design_parameters_whose_squares_overflow_are_named(fmu_dir, fmu, parameter, value):
+    f = FmuInstance(fmu_dir / f"{fmu}.fmu", "lin")
+    f.slave.setupExperiment(startTime=0.0)
+    f.slave.enterInitializationMode()
+    f.set({parameter: value})
+    expect_error(f, f.slave.exitInitializationMode, says=f"parameter '{parameter}' = {value!r}")
+    f.free()
+
+
+def test_a_truncated_variable_table_is_refused_at_instantiation(fmu_dir, tmp_path):
+    import zipfile
+    bad = tmp_path / "GeometricController.fmu"
+    with zipfile.ZipFile(fmu_dir / "GeometricController.fmu") as src, zipfile.ZipFile(bad, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            dst.writestr(item, data[: len(data) // 2] if item.filename.endswith("fmi_variables.txt") else data)
+    md = read_model_description(str(bad))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(bad)), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="t")
+    messages = []
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+        fmi2CallbackFreeMemoryTYPE
+    from fmpy import calloc, free
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append(msg.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        s.instantiate(callbacks=cb)
+    assert any("fmi_variables.txt is truncated" in m for m in messages), messages

@@ -33,6 +33,19 @@ fmu = "ReferenceGenerator"
 """
 
 CASES = {
+    "metric of an unrecorded signal": ("step = 0.001\nstop = 1.0\nrecord = [\"plant.p\"]\n" + PLANT
+                                       + "[metrics]\nm = { fn = \"min\", signal = \"plant.b3[3]\" }\n",
+                                       r"\[metrics\] 'plant.b3\[3\]' is not recorded: add 'plant.b3\[3\]' to record"),
+    "expectation bound not a number": ("step = 0.001\nstop = 1.0\n" + PLANT + "[metrics]\nm = { fn = \"min\", signal = "
+                                       "\"plant.b3[3]\" }\n[expect]\nm = { min = \"zero\" }\n",
+                                       r"expectation 'm': min must be a number, got 'zero'"),
+    "expectation bound a Boolean": ("step = 0.001\nstop = 1.0\n" + PLANT + "[metrics]\nm = { fn = \"min\", signal = "
+                                    "\"plant.b3[3]\" }\n[expect]\nm = { min = true }\n", r"min must be a number, got True"),
+    "parameters not a table": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = \"m_b=20\"\n",
+                               r":7: \[components.plant.parameters\] parameters is a table"),
+    "vertex rows off n_vertices": ("step = 0.001\nstop = 1.0\n" + REF + "parameters = { kind = \"segments\", n_vertices = 4, "
+                                   "vertices = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]] }\n",
+                                   r"\[components.ref.parameters.n_vertices\] 'n_vertices' = 4 but 3 rows of 'vertices' are given"),
     "LQR delay": ("step = 0.001\nstop = 1.0\n" + LQR + "parameters = { delay = 2 }\n",
                   r":7: \[components.ctrl.parameters.delay\] parameter 'delay' must be 0 or 1 sample, got 2"),
     "LQR torque limit": ("step = 0.001\nstop = 1.0\n" + LQR + "parameters = { tau_sat = -1.0 }\n",
@@ -70,7 +83,9 @@ CASES = {
     "stop not on grid": ("step = 0.003\nstop = 1.0\n" + PLANT, r"\[stop\] .* is not a multiple of step"),
     "unknown top-level key": ("step = 0.001\nstop = 1.0\nstpo_when = 1\n" + PLANT, r":3: \[stpo_when\] unknown key 'stpo_when'"),
     "unknown FMU": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"BallbotPlnat\"\n",
-                    r":4: \[components.plant.fmu\] unknown FMU 'BallbotPlnat' \(in .*: BallbotPlant, "),
+                    r":4: \[components.plant.fmu\] unknown FMU 'BallbotPlnat'; did you mean 'BallbotPlant'\? \(in .*: BallbotPlant, "),
+    "FMU file missing": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"mine/Nope.fmu\"\n",
+                         r":4: \[components.plant.fmu\] no FMU file .*/mine/Nope.fmu"),
     "unknown parameter": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_bb = 1.0 }\n",
                           r":7: \[components.plant.parameters.m_bb\] FMU 'BallbotPlant' has no parameter 'm_bb'"),
     "not a parameter": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { energy = 1.0 }\n",
@@ -167,3 +182,10 @@ def test_the_line_is_the_assignment_in_the_components_table(tmp_path, fmu_dir):
     text = text.replace("BallbotPlnat", "BallbotPlant") + "inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }\n"
     with pytest.raises(ScenarioError, match=r":9: \[components.plant.parameters.l\] parameter 'l' must be > 0"):
         load_scenario(write_scenario(tmp_path, text), fmu_dir)
+
+
+def test_a_file_that_is_not_utf8_text_is_named(tmp_path, fmu_dir):
+    path = tmp_path / "latin.toml"
+    path.write_bytes("description = \"caf\xe9\"\n".encode("latin-1"))
+    with pytest.raises(ScenarioError, match=rf"{re.escape(str(path))}: not a UTF-8 text file"):
+        load_scenario(path, fmu_dir)

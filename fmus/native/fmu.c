@@ -275,6 +275,9 @@ int fmu_set(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
             if (type == T_REAL && !isfinite(((const double *)values)[j]))
                 return fmu_error(inst, "%s: the value %g of '%s' is not finite", call, ((const double *)values)[j],
                                  v->name);
+            if (type == T_BOOL && inst->fmi_version == 2 && ((const int *)values)[j] != 0 && ((const int *)values)[j] != 1)
+                return fmu_error(inst, "%s: the value %d for '%s' is neither fmi2True (1) nor fmi2False (0)", call,
+                                 ((const int *)values)[j], v->name);
             if (type == T_STRING) {
                 const char *s = ((const char *const *)values)[j];
                 if (!s) return fmu_error(inst, "%s: a null string for '%s'", call, v->name);

@@ -196,7 +196,9 @@ typedef struct {
     var *vars;                                            /* indexed by value reference */
 } wrapper;
 
-typedef struct { uint32_t magic; fmi2FMUstate inner; double time; int phase; } state;
+/* owner: this library copy (each FMU ships its own), so a state of another FMU is refused */
+typedef struct { uint32_t magic; const void *owner; fmi2FMUstate inner; double time; int phase; } state;
+#define OWNER ((const void *)&inner_lib)
 
 static const char *phase_name(int p)
 {
@@ -271,11 +273,16 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
     snprintf(path, sizeof path, "%s/fmi_variables.txt", dir);
     FILE *f = fopen(path, "r");
     if (!f) return fail(w, "fmi2Instantiate: the FMU's resources are missing (no %s)", path), 0;
-    size_t cap = 0;
+    size_t cap = 0, n_lines = 0, n_end = 0;
+    int ended = 0;
     char missing[160] = "";
     while (fgets(line, sizeof line, f)) {
         unsigned vr;
         char t, c, v, vname[64], package[64];
+        if (sscanf(line, "end %zu variables", &n_end) == 1) {
+            ended = 1;
+            break;
+        }
         if (sscanf(line, "guid %127s", file_guid) == 1) continue;
         if (sscanf(line, "package %63s", package) == 1) {    /* else the host's copy would be imported */
             char init[4400];
@@ -295,11 +302,15 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
             w->vars = nv;
             cap = ncap;
         }
+        n_lines++;
         w->vars[vr] = (var){vr, t, c, v, ""};
         snprintf(w->vars[vr].name, sizeof w->vars[vr].name, "%s", vname);
         if (vr + 1 > w->n_vars) w->n_vars = vr + 1;
     }
     fclose(f);
+    if (!ended || n_end != n_lines)
+        return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: %s is truncated (%zu variables read)",
+                    path, n_lines), 0;
     if (missing[0])
         return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: the package '%s' it ships is missing",
                     missing), 0;
@@ -349,6 +360,19 @@ static fmi2Status check_get(wrapper *w, const char *call, const fmi2ValueReferen
     return fmi2OK;
 }
 
+static int valid_utf8(const char *text)
+{
+    const unsigned char *p = (const unsigned char *)text;
+    if (!p) return 0;
+    while (*p) {
+        int n = *p < 0x80 ? 0 : (*p & 0xE0) == 0xC0 ? 1 : (*p & 0xF0) == 0xE0 ? 2 : (*p & 0xF8) == 0xF0 ? 3 : -1;
+        if (n < 0 || (n == 1 && *p < 0xC2)) return 0;
+        for (p++; n > 0; n--, p++)
+            if ((*p & 0xC0) != 0x80) return 0;
+    }
+    return 1;
+}
+
 static fmi2Status check_set(wrapper *w, const char *call, const fmi2ValueReference vr[], size_t n, const void *values,
                             char type)
 {
@@ -359,6 +383,12 @@ static fmi2Status check_set(wrapper *w, const char *call, const fmi2ValueReferen
         if (v->causality != 'p' && v->causality != 'i')
             return fail(w, "%s: variable '%s' is %s and cannot be set", call, v->name,
                         v->causality == 'o' ? "an output" : (v->causality == 'c' ? "a calculated parameter" : "a local variable"));
+        if (type == 'B' && ((const fmi2Boolean *)values)[k] != 0 && ((const fmi2Boolean *)values)[k] != 1)
+            return fail(w, "%s: the value %d for '%s' is neither fmi2True (1) nor fmi2False (0)", call,
+                        ((const fmi2Boolean *)values)[k], v->name);
+        if (type == 'S' && !valid_utf8(((const fmi2String *)values)[k]))
+            return fail(w, "%s: the value for '%s' is %s", call, v->name,
+                        ((const fmi2String *)values)[k] ? "not valid UTF-8" : "a null string");
         if (v->causality == 'p' && v->variability == 'f' && !(w->phase & (PH_INSTANTIATED | PH_INIT)))
             return fail(w, "%s: parameter '%s' is fixed and cannot be set after initialisation", call, v->name);
         if (type == 'R' && !isfinite(((const fmi2Real *)values)[k]))
@@ -532,13 +562,14 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
     GUARD("fmi2GetFMUstate", PH_ANY);
     if (!out) return fail(w, "fmi2GetFMUstate: null FMU state pointer");
     state *s = (state *)*out;
-    if (s && s->magic != STATE_MAGIC) return fail(w, "fmi2GetFMUstate: the FMU state was not made by this FMU");
+    if (s && (s->magic != STATE_MAGIC || s->owner != OWNER))
+        return fail(w, "fmi2GetFMUstate: the FMU state was not made by this FMU");
     INNER(fmi2Status, fmi2GetFMUstate, (fmi2Component, fmi2FMUstate *));
     fmi2FMUstate inner = s ? s->inner : NULL;
     fmi2Status st = inner_status(w, f(w->inner, &inner));
     if (st > fmi2Warning) return st;
     if (!s && !(s = (state *)calloc(1, sizeof(state)))) return fail(w, "fmi2GetFMUstate: out of memory");
-    *s = (state){STATE_MAGIC, inner, w->time, w->phase};
+    *s = (state){STATE_MAGIC, OWNER, inner, w->time, w->phase};
     *out = s;
     return st;
 }
@@ -546,7 +577,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *out)
 static state *as_state(wrapper *w, const char *call, fmi2FMUstate p)
 {
     state *s = (state *)p;
-    if (!s || s->magic != STATE_MAGIC) {
+    if (!s || s->magic != STATE_MAGIC || s->owner != OWNER) {
         fail(w, "%s: the FMU state is null, freed or not made by this FMU", call);
         return NULL;
     }
@@ -559,7 +590,9 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate p)
     state *s = as_state(w, "fmi2SetFMUstate", p);
     if (!s) return fmi2Error;
     INNER(fmi2Status, fmi2SetFMUstate, (fmi2Component, fmi2FMUstate));
-    fmi2Status st = flagged(w, f(w->inner, s->inner));
+    /* a state taken after an error carries the raised fmu_error flag: restoring it is legal, and
+       the instance is then in error mode (the next doStep says so) */
+    fmi2Status st = s->phase == PH_ERROR ? inner_status(w, f(w->inner, s->inner)) : flagged(w, f(w->inner, s->inner));
     if (st <= fmi2Warning) {
         w->time = s->time;
         w->phase = s->phase;
@@ -582,8 +615,17 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *p)
     return st;
 }
 
-/* serialised: "BBSHIM1\0", time (double), phase (int32), identity (128 bytes), Python bytes */
-#define HEADER (8 + 8 + 4 + 128)
+/* serialised: "BBSHIM2\0", time (double), phase (int32), identity (128 bytes), checksum (FNV-1a 64 of
+   the time, phase, identity and the Python bytes), Python bytes: altered bytes are refused */
+#define HEADER (8 + 8 + 4 + 128 + 8)
+
+static uint64_t checksum(const fmi2Byte *b, size_t n)
+{
+    uint64_t h = 14695981039346656037ull;          /* FNV-1a 64 offset basis */
+    for (size_t k = 8; k < n; k++)
+        if (k < HEADER - 8 || k >= HEADER) h = (h ^ (unsigned char)b[k]) * 1099511628211ull;
+    return h;
+}
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate p, size_t *n)
 {
@@ -603,22 +645,29 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate p, fmi2Byt
     state *s = as_state(w, "fmi2SerializeFMUstate", p);
     if (!s) return fmi2Error;
     if (!b || n < HEADER) return fail(w, "fmi2SerializeFMUstate: the buffer of %zu bytes is too small", n);
-    memcpy(b, "BBSHIM1", 8);
+    memcpy(b, "BBSHIM2", 8);
     memcpy(b + 8, &s->time, 8);
     int32_t ph = s->phase;
     memcpy(b + 16, &ph, 4);
     memset(b + 20, 0, 128);
     snprintf(b + 20, 128, "%s", w->identity);
     INNER(fmi2Status, fmi2SerializeFMUstate, (fmi2Component, fmi2FMUstate, fmi2Byte[], size_t));
-    return inner_status(w, f(w->inner, s->inner, b + HEADER, n - HEADER));
+    fmi2Status st = inner_status(w, f(w->inner, s->inner, b + HEADER, n - HEADER));
+    uint64_t sum = checksum(b, n);
+    memcpy(b + HEADER - 8, &sum, 8);
+    return st;
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *out)
 {
     GUARD("fmi2DeSerializeFMUstate", PH_ANY);
     if (!out || !b) return fail(w, "fmi2DeSerializeFMUstate: null pointer");
-    if (n < HEADER || memcmp(b, "BBSHIM1", 8) != 0)
+    if (n < HEADER || memcmp(b, "BBSHIM2", 8) != 0)
         return fail(w, "fmi2DeSerializeFMUstate: not a ballbot-fmi FMU state (%zu bytes)", n);
+    uint64_t sum;
+    memcpy(&sum, b + HEADER - 8, 8);
+    if (sum != checksum(b, n))
+        return fail(w, "fmi2DeSerializeFMUstate: the state's bytes were altered or truncated (checksum)");
     double t;
     int32_t ph;
     memcpy(&t, b + 8, 8);
@@ -634,7 +683,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], s
     if (st > fmi2Warning) return st;
     state *s = (state *)calloc(1, sizeof(state));
     if (!s) return fail(w, "fmi2DeSerializeFMUstate: out of memory");
-    *s = (state){STATE_MAGIC, inner, t, ph};
+    *s = (state){STATE_MAGIC, OWNER, inner, t, ph};
     *out = s;
     return st;
 }

@@ -1,0 +1,26 @@
+"""Numbers in the docs come from runs: every generated table equals a fresh run's, and a stale
+one is named and rewritten (issue: outside use, must-show 6)."""
+import shutil
+
+import pytest
+
+from scenarios import doctables
+from scenarios.doctables import TABLES, current, render, update
+
+
+@pytest.mark.parametrize("name", list(TABLES))
+def test_the_doc_table_equals_a_fresh_run(name, fmu_dir):
+    assert current(name) is not None, f"docs/{TABLES[name].doc} lost the markers of table '{name}'"
+    assert current(name) == render(name, fmu_dir), f"docs/{TABLES[name].doc}: run 'ballbot docs'"
+
+
+def test_a_stale_table_is_named_and_rewritten(fmu_dir, tmp_path, monkeypatch):
+    docs = tmp_path / "docs"
+    shutil.copytree(doctables.DOCS, docs)
+    monkeypatch.setattr(doctables, "DOCS", docs)
+    doc = docs / TABLES["linear-results"].doc
+    fresh = current("linear-results")
+    doc.write_text(doc.read_text().replace(fresh, fresh.replace("| 5.", "| 6.", 1)))
+    assert update(fmu_dir, check=True, names=["linear-results"]) == ["linear-results"]
+    assert current("linear-results") != fresh                            # --check writes nothing
+    assert update(fmu_dir, names=["linear-results"]) == ["linear-results"] and current("linear-results") == fresh
