@@ -176,7 +176,7 @@ class Slave(Fmi2Slave):
         else:
             try:
                 self.step(current_time, step_size)
-                self._check_outputs(f"doStep at t = {current_time:.6g} s")
+                self._check_outputs("the step")
             except Exception as e:
                 self.error(f"{_reason(e)} (doStep at t = {current_time:.6g} s)")
         return True

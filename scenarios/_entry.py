@@ -1,9 +1,41 @@
-"""Entry point of the ``ballbot`` command: Ctrl-C while the modules load ends it quietly (130)."""
+"""Entry point of the ``ballbot`` command: a signal ends it quietly with 128 + its number.
+
+The handlers are installed when this module is imported, before anything heavy loads. While
+the command's modules load they only note the signal (a handler that raised could be swallowed
+by an extension module's import); once loaded, a noted signal ends the command before it does
+anything, and later ones raise :class:`Interrupted` (scenarios.cli prints it and exits). During
+a run the master's handlers take over (scenarios.master.request_stop).
+"""
 import signal
-import sys
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: signals that arrived while the command was starting, in order
+PENDING = []
+
+
+class Interrupted(BaseException):
+    """SIGINT, SIGTERM or SIGHUP outside a run; ``args[0]`` is the signal number (a BaseException,
+    like KeyboardInterrupt, so that no ``except Exception`` takes it for an error)."""
+
+
+def _note(signum, frame):
+    PENDING.append(signum)
+
+
+def _raise(signum, frame):
+    raise Interrupted(signum)
+
+
+for _s in SIGNALS:
+    signal.signal(_s, _note)
 
 
 def main():
-    signal.signal(signal.SIGINT, lambda signum, frame: sys.exit(128 + signum))
+    from fmpy import model_description  # noqa: F401  (loads lxml now: validation imports it)
+
     from .cli import main as cli_main
+    if PENDING:
+        return 128 + PENDING[0]
+    for s in SIGNALS:
+        signal.signal(s, _raise)
     return cli_main()

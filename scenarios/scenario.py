@@ -175,7 +175,7 @@ def _bus(ctx, key, pair, components):
     return src, [n[len(prefix):] for n in dnames], dst, dnames
 
 
-def load_scenario(path, fmu_dir, overrides=None, stop=None):
+def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
     """Read and validate a scenario file against the FMUs in ``fmu_dir``.
 
     Parameters
@@ -184,7 +184,7 @@ def load_scenario(path, fmu_dir, overrides=None, stop=None):
     fmu_dir : folder of the FMUs that components name by model (``fmu = "BallbotPlant"``).
     overrides : ``{"comp.variable": value}``, parameter or input values that replace the file's
         (``ballbot run --set``); validated like the file's, errors name the option.
-    stop : stop time (s) that replaces the file's (``ballbot run --stop``).
+    stop_time : stop time (s) that replaces the file's (``ballbot run --stop``).
 
     Raises
     ------
@@ -201,7 +201,7 @@ def load_scenario(path, fmu_dir, overrides=None, stop=None):
     for key in data:
         if key not in TOP_KEYS:
             raise ctx.error(key, f"unknown key '{key}' (allowed: {', '.join(sorted(TOP_KEYS))})", key)
-    given = _command_line_values(ctx, data, overrides or {}, stop)
+    given = _command_line_values(ctx, data, overrides or {}, stop_time)
 
     step = data.get("step")
     if not _number(step) or step <= 0:
@@ -311,7 +311,7 @@ def load_scenario(path, fmu_dir, overrides=None, stop=None):
             _recorded(ctx, f"figures[{i}]", ref, components, record)
 
     return Scenario(name=path.stem, path=path, description=data.get("description", ""),
-                    overrides={**({"stop": float(stop)} if stop is not None else {}), **(overrides or {})},
+                    overrides={**({"stop": float(stop_time)} if stop_time is not None else {}), **(overrides or {})},
                     thesis=data.get("thesis", ""), step=float(step), start=float(start), stop=float(stop),
                     algorithm=algorithm, components=components,
                     connections=connections, record=record,
@@ -415,6 +415,9 @@ def _fmu_of(ctx, key, ref, fmu_dir):
         fmu = (ctx.path.parent / ref).resolve()
         if not fmu.is_file():
             raise ctx.error(f"{key}.fmu", f"no FMU file {fmu}", "fmu")
+    elif "/" in ref or "\\" in ref:
+        raise ctx.error(f"{key}.fmu", f"'{ref}' is neither a model name of {fmu_dir} (no folders) nor a path to "
+                        "an .fmu file", "fmu")
     else:
         fmu = fmu_dir / f"{ref}.fmu"
         if not fmu.is_file():
@@ -480,8 +483,11 @@ def _check_shape(ctx, key, token, variables, value, fmu_name):
         if token in variables:
             raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a scalar, got a list of {len(value)}", token)
         return                             # an unknown name: reported by the caller with its elements
-    given = set(_flatten({token: value}))
     matrix = "," in elements[0]
+    if not matrix and any(isinstance(x, (list, tuple)) for x in value):
+        raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a vector of {len(elements)} numbers; the value is "
+                        "nested", token)
+    given = set(_flatten({token: value}))
     rows = {n.split(",")[0] for n in given}
     wanted = {n for n in elements if n.split(",")[0] in rows} if matrix else set(elements)
     if given != wanted:

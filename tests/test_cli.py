@@ -40,6 +40,8 @@ def test_set_values_are_validated_like_file_values(tmp_path, fmu_dir):
              (("--set", "plant.theta0=[0.1, 0.2]"), "[--set plant.theta0] 'theta0' of FMU 'BallbotPlant' has 3 elements"),
              (("--set", "ctrl.law=\"pid\""), "[--set ctrl.law] parameter 'law' must be one of computed-torque"),
              (("--set", "k=3"), "write component.variable=value"),
+             (("--set", "plant.theta0=[[0.1], [0.2], [0.3]]"), "'theta0' of FMU 'BallbotPlant' is a vector of 3 numbers; "
+                                                             "the value is nested"),
              (("--stop", "1.0005"), "[--stop 1.0005] stop - start = 1.0005 is not a multiple of step = 0.001")]
     for option, message in cases:
         r = ballbot("run", "push", *option, "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), cwd=tmp_path)
@@ -52,6 +54,7 @@ def test_global_options_work_before_and_after_the_subcommand(tmp_path, fmu_dir):
                  ("run", "fall-open-loop", "--fmus", str(fmu_dir), "--out", str(tmp_path / "b"))):
         assert ballbot(*args, cwd=tmp_path).returncode == 0
     assert (tmp_path / "a" / "fall-open-loop.json").exists() and (tmp_path / "b" / "fall-open-loop.json").exists()
+    assert json.loads((tmp_path / "a" / "fall-open-loop.json").read_text())["overrides"] == {}   # none given
 
 
 def test_any_working_folder_finds_the_scenarios_and_the_fmus(tmp_path, fmu_dir):

@@ -103,7 +103,8 @@ def test_jacobi_adds_exactly_one_step_of_delay(tmp_path, test_fmu_dir):
 
 
 def test_fmu_error_ends_run_with_named_component_time_and_partial_results(tmp_path, test_fmu_dir):
-    """An infinite gain makes the torque non-finite: the plant fails its doStep with fmi2Error."""
+    """A gain of 1e308 makes the torque overflow: the gain FMU refuses the step whose output is
+    not finite (fmi2Error naming it), and the run ends there with its partial results."""
     path = tmp_path / "bad.toml"
     path.write_text("""
 step = 0.001
@@ -120,8 +121,7 @@ inputs = { tau_dist = [0.0, 0.0, 0.0] }
 """)
     res = run(load_scenario(path, test_fmu_dir))
     assert res.status == "error"
-    assert "component 'plant' returned ERROR in step at t = " in res.message
-    assert "not finite" in res.message or "non-finite" in res.message
+    assert "component 'gain' returned ERROR in step at t = 0 s: output 'y[1]' is inf after the step" in res.message
     assert len(res.t) >= 1 and np.all(np.isfinite(res.data["plant.omega_s[1]"]))
     summary = write_results(res, tmp_path / "out", figures=False)
     assert summary["status"] == "error" and not summary["passed"]

@@ -57,6 +57,11 @@ def _gain():
     return LinearDesign(BallbotParams(), 0.001, LqrWeights(), KalmanNoise()).K.tolist()
 
 
+def test_the_example_is_a_valid_fmu(own_fmu):
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(own_fmu)) == []
+
+
 def test_a_controller_fmu_from_outside_the_build_balances_the_plant(own_fmu, fmu_dir, tmp_path):
     spec = write_scenario(tmp_path, LOOP.format(fmu=own_fmu, K=_gain()), name="mine")
     r = subprocess.run([str(Path(sys.executable).parent / "ballbot"), "run", str(spec), "--fmus", str(fmu_dir),
@@ -77,19 +82,12 @@ def test_an_fmu_file_is_found_relative_to_the_scenario(own_fmu, fmu_dir, tmp_pat
     (lambda t, f: t.replace('"plant", "mine"]', '"plant.b3", "mine.tau"]'), r"'mine.tau\[1\]' is not an input \(causality output\)"),
     (lambda t, f: t.replace("K = ", "Kp = "), r"FMU 'StateFeedback' has no parameter 'Kp\[1,1\]'; did you mean 'K\[1,1\]'"),
     (lambda t, f: t.replace("[components.mine]", "[components.mine]\ninputs = { dummy = 1.0 }"), r"has no input 'dummy'"),
-    (lambda t, f: t.replace(f'fmu = "{f}"', f'fmu = "{f.parent / "fmi3" / "BallbotPlant.fmu"}"'),
+    (lambda t, f: t.replace('fmu = "BallbotPlant"', f'fmu = "{f / "fmi3" / "BallbotPlant.fmu"}"'),
      r"BallbotPlant.fmu is FMI 3.0 .*: the master runs FMI 2.0 co-simulation FMUs"),
 ])
 def test_an_fmu_of_your_own_is_checked_against_its_model_description(own_fmu, fmu_dir, tmp_path, change, message):
     import re
-    if "fmi3" in message or "FMI 3" in message:
-        own = fmu_dir / "StateFeedback.fmu"
-        own.write_bytes(own_fmu.read_bytes())
-        if not (fmu_dir / "fmi3" / "BallbotPlant.fmu").is_file():
-            pytest.skip("no FMI 3 build in the FMU folder")
-        text = change(LOOP.format(fmu=own, K=_gain()), own)
-    else:
-        text = change(LOOP.format(fmu=own_fmu, K=_gain()), own_fmu)
+    text = change(LOOP.format(fmu=own_fmu, K=_gain()), own_fmu if "FMI 3" not in message else fmu_dir)
     with pytest.raises(ScenarioError) as err:
         load_scenario(write_scenario(tmp_path, text), fmu_dir)
     assert re.search(message, str(err.value)), str(err.value)

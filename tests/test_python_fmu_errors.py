@@ -212,7 +212,7 @@ def test_a_non_finite_output_is_an_error_of_the_step_that_made_it(fmu_dir):
     f = FmuInstance(fmu_dir / "GeometricObserver.fmu", "obs")
     f.initialize()
     f.slave.setReal([f.vr("gyro[1]")], [1e300])
-    expect_error(f, f.slave.doStep, 0.0, 1e-3, says="after doStep at t = 0 s: an input or parameter is beyond")
+    expect_error(f, f.slave.doStep, 0.0, 1e-3, says="after the step: an input or parameter is beyond")
     f.free()
 
 

@@ -57,7 +57,7 @@ def work(k, path):
         md = read_model_description(str(path))
         s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), instanceName=path.stem,
                       modelIdentifier=md.coSimulation.modelIdentifier)
-        start.wait()
+        start.wait(timeout=120)
         s.instantiate()
         s.setupExperiment(startTime=0.0)
         s.enterInitializationMode()
@@ -68,6 +68,7 @@ def work(k, path):
             s.terminate()
             s.freeInstance()
     except Exception as e:
+        start.abort()                          # the others must not wait for this one
         errors.append(f"{path.stem}: {e!r}")
 threads = [threading.Thread(target=work, args=(k, p)) for k, p in enumerate(paths)]
 for t in threads: t.start()
@@ -143,7 +144,7 @@ def test_an_unwritable_results_folder_is_refused_before_running(tmp_path, fmu_di
     assert r.returncode == 2 and "error: results folder" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_an_fmu_without_its_binary_ends_the_run_with_a_message(tmp_path, fmu_dir):
+def test_an_fmu_without_its_binary_for_this_platform_is_refused_before_the_run(tmp_path, fmu_dir):
     import zipfile
     d = tmp_path / "fmus"
     d.mkdir()
@@ -153,19 +154,28 @@ def test_an_fmu_without_its_binary_ends_the_run_with_a_message(tmp_path, fmu_dir
                 dst.writestr(item, src.read(item.filename))
     r = subprocess.run([sys.executable, "-m", "scenarios.cli", "--fmus", str(d), "--out", str(tmp_path / "r"), "run",
                         "fall-open-loop"], cwd=tmp_path, capture_output=True, text=True)
-    assert r.returncode == 1 and "Traceback" not in r.stderr
-    assert "component 'plant' failed in instantiation at t = 0 s" in r.stdout
-    assert json.loads((tmp_path / "r" / "fall-open-loop.json").read_text())["status"] == "error"
+    assert r.returncode == 2 and "Traceback" not in r.stderr                # refused before anything runs
+    assert "[components.plant.fmu] BallbotPlant.fmu has no binary for linux64 (it has: c-code, win64)" in r.stderr
 
 
-def test_ctrl_c_while_the_command_starts_is_quiet(tmp_path):
+def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path, fmu_dir):
+    """SIGINT or SIGTERM at any moment of ``ballbot run``'s start (modules loading, the scenario
+    validating) ends it with 130 or 143, no traceback and nothing run; never a lost signal (a run
+    to the end) or a death by the signal. The first ~30 ms are Python's own start-up, before any
+    code of the package: not tested."""
     import signal
     import time
     from pathlib import Path
     exe = Path(sys.executable).parent / "ballbot"                 # the installed command
-    for delay in (0.05, 0.3):
-        p = subprocess.Popen([str(exe), "list"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay)
-        p.send_signal(signal.SIGINT)
-        _, stderr = p.communicate(timeout=60)
-        assert p.returncode in (0, 130) and "Traceback" not in stderr, (delay, p.returncode, stderr)
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        for delay in (0.06, 0.1, 0.15, 0.2, 0.3, 0.5):
+            p = subprocess.Popen([str(exe), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "position-drift"],
+                                 cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            time.sleep(delay)
+            p.send_signal(signum)
+            stdout, stderr = p.communicate(timeout=120)
+            assert p.returncode == 128 + signum and "Traceback" not in stderr, (signum, delay, p.returncode, stderr)
+            summary = tmp_path / "r" / "position-drift.json"
+            if summary.exists():                                      # the signal came once the run had started
+                assert json.loads(summary.read_text())["status"] == "interrupted"
+                summary.unlink()

@@ -84,6 +84,8 @@ CASES = {
     "unknown top-level key": ("step = 0.001\nstop = 1.0\nstpo_when = 1\n" + PLANT, r":3: \[stpo_when\] unknown key 'stpo_when'"),
     "unknown FMU": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"BallbotPlnat\"\n",
                     r":4: \[components.plant.fmu\] unknown FMU 'BallbotPlnat'; did you mean 'BallbotPlant'\? \(in .*: BallbotPlant, "),
+    "model name with a folder": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"../x/BallbotPlant\"\n",
+                                 r":4: \[components.plant.fmu\] '../x/BallbotPlant' is neither a model name of .* nor a path"),
     "FMU file missing": ("step = 0.001\nstop = 1.0\n[components.plant]\nfmu = \"mine/Nope.fmu\"\n",
                          r":4: \[components.plant.fmu\] no FMU file .*/mine/Nope.fmu"),
     "unknown parameter": ("step = 0.001\nstop = 1.0\n" + PLANT + "parameters = { m_bb = 1.0 }\n",

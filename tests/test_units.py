@@ -63,8 +63,8 @@ def test_every_figure_of_every_scenario_labels_its_axes_with_units(fmu_dir, tmp_
     from scenarios.results import write_report, write_results
     seen = _labels(monkeypatch)
     for f in scenario_files():
-        sc = load_scenario(f, fmu_dir, stop=None)
-        sc = load_scenario(f, fmu_dir, stop=sc.start + 0.02)
+        sc = load_scenario(f, fmu_dir)
+        sc = load_scenario(f, fmu_dir, stop_time=sc.start + 0.02)
         write_results(run(sc), tmp_path, figures=True)
         sc.figures = []                                               # the default figure too
         sc.name += "-default"

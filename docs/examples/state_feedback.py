@@ -14,6 +14,7 @@ x = [v_x, v_y, omega_b (3), p_x, p_y, theta (3)], theta the R_z R_y R_x angles o
 import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Initial
 
 
 class StateFeedback(Fmi2Slave):
@@ -38,7 +39,8 @@ class StateFeedback(Fmi2Slave):
     def _declare(self, name, causality, start, variability=Fmi2Variability.continuous):
         self.values[name] = start
         settable = causality in (Fmi2Causality.input, Fmi2Causality.parameter)
-        self.register_variable(Real(name, causality=causality, variability=variability, start=start,
+        initial = Fmi2Initial.exact if causality == Fmi2Causality.output else None   # held from the start value
+        self.register_variable(Real(name, causality=causality, variability=variability, start=start, initial=initial,
                                     getter=lambda: self.values[name],
                                     setter=(lambda v: self.values.__setitem__(name, v)) if settable else None))
 
