@@ -3,10 +3,11 @@
 The handlers are installed when this module is imported, before anything heavy loads. While
 the command's modules load they only note the signal (a handler that raised could be swallowed
 by an extension module's import); once loaded, a noted signal ends the command before it does
-anything, and later ones raise :class:`Interrupted` (scenarios.cli prints it and exits). During
+anything, and later ones raise :class:`Interrupted`, which ends it with a one-line message. During
 a run the master's handlers take over (scenarios.master.request_stop).
 """
 import signal
+import sys
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: signals that arrived while the command was starting, in order
@@ -36,6 +37,10 @@ def main():
     from .cli import main as cli_main
     if PENDING:
         return 128 + PENDING[0]
-    for s in SIGNALS:
-        signal.signal(s, _raise)
-    return cli_main()
+    try:
+        for s in SIGNALS:
+            signal.signal(s, _raise)
+        return cli_main()
+    except Interrupted as e:
+        print(f"interrupted ({signal.Signals(e.args[0]).name})", file=sys.stderr)
+        return 128 + e.args[0]

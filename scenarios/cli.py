@@ -11,7 +11,6 @@ import tempfile
 import tomllib
 from pathlib import Path
 
-from ._entry import Interrupted
 from .master import STOP, request_stop
 from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, scenario_files
 
@@ -313,9 +312,6 @@ def main(argv=None):
     args.out = getattr(args, "out", None) or str(DEFAULT_OUT)
     try:
         return args.fn(args)
-    except Interrupted as e:                 # the ballbot command's handlers (scenarios._entry)
-        print(f"interrupted ({signal.Signals(e.args[0]).name})", file=sys.stderr)
-        return 128 + e.args[0]
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
