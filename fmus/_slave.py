@@ -153,6 +153,10 @@ class Slave(Fmi2Slave):
         self._parameter_classes = []
         self._add(Boolean, "fmu_error", False, Fmi2Causality.local, Fmi2Variability.discrete, None,
                   "true once the FMU has reported fmi2Error (the reason is in its log)")
+        self._add(Real, "fmu_time", 0.0, Fmi2Causality.local, Fmi2Variability.continuous, "s",
+                  "communication time: the start time, then the end of the last step (value reference 1; the "
+                  "status shim checks a restored FMU state's time against it)")
+        self.start_time = 0.0
 
     # --- life cycle ----------------------------------------------------------------------
     def initialize(self):
@@ -162,6 +166,9 @@ class Slave(Fmi2Slave):
     def step(self, current_time, step_size):
         """Advance the component over one communication step."""
         raise NotImplementedError
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time = self._vals[1] = float(start_time)
 
     def exit_initialization_mode(self):
         try:
@@ -177,6 +184,7 @@ class Slave(Fmi2Slave):
             try:
                 self.step(current_time, step_size)
                 self._check_outputs("the step")
+                self._vals[1] = current_time + step_size
             except Exception as e:
                 self.error(f"{_reason(e)} (doStep at t = {current_time:.6g} s)")
         return True

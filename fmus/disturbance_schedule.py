@@ -15,14 +15,10 @@ class DisturbanceSchedule(Slave):
         super().__init__(**kwargs)
         self.dataclass_parameters(Schedule())
         self._out = self.vector("tau_dist", 3, Fmi2Causality.output, "N.m", "disturbance torque on the body, inertial")
-        self.t0 = 0.0
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.t0 = start_time
 
     def initialize(self):
         self.component = self.dataclass_value(Schedule)
-        self.set_outputs(self._out, list(self.component.value(self.t0)))
+        self.set_outputs(self._out, list(self.component.value(self.start_time)))
 
     def step(self, current_time, step_size):
         # sampled source: hold the value at the start of the step (see README, master semantics)

@@ -25,14 +25,10 @@ class ReferenceGenerator(Slave):
         self._out = self.vector("p_ref", 2, OUT, "m", "desired ball position")
         self.vector("v_ref", 2, OUT, "m/s", "desired ball velocity")
         self.vector("a_ref", 2, OUT, "m/s2", "desired ball acceleration")
-        self.t0 = 0.0
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.t0 = start_time
 
     def initialize(self):
         self.component = self.dataclass_value(Reference)
-        self._publish(self.t0)
+        self._publish(self.start_time)
 
     def step(self, current_time, step_size):
         # sampled source: hold the value at the start of the step (see README, master semantics)

@@ -249,3 +249,17 @@ def test_a_truncated_variable_table_is_refused_at_instantiation(fmu_dir, tmp_pat
     with pytest.raises(Exception, match="Failed to instantiate"):
         s.instantiate(callbacks=cb)
     assert any("fmi_variables.txt is truncated" in m for m in messages), messages
+
+
+def test_a_forged_state_time_is_refused_when_restored(controller):
+    """A forger who moves the guard header's time and recomputes the checksum: the time the
+    Python side carries in its own state disagrees, and the restore is an error."""
+    f = controller()
+    f.initialize()
+    s = f.slave
+    s.doStep(0.0, 1e-3)
+    blob = bytes(s.serializeFMUstate(s.getFMUstate()))
+    forged = s.deSerializeFMUstate(_with_checksum(blob[:8] + struct.pack("<d", 5.001) + blob[16:]))
+    expect_error(f, s.setFMUstate, forged, says="the state's time 5.001 s disagrees with its model's 0.001 s")
+    expect_error(f, s.doStep, 5.001, 1e-3, says="not allowed in error")
+    s.freeFMUstate(forged)

@@ -14,7 +14,8 @@
  *    call and the reason, and never reaches Python;
  *  - after exitInitializationMode, doStep and the FMU-state calls it reads the Boolean variable
  *    with value reference 0 ("fmu_error", raised by the Python side after logging an error) and
- *    returns fmi2Error when the call raised it;
+ *    returns fmi2Error when the call raised it; after fmi2SetFMUstate it checks the state's time
+ *    against the Python side's ("fmu_time", value reference 1);
  *  - serialised FMU states carry this shim's header (communication time and phase) before the
  *    Python side's bytes; foreign bytes are refused before Python sees them;
  *  - after an fmi2Fatal of the Python side the instance answers every call with fmi2Error and
@@ -252,6 +253,17 @@ static int error_flag(wrapper *w)
     if (!get) get = (fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Boolean *))sym("fmi2GetBoolean");
     if (!get || get(w->inner, &vr, 1, &flag) > fmi2Warning) return 1;
     return flag != 0;
+}
+
+/* the Python side's communication time, the Real "fmu_time" with value reference 1 (NaN if unreadable) */
+static double model_time(wrapper *w)
+{
+    static fmi2Status (*get)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
+    const fmi2ValueReference vr = 1;
+    fmi2Real t = NAN;
+    if (!get) get = (fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *))sym("fmi2GetReal");
+    if (!get || get(w->inner, &vr, 1, &t) > fmi2Warning) return NAN;
+    return t;
 }
 
 /* a call that may raise the Python side's error flag: error if the flag is up after it */
@@ -593,6 +605,11 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate p)
     /* a state taken after an error carries the raised fmu_error flag: restoring it is legal, and
        the instance is then in error mode (the next doStep says so) */
     fmi2Status st = s->phase == PH_ERROR ? inner_status(w, f(w->inner, s->inner)) : flagged(w, f(w->inner, s->inner));
+    double body = model_time(w);
+    if (st <= fmi2Warning && !(fabs(body - s->time) <= 1e-9 * fmax(1.0, fabs(s->time)))) {
+        w->phase = PH_ERROR;             /* the model holds the body now: only an error mode is safe */
+        return fail(w, "fmi2SetFMUstate: the state's time %.9g s disagrees with its model's %.9g s", s->time, body);
+    }
     if (st <= fmi2Warning) {
         w->time = s->time;
         w->phase = s->phase;
