@@ -3,6 +3,7 @@
 The library (``plant/libballbot.so``, ``.dylib``, ``ballbot.dll``) has no Python inside; the
 Python package loads it with ctypes (``plant/_core.py``). Everything else is in pyproject.toml.
 """
+
 import sys
 from pathlib import Path
 
@@ -29,7 +30,15 @@ class BuildSharedLibrary(build_ext):
 KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc"]
 SOURCES = [f"{d}/{f.name}" for d in KERNELS for f in sorted(Path(__file__).parent.joinpath(d).glob("*.c"))]
 
-setup(ext_modules=[Extension("plant.libballbot", sources=SOURCES, include_dirs=KERNELS,
-                             extra_compile_args=CFLAGS,
-                             libraries=[] if sys.platform == "win32" else ["m"])],
-      cmdclass={"build_ext": BuildSharedLibrary})
+setup(
+    ext_modules=[
+        Extension(
+            "plant.libballbot",
+            sources=SOURCES,
+            include_dirs=KERNELS,
+            extra_compile_args=CFLAGS,
+            libraries=[] if sys.platform == "win32" else ["m"],
+        )
+    ],
+    cmdclass={"build_ext": BuildSharedLibrary},
+)

@@ -3,6 +3,7 @@ through FMUs and the master at a 1 ms step, its profile, and the same loop in-pr
 
 Run: ``python benchmarks/bench_closed_loop.py [--seconds 10]``.
 """
+
 import argparse
 import cProfile
 import pstats
@@ -22,11 +23,16 @@ FRICTION = dict(D_c1=(0.1,) * 3, D_c2=(0.1,) * 3, D_v1=(0.2,) * 3, D_v2=(1.0, 1.
 
 def in_process(seconds):
     """station-smc-s2 written directly with the library objects."""
-    plant = BallbotPlant(BallbotParams(**FRICTION), initial=InitialState(
-        theta0=(0.5235987755982988, 0.6981317007977318, 1.9198621771937625), omega_b0=(0.2, 0.1, 0.05)),
-        warn=lambda m: None)
-    ctrl = GeometricController(AttitudeGains(law="sliding-mode", manifold="S2", eta=50.0),
-                               PlannerParams(position_control=True))
+    plant = BallbotPlant(
+        BallbotParams(**FRICTION),
+        initial=InitialState(
+            theta0=(0.5235987755982988, 0.6981317007977318, 1.9198621771937625), omega_b0=(0.2, 0.1, 0.05)
+        ),
+        warn=lambda m: None,
+    )
+    ctrl = GeometricController(
+        AttitudeGains(law="sliding-mode", manifold="S2", eta=50.0), PlannerParams(position_control=True)
+    )
     ref = Reference().validate()
     n = int(round(seconds / 1e-3))
     t = time.perf_counter()
@@ -64,14 +70,18 @@ def main():
     print(f"  in-process library: {lib * 1e6:7.1f} us/step, {1e-3 / lib:5.1f}x real time, ratio {wall / n / lib:4.2f}")
     stats = pstats.Stats(prof)
     total = stats.total_tt
-    groups = {"plant model (plant.system.advance)": ("system.py", "advance"),
-              "controller model (GeometricController.update)": ("geometric.py", "update"),
-              "FMU adapters (do_step, get/set_real in fmus/)": ("_slave.py", None),
-              "master loop (scenarios/master.py)": ("master.py", None)}
+    groups = {
+        "plant model (plant.system.advance)": ("system.py", "advance"),
+        "controller model (GeometricController.update)": ("geometric.py", "update"),
+        "FMU adapters (do_step, get/set_real in fmus/)": ("_slave.py", None),
+        "master loop (scenarios/master.py)": ("master.py", None),
+    }
     print("  profile (cumulative time of each part, % of the run under the profiler):")
     for label, (fname, func) in groups.items():
-        cum = max((v[3] for k, v in stats.stats.items() if k[0].endswith(fname) and (func is None or k[2] == func)),
-                  default=0.0)
+        cum = max(
+            (v[3] for k, v in stats.stats.items() if k[0].endswith(fname) and (func is None or k[2] == func)),
+            default=0.0,
+        )
         print(f"    {label:50s} {100 * cum / total:5.1f} %")
     print(f"    total profiled time {total:.2f} s (the profiler itself slows the run)")
     stats.sort_stats("tottime").print_stats(12)

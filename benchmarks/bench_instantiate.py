@@ -12,6 +12,7 @@ Run: ``python benchmarks/bench_instantiate.py [--fmus build/fmus] [--repeat 3]``
 Markdown table (min and median over the repetitions, in ms); the numbers go into
 docs/benchmarks.md.
 """
+
 import argparse
 import json
 import statistics
@@ -77,8 +78,9 @@ def measure(path, repeat, python, cwd):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--fmus", type=Path, default=ROOT / "build" / "fmus",
-                    help="FMU folder (its fmi3/ subfolder is included)")
+    ap.add_argument(
+        "--fmus", type=Path, default=ROOT / "build" / "fmus", help="FMU folder (its fmi3/ subfolder is included)"
+    )
     ap.add_argument("--repeat", type=int, default=3, help="fresh subprocesses per FMU")
     ap.add_argument("--python", default=sys.executable, help="interpreter of the subprocesses")
     args = ap.parse_args()
@@ -86,7 +88,7 @@ def main():
     if not fmus:
         sys.exit(f"no .fmu in {args.fmus}")
     rows, errors = [], []
-    with tempfile.TemporaryDirectory() as cwd:        # neutral working directory, as a tool's
+    with tempfile.TemporaryDirectory() as cwd:  # neutral working directory, as a tool's
         for path in fmus:
             runs, error = measure(path.resolve(), args.repeat, args.python, cwd)
             name = f"{path.stem} (FMI 3)" if path.parent.name == "fmi3" else path.stem
@@ -98,25 +100,38 @@ def main():
             rows.append((name, kind(path), runs))
             total = [r["total"] * 1e3 for r in runs]
             print(f"{name}: {' '.join(f'{t:.1f}' for t in total)} ms", file=sys.stderr)
-    print(f"{args.repeat} fresh subprocesses per FMU; times from fmpy.extract into a new folder to "
-          f"exitInitializationMode done (ms)\n")
-    print("| FMU | kind | extraction + instantiation, min (ms) | median (ms) "
-          "| median: extract / read model description / load + instantiate / initialize (ms) |")
+    print(
+        f"{args.repeat} fresh subprocesses per FMU; times from fmpy.extract into a new folder to "
+        f"exitInitializationMode done (ms)\n"
+    )
+    print(
+        "| FMU | kind | extraction + instantiation, min (ms) | median (ms) "
+        "| median: extract / read model description / load + instantiate / initialize (ms) |"
+    )
     print("|---|---|---|---|---|")
     for name, k, runs in rows:
         if runs is None:
             print(f"| {name} | {k} | failed | failed | |")
             continue
         total = [r["total"] * 1e3 for r in runs]
-        part = lambda key: statistics.median(r[key] * 1e3 for r in runs)   # noqa: E731
-        print(f"| {name} | {k} | {min(total):.1f} | {statistics.median(total):.1f} "
-              f"| {part('extract'):.1f} / {part('describe'):.1f} / {part('instantiate'):.1f} / {part('initialize'):.1f} |")
+        part = {
+            key: statistics.median(r[key] * 1e3 for r in runs)
+            for key in ("extract", "describe", "instantiate", "initialize")
+        }
+        print(
+            f"| {name} | {k} | {min(total):.1f} | {statistics.median(total):.1f} "
+            f"| {part['extract']:.1f} / {part['describe']:.1f} / {part['instantiate']:.1f} / {part['initialize']:.1f} |"
+        )
     worst = max((max(r["total"] for r in runs) for _, _, runs in rows if runs), default=0.0)
-    plant = [statistics.median(r["total"] for r in runs) for n, _, runs in rows
-             if runs and n.startswith("BallbotPlant")]
-    print(f"\ntargets: every FMU < 2 s: {'met' if worst < 2 and not errors else 'NOT met'} (slowest run "
-          f"{worst * 1e3:.0f} ms); plant < 50 ms: "
-          f"{'met' if plant and max(plant) < 0.05 else 'NOT met'} (median {', '.join(f'{p * 1e3:.1f}' for p in plant)} ms)")
+    plant = [
+        statistics.median(r["total"] for r in runs) for n, _, runs in rows if runs and n.startswith("BallbotPlant")
+    ]
+    print(
+        f"\ntargets: every FMU < 2 s: {'met' if worst < 2 and not errors else 'NOT met'} (slowest run "
+        f"{worst * 1e3:.0f} ms); plant < 50 ms: "
+        f"{'met' if plant and max(plant) < 0.05 else 'NOT met'} "
+        f"(median {', '.join(f'{p * 1e3:.1f}' for p in plant)} ms)"
+    )
     for name, error in errors:
         print(f"\nFAILED {name}: {error}")
 

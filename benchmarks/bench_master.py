@@ -3,6 +3,7 @@ FMUs and the master, (2) through the same FMUs in a hand-written loop of raw FMI
 status checks, no recording), (3) in-process
 with the library objects. Run: ``python benchmarks/bench_master.py [--seconds 10]``.
 """
+
 import argparse
 import ctypes
 import tempfile
@@ -48,7 +49,7 @@ def bench_raw(fmu_dir, seconds):
     plant = FmuInstance(fmu_dir / "BallbotPlant.fmu", "plant")
     plant.initialize(parameters={"theta0[1]": 2.9, "theta0[2]": 0.2, "theta0[3]": 0.1})
     a, b = push.slave, plant.slave
-    ca, cb, da, db = a.component, b.component, a.dll, b.dll     # raw ctypes calls, as the master
+    ca, cb, da, db = a.component, b.component, a.dll, b.dll  # raw ctypes calls, as the master
     dvr = (ctypes.c_uint * 3)(*[push.vr(f"tau_dist[{i}]") for i in (1, 2, 3)])
     ivr = (ctypes.c_uint * 3)(*[plant.vr(f"tau_dist[{i}]") for i in (1, 2, 3)])
     names = [f"b3[{i}]" for i in (1, 2, 3)] + [f"omega_b[{i}]" for i in (1, 2, 3)] + ["p[1]", "p[2]"]
@@ -93,10 +94,15 @@ def main():
         raw = bench_raw(fmu_dir, args.seconds)
         lib = bench_library(args.seconds)
     print(f"plant + disturbance schedule, 1 ms step, {args.seconds:g} s simulated")
-    for name, dt in (("library objects in-process", lib), ("FMUs, hand-written raw fmpy loop", raw),
-                     ("FMUs through the master (recording 8 signals)", master)):
-        print(f"{name:48s} {dt * 1e6:7.1f} us/step {H / dt:6.1f}x real time  {dt / lib:5.2f}x library  "
-              f"{dt / raw:5.2f}x raw loop")
+    for name, dt in (
+        ("library objects in-process", lib),
+        ("FMUs, hand-written raw fmpy loop", raw),
+        ("FMUs through the master (recording 8 signals)", master),
+    ):
+        print(
+            f"{name:48s} {dt * 1e6:7.1f} us/step {H / dt:6.1f}x real time  {dt / lib:5.2f}x library  "
+            f"{dt / raw:5.2f}x raw loop"
+        )
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ output or all 44 real outputs, and (c) for comparison the same 1-output loop thr
 Python wrappers of those functions (``FMU2Slave.fmi2SetReal`` etc., which check each status).
 The numbers go into docs/benchmarks.md.
 """
+
 import argparse
 import ctypes
 import logging
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus.native.build import build_native_fmu
-from plant import BallbotPlant, InitialState, OUTPUTS
+from plant import OUTPUTS, BallbotPlant, InitialState
 from scenarios.fmu import FmuInstance
 
 H = 1e-3
@@ -37,7 +38,7 @@ def torque(k):
 
 def bench_library(n):
     plant = BallbotPlant(initial=INITIAL, warn=lambda m: None)
-    plant.advance(H)                       # warm-up (first call, caches)
+    plant.advance(H)  # warm-up (first call, caches)
     t = time.perf_counter()
     for k in range(n):
         plant.advance(H, torque(k))
@@ -47,8 +48,10 @@ def bench_library(n):
 
 def bench_fmu(path, n, read_all, wrapped=False):
     f = FmuInstance(path, "bench")
-    f.initialize(parameters={f"theta0[{i + 1}]": v for i, v in enumerate(INITIAL.theta0)}
-                 | {f"omega_b0[{i + 1}]": v for i, v in enumerate(INITIAL.omega_b0)})
+    f.initialize(
+        parameters={f"theta0[{i + 1}]": v for i, v in enumerate(INITIAL.theta0)}
+        | {f"omega_b0[{i + 1}]": v for i, v in enumerate(INITIAL.omega_b0)}
+    )
     s = f.slave
     # preallocated ctypes buffers; raw ctypes functions of the FMU's binary as the master uses
     # them (argument types set by fmpy), or fmpy's Python wrappers of the same functions
@@ -80,7 +83,7 @@ def main():
     n = int(args.seconds / H)
     with tempfile.TemporaryDirectory() as d:
         path = args.fmu or build_native_fmu("BallbotPlant", 2, Path(d), ["linux64"])
-        logging.getLogger("ballbot.fmu").setLevel(logging.ERROR)   # the body starts hanging: warnings
+        logging.getLogger("ballbot.fmu").setLevel(logging.ERROR)  # the body starts hanging: warnings
         warm = FmuInstance(path, "warmup")
         warm.initialize()
         warm.free()
@@ -89,18 +92,26 @@ def main():
         fmu_all, y_all = bench_fmu(path, n, read_all=True)
         wrapped, _ = bench_fmu(path, n, read_all=False, wrapped=True)
     b3z = [name for name, _, _ in OUTPUTS].index("b3[3]")
-    print(f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
-          f"{platform.python_version()}, numpy {np.__version__}")
-    print(f"communication step 1 ms, internal step = default, {args.seconds:g} s simulated; "
-          f"b3z at the end: library {y_lib[b3z]:.12f}, FMU {y1[0]:.12f} (max |library - FMU| over all "
-          f"outputs {max(abs(a - b) for a, b in zip(y_lib, y_all)):.1e})")
-    rows = [("library (BallbotPlant.advance)", lib),
-            ("FMU, raw ctypes: setReal tau, doStep, 1 output", fmu1),
-            ("FMU, raw ctypes: setReal tau, doStep, all 44 real outputs", fmu_all),
-            ("FMU, fmpy's Python wrappers: setReal tau, doStep, 1 output", wrapped)]
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
+        f"{platform.python_version()}, numpy {np.__version__}"
+    )
+    print(
+        f"communication step 1 ms, internal step = default, {args.seconds:g} s simulated; "
+        f"b3z at the end: library {y_lib[b3z]:.12f}, FMU {y1[0]:.12f} (max |library - FMU| over all "
+        f"outputs {max(abs(a - b) for a, b in zip(y_lib, y_all, strict=False)):.1e})"
+    )
+    rows = [
+        ("library (BallbotPlant.advance)", lib),
+        ("FMU, raw ctypes: setReal tau, doStep, 1 output", fmu1),
+        ("FMU, raw ctypes: setReal tau, doStep, all 44 real outputs", fmu_all),
+        ("FMU, fmpy's Python wrappers: setReal tau, doStep, 1 output", wrapped),
+    ]
     for name, dt in rows:
-        print(f"{name:60s} {dt * 1e6:8.1f} us/step  {H / dt:6.1f}x real time  {dt / lib:5.2f}x library  "
-              f"{dt * 1e6 / OLD_LIBRARY_US:5.2f}x old library ({OLD_LIBRARY_US} us)")
+        print(
+            f"{name:60s} {dt * 1e6:8.1f} us/step  {H / dt:6.1f}x real time  {dt / lib:5.2f}x library  "
+            f"{dt * 1e6 / OLD_LIBRARY_US:5.2f}x old library ({OLD_LIBRARY_US} us)"
+        )
 
 
 if __name__ == "__main__":

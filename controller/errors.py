@@ -28,7 +28,6 @@ from ._core import lib
 __all__ = ["so3_errors", "so3_error_rate", "s2_errors", "s2_error_rate", "sgn", "sat"]
 
 
-
 def so3_errors(R, Rd):
     """Return ``(phi, e_R)`` of (3-35), (3-36) for (3, 3) rotations ``R`` and ``Rd`` (C kernel)."""
     phi, e_R = ctypes.c_double(), np.empty(3)

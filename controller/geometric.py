@@ -22,6 +22,7 @@ steps (5-73, 5-74) on the upper half sphere (5-75); optional heading :math:`b_{1
 :math:`b_1' = b_2'\times b_{3,d}` (errata). The planner gives no desired body rate:
 :math:`\omega_d = \dot\omega_d = 0`.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -36,8 +37,15 @@ from plant.params import _check_finite, _f, _one_of, _positive
 
 from ._core import GC_IN, GC_OUT, CGeometricParams, lib
 
-__all__ = ["AttitudeGains", "PlannerParams", "GeometricController", "LAWS", "MANIFOLDS", "SWITCHINGS",
-           "CONTROLLER_OUTPUTS"]
+__all__ = [
+    "AttitudeGains",
+    "PlannerParams",
+    "GeometricController",
+    "LAWS",
+    "MANIFOLDS",
+    "SWITCHINGS",
+    "CONTROLLER_OUTPUTS",
+]
 
 LAWS = ("computed-torque", "sliding-mode")
 MANIFOLDS = ("SO3", "S2")
@@ -72,7 +80,9 @@ class AttitudeGains:
 class PlannerParams:
     """Shape-space position planner (section 5-4); defaults are section 5-5-4's C_p = 4, C_d = 2."""
 
-    position_control: bool = _f(False, "-", "false: hold R_d = I (b_d = e3); true: plan b_d from the position reference")
+    position_control: bool = _f(
+        False, "-", "false: hold R_d = I (b_d = e3); true: plan b_d from the position reference"
+    )
     C_p: float = _f(4.0, "1/s2", "position gain C_p (5-63)")
     C_d: float = _f(2.0, "1/s", "velocity gain C_d (5-63)")
     C_i: float = _f(0.0, "1/s3", "integral gain on the position error (beyond the thesis, section 8-1); 0 = off")
@@ -102,9 +112,12 @@ CONTROLLER_OUTPUTS = (
     + [(f"e_att[{i}]", "1", f"attitude error e_R (SO3) or e_b3 (S2), component {i}") for i in (1, 2, 3)]
     + [(f"e_omega[{i}]", "rad/s", f"rate error omega_b - omega_d (inertial), component {i}") for i in (1, 2, 3)]
     + [(f"S[{i}]", "rad/s", f"sliding variable S (0 for computed torque), component {i}") for i in (1, 2, 3)]
-    + [("V1", "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
-       ("V2", "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)")]
-    + [(f"omega_s_dot_d[{i}]", "rad/s2", f"planned sphere acceleration (5-77), component {i}") for i in (1, 2)])
+    + [
+        ("V1", "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
+        ("V2", "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)"),
+    ]
+    + [(f"omega_s_dot_d[{i}]", "rad/s2", f"planned sphere acceleration (5-77), component {i}") for i in (1, 2)]
+)
 
 
 class GeometricController:
@@ -128,8 +141,9 @@ class GeometricController:
 
     output_names = tuple(n for n, _, _ in CONTROLLER_OUTPUTS)
 
-    def __init__(self, gains=AttitudeGains(), planner=PlannerParams(), model=BallbotParams(),
-                 use_friction=False, warn=None):
+    def __init__(
+        self, gains=AttitudeGains(), planner=PlannerParams(), model=BallbotParams(), use_friction=False, warn=None
+    ):
         self.gains = gains.validate()
         self.planner = planner.validate()
         self.model = BallbotModel(model)
@@ -137,8 +151,9 @@ class GeometricController:
         self._warn = warn or logging.getLogger("ballbot.controller").warning
         tilt = self.planner.max_tilt
         #: the maximum sphere acceleration of (5-76), |f(b3_max)| with b3_max at max_tilt
-        self.omega_s_dot_max = float(np.linalg.norm(
-            self.model.static_acceleration(np.array([math.sin(tilt), 0.0, math.cos(tilt)]))))
+        self.omega_s_dot_max = float(
+            np.linalg.norm(self.model.static_acceleration(np.array([math.sin(tilt), 0.0, math.cos(tilt)])))
+        )
         self._in = np.zeros(GC_IN)
         self.reset()
 
@@ -147,10 +162,24 @@ class GeometricController:
         g, pl = self.gains, self.planner
         h = np.asarray(pl.heading, dtype=float)
         return CGeometricParams(
-            law=LAWS.index(g.law), manifold=MANIFOLDS.index(g.manifold), switching=SWITCHINGS.index(g.switching),
-            use_friction=int(self.use_friction), position_control=int(pl.position_control), n_iter=pl.n_iter,
-            k_p=g.k_p, K_d=tuple(g.K_d), alpha=g.alpha_S, k=g.k, eta=g.eta, Delta=g.Delta, C_p=pl.C_p, C_d=pl.C_d,
-            C_i=pl.C_i, omega_s_dot_max=self.omega_s_dot_max, heading=tuple(h / np.linalg.norm(h)))
+            law=LAWS.index(g.law),
+            manifold=MANIFOLDS.index(g.manifold),
+            switching=SWITCHINGS.index(g.switching),
+            use_friction=int(self.use_friction),
+            position_control=int(pl.position_control),
+            n_iter=pl.n_iter,
+            k_p=g.k_p,
+            K_d=tuple(g.K_d),
+            alpha=g.alpha_S,
+            k=g.k,
+            eta=g.eta,
+            Delta=g.Delta,
+            C_p=pl.C_p,
+            C_d=pl.C_d,
+            C_i=pl.C_i,
+            omega_s_dot_max=self.omega_s_dot_max,
+            heading=tuple(h / np.linalg.norm(h)),
+        )
 
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if k not in ("_c", "_args")}
@@ -162,8 +191,8 @@ class GeometricController:
     def reset(self):
         """Clear the integral state, the flags and the one-time warnings."""
         self.integral = np.zeros(2)
-        self.y = np.zeros(GC_OUT)        # before the first sample: no torque,
-        self.y[5] = 1.0                  # b_d = e3
+        self.y = np.zeros(GC_OUT)  # before the first sample: no torque,
+        self.y[5] = 1.0  # b_d = e3
         self.saturated = False
         self.out_of_domain = False
         self.warned = set()
@@ -172,8 +201,13 @@ class GeometricController:
     def _bind(self):
         """The C parameter struct and the addresses of the arrays the kernel reads and writes."""
         self._c = self._c_params()
-        self._args = (self.model.ref, ctypes.addressof(self._c), self._in.ctypes.data, self.integral.ctypes.data,
-                      self.y.ctypes.data)
+        self._args = (
+            self.model.ref,
+            ctypes.addressof(self._c),
+            self._in.ctypes.data,
+            self.integral.ctypes.data,
+            self.y.ctypes.data,
+        )
 
     def _warn_once(self, key, msg):
         if key not in self.warned:
@@ -183,12 +217,23 @@ class GeometricController:
     def desired_attitude(self, b3d):
         """R_d = [b1', b2', b3_d] from the heading b1_d (section 5-4, errata)."""
         Rd = np.empty((3, 3))
-        lib.bb_attitude_from_axis(np.ascontiguousarray(b3d, dtype=float).ctypes, ctypes.byref(self._c.heading),
-                                  Rd.ctypes)
+        lib.bb_attitude_from_axis(
+            np.ascontiguousarray(b3d, dtype=float).ctypes, ctypes.byref(self._c.heading), Rd.ctypes
+        )
         return Rd
 
-    def update(self, R_b, omega_b, omega_s, p=(0.0, 0.0), v=(0.0, 0.0), p_ref=(0.0, 0.0),
-               v_ref=(0.0, 0.0), a_ref=(0.0, 0.0), dt=1e-3):
+    def update(
+        self,
+        R_b,
+        omega_b,
+        omega_s,
+        p=(0.0, 0.0),
+        v=(0.0, 0.0),
+        p_ref=(0.0, 0.0),
+        v_ref=(0.0, 0.0),
+        a_ref=(0.0, 0.0),
+        dt=1e-3,
+    ):
         """One sample: returns the motor torques (N m) and fills :attr:`y` (diagnostics).
 
         The planner (5-63)-(5-77) gives b_d from the position reference (if ``position_control``),
@@ -209,37 +254,56 @@ class GeometricController:
             if not np.all(np.isfinite(x[0:9])):
                 raise ValueError(f"input 'R_b' of the controller is not finite: {x[0:9].tolist()}")
             # not an attitude (e.g. the zeros a host feeds before its first exchange): no torque, flagged
-            self._warn_once("rotation", f"input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): "
-                                        f"{np.round(x[0:9], 6).tolist()}; torque 0 and out_of_domain raised")
+            self._warn_once(
+                "rotation",
+                f"input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): "
+                f"{np.round(x[0:9], 6).tolist()}; torque 0 and out_of_domain raised",
+            )
             self.y[:] = 0.0
             self.y[5] = 1.0
             self.out_of_domain, self.saturated = True, False
             return self.y[0:3].copy()
         if not finite:
             # cheap on the fast path: only a non-finite result looks at the inputs
-            inputs = (("R_b", slice(0, 9)), ("omega_s", slice(9, 12)), ("omega_b", slice(12, 15)),
-                      ("p", slice(15, 17)), ("v", slice(17, 19)), ("p_ref", slice(19, 21)),
-                      ("v_ref", slice(21, 23)), ("a_ref", slice(23, 25)))
+            inputs = (
+                ("R_b", slice(0, 9)),
+                ("omega_s", slice(9, 12)),
+                ("omega_b", slice(12, 15)),
+                ("p", slice(15, 17)),
+                ("v", slice(17, 19)),
+                ("p_ref", slice(19, 21)),
+                ("v_ref", slice(21, 23)),
+                ("a_ref", slice(23, 25)),
+            )
             for name, sl in inputs:
                 if not np.all(np.isfinite(x[sl])):
                     raise ValueError(f"input '{name}' of the controller is not finite: {x[sl].tolist()}")
-            if float(x[8]) > 0.0:        # inside Lemma 1's domain, finite inputs: they were out of range
+            if float(x[8]) > 0.0:  # inside Lemma 1's domain, finite inputs: they were out of range
                 name, sl = max(inputs, key=lambda item: float(np.max(np.abs(x[item[1]]))))
-                raise ValueError(f"the attitude law overflowed: input '{name}' = {x[sl].tolist()} is beyond "
-                                 "the range of the model")
+                raise ValueError(
+                    f"the attitude law overflowed: input '{name}' = {x[sl].tolist()} is beyond the range of the model"
+                )
         self.out_of_domain = float(x[8]) <= 0.0
         if self.out_of_domain:
-            self._warn_once("domain", f"b3z = {x[8]:.3f} <= 0: outside the domain of Lemma 1; the torque "
-                                      "is kept finite and within tau_sat, and the flag out_of_domain is raised")
-        if not finite:                   # outside the domain: g2 singular
-            self._warn_once("nonfinite", "the attitude law gave a non-finite result outside the domain of Lemma 1 "
-                                         "(g2 singular); the torque and the non-finite diagnostics are set to 0")
+            self._warn_once(
+                "domain",
+                f"b3z = {x[8]:.3f} <= 0: outside the domain of Lemma 1; the torque "
+                "is kept finite and within tau_sat, and the flag out_of_domain is raised",
+            )
+        if not finite:  # outside the domain: g2 singular
+            self._warn_once(
+                "nonfinite",
+                "the attitude law gave a non-finite result outside the domain of Lemma 1 "
+                "(g2 singular); the torque and the non-finite diagnostics are set to 0",
+            )
             self.y[~np.isfinite(self.y)] = 0.0
             self.out_of_domain = True
         lim = self.gains.tau_sat
         t0, t1, t2 = tau.tolist()
         self.saturated = max(abs(t0), abs(t1), abs(t2)) > lim
         if self.saturated:
-            self._warn_once("tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)")
+            self._warn_once(
+                "tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)"
+            )
             np.clip(tau, -lim, lim, out=tau)
         return tau.copy()

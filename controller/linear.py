@@ -15,6 +15,7 @@ library's blocks at :math:`R_b = I`:
 
 (the encoder relation of the errata: the thesis' (7-16) drops the body rate).
 """
+
 from __future__ import annotations
 
 import math
@@ -26,8 +27,19 @@ import scipy.linalg
 from plant import BallbotModel, BallbotParams
 from plant.params import _f, _positive
 
-__all__ = ["linear_models", "zoh", "dlqr", "kalman_gain", "euler_from_rotation", "LinearDesign",
-           "LqrWeights", "LqrOutput", "KalmanNoise", "dare_residual", "LqrController"]
+__all__ = [
+    "linear_models",
+    "zoh",
+    "dlqr",
+    "kalman_gain",
+    "euler_from_rotation",
+    "LinearDesign",
+    "LqrWeights",
+    "LqrOutput",
+    "KalmanNoise",
+    "dare_residual",
+    "LqrController",
+]
 
 
 def euler_from_rotation(R):
@@ -37,8 +49,9 @@ def euler_from_rotation(R):
               \theta_2 = \operatorname{atan2}(-R_{31}, \sqrt{R_{32}^2 + R_{33}^2}), \quad
               \theta_3 = \operatorname{atan2}(R_{21}, R_{11})
     """
-    return np.array([math.atan2(R[2][1], R[2][2]), math.atan2(-R[2][0], math.hypot(R[2][1], R[2][2])),
-                     math.atan2(R[1][0], R[0][0])])
+    return np.array(
+        [math.atan2(R[2][1], R[2][2]), math.atan2(-R[2][0], math.hypot(R[2][1], R[2][2])), math.atan2(R[1][0], R[0][0])]
+    )
 
 
 def linear_models(params: BallbotParams = BallbotParams()):
@@ -50,10 +63,10 @@ def linear_models(params: BallbotParams = BallbotParams()):
     Minv = np.linalg.inv(M)
     # accelerations as linear functions of theta and tau: [ws_dot; wb_dot] = Ftheta theta + Ftau tau
     G = np.zeros((6, 3))
-    G[3:, :] = -(-p.m_b * p.g * p.l * np.diag([1.0, 1.0, 0.0]))    # -G2 = m_b g l diag(1,1,0) theta
+    G[3:, :] = -(-p.m_b * p.g * p.l * np.diag([1.0, 1.0, 0.0]))  # -G2 = m_b g l diag(1,1,0) theta
     Ft, Fu = Minv @ G, Minv @ B0
-    rt = np.array([[0.0, p.r_s, 0.0], [-p.r_s, 0.0, 0.0]])          # v_k = r~ omega_s (x, y rows)
-    S = np.array([[0.0, -1.0 / p.r_s, 0.0], [1.0 / p.r_s, 0.0, 0.0], [0.0, 0.0, 1.0]])   # (7-15)
+    rt = np.array([[0.0, p.r_s, 0.0], [-p.r_s, 0.0, 0.0]])  # v_k = r~ omega_s (x, y rows)
+    S = np.array([[0.0, -1.0 / p.r_s, 0.0], [1.0 / p.r_s, 0.0, 0.0], [0.0, 0.0, 1.0]])  # (7-15)
     # controller model, x_c = [v(2), wb(3), p(2), theta(3)]
     A_c = np.zeros((10, 10))
     B_c = np.zeros((10, 3))
@@ -69,12 +82,12 @@ def linear_models(params: BallbotParams = BallbotParams()):
     A_o[3:6, 6:9], B_o[3:6] = Ft[3:], Fu[3:]
     A_o[6:9, 3:6] = np.eye(3)
     Cenc = (p.r_s / p.r_w) * model.W.T
-    A_o[9:12, 0:3] = Cenc @ S                                         # C omega_s(v, wsz)
-    A_o[9:12, 3:6] = -Cenc                                            # - C omega_b (errata)
+    A_o[9:12, 0:3] = Cenc @ S  # C omega_s(v, wsz)
+    A_o[9:12, 3:6] = -Cenc  # - C omega_b (errata)
     C_o = np.zeros((9, 12))
-    C_o[0:3, 3:6] = np.eye(3)                                         # gyro = omega_b at upright
-    C_o[3:6, 6:9] = np.eye(3)                                         # theta from R_y
-    C_o[6:9, 9:12] = np.eye(3)                                        # encoders
+    C_o[0:3, 3:6] = np.eye(3)  # gyro = omega_b at upright
+    C_o[3:6, 6:9] = np.eye(3)  # theta from R_y
+    C_o[6:9, 9:12] = np.eye(3)  # encoders
     return A_c, B_c, A_o, B_o, C_o
 
 
@@ -144,8 +157,10 @@ def _squares_representable(obj, names, what):
     for n in names:
         v = float(getattr(obj, n))
         if not 1e-150 < v < 1e150:
-            raise ValueError(f"parameter '{n}' = {v!r}: the {what.format(n)} is not a representable positive "
-                             "number (keep it within 1e-150..1e150)")
+            raise ValueError(
+                f"parameter '{n}' = {v!r}: the {what.format(n)} is not a representable positive "
+                "number (keep it within 1e-150..1e150)"
+            )
 
 
 @dataclass(frozen=True)
@@ -167,9 +182,14 @@ class LqrWeights:
 
     def matrices(self):
         self.validate()
-        q = [1 / self.v_max ** 2] * 2 + [1 / self.omega_max ** 2] * 3 + [1 / self.p_max ** 2] * 2 \
-            + [1 / self.theta_max ** 2] * 2 + [1 / self.heading_max ** 2]
-        return np.diag(q), np.eye(3) / self.tau_rms ** 2
+        q = (
+            [1 / self.v_max**2] * 2
+            + [1 / self.omega_max**2] * 3
+            + [1 / self.p_max**2] * 2
+            + [1 / self.theta_max**2] * 2
+            + [1 / self.heading_max**2]
+        )
+        return np.diag(q), np.eye(3) / self.tau_rms**2
 
 
 @dataclass(frozen=True)
@@ -205,12 +225,12 @@ class KalmanNoise:
 
     def matrices(self, r_s, h):
         self.validate()
-        Rv = np.diag([self.gyro_std ** 2] * 3 + [self.theta_std ** 2] * 3 + [self.enc_std ** 2] * 3)
+        Rv = np.diag([self.gyro_std**2] * 3 + [self.theta_std**2] * 3 + [self.enc_std**2] * 3)
         G = np.zeros((12, 6))
-        G[0:2, 0:2] = np.eye(2) * h * r_s        # the sphere's angular-acceleration disturbance, on v (m/s)
+        G[0:2, 0:2] = np.eye(2) * h * r_s  # the sphere's angular-acceleration disturbance, on v (m/s)
         G[2, 2] = h
-        G[3:6, 3:6] = np.eye(3) * h              # body angular-acceleration disturbance
-        Qw = (self.accel_std ** 2) * (G @ G.T) + 1e-12 * np.eye(12)
+        G[3:6, 3:6] = np.eye(3) * h  # body angular-acceleration disturbance
+        Qw = (self.accel_std**2) * (G @ G.T) + 1e-12 * np.eye(12)
         return Qw, Rv
 
 
@@ -241,7 +261,7 @@ class LqrController:
         self._warn = warn or (lambda m: None)
         self.saturated, self.warned = False, False
         self.x_c = np.zeros(10)
-        self._previous = np.zeros(3)      # the torque computed at the last sample (delay = 1)
+        self._previous = np.zeros(3)  # the torque computed at the last sample (delay = 1)
 
     def update(self, R_b, omega_b, omega_s, p, v, p_ref=(0.0, 0.0), v_ref=(0.0, 0.0)):
         for name, value in (("R_b", R_b), ("omega_b", omega_b), ("p", p), ("v", v), ("p_ref", p_ref), ("v_ref", v_ref)):
@@ -257,8 +277,10 @@ class LqrController:
         if self.saturated:
             if not self.warned:
                 self.warned = True
-                self._warn(f"LQR torque {np.round(tau, 2).tolist()} N.m clipped at tau_sat = {self.tau_sat} N.m (warned once)")
+                self._warn(
+                    f"LQR torque {np.round(tau, 2).tolist()} N.m clipped at tau_sat = {self.tau_sat} N.m (warned once)"
+                )
             tau = np.clip(tau, -self.tau_sat, self.tau_sat)
-        if self.delay:                    # one sample of computation delay, as on the robot
+        if self.delay:  # one sample of computation delay, as on the robot
             tau, self._previous = self._previous, tau
         return tau

@@ -9,6 +9,7 @@ Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, 
   :math:`p = p_i + (p_j - p_i)\,\tfrac12\,(1 - \cos(\pi\tau/t_\delta))`, cycling through the
   vertices (after the last comes the first).
 """
+
 from __future__ import annotations
 
 import math
@@ -42,7 +43,9 @@ class Reference:
         n = values["n_vertices"]
         if not 2 <= n <= MAX_VERTICES:
             raise ValueError(f"parameter 'n_vertices' must be 2..{MAX_VERTICES}, got {n!r}")
-        vertices = tuple((float(values[f"vertices[{i},1]"]), float(values[f"vertices[{i},2]"])) for i in range(1, n + 1))
+        vertices = tuple(
+            (float(values[f"vertices[{i},1]"]), float(values[f"vertices[{i},2]"])) for i in range(1, n + 1)
+        )
         return replace(dataclass_from_values(cls, values), vertices=vertices)
 
     def validate(self):
@@ -64,8 +67,11 @@ class Reference:
         if self.kind == "circle":
             a, c = self.radius, self.rate
             s, co = math.sin(c * t), math.cos(c * t)
-            return ((self.center[0] + a * s, self.center[1] + a * co), (a * c * co, -a * c * s),
-                    (-a * c * c * s, -a * c * c * co))
+            return (
+                (self.center[0] + a * s, self.center[1] + a * co),
+                (a * c * co, -a * c * s),
+                (-a * c * c * s, -a * c * c * co),
+            )
         n = len(self.vertices)
         k = int(math.floor(t / self.t_delta))
         tau = t - k * self.t_delta
@@ -73,6 +79,8 @@ class Reference:
         w = math.pi / self.t_delta
         s, co = math.sin(w * tau), math.cos(w * tau)
         d = (pj[0] - pi_[0], pj[1] - pi_[1])
-        return ((pi_[0] + d[0] * 0.5 * (1 - co), pi_[1] + d[1] * 0.5 * (1 - co)),
-                (d[0] * 0.5 * w * s, d[1] * 0.5 * w * s),
-                (d[0] * 0.5 * w * w * co, d[1] * 0.5 * w * w * co))
+        return (
+            (pi_[0] + d[0] * 0.5 * (1 - co), pi_[1] + d[1] * 0.5 * (1 - co)),
+            (d[0] * 0.5 * w * s, d[1] * 0.5 * w * s),
+            (d[0] * 0.5 * w * w * co, d[1] * 0.5 * w * w * co),
+        )

@@ -5,6 +5,7 @@ writes all three, so that ``fmpy.validation.validate_fmu`` passes and importers 
 algebraic loops. Variables are declared from the library's dataclasses, whose field metadata
 carries unit and description, so the FMU never restates them.
 """
+
 from __future__ import annotations
 
 import copy
@@ -27,11 +28,23 @@ __all__ = ["Slave", "Fmi2Status"]
 
 # SI base-unit exponents of every unit the project uses (FMI 2.0 UnitDefinitions)
 _UNITS = {
-    "1": {}, "kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2}, "kg.m2": {"kg": 1, "m": 2}, "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1}, "J": {"kg": 1, "m": 2, "s": -2},
-    "1/s": {"s": -1}, "1/s2": {"s": -2}, "1/s3": {"s": -3}, "W": {"kg": 1, "m": 2, "s": -3},
+    "1": {},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "1/s3": {"s": -3},
+    "W": {"kg": 1, "m": 2, "s": -3},
 }
 
 
@@ -64,12 +77,16 @@ def check_shipped_packages(resources):
             if f.name not in known:
                 source = loaded / f.name
                 if not source.exists():
-                    raise ImportError(f"package '{pkg.name}' in use (from {loaded}) has no {f.name}, or its "
-                                      f"folder was removed: cannot check this FMU's copy in {pkg}")
+                    raise ImportError(
+                        f"package '{pkg.name}' in use (from {loaded}) has no {f.name}, or its "
+                        f"folder was removed: cannot check this FMU's copy in {pkg}"
+                    )
                 known[f.name] = _hash(source)
             if known[f.name] != _hash(f):
-                raise ImportError(f"package '{pkg.name}' shipped in {pkg} differs from the one already imported "
-                                  f"from {loaded} ({f.name}); rebuild the FMUs from one source tree")
+                raise ImportError(
+                    f"package '{pkg.name}' shipped in {pkg} differs from the one already imported "
+                    f"from {loaded} ({f.name}); rebuild the FMUs from one source tree"
+                )
 
 
 def _detached_copy(obj):
@@ -99,14 +116,14 @@ def _reason(e):
 def _state_problem(slave, state):
     """Why a decoded state cannot be this FMU's (a value of the wrong type, a parameter object
     that its own ``validate()`` refuses), or ''."""
-    for var, value in zip(slave.vars.values(), state["vals"]):
+    for var, value in zip(slave.vars.values(), state["vals"], strict=False):
         ok = isinstance(value, _VALUE_TYPES[type(var)]) and not (type(var) is Integer and isinstance(value, bool))
         if type(var) is Real and isinstance(value, int) and not isinstance(value, bool):
             ok = True
         if not ok:
             return f"the state's value of '{var.name}' is {value!r}, not a {type(var).__name__}"
     seen, todo = set(), [state["component"]]
-    while todo:                          # every parameter object in the component must validate
+    while todo:  # every parameter object in the component must validate
         obj = todo.pop()
         if id(obj) in seen or obj is None or isinstance(obj, (int, float, str, bytes)):
             continue
@@ -129,8 +146,9 @@ class Slave(Fmi2Slave):
 
     Subclasses implement :meth:`initialize` (build the library object from the parameters) and
     :meth:`step`. An exception from either (a ``ValueError`` or ``ArithmeticError`` with its
-    message, anything else as an internal error) is logged with fmi2Error status and raises the ``fmu_error`` flag (value reference 0), which the status shim
-    (``fmus/shim``) turns into the fmi2Error return value; outputs keep their last valid values.
+    message, anything else as an internal error) is logged with fmi2Error status and raises the
+    ``fmu_error`` flag (value reference 0), which the status shim (``fmus/shim``) turns into the
+    fmi2Error return value; outputs keep their last valid values.
     """
 
     #: sampled components (controllers, observers, sources) publish in doStep(t, h) the value for
@@ -144,18 +162,32 @@ class Slave(Fmi2Slave):
             check_shipped_packages(self.resources)
         #: the library object this FMU adapts; all of its run-time state lives there or in _vals
         self.component = None
-        self._vals = []          # values by value reference
+        self._vals = []  # values by value reference
         self._units = {}
         self._real_vrs = set()
         self._settable_real = set()
         self._real_outputs = []
         self._by_name = {}
         self._parameter_classes = []
-        self._add(Boolean, "fmu_error", False, Fmi2Causality.local, Fmi2Variability.discrete, None,
-                  "true once the FMU has reported fmi2Error (the reason is in its log)")
-        self._add(Real, "fmu_time", 0.0, Fmi2Causality.local, Fmi2Variability.continuous, "s",
-                  "communication time: the start time, then the end of the last step (value reference 1; the "
-                  "status shim checks a restored FMU state's time against it)")
+        self._add(
+            Boolean,
+            "fmu_error",
+            False,
+            Fmi2Causality.local,
+            Fmi2Variability.discrete,
+            None,
+            "true once the FMU has reported fmi2Error (the reason is in its log)",
+        )
+        self._add(
+            Real,
+            "fmu_time",
+            0.0,
+            Fmi2Causality.local,
+            Fmi2Variability.continuous,
+            "s",
+            "communication time: the start time, then the end of the last step (value reference 1; the "
+            "status shim checks a restored FMU state's time against it)",
+        )
         self.start_time = 0.0
 
     # --- life cycle ----------------------------------------------------------------------
@@ -174,7 +206,7 @@ class Slave(Fmi2Slave):
         try:
             self.initialize()
             self._check_outputs("exitInitializationMode")
-        except Exception as e:             # never to pythonfmu, which would make it fmi2Fatal
+        except Exception as e:  # never to pythonfmu, which would make it fmi2Fatal
             self.error(_reason(e))
 
     def do_step(self, current_time, step_size):
@@ -194,8 +226,10 @@ class Slave(Fmi2Slave):
         that overflows inside the library is an error there, never an fmi2OK with inf or NaN."""
         for vr in self._real_outputs:
             if not math.isfinite(self._vals[vr]):
-                raise ValueError(f"output '{self.vars[vr].name}' is {self._vals[vr]} after {call}: an input or "
-                                 "parameter is beyond what the model can represent")
+                raise ValueError(
+                    f"output '{self.vars[vr].name}' is {self._vals[vr]} after {call}: an input or "
+                    "parameter is beyond what the model can represent"
+                )
 
     def warning(self, message):
         """Log ``message`` with fmi2Warning status (the library objects' ``warn`` callback)."""
@@ -204,37 +238,46 @@ class Slave(Fmi2Slave):
     # --- FMU state: everything that changes during a run (variable values, the component with
     # its integrator state, held outputs, noise generator and one-time-warning flags) ---------
     def _get_fmu_state(self):
-        return {"identity": self.state_identity(), "vals": list(self._vals),
-                "component": _detached_copy(self.component)}
+        return {
+            "identity": self.state_identity(),
+            "vals": list(self._vals),
+            "component": _detached_copy(self.component),
+        }
 
     def _set_fmu_state(self, state):
         try:
             self._restore(state)
-        except Exception as e:                     # a state whose contents do not fit this FMU
+        except Exception as e:  # a state whose contents do not fit this FMU
             self.error(f"fmi2SetFMUstate: the state does not fit this FMU ({_reason(e)})")
 
     def _restore(self, state):
-        if "invalid" in state:                     # bytes that _fmu_state_from_bytes refused
+        if "invalid" in state:  # bytes that _fmu_state_from_bytes refused
             self.error(f"fmi2SetFMUstate: {state['invalid']}")
             return
         if state.get("identity") != self.state_identity():
-            self.error(f"fmi2SetFMUstate: the state belongs to another FMU ({state.get('identity')!r}, this FMU "
-                       f"is {self.state_identity()!r})")
+            self.error(
+                f"fmi2SetFMUstate: the state belongs to another FMU ({state.get('identity')!r}, this FMU "
+                f"is {self.state_identity()!r})"
+            )
             return
         if len(state.get("vals", ())) != len(self._vals):
-            self.error(f"fmi2SetFMUstate: the state holds {len(state.get('vals', ()))} variable values, "
-                       f"this FMU has {len(self._vals)}")
+            self.error(
+                f"fmi2SetFMUstate: the state holds {len(state.get('vals', ()))} variable values, "
+                f"this FMU has {len(self._vals)}"
+            )
             return
         problem = _state_problem(self, state)
         if problem:
             self.error(f"fmi2SetFMUstate: {problem}")
             return
         if None not in (self.component, state["component"]) and type(state["component"]) is not type(self.component):
-            self.error(f"fmi2SetFMUstate: the state holds a {type(state['component']).__name__}, this FMU a "
-                       f"{type(self.component).__name__}")
+            self.error(
+                f"fmi2SetFMUstate: the state holds a {type(state['component']).__name__}, this FMU a "
+                f"{type(self.component).__name__}"
+            )
             return
         self._vals[:] = state["vals"]
-        component = copy.deepcopy(state["component"])       # the stored state stays reusable
+        component = copy.deepcopy(state["component"])  # the stored state stays reusable
         if component is not None and hasattr(component, "_warn"):
             component._warn = self.warning
         self.component = component
@@ -244,6 +287,7 @@ class Slave(Fmi2Slave):
         core's version (also written to ``resources/fmi_variables.txt`` for the status shim, which
         checks serialised headers)."""
         from plant._core import lib
+
         layout = ";".join(f"{v.name}:{type(v).__name__}" for v in self.vars.values())
         return f"{type(self).__name__}/{hashlib.sha256(layout.encode()).hexdigest()[:16]}/core{lib.bb_version()}"
 
@@ -271,9 +315,15 @@ class Slave(Fmi2Slave):
         vr = len(self.vars)
         self._vals.append(start)
         settable = causality in (Fmi2Causality.parameter, Fmi2Causality.input)
-        var = cls(name, causality=causality, variability=variability, description=doc,
-                  initial=initial, getter=lambda: self._vals[vr],
-                  setter=(lambda v: self._vals.__setitem__(vr, v)) if settable else None)
+        var = cls(
+            name,
+            causality=causality,
+            variability=variability,
+            description=doc,
+            initial=initial,
+            getter=lambda: self._vals[vr],
+            setter=(lambda v: self._vals.__setitem__(vr, v)) if settable else None,
+        )
         self.register_variable(var, nested=False)
         if unit is not None:
             self._units[vr] = unit
@@ -291,34 +341,43 @@ class Slave(Fmi2Slave):
         if unit not in _UNITS:
             raise ValueError(f"unit '{unit}' of '{name}' has no UnitDefinition")
         if causality == Fmi2Causality.output:
-            return self._add(Real, name, float(start), causality,
-                             variability or Fmi2Variability.continuous, unit, doc, Fmi2Initial.calculated)
+            return self._add(
+                Real,
+                name,
+                float(start),
+                causality,
+                variability or Fmi2Variability.continuous,
+                unit,
+                doc,
+                Fmi2Initial.calculated,
+            )
         if causality == Fmi2Causality.calculatedParameter:
-            return self._add(Real, name, float(start), causality, Fmi2Variability.fixed, unit, doc,
-                             Fmi2Initial.calculated)
+            return self._add(
+                Real, name, float(start), causality, Fmi2Variability.fixed, unit, doc, Fmi2Initial.calculated
+            )
         if causality == Fmi2Causality.parameter:
-            return self._add(Real, name, float(start), causality, Fmi2Variability.fixed, unit, doc,
-                             Fmi2Initial.exact)
-        return self._add(Real, name, float(start), causality,
-                         variability or Fmi2Variability.continuous, unit, doc)
+            return self._add(Real, name, float(start), causality, Fmi2Variability.fixed, unit, doc, Fmi2Initial.exact)
+        return self._add(Real, name, float(start), causality, variability or Fmi2Variability.continuous, unit, doc)
 
     def boolean(self, name, causality, doc, start=False):
         """Declare a Boolean variable (output or parameter)."""
         if causality == Fmi2Causality.output:
-            return self._add(Boolean, name, bool(start), causality, Fmi2Variability.discrete, None,
-                             doc, Fmi2Initial.calculated)
-        return self._add(Boolean, name, bool(start), causality, Fmi2Variability.fixed, None, doc,
-                         Fmi2Initial.exact)
+            return self._add(
+                Boolean, name, bool(start), causality, Fmi2Variability.discrete, None, doc, Fmi2Initial.calculated
+            )
+        return self._add(Boolean, name, bool(start), causality, Fmi2Variability.fixed, None, doc, Fmi2Initial.exact)
 
     def integer(self, name, doc, start=0):
         """Declare an Integer parameter."""
-        return self._add(Integer, name, int(start), Fmi2Causality.parameter, Fmi2Variability.fixed,
-                         None, doc, Fmi2Initial.exact)
+        return self._add(
+            Integer, name, int(start), Fmi2Causality.parameter, Fmi2Variability.fixed, None, doc, Fmi2Initial.exact
+        )
 
     def string(self, name, doc, start=""):
         """Declare a String parameter."""
-        return self._add(String, name, str(start), Fmi2Causality.parameter, Fmi2Variability.fixed,
-                         None, doc, Fmi2Initial.exact)
+        return self._add(
+            String, name, str(start), Fmi2Causality.parameter, Fmi2Variability.fixed, None, doc, Fmi2Initial.exact
+        )
 
     def vector(self, name, n, causality, unit, doc, start=None):
         """Declare ``name[1]..name[n]`` Real variables; returns the first value reference."""
@@ -329,8 +388,10 @@ class Slave(Fmi2Slave):
     def signals(self, table, causality, prefix=""):
         """Declare Real variables from a ``(name, unit, doc)`` table; returns the first reference.
         Rotation-matrix signals start at the identity (a zero matrix is no attitude)."""
+
         def start(n):
             return 1.0 if n.startswith("R_") and n[4:-1].split(",")[0] == n[4:-1].split(",")[-1] else 0.0
+
         return [self.real(prefix + n, causality, u, d, start(n)) for n, u, d in table][0]
 
     def dataclass_parameters(self, instance, exclude=()):
@@ -364,13 +425,14 @@ class Slave(Fmi2Slave):
 
     def dataclass_value(self, cls):
         """The validated ``cls`` of the current parameter values (plant.params.parameters_from_values)."""
-        values = {v.name: self._vals[v.value_reference] for v in self.vars.values()
-                  if v.causality == Fmi2Causality.parameter}
+        values = {
+            v.name: self._vals[v.value_reference] for v in self.vars.values() if v.causality == Fmi2Causality.parameter
+        }
         return parameters_from_values(cls, values)
 
     def finite_inputs(self, first_vr, n):
         """The ``n`` Real values from ``first_vr`` on, or ``ValueError`` naming a non-finite one."""
-        values = self._vals[first_vr:first_vr + n]
+        values = self._vals[first_vr : first_vr + n]
         for i, v in enumerate(values):
             if not math.isfinite(v):
                 raise ValueError(f"input '{self.vars[first_vr + i].name}' is not finite: {v}")
@@ -378,7 +440,7 @@ class Slave(Fmi2Slave):
 
     def set_outputs(self, first_vr, values):
         """Write consecutive Real outputs starting at ``first_vr`` (one slice assignment)."""
-        self._vals[first_vr:first_vr + len(values)] = values
+        self._vals[first_vr : first_vr + len(values)] = values
 
     def get_real(self, vrs):
         if not self._real_vrs.issuperset(vrs):
@@ -392,12 +454,12 @@ class Slave(Fmi2Slave):
             bad = sorted(set(vrs) - self._settable_real)
             raise TypeError(f"value references {bad} are not settable Real variables")
         vals = self._vals
-        for i, v in zip(vrs, values):
+        for i, v in zip(vrs, values, strict=False):
             vals[i] = v
 
     # --- model description ---------------------------------------------------------------
-    def to_xml(self, model_options=dict()):
-        root = super().to_xml(model_options)
+    def to_xml(self, model_options=None):
+        root = super().to_xml(model_options or {})
         # units on variables, and their definitions
         variables = root.find("ModelVariables")
         used = set()
@@ -412,8 +474,12 @@ class Slave(Fmi2Slave):
         root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
         vendor = Element("VendorAnnotations")
         tool = SubElement(vendor, "Tool", name="ballbot-fmi")
-        SubElement(tool, "Component", outputs="sampled" if self.sampled else "continuous",
-                   parameters=" ".join(self._parameter_classes))
+        SubElement(
+            tool,
+            "Component",
+            outputs="sampled" if self.sampled else "continuous",
+            parameters=" ".join(self._parameter_classes),
+        )
         root.insert(list(root).index(root.find("ModelVariables")), vendor)
         # ModelStructure: no output depends directly on an input; initial values depend on
         # parameters only
@@ -422,8 +488,11 @@ class Slave(Fmi2Slave):
         var_list = list(self.vars.values())
         outputs = [i + 1 for i, v in enumerate(var_list) if v.causality == Fmi2Causality.output]
         params = " ".join(str(i + 1) for i, v in enumerate(var_list) if v.causality == Fmi2Causality.parameter)
-        initial = [i + 1 for i, v in enumerate(var_list)
-                   if v.causality in (Fmi2Causality.output, Fmi2Causality.calculatedParameter)]
+        initial = [
+            i + 1
+            for i, v in enumerate(var_list)
+            if v.causality in (Fmi2Causality.output, Fmi2Causality.calculatedParameter)
+        ]
         if outputs:
             node = SubElement(structure, "Outputs")
             for i in outputs:

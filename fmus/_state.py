@@ -8,6 +8,7 @@ already imported (the library objects and their parameter dataclasses), numpy ar
 numeric dtypes and ctypes structures of those packages. Anything else, a non-finite number, a
 size that does not match or another FMU's identity is a ``ValueError`` naming the problem.
 """
+
 from __future__ import annotations
 
 import base64
@@ -26,7 +27,7 @@ MAGIC = b"BBFMUPY"
 FORMAT_VERSION = 1
 #: packages whose classes a state may contain
 PACKAGES = ("plant", "controller", "observer", "fmus")
-_NUMERIC = set("biuf")          # numpy dtype kinds allowed in arrays
+_NUMERIC = set("biuf")  # numpy dtype kinds allowed in arrays
 
 
 def _class_name(cls):
@@ -70,9 +71,13 @@ def _encode(v):
             raise ValueError(f"the FMU state holds an array of dtype {v.dtype}")
         if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
             raise ValueError("the FMU state holds an array with non-finite values")
-        order = "F" if v.flags.f_contiguous and not v.flags.c_contiguous else "C"   # layout changes BLAS rounding
-        return {"a": v.dtype.str, "shape": list(v.shape), "order": order,
-                "b": base64.b64encode(v.tobytes(order=order)).decode()}
+        order = "F" if v.flags.f_contiguous and not v.flags.c_contiguous else "C"  # layout changes BLAS rounding
+        return {
+            "a": v.dtype.str,
+            "shape": list(v.shape),
+            "order": order,
+            "b": base64.b64encode(v.tobytes(order=order)).decode(),
+        }
     cls = type(v)
     if cls.__module__.split(".")[0] not in PACKAGES:
         raise ValueError(f"the FMU state cannot hold a {_class_name(cls)}")
@@ -82,8 +87,11 @@ def _encode(v):
         fields = {f.name: getattr(v, f.name) for f in dataclasses.fields(v)}
     else:
         getstate = getattr(cls, "__getstate__", None)
-        fields = v.__getstate__() if getstate is not None and getstate is not getattr(object, "__getstate__", None) \
+        fields = (
+            v.__getstate__()
+            if getstate is not None and getstate is not getattr(object, "__getstate__", None)
             else vars(v)
+        )
     return {"o": _class_name(cls), "v": {k: _encode(x) for k, x in fields.items()}}
 
 
@@ -126,7 +134,7 @@ def _decode(v):
         cls = _lookup(v["o"])
         fields = {k: _decode(x) for k, x in v["v"].items()}
         obj = cls.__new__(cls)
-        if hasattr(cls, "__setstate__") and getattr(cls, "__setstate__") is not getattr(object, "__setstate__", None):
+        if hasattr(cls, "__setstate__") and cls.__setstate__ is not getattr(object, "__setstate__", None):
             obj.__setstate__(fields)
         else:
             obj.__dict__.update(fields)
@@ -153,17 +161,18 @@ def from_bytes(data, identity=None):
     if data[:n] != MAGIC:
         raise ValueError("not a ballbot-fmi FMU state (wrong magic bytes)")
     if len(data) < n + 5 or data[n] != FORMAT_VERSION:
-        raise ValueError(f"FMU state format {data[n] if len(data) > n else '?'} is not this FMU's format "
-                         f"{FORMAT_VERSION}")
+        raise ValueError(
+            f"FMU state format {data[n] if len(data) > n else '?'} is not this FMU's format {FORMAT_VERSION}"
+        )
     (m,) = struct.unpack_from("<I", data, n + 1)
-    ident = data[n + 5:n + 5 + m].decode("utf-8", "replace")
+    ident = data[n + 5 : n + 5 + m].decode("utf-8", "replace")
     if identity is not None and ident != identity:
         raise ValueError(f"the FMU state belongs to another FMU ({ident!r}, this FMU is {identity!r})")
     off = n + 5 + m
     if len(data) < off + 8:
         raise ValueError("the FMU state is truncated")
     (size,) = struct.unpack_from("<Q", data, off)
-    body = data[off + 8:]
+    body = data[off + 8 :]
     if len(body) != size:
         raise ValueError(f"the FMU state's body has {len(body)} bytes, its header says {size}")
     try:

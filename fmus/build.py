@@ -5,6 +5,7 @@ here, FMI 3 in ``fmi3/``); the controllers, observers and sources are pythonfmu 
 the library packages they import, with the compiled model library of each platform they have a
 binary for (linux64: the one ``pip install`` built; win64: cross-compiled with zig).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,8 +42,23 @@ def compile_shim(out_dir):
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         raise RuntimeError("building the FMUs needs a C compiler (cc or gcc) for fmus/shim")
-    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-Wall", "-fvisibility=hidden", "-o", str(out),
-                    str(SHIM_SOURCE), "-ldl", "-lpthread", "-lm"], check=True)
+    subprocess.run(
+        [
+            cc,
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-Wall",
+            "-fvisibility=hidden",
+            "-o",
+            str(out),
+            str(SHIM_SOURCE),
+            "-ldl",
+            "-lpthread",
+            "-lm",
+        ],
+        check=True,
+    )
     return out
 
 
@@ -52,19 +68,28 @@ def variable_table(model_description, packages=()):
     resources) and per variable its value reference, type, causality, variability (one letter
     each) and name, from the model description's XML text."""
     root = ElementTree.fromstring(model_description)
-    letters = {"parameter": "p", "calculatedParameter": "c", "input": "i", "output": "o", "local": "l",
-               "independent": "l"}
+    letters = {
+        "parameter": "p",
+        "calculatedParameter": "c",
+        "input": "i",
+        "output": "o",
+        "local": "l",
+        "independent": "l",
+    }
     lines, layout = [f"guid {root.get('guid')}"], []
     for sv in root.find("ModelVariables"):
         typ = next(iter(sv)).tag
         layout.append(f"{sv.get('name')}:{typ}")
-        lines.append(f"var {sv.get('valueReference')} {typ[0]} {letters[sv.get('causality', 'local')]} "
-                     f"{sv.get('variability', 'continuous')[0]} {sv.get('name')}")
+        lines.append(
+            f"var {sv.get('valueReference')} {typ[0]} {letters[sv.get('causality', 'local')]} "
+            f"{sv.get('variability', 'continuous')[0]} {sv.get('name')}"
+        )
     from plant._core import lib
+
     digest = hashlib.sha256(";".join(layout).encode()).hexdigest()[:16]
     lines.insert(1, f"identity {root.get('modelName')}/{digest}/core{lib.bb_version()}")
     lines[2:2] = [f"package {p}" for p in packages]
-    lines.append(f"end {len(layout)} variables")            # the guard refuses a truncated table
+    lines.append(f"end {len(layout)} variables")  # the guard refuses a truncated table
     return "\n".join(lines) + "\n"
 
 
@@ -90,13 +115,19 @@ def install_shim(fmu, shim, packages=()):
 def compile_windows_model_library(out_dir):
     """The model library (setup.py's sources) as ``ballbot.dll`` for the win64 binary of the pythonfmu
     FMUs, cross-compiled with zig cc."""
-    from fmus.native.build import CORE, CORE_CFLAGS, compiler
+    from fmus.native.build import CORE_CFLAGS, compiler
+
     out = Path(out_dir) / "win64" / "ballbot.dll"
     out.parent.mkdir(parents=True, exist_ok=True)
-    kernels = [ROOT / d / "csrc" for d in ("plant", "controller", "observer")]      # as setup.py
+    kernels = [ROOT / d / "csrc" for d in ("plant", "controller", "observer")]  # as setup.py
     sources = sorted(str(p) for d in kernels for p in d.glob("*.c"))
-    subprocess.run(compiler("x86_64-windows-gnu") + ["-shared", *CORE_CFLAGS, *(f"-I{d}" for d in kernels), *sources,
-                   "-o", str(out)], check=True, capture_output=True, cwd=out.parent)
+    subprocess.run(
+        compiler("x86_64-windows-gnu")
+        + ["-shared", *CORE_CFLAGS, *(f"-I{d}" for d in kernels), *sources, "-o", str(out)],
+        check=True,
+        capture_output=True,
+        cwd=out.parent,
+    )
     return out
 
 
@@ -112,16 +143,23 @@ def build_fmu(script, packages, dest, shim=None, variable_step=True, windows_lib
     with tempfile.TemporaryDirectory() as tmp:
         shim = shim or compile_shim(tmp)
         files = [_stage(p, tmp, windows_lib) for p in packages] + [_requirements(packages, tmp)]
-        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=files,
-                                        canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-                                        canHandleVariableCommunicationStepSize=variable_step))
+        fmu = Path(
+            FmuBuilder.build_FMU(
+                script,
+                dest=dest,
+                project_files=files,
+                canGetAndSetFMUstate=True,
+                canSerializeFMUstate=True,
+                canHandleVariableCommunicationStepSize=variable_step,
+            )
+        )
         install_shim(fmu, shim, packages)
     return fmu
 
 
 def _requirements(packages, tmp):
     """resources/requirements.txt for ``pythonfmu deploy``: what the FMU's host Python needs."""
-    req = ["numpy>=1.26"] + (["scipy>=1.10"] if "controller" in packages else [])   # controller/linear.py
+    req = ["numpy>=1.26"] + (["scipy>=1.10"] if "controller" in packages else [])  # controller/linear.py
     path = Path(tmp) / "req" / "requirements.txt"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(req) + "\n")
@@ -136,11 +174,16 @@ def _stage(package, tmp, windows_lib=None):
     if staged.exists():
         return staged
     staged.mkdir(parents=True)
-    names = ("__init__.py", "_slave.py", "_state.py") if package == "fmus" else [p.name for p in (ROOT / package).glob("*.py")]
+    names = (
+        ("__init__.py", "_slave.py", "_state.py")
+        if package == "fmus"
+        else [p.name for p in (ROOT / package).glob("*.py")]
+    )
     for name in names:
         shutil.copy2(ROOT / package / name, staged / name)
     if package == "plant":
         from plant._core import library_path
+
         shutil.copy2(library_path(), staged / library_path().name)
         if windows_lib:
             shutil.copy2(windows_lib, staged / Path(windows_lib).name)
@@ -150,6 +193,7 @@ def _stage(package, tmp, windows_lib=None):
 def build_all(dest=ROOT / "build" / "fmus", names=None):
     """Build the FMUs named by script stem or model name (default all); returns the FMU paths."""
     from fmus.native.build import MODELS, build_native
+
     native = [n for n in MODELS if not names or n in names]
     out = build_native(dest, native) if native else []
     scripts = {s: v for s, v in FMUS.items() if not names or Path(s).stem in names}
@@ -157,8 +201,10 @@ def build_all(dest=ROOT / "build" / "fmus", names=None):
         with tempfile.TemporaryDirectory() as tmp:
             shim = compile_shim(tmp)
             dll = compile_windows_model_library(tmp)
-            out += [build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step, dll)
-                    for script, (packages, variable_step) in scripts.items()]
+            out += [
+                build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step, dll)
+                for script, (packages, variable_step) in scripts.items()
+            ]
     return out
 
 

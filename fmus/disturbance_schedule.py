@@ -1,4 +1,5 @@
 """Source FMU: a disturbance-torque schedule (step or pulse) for the plant's tau_dist input."""
+
 from pythonfmu import Fmi2Causality
 
 from fmus._slave import Slave

@@ -1,5 +1,6 @@
 """Controller FMU: geometric computed-torque / sliding-mode attitude control on SO(3) or S^2 with
 the shape-space position planner (adapter over controller.geometric.GeometricController)."""
+
 from pythonfmu import Fmi2Causality
 
 from controller.geometric import CONTROLLER_OUTPUTS, AttitudeGains, PlannerParams
@@ -12,9 +13,11 @@ IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.paramete
 #: plant parameters that are not part of the controller's model
 NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 INPUT_STATE = [s for s in STATE_SIGNALS if not s[0].startswith("b3")]
-REFERENCE = ([(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)]
-             + [(f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)]
-             + [(f"a_ref[{i}]", "m/s2", f"reference acceleration {i}") for i in (1, 2)])
+REFERENCE = (
+    [(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)]
+    + [(f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)]
+    + [(f"a_ref[{i}]", "m/s2", f"reference acceleration {i}") for i in (1, 2)]
+)
 
 
 class GeometricController(Slave):
@@ -29,8 +32,12 @@ class GeometricController(Slave):
         self.dataclass_parameters(PlannerParams())
         self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
         self.boolean("use_friction", PAR, "include the model's friction in f2 (known friction)")
-        self._max = self.real("omega_s_dot_max", Fmi2Causality.calculatedParameter, "rad/s2",
-                              "maximum sphere acceleration |f(b3_max)| at max_tilt (5-76)")
+        self._max = self.real(
+            "omega_s_dot_max",
+            Fmi2Causality.calculatedParameter,
+            "rad/s2",
+            "maximum sphere acceleration |f(b3_max)| at max_tilt (5-76)",
+        )
         self._x = self.signals(INPUT_STATE, IN)
         self._r = self.signals(REFERENCE, IN)
         self._y = self.signals(CONTROLLER_OUTPUTS, OUT)
@@ -38,16 +45,21 @@ class GeometricController(Slave):
         self._dom = self.boolean("out_of_domain", OUT, "b3z <= 0 or g2 singular this sample (Lemma 1)")
 
     def initialize(self):
-        self.component = Law(self.dataclass_value(AttitudeGains), self.dataclass_value(PlannerParams),
-                       self.dataclass_value(BallbotParams), bool(self.value("use_friction")),
-                       warn=self.warning)
+        self.component = Law(
+            self.dataclass_value(AttitudeGains),
+            self.dataclass_value(PlannerParams),
+            self.dataclass_value(BallbotParams),
+            bool(self.value("use_friction")),
+            warn=self.warning,
+        )
         self._vals[self._max] = self.component.omega_s_dot_max
         self.set_outputs(self._y, self.component.y.tolist())
 
     def step(self, current_time, step_size):
-        v, x, r = self._vals, self._x, self._r          # the law checks its inputs (ValueError)
-        x, r = v[x:x + 19], v[r:r + 6]
-        self.component.update([x[0:3], x[3:6], x[6:9]], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4],
-                              r[4:6], step_size)
+        v, x, r = self._vals, self._x, self._r  # the law checks its inputs (ValueError)
+        x, r = v[x : x + 19], v[r : r + 6]
+        self.component.update(
+            [x[0:3], x[3:6], x[6:9]], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4], r[4:6], step_size
+        )
         self.set_outputs(self._y, self.component.y.tolist())
         self._vals[self._sat], self._vals[self._dom] = self.component.saturated, self.component.out_of_domain

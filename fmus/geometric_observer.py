@@ -1,4 +1,5 @@
 """Observer FMU: the geometric observers of chapter 6 (adapter over observer.geometric)."""
+
 from pythonfmu import Fmi2Causality
 
 from fmus._slave import Slave
@@ -9,8 +10,9 @@ from plant.system import DEFAULT_H_INT, OUTPUTS, STATE_SIGNALS
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 SENSORS = [o for o in OUTPUTS if o[0].split("[")[0] in ("gyro", "acc", "mag", "enc")]
-TORQUES = ([(f"tau[{i}]", "N.m", f"applied motor torque {i} (held since the last sample)") for i in (1, 2, 3)]
-           + [(f"tau_dist[{i}]", "N.m", f"known torque on the body, inertial, component {i}") for i in (1, 2, 3)])
+TORQUES = [(f"tau[{i}]", "N.m", f"applied motor torque {i} (held since the last sample)") for i in (1, 2, 3)] + [
+    (f"tau_dist[{i}]", "N.m", f"known torque on the body, inertial, component {i}") for i in (1, 2, 3)
+]
 NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 
 
@@ -33,9 +35,13 @@ class GeometricObserver(Slave):
         self._fb = self.boolean("attitude_fallback", OUT, "acc/mag unusable this sample: last good attitude kept")
 
     def initialize(self):
-        self.component = Observer(self.dataclass_value(ObserverGains), self.dataclass_value(BallbotParams),
-                                 bool(self.value("use_friction")), float(self.value("h_int")),
-                                 warn=self.warning)
+        self.component = Observer(
+            self.dataclass_value(ObserverGains),
+            self.dataclass_value(BallbotParams),
+            bool(self.value("use_friction")),
+            float(self.value("h_int")),
+            warn=self.warning,
+        )
         self._publish()
 
     def step(self, current_time, step_size):

@@ -1,9 +1,10 @@
 """Observer FMU: the steady-state Kalman filter of chapter 7 (adapter over observer.kalman)."""
+
 from pythonfmu import Fmi2Causality
 
 from controller.linear import KalmanNoise, LinearDesign, LqrWeights
-from observer.kalman import KalmanObserver as Filter
 from fmus._slave import Slave
+from observer.kalman import KalmanObserver as Filter
 from plant import BallbotParams
 from plant.system import OUTPUTS, STATE_SIGNALS
 
@@ -25,18 +26,23 @@ class KalmanObserver(Slave):
         self.real("period", PAR, "s", "sampling period of the design (the scenario's period for this FMU)", 0.005)
         self.vector("acc_cal", 3, PAR, "1", "accelerometer reading at R_b = I (calibration)", (0.0, 0.0, 1.0))
         self.vector("mag_cal", 3, PAR, "1", "magnetometer reading at R_b = I (calibration)", (0.39, 0.0, -0.92))
-        self.boolean("bias_from_first_sample", PAR, "subtract the first gyroscope sample as its bias (the robot's calibration)")
+        self.boolean(
+            "bias_from_first_sample", PAR, "subtract the first gyroscope sample as its bias (the robot's calibration)"
+        )
         self._s = self.signals(SENSORS, IN)
         self._u = self.vector("tau", 3, IN, "N.m", "applied motor torque (held since the last sample)")
         self._x = self.signals(STATE_SIGNALS, OUT)
         self._fb = self.boolean("attitude_fallback", OUT, "acc/mag unusable this sample: last good attitude kept")
 
     def initialize(self):
-        design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")), LqrWeights(),
-                              self.dataclass_value(KalmanNoise))
-        cal = lambda n: [float(self.value(f"{n}[{i}]")) for i in (1, 2, 3)]
-        self.component = Filter(design, cal("acc_cal"), cal("mag_cal"), bool(self.value("bias_from_first_sample")),
-                             warn=self.warning)
+        design = LinearDesign(
+            self.dataclass_value(BallbotParams),
+            float(self.value("period")),
+            LqrWeights(),
+            self.dataclass_value(KalmanNoise),
+        )
+        acc_cal, mag_cal = ([float(self.value(f"{n}[{i}]")) for i in (1, 2, 3)] for n in ("acc_cal", "mag_cal"))
+        self.component = Filter(design, acc_cal, mag_cal, bool(self.value("bias_from_first_sample")), warn=self.warning)
         self.set_outputs(self._x, self.component.state_outputs().tolist())
 
     def step(self, current_time, step_size):

@@ -1,7 +1,9 @@
 """Controller FMU: the discrete LQR of chapter 7 (adapter over controller.linear.LqrController)."""
+
 from pythonfmu import Fmi2Causality
 
-from controller.linear import KalmanNoise, LinearDesign, LqrController as Law, LqrOutput, LqrWeights
+from controller.linear import KalmanNoise, LinearDesign, LqrOutput, LqrWeights
+from controller.linear import LqrController as Law
 from fmus._slave import Slave
 from plant import BallbotParams
 from plant.system import STATE_SIGNALS
@@ -9,8 +11,9 @@ from plant.system import STATE_SIGNALS
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 INPUT_STATE = [s for s in STATE_SIGNALS if not s[0].startswith("b3")]
-REFERENCE = ([(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)]
-             + [(f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)])
+REFERENCE = [(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)] + [
+    (f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)
+]
 
 
 class LqrController(Slave):
@@ -31,13 +34,19 @@ class LqrController(Slave):
         self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
 
     def initialize(self):
-        design = LinearDesign(self.dataclass_value(BallbotParams), float(self.value("period")),
-                              self.dataclass_value(LqrWeights), KalmanNoise())
+        design = LinearDesign(
+            self.dataclass_value(BallbotParams),
+            float(self.value("period")),
+            self.dataclass_value(LqrWeights),
+            KalmanNoise(),
+        )
         self.component = Law(design, self.dataclass_value(LqrOutput), warn=self.warning)
 
     def step(self, current_time, step_size):
         if abs(step_size - self.component.design.h) > 1e-9:
-            raise ValueError(f"the LQR was designed for a period of {self.component.design.h} s but is stepped with {step_size} s")
+            raise ValueError(
+                f"the LQR was designed for a period of {self.component.design.h} s but is stepped with {step_size} s"
+            )
         x, r = self.finite_inputs(self._x, 19), self.finite_inputs(self._r, 4)
         tau = self.component.update(x[0:9], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4])
         self.set_outputs(self._y, tau.tolist())

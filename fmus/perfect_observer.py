@@ -1,4 +1,5 @@
 """Observer FMU: the perfect-state observer, a sampled pass-through of the plant's true state."""
+
 from pythonfmu import Fmi2Causality
 
 from fmus._slave import Slave

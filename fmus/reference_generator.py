@@ -1,4 +1,5 @@
 """Source FMU: position reference (set point, circle (5-78), sinusoidal segments) for the planner."""
+
 from pythonfmu import Fmi2Causality
 
 from controller.reference import MAX_VERTICES, Reference
@@ -16,7 +17,7 @@ class ReferenceGenerator(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         default = Reference()
-        self.dataclass_parameters(default, exclude=("vertices",))      # vertices: Reference.from_parameters
+        self.dataclass_parameters(default, exclude=("vertices",))  # vertices: Reference.from_parameters
         self.integer("n_vertices", f"number of vertices used (2..{MAX_VERTICES})", len(default.vertices))
         for i in range(MAX_VERTICES):
             xy = default.vertices[i] if i < len(default.vertices) else (0.0, 0.0)

@@ -1,5 +1,6 @@
 """ctypes binding of the geometric observer kernels (``observer/csrc``), compiled into the model
 library of :mod:`plant._core` by ``pip install``; the maths and its thesis references are in C."""
+
 from __future__ import annotations
 
 import ctypes
@@ -15,9 +16,17 @@ OBS_DIAG = 11
 class CObserverParams(ctypes.Structure):
     """``bb_observer_params`` of ``geometric_observer.h``."""
 
-    _fields_ = [("kind", c_int32), ("form", c_int32), ("alpha", c_double), ("L1", c_double * 3),
-                ("L2", c_double * 3), ("L3", c_double * 3), ("L4", c_double * 3), ("C", c_double * 9),
-                ("C_inv", c_double * 9)]
+    _fields_ = [
+        ("kind", c_int32),
+        ("form", c_int32),
+        ("alpha", c_double),
+        ("L1", c_double * 3),
+        ("L2", c_double * 3),
+        ("L3", c_double * 3),
+        ("L4", c_double * 3),
+        ("C", c_double * 9),
+        ("C_inv", c_double * 9),
+    ]
 
 
 P = c_void_p

@@ -3,12 +3,14 @@ r"""Attitude from the accelerometer and magnetometer (section 6-1-4), with the e
 The readings are body-frame vectors, so the triad
 
 .. math:: a_1 = \frac{v_a}{\|v_a\|}, \quad a_2 = \frac{v_a\times v_m}{\|v_a\times v_m\|}, \quad
-          a_3 = \frac{a_1\times a_2}{\|a_1\times a_2\|}, \qquad M(t) = [a_1\ a_2\ a_3] \quad (6\text{-}12)\text{-}(6\text{-}15)
+          a_3 = \frac{a_1\times a_2}{\|a_1\times a_2\|}, \qquad M(t) = [a_1\ a_2\ a_3]
+          \quad (6\text{-}12)\text{-}(6\text{-}15)
 
 equals :math:`R_b(t)^T M_0` for the inertial triad :math:`M_0`. With the one-time calibration
 :math:`M(0)` taken at :math:`R_b = I`, the measured attitude is :math:`R_y = M(0)\,M(t)^T`, and
 the measured inertial body rate is :math:`\omega_y = R_y\,\text{gyro}` (6-17).
 """
+
 import numpy as np
 
 from plant._core import as_c
@@ -19,7 +21,6 @@ __all__ = ["triad", "measured_attitude", "PARALLEL_TOL"]
 
 #: readings whose normalised cross product is shorter than this are treated as parallel (C kernel)
 PARALLEL_TOL = 1e-6
-
 
 
 def triad(v_a, v_m):

@@ -30,6 +30,7 @@ the 3D pendulum (the body on a held ball): the body equations above without the 
 
 Position and ball velocity are dead-reckoned from :math:`\hat\omega_s` (not observable).
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -71,7 +72,9 @@ class ObserverGains:
     acc_cal: tuple = _f((0.0, 0.0, 1.0), "1", "accelerometer reading at R_b = I (calibration, 6-16)")
     mag_cal: tuple = _f((0.39, 0.0, -0.92), "1", "magnetometer reading at R_b = I (calibration, 6-16)")
     theta_hat0: tuple = _f((0.0, 0.0, 0.0), "rad", "initial estimate R_hat(0) = Rz Ry Rx (default I)")
-    init_from_measurement: bool = _f(False, "-", "start from the first sample: R_hat = R_y, omega_hat_b = omega_y, phi_hat = phi_y")
+    init_from_measurement: bool = _f(
+        False, "-", "start from the first sample: R_hat = R_y, omega_hat_b = omega_y, phi_hat = phi_y"
+    )
 
     def validate(self):
         _one_of(self, "kind", KINDS)
@@ -86,10 +89,16 @@ class ObserverGains:
 #: diagnostics after the standard state outputs: (name, unit, doc)
 OBSERVER_DIAGNOSTICS = (
     [(f"e_R[{i}]", "1", f"attitude error e_R of R_y^T R_hat, component {i}") for i in (1, 2, 3)]
-    + [(f"e_omega_b[{i}]", "rad/s", f"body-rate error omega_hat - omega_y (inertial), component {i}") for i in (1, 2, 3)]
+    + [
+        (f"e_omega_b[{i}]", "rad/s", f"body-rate error omega_hat - omega_y (inertial), component {i}")
+        for i in (1, 2, 3)
+    ]
     + [(f"e_phi[{i}]", "rad", f"encoder error phi_hat - phi_y, wheel {i}") for i in (1, 2, 3)]
-    + [("V", "1/s2", "measurable Lyapunov value alpha phi(R_e) + |e_omega_b|^2/2 [+ |e_phi|^2/2] (6-19, 6-34)"),
-       ("att_angle", "rad", "rotation angle between R_hat and the measured R_y")])
+    + [
+        ("V", "1/s2", "measurable Lyapunov value alpha phi(R_e) + |e_omega_b|^2/2 [+ |e_phi|^2/2] (6-19, 6-34)"),
+        ("att_angle", "rad", "rotation angle between R_hat and the measured R_y"),
+    ]
+)
 
 
 class GeometricObserver:
@@ -106,8 +115,9 @@ class GeometricObserver:
         Internal step of the prediction (as the plant's ``h_int``).
     """
 
-    def __init__(self, gains=ObserverGains(), model=BallbotParams(), use_friction=False,
-                 h_int=DEFAULT_H_INT, warn=None):
+    def __init__(
+        self, gains=ObserverGains(), model=BallbotParams(), use_friction=False, h_int=DEFAULT_H_INT, warn=None
+    ):
         self.gains = gains.validate()
         if not (math.isfinite(h_int) and h_int > 0):
             raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
@@ -118,19 +128,27 @@ class GeometricObserver:
         self.h_int = float(h_int)
         self._warn = warn or logging.getLogger("ballbot.observer").warning
         p = self.model.params
-        self.C = (p.r_s / p.r_w) * self.model.W.T                  # encoder map, errata to (6-9)
+        self.C = (p.r_s / p.r_w) * self.model.W.T  # encoder map, errata to (6-9)
         self.C_inv = np.linalg.inv(self.C)
         self.M0 = triad(np.asarray(gains.acc_cal, float), np.asarray(gains.mag_cal, float))[0]
         g = self.gains
-        self._c = CObserverParams(kind=KINDS.index(g.kind), form=FORMS.index(g.form), alpha=g.alpha_obs,
-                                  L1=tuple(g.L1), L2=tuple(g.L2), L3=tuple(g.L3), L4=tuple(g.L4),
-                                  C=tuple(self.C.ravel()), C_inv=tuple(self.C_inv.ravel()))
+        self._c = CObserverParams(
+            kind=KINDS.index(g.kind),
+            form=FORMS.index(g.form),
+            alpha=g.alpha_obs,
+            L1=tuple(g.L1),
+            L2=tuple(g.L2),
+            L3=tuple(g.L3),
+            L4=tuple(g.L4),
+            C=tuple(self.C.ravel()),
+            C_inv=tuple(self.C_inv.ravel()),
+        )
         self.reset()
 
     def reset(self):
         x = np.zeros(dyn.X_PHI + 3)
-        x[dyn.X_RS:dyn.X_RS + 9] = np.eye(3).ravel()
-        x[dyn.X_RB:dyn.X_RB + 9] = rot_from_theta(np.asarray(self.gains.theta_hat0, float)).ravel()
+        x[dyn.X_RS : dyn.X_RS + 9] = np.eye(3).ravel()
+        x[dyn.X_RB : dyn.X_RB + 9] = rot_from_theta(np.asarray(self.gains.theta_hat0, float)).ravel()
         self.x = x
         self.R_y = np.eye(3)
         self.started = False
@@ -141,27 +159,38 @@ class GeometricObserver:
 
     @property
     def R_hat(self):
-        return self.x[dyn.X_RB:dyn.X_RB + 9].reshape(3, 3)
+        return self.x[dyn.X_RB : dyn.X_RB + 9].reshape(3, 3)
 
     def state_outputs(self):
         """The standard state signals of the estimate: R_b, omega_b, omega_s, p, v, b3."""
         x, rs = self.x, self.model.params.r_s
-        ws = x[dyn.X_WS:dyn.X_WS + 3]
-        return np.concatenate((x[dyn.X_RB:dyn.X_RB + 9], x[dyn.X_WB:dyn.X_WB + 3], ws, x[dyn.X_P:dyn.X_P + 2],
-                               [rs * ws[1], -rs * ws[0]], x[[dyn.X_RB + 2, dyn.X_RB + 5, dyn.X_RB + 8]]))
+        ws = x[dyn.X_WS : dyn.X_WS + 3]
+        return np.concatenate(
+            (
+                x[dyn.X_RB : dyn.X_RB + 9],
+                x[dyn.X_WB : dyn.X_WB + 3],
+                ws,
+                x[dyn.X_P : dyn.X_P + 2],
+                [rs * ws[1], -rs * ws[0]],
+                x[[dyn.X_RB + 2, dyn.X_RB + 5, dyn.X_RB + 8]],
+            )
+        )
 
     def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3):
         """One sample: predict over the last period with the held ``tau``, then correct."""
         tau = np.asarray(tau, dtype=float)
         tau_dist = np.asarray(tau_dist, dtype=float)
-        if self.started:                                                  # prediction
+        if self.started:  # prediction
             status = self.model.advance(self.x, tau, tau_dist, h, self.h_int, MAX_SUBSTEPS)
             if status & (dyn.ST_TAU_NONFINITE | dyn.ST_DIST_NONFINITE):
-                raise ValueError(f"the observer's torque input is not finite: tau = {tau.tolist()}, "
-                                 f"tau_dist = {tau_dist.tolist()}")
+                raise ValueError(
+                    f"the observer's torque input is not finite: tau = {tau.tolist()}, tau_dist = {tau_dist.tolist()}"
+                )
             if status & dyn.ST_TOO_MANY_SUBSTEPS:
-                raise ValueError(f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
-                                 f"internal steps for the period of {h:g} s")
+                raise ValueError(
+                    f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
+                    f"internal steps for the period of {h:g} s"
+                )
             if status & dyn.ST_STATE_NONFINITE:
                 raise FloatingPointError("the observer's prediction became non-finite")
         self.started = True
@@ -173,18 +202,26 @@ class GeometricObserver:
             self.R_y = R_y
             if first and self.gains.init_from_measurement:
                 x = self.x
-                x[dyn.X_RB:dyn.X_RB + 9] = R_y.ravel()
-                x[dyn.X_WB:dyn.X_WB + 3] = R_y @ np.asarray(gyro, float)
+                x[dyn.X_RB : dyn.X_RB + 9] = R_y.ravel()
+                x[dyn.X_WB : dyn.X_WB + 3] = R_y @ np.asarray(gyro, float)
                 if self.gains.kind == "ballbot":
-                    x[dyn.X_PHI:dyn.X_PHI + 3] = enc
+                    x[dyn.X_PHI : dyn.X_PHI + 3] = enc
         elif "fallback" not in self.warned:
             self.warned.add("fallback")
-            self._warn("accelerometer and magnetometer readings are zero or parallel: keeping the last "
-                       "good attitude (flag attitude_fallback)")
+            self._warn(
+                "accelerometer and magnetometer readings are zero or parallel: keeping the last "
+                "good attitude (flag attitude_fallback)"
+            )
         self._correct(np.asarray(gyro, float), np.asarray(enc, float), h)
 
     def _correct(self, gyro, enc, h):
         """The correction over one period (observer/csrc, docstring of this module)."""
-        lib.bb_observer_correct(ctypes.byref(self._c), self.x.ctypes, self.R_y.ctypes, as_c(gyro).ctypes,
-                                as_c(enc).ctypes, float(h), self.diag.ctypes)
-
+        lib.bb_observer_correct(
+            ctypes.byref(self._c),
+            self.x.ctypes,
+            self.R_y.ctypes,
+            as_c(gyro).ctypes,
+            as_c(enc).ctypes,
+            float(h),
+            self.diag.ctypes,
+        )

@@ -1,5 +1,6 @@
 """The steady-state Kalman filter of chapter 7 (7-2-3, 7-2-5) on the linear design of
 :mod:`controller.linear`."""
+
 import math
 
 import numpy as np
@@ -21,8 +22,14 @@ class KalmanObserver:
     is integrated from the estimated velocity (7-23); it is not observable.
     """
 
-    def __init__(self, design: LinearDesign, acc_cal=(0.0, 0.0, 1.0), mag_cal=(0.39, 0.0, -0.92),
-                 bias_from_first_sample=False, warn=None):
+    def __init__(
+        self,
+        design: LinearDesign,
+        acc_cal=(0.0, 0.0, 1.0),
+        mag_cal=(0.39, 0.0, -0.92),
+        bias_from_first_sample=False,
+        warn=None,
+    ):
         M0, ok = triad(np.asarray(acc_cal, float), np.asarray(mag_cal, float))
         if not ok:
             raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
@@ -59,15 +66,15 @@ class KalmanObserver:
         if self.bias_from_first_sample and not self.started:
             self.gyro_bias = gyro.copy()
         y = np.concatenate((gyro - self.gyro_bias, euler_from_rotation(self.R_y), enc))
-        y[5] = self.x[8] + math.remainder(y[5] - self.x[8], 2 * math.pi)    # heading: no 2 pi jumps
+        y[5] = self.x[8] + math.remainder(y[5] - self.x[8], 2 * math.pi)  # heading: no 2 pi jumps
         self.x = self.x + d.M @ (y - d.C_o @ self.x)
         if self.started:
-            self.p = self.p + h * self.x[0:2]                                   # (7-23)
+            self.p = self.p + h * self.x[0:2]  # (7-23)
         self.started = True
 
     def state_outputs(self):
         """Standard state signals from the estimate: R_b, omega_b, omega_s, p, v, b3."""
         x, rs = self.x, self.design.params.r_s
         R = rot_from_theta(x[6:9].copy())
-        ws = np.array([-x[1] / rs, x[0] / rs, x[2]])                            # (7-15)
+        ws = np.array([-x[1] / rs, x[0] / rs, x[2]])  # (7-15)
         return np.concatenate((R.ravel(), x[3:6], ws, self.p, x[0:2], R[:, 2]))

@@ -6,18 +6,38 @@ native plant FMUs are built from the same sources. Arrays are float64, C-contigu
 (a rotation matrix is 9 numbers, ``R[3*i + j]``). Functions here are thin: they allocate the
 result arrays and pass pointers; the maths and its thesis references live in the C files.
 """
+
 from __future__ import annotations
 
 import ctypes
 import sys
-from ctypes import POINTER, c_char_p, c_double, c_int, c_int32, c_long, c_size_t, c_uint64, c_void_p
+from ctypes import c_char_p, c_double, c_int, c_int32, c_long, c_size_t, c_uint64, c_void_p
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["lib", "CModel", "CSensors", "CRng", "MAX_WHEELS", "X_RS", "X_RB", "X_P", "X_WS", "X_WB", "X_PHI",
-           "ST_TAU_NONFINITE", "ST_DIST_NONFINITE", "ST_STATE_NONFINITE", "ST_SATURATED", "ST_TOO_MANY_SUBSTEPS",
-           "library_path", "check", "model_struct", "as_c"]
+__all__ = [
+    "lib",
+    "CModel",
+    "CSensors",
+    "CRng",
+    "MAX_WHEELS",
+    "X_RS",
+    "X_RB",
+    "X_P",
+    "X_WS",
+    "X_WB",
+    "X_PHI",
+    "ST_TAU_NONFINITE",
+    "ST_DIST_NONFINITE",
+    "ST_STATE_NONFINITE",
+    "ST_SATURATED",
+    "ST_TOO_MANY_SUBSTEPS",
+    "library_path",
+    "check",
+    "model_struct",
+    "as_c",
+]
 
 MAX_WHEELS = 8
 X_RS, X_RB, X_P, X_WS, X_WB, X_PHI = 0, 9, 18, 20, 23, 26
@@ -28,18 +48,39 @@ _D3 = c_double * 3
 class CModel(ctypes.Structure):
     """``bb_model`` of ``ballbot.h``: physical parameters and the wheel map W (3 x n, row-major)."""
 
-    _fields_ = [("m_s", c_double), ("m_b", c_double), ("j_s", c_double), ("j_b", _D3), ("l", c_double),
-                ("r_s", c_double), ("r_w", c_double), ("g", c_double), ("D_c1", _D3), ("D_v1", _D3),
-                ("D_c2", _D3), ("D_v2", _D3), ("coulomb_width", c_double), ("ripple_amplitude", c_double),
-                ("ripple_switches", c_double), ("tau_max", c_double), ("fixed_ball", c_int32),
-                ("n_wheels", c_int32), ("W", c_double * (3 * MAX_WHEELS))]
+    _fields_ = [
+        ("m_s", c_double),
+        ("m_b", c_double),
+        ("j_s", c_double),
+        ("j_b", _D3),
+        ("l", c_double),
+        ("r_s", c_double),
+        ("r_w", c_double),
+        ("g", c_double),
+        ("D_c1", _D3),
+        ("D_v1", _D3),
+        ("D_c2", _D3),
+        ("D_v2", _D3),
+        ("coulomb_width", c_double),
+        ("ripple_amplitude", c_double),
+        ("ripple_switches", c_double),
+        ("tau_max", c_double),
+        ("fixed_ball", c_int32),
+        ("n_wheels", c_int32),
+        ("W", c_double * (3 * MAX_WHEELS)),
+    ]
 
 
 class CSensors(ctypes.Structure):
     """``bb_sensors``: biases, noise standard deviations, encoder resolution, field direction."""
 
-    _fields_ = [("bias", c_double * (9 + MAX_WHEELS)), ("sigma", c_double * 4), ("enc_quantum", c_double),
-                ("m_hat", _D3), ("noisy", c_int32)]
+    _fields_ = [
+        ("bias", c_double * (9 + MAX_WHEELS)),
+        ("sigma", c_double * 4),
+        ("enc_quantum", c_double),
+        ("m_hat", _D3),
+        ("noisy", c_int32),
+    ]
 
 
 class CRng(ctypes.Structure):
@@ -57,29 +98,39 @@ def library_path() -> Path:
 def _load():
     path = library_path()
     if not path.exists():
-        raise ImportError(f"the compiled model library {path} is missing: install the project with "
-                          f"'pip install -e .' (it compiles plant/csrc with the C compiler)")
+        raise ImportError(
+            f"the compiled model library {path} is missing: install the project with "
+            f"'pip install -e .' (it compiles plant/csrc with the C compiler)"
+        )
     lib = ctypes.CDLL(str(path))
     P = c_void_p
     sigs = {
-        "bb_version": (c_int, []), "bb_model_size": (c_size_t, []),
+        "bb_version": (c_int, []),
+        "bb_model_size": (c_size_t, []),
         "bb_model_check": (c_int, [P, c_char_p, c_size_t]),
         "bb_omni_layout": (c_int, [c_double, P, P, c_char_p, c_size_t]),
         "bb_wheel_matrix": (c_int, [P, P, c_int, P, c_char_p, c_size_t]),
-        "bb_exp_so3": (None, [P, P]), "bb_dexpinv_so3": (None, [P, P, P]), "bb_rot_from_theta": (None, [P, P]),
+        "bb_exp_so3": (None, [P, P]),
+        "bb_dexpinv_so3": (None, [P, P, P]),
+        "bb_rot_from_theta": (None, [P, P]),
         "bb_solve3": (c_int, [P, P, P]),
-        "bb_mass_blocks": (None, [P, P, P, P, P, P]), "bb_bias": (None, [P, P, P, P, P, P]),
-        "bb_gravity_body": (None, [P, P, P]), "bb_friction": (None, [P, P, P, P, P]),
-        "bb_input_matrix": (None, [P, P, P]), "bb_static_acceleration": (None, [P, P, P]),
+        "bb_mass_blocks": (None, [P, P, P, P, P, P]),
+        "bb_bias": (None, [P, P, P, P, P, P]),
+        "bb_gravity_body": (None, [P, P, P]),
+        "bb_friction": (None, [P, P, P, P, P]),
+        "bb_input_matrix": (None, [P, P, P]),
+        "bb_static_acceleration": (None, [P, P, P]),
         "bb_invert_static_relation": (None, [P, P, c_int, P]),
         "bb_accelerations": (None, [P, P, P, P, P, P, P, P, P]),
         "bb_pendulum_acceleration": (None, [P, P, P, P, P]),
         "bb_partition": (None, [P, P, P, P, c_int, P, P, P, P]),
-        "bb_encoder_rates": (None, [P, P, P, P, P]), "bb_energy": (c_double, [P, P, P, P]),
+        "bb_encoder_rates": (None, [P, P, P, P, P]),
+        "bb_energy": (c_double, [P, P, P, P]),
         "bb_rkmk4_step": (None, [P, P, P, P, c_double, P]),
         "bb_advance": (c_int, [P, P, P, P, c_double, c_double, c_long]),
         "bb_initial_state": (None, [P, P, P, P, P, P]),
-        "bb_rng_seed": (None, [P, c_uint64]), "bb_rng_normal": (c_double, [P]),
+        "bb_rng_seed": (None, [P, c_uint64]),
+        "bb_rng_normal": (c_double, [P]),
         "bb_sensors_check": (c_int, [c_int, P, P, c_double, P, c_char_p, c_size_t]),
         "bb_sensors_init": (None, [P, c_int, P, P, c_double, P]),
         "bb_sensor_readings": (None, [P, c_int, P, P, P, P, P, P, P, P]),
@@ -89,8 +140,10 @@ def _load():
         f = getattr(lib, name)
         f.restype, f.argtypes = res, args
     if lib.bb_model_size() != ctypes.sizeof(CModel):
-        raise ImportError(f"{path} does not match plant/_core.py (bb_model size {lib.bb_model_size()} != "
-                          f"{ctypes.sizeof(CModel)}): rebuild with 'pip install -e .'")
+        raise ImportError(
+            f"{path} does not match plant/_core.py (bb_model size {lib.bb_model_size()} != "
+            f"{ctypes.sizeof(CModel)}): rebuild with 'pip install -e .'"
+        )
     return lib
 
 
@@ -115,13 +168,24 @@ def model_struct(p, W=None, fixed_ball=False) -> CModel:
     Raises ``ValueError`` naming the first non-physical parameter.
     """
     W = np.zeros((3, 3)) if W is None else np.ascontiguousarray(W, dtype=float)
-    m = CModel(m_s=p.m_s, m_b=p.m_b, j_s=p.j_s, l=p.l, r_s=p.r_s, r_w=p.r_w, g=p.g,
-               coulomb_width=p.coulomb_width, ripple_amplitude=p.ripple_amplitude,
-               ripple_switches=p.ripple_switches, tau_max=p.tau_max, fixed_ball=int(fixed_ball),
-               n_wheels=W.shape[1])
+    m = CModel(
+        m_s=p.m_s,
+        m_b=p.m_b,
+        j_s=p.j_s,
+        l=p.l,
+        r_s=p.r_s,
+        r_w=p.r_w,
+        g=p.g,
+        coulomb_width=p.coulomb_width,
+        ripple_amplitude=p.ripple_amplitude,
+        ripple_switches=p.ripple_switches,
+        tau_max=p.tau_max,
+        fixed_ball=int(fixed_ball),
+        n_wheels=W.shape[1],
+    )
     for name in ("j_b", "D_c1", "D_v1", "D_c2", "D_v2"):
         getattr(m, name)[:] = [float(v) for v in getattr(p, name)]
-    m.W[:W.size] = W.ravel().tolist()
+    m.W[: W.size] = W.ravel().tolist()
     msg = ctypes.create_string_buffer(256)
     check(lib.bb_model_check(ctypes.byref(m), msg, 256), msg)
     return m

@@ -1,4 +1,5 @@
 """Disturbance-torque schedules for the plant's ``tau_dist`` input (the thesis' "push", 5-5-5)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ class DisturbanceSchedule:
         """
         eps = 1e-9 * max(1.0, abs(t))
         started = t >= self.start - eps
-        on = (self.shape == "step" and started) or \
-             (self.shape == "pulse" and started and t < self.start + self.duration - eps)
+        on = (self.shape == "step" and started) or (
+            self.shape == "pulse" and started and t < self.start + self.duration - eps
+        )
         return tuple(self.amplitude) if on else ZERO3

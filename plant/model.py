@@ -5,6 +5,7 @@ this class is their Python face over :mod:`plant._core`. A controller or observe
 own :class:`BallbotModel` from its own parameter set; model mismatch is a different
 :class:`~plant.params.BallbotParams`, never a copy of this code.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -17,7 +18,6 @@ from ._core import as_c, lib
 from .params import BallbotParams
 
 __all__ = ["BallbotModel", "wheel_matrix", "static_tilt_acceleration", "solve3"]
-
 
 
 def solve3(A, b):
@@ -61,7 +61,7 @@ def static_tilt_acceleration(p: BallbotParams, tilt):
     This is the thesis' maximum sphere acceleration (5-76) when ``tilt`` is the maximum tilt
     (rad); an independent check of the C core's :meth:`BallbotModel.static_acceleration`.
     """
-    a = p.j_s + (p.m_s + p.m_b) * p.r_s ** 2
+    a = p.j_s + (p.m_s + p.m_b) * p.r_s**2
     return p.m_b * p.g * p.l * math.sin(tilt) / (a + p.m_b * p.r_s * p.l * math.cos(tilt))
 
 
@@ -92,7 +92,7 @@ class BallbotModel:
         self.ref = ctypes.addressof(self.c)
         #: constant c of Lemma 1, (5-9)
         p = params
-        self.lemma1_c = p.l * p.m_b * p.r_s / (p.j_s + (p.m_b + p.m_s) * p.r_s ** 2)
+        self.lemma1_c = p.l * p.m_b * p.r_s / (p.j_s + (p.m_b + p.m_s) * p.r_s**2)
 
     @property
     def n_wheels(self):
@@ -110,8 +110,9 @@ class BallbotModel:
     def mass_blocks(self, R_b):
         """Return ``M11, M12, M21, M22`` (each 3x3) of :math:`\\bar M`."""
         m11, M12, M21, M22 = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-        lib.bb_mass_blocks(self.ref, as_c(R_b).ctypes, m11.ctypes.data, M12.ctypes.data,
-                           M21.ctypes.data, M22.ctypes.data)
+        lib.bb_mass_blocks(
+            self.ref, as_c(R_b).ctypes, m11.ctypes.data, M12.ctypes.data, M21.ctypes.data, M22.ctypes.data
+        )
         return np.diag(m11), M12, M21, M22
 
     def mass_matrix(self, R_b):
@@ -122,8 +123,9 @@ class BallbotModel:
     def bias(self, R_b, omega_s, omega_b):
         r"""Coriolis/centrifugal vector :math:`\bar C\dot q_r`, shape (6,)."""
         h = np.empty(6)
-        lib.bb_bias(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes,
-                    h.ctypes.data, h[3:].ctypes.data)
+        lib.bb_bias(
+            self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes, h.ctypes.data, h[3:].ctypes.data
+        )
         return h
 
     def gravity(self, R_b):
@@ -135,8 +137,7 @@ class BallbotModel:
     def friction(self, omega_s, omega_b):
         """Friction vector :math:`D = [D^{0,s}; D^{0,b}]`, shape (6,)."""
         D = np.empty(6)
-        lib.bb_friction(self.ref, as_c(omega_s).ctypes, as_c(omega_b).ctypes, D.ctypes.data,
-                        D[3:].ctypes.data)
+        lib.bb_friction(self.ref, as_c(omega_s).ctypes, as_c(omega_b).ctypes, D.ctypes.data, D[3:].ctypes.data)
         return D
 
     def input_matrix(self, R_b):
@@ -156,9 +157,17 @@ class BallbotModel:
         """
         n = self.n_wheels
         f, g = np.empty(6), np.empty((2, 3, n))
-        lib.bb_partition(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes,
-                         int(bool(with_friction)), f.ctypes.data, f[3:].ctypes.data, g.ctypes.data,
-                         g[1].ctypes.data)
+        lib.bb_partition(
+            self.ref,
+            as_c(R_b).ctypes,
+            as_c(omega_s).ctypes,
+            as_c(omega_b).ctypes,
+            int(bool(with_friction)),
+            f.ctypes.data,
+            f[3:].ctypes.data,
+            g.ctypes.data,
+            g[1].ctypes.data,
+        )
         return f[:3], f[3:], g[0], g[1]
 
     def static_acceleration(self, b3):
@@ -177,39 +186,50 @@ class BallbotModel:
         lib.bb_invert_static_relation(self.ref, as_c(omega_s_dot_d).ctypes, int(n_iter), b3.ctypes.data)
         return b3
 
-    def accelerations(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3), phi=None):
+    def accelerations(self, R_b, omega_s, omega_b, tau, tau_dist=(0.0, 0.0, 0.0), phi=None):
         r"""Angular accelerations :math:`(\dot\omega_s, \dot\omega_b)` including friction and ripple."""
         phi = np.zeros(self.n_wheels) if phi is None else as_c(phi)
         out = np.empty(6)
-        lib.bb_accelerations(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes,
-                             phi.ctypes.data, as_c(tau).ctypes, as_c(tau_dist).ctypes, out.ctypes.data,
-                             out[3:].ctypes.data)
+        lib.bb_accelerations(
+            self.ref,
+            as_c(R_b).ctypes,
+            as_c(omega_s).ctypes,
+            as_c(omega_b).ctypes,
+            phi.ctypes.data,
+            as_c(tau).ctypes,
+            as_c(tau_dist).ctypes,
+            out.ctypes.data,
+            out[3:].ctypes.data,
+        )
         return out[:3], out[3:]
 
     def pendulum_acceleration(self, R_b, omega_b, tau_dist):
         r"""The body on the held ball, the 3D pendulum of (6-31)/(6-32):
         :math:`M_{22}\dot\omega_b + h_2 + G_2 = \tau_{dist}`; returns :math:`\dot\omega_b`."""
         out = np.empty(3)
-        lib.bb_pendulum_acceleration(self.ref, as_c(R_b).ctypes, as_c(omega_b).ctypes,
-                                     as_c(tau_dist).ctypes, out.ctypes.data)
+        lib.bb_pendulum_acceleration(
+            self.ref, as_c(R_b).ctypes, as_c(omega_b).ctypes, as_c(tau_dist).ctypes, out.ctypes.data
+        )
         return out
 
     def energy(self, R_b, omega_s, omega_b):
         """Total energy (J): kinetic energy of both bodies plus :math:`m_b g l b_{3,z}`."""
         return lib.bb_energy(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes)
 
-    def power(self, R_b, omega_s, omega_b, tau, tau_dist=np.zeros(3)):
+    def power(self, R_b, omega_s, omega_b, tau, tau_dist=(0.0, 0.0, 0.0)):
         r"""Power of inputs and friction, :math:`\dot q_r^T(B\tau - D) + \tau_{dist}\cdot\omega_b` (W)."""
         q = np.concatenate((as_c(omega_s), as_c(omega_b)))
-        return float(q @ (self.input_matrix(R_b) @ as_c(tau) - self.friction(omega_s, omega_b))
-                     + as_c(tau_dist) @ q[3:])
+        return float(
+            q @ (self.input_matrix(R_b) @ as_c(tau) - self.friction(omega_s, omega_b)) + as_c(tau_dist) @ q[3:]
+        )
 
     # --- state and integration -------------------------------------------------------------
     def initial_state(self, theta0, omega_b0, omega_s0, p0):
         """State array ``[R_s, R_b, p, omega_s, omega_b, phi]`` with R_s = I, R_b = Rz Ry Rx (theta0)."""
         x = np.empty(_core.X_PHI + self.n_wheels)
-        lib.bb_initial_state(self.ref, as_c(theta0).ctypes, as_c(omega_b0).ctypes,
-                             as_c(omega_s0).ctypes, as_c(p0).ctypes, x.ctypes.data)
+        lib.bb_initial_state(
+            self.ref, as_c(theta0).ctypes, as_c(omega_b0).ctypes, as_c(omega_s0).ctypes, as_c(p0).ctypes, x.ctypes.data
+        )
         return x
 
     def advance(self, x, tau, tau_dist, T, h_max, max_substeps):
@@ -218,5 +238,6 @@ class BallbotModel:
         Motor torques beyond ``tau_max`` (> 0) are saturated. Returns the C core's status bits
         (:data:`plant._core.ST_SATURATED` ...); ``x`` is unchanged when an error bit is set.
         """
-        return lib.bb_advance(self.ref, x.ctypes.data, as_c(tau).ctypes, as_c(tau_dist).ctypes,
-                              float(T), float(h_max), int(max_substeps))
+        return lib.bb_advance(
+            self.ref, x.ctypes.data, as_c(tau).ctypes, as_c(tau_dist).ctypes, float(T), float(h_max), int(max_substeps)
+        )

@@ -4,6 +4,7 @@ Every field carries its unit and meaning in ``dataclasses.field(metadata=...)``;
 reads them from there, so units are written once. ``validate()`` raises a ``ValueError`` whose
 message names the offending parameter; the FMU passes the same message to its log.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -14,8 +15,15 @@ import numpy as np
 
 from . import _core
 
-__all__ = ["BallbotParams", "SensorParams", "InitialState", "PARAMETER_SETS", "parameter_set",
-           "omni_wheel_layout", "ZERO3"]
+__all__ = [
+    "BallbotParams",
+    "SensorParams",
+    "InitialState",
+    "PARAMETER_SETS",
+    "parameter_set",
+    "omni_wheel_layout",
+    "ZERO3",
+]
 
 ZERO3 = (0.0, 0.0, 0.0)
 
@@ -166,7 +174,9 @@ class SensorParams:
     mag_bias: tuple = _f(ZERO3, "1", "constant magnetometer bias (normalised units, body frame)")
     enc_bias: tuple = _f(ZERO3, "rad", "constant encoder offset per wheel")
     enc_quantum: float = _f(0.0, "rad", "encoder resolution (quantisation step); 0 = continuous")
-    mag_field: tuple = _f((0.39, 0.0, -0.92), "1", "direction of the magnetic field m (inertial), normalised internally")
+    mag_field: tuple = _f(
+        (0.39, 0.0, -0.92), "1", "direction of the magnetic field m (inertial), normalised internally"
+    )
     seed: int = _f(0, "1", "seed of the sensor-noise generator")
 
     def validate(self):
@@ -175,12 +185,21 @@ class SensorParams:
         _check_finite(self)
         for n in ("gyro_bias", "acc_bias", "mag_bias", "enc_bias", "mag_field"):
             _length(self, n, 3)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 63:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**63:
             raise ValueError(f"parameter 'seed' must be an integer in [0, 2**63), got {self.seed!r}")
         msg = ctypes.create_string_buffer(160)
-        _core.check(_core.lib.bb_sensors_check(3, self.bias().ctypes, self.sigma().ctypes,
-                                               float(self.enc_quantum), np.asarray(self.mag_field, float).ctypes,
-                                               msg, 160), msg)
+        _core.check(
+            _core.lib.bb_sensors_check(
+                3,
+                self.bias().ctypes,
+                self.sigma().ctypes,
+                float(self.enc_quantum),
+                np.asarray(self.mag_field, float).ctypes,
+                msg,
+                160,
+            ),
+            msg,
+        )
         return self
 
     def bias(self):

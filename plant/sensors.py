@@ -9,6 +9,7 @@ r"""Sensor models of section 6-1 (with the encoder correction of the errata), fr
 with white noise ``n`` drawn per communication point (``plant/csrc/ballbot_sensors.c``) and
 ``q`` the encoder resolution (no rounding when q = 0).
 """
+
 import ctypes
 
 import numpy as np
@@ -44,10 +45,18 @@ def sensor_readings(Rb, wb, phi, m_hat, bias, sigma, quantum, z):
     phi, bias, sigma, z = a(phi), a(bias), a(sigma), a(z)
     n = phi.shape[0]
     s = _core.CSensors()
-    _core.lib.bb_sensors_init(ctypes.byref(s), n, bias.ctypes.data, sigma.ctypes.data, float(quantum),
-                              a(m_hat).ctypes)
+    _core.lib.bb_sensors_init(ctypes.byref(s), n, bias.ctypes.data, sigma.ctypes.data, float(quantum), a(m_hat).ctypes)
     gyro, acc, mag, enc = np.empty(3), np.empty(3), np.empty(3), np.empty(n)
-    _core.lib.bb_sensor_readings(ctypes.byref(s), n, a(Rb).ctypes, a(wb).ctypes, phi.ctypes.data,
-                                 z.ctypes.data, gyro.ctypes.data, acc.ctypes.data, mag.ctypes.data,
-                                 enc.ctypes.data)
+    _core.lib.bb_sensor_readings(
+        ctypes.byref(s),
+        n,
+        a(Rb).ctypes,
+        a(wb).ctypes,
+        phi.ctypes.data,
+        z.ctypes.data,
+        gyro.ctypes.data,
+        acc.ctypes.data,
+        mag.ctypes.data,
+        enc.ctypes.data,
+    )
     return gyro, acc, mag, enc

@@ -5,14 +5,25 @@ The exponential map, the inverse of its derivative and the initial attitude are 
 Conventions: ``hat(a) @ b == np.cross(a, b)`` (thesis (3-1), (3-2)); rotation matrices map the
 moving frame into the inertial frame.
 """
+
 import math
 
 import numpy as np
 
 from ._core import as_c, lib
 
-__all__ = ["hat", "vee", "exp_so3", "dexpinv_so3", "rot_x", "rot_y", "rot_z", "rot_from_theta",
-           "rotation_angle", "orthogonality_error"]
+__all__ = [
+    "hat",
+    "vee",
+    "exp_so3",
+    "dexpinv_so3",
+    "rot_x",
+    "rot_y",
+    "rot_z",
+    "rot_from_theta",
+    "rotation_angle",
+    "orthogonality_error",
+]
 
 
 def hat(a):
@@ -20,9 +31,7 @@ def hat(a):
 
     .. math:: \tilde a b = a \times b
     """
-    return np.array([[0.0, -a[2], a[1]],
-                     [a[2], 0.0, -a[0]],
-                     [-a[1], a[0], 0.0]], dtype=float)
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]], dtype=float)
 
 
 def vee(A):
@@ -30,9 +39,7 @@ def vee(A):
 
     Uses the antisymmetric part, so ``vee(A)`` of a non-skew ``A`` equals ``vee((A - A.T) / 2)``.
     """
-    return np.array([0.5 * (A[2, 1] - A[1, 2]),
-                     0.5 * (A[0, 2] - A[2, 0]),
-                     0.5 * (A[1, 0] - A[0, 1])], dtype=float)
+    return np.array([0.5 * (A[2, 1] - A[1, 2]), 0.5 * (A[0, 2] - A[2, 0]), 0.5 * (A[1, 0] - A[0, 1])], dtype=float)
 
 
 def exp_so3(w):

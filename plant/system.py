@@ -3,6 +3,7 @@
 The FMU in ``fmus/ballbot_plant.py`` is a thin adapter over :class:`BallbotPlant`; the names
 below are the project's standard signal names (README, "Signals").
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -29,27 +30,29 @@ def _vec(name, n, unit, doc):
 
 
 def _mat(name, doc):
-    return [(f"{name}[{i + 1},{j + 1}]", "1", f"{doc}, row {i + 1} column {j + 1}")
-            for i in range(3) for j in range(3)]
+    return [(f"{name}[{i + 1},{j + 1}]", "1", f"{doc}, row {i + 1} column {j + 1}") for i in range(3) for j in range(3)]
 
 
 #: inputs: (name, unit, description)
-INPUTS = (_vec("tau", 3, "N.m", "motor torque of wheel")
-          + _vec("tau_dist", 3, "N.m", "disturbance torque on the body, inertial frame"))
+INPUTS = _vec("tau", 3, "N.m", "motor torque of wheel") + _vec(
+    "tau_dist", 3, "N.m", "disturbance torque on the body, inertial frame"
+)
 
 #: real-valued outputs in the order of :attr:`BallbotPlant.y`; ``fallen`` is separate (Boolean)
-OUTPUTS = (_mat("R_b", "body attitude (body to inertial)")
-           + _mat("R_s", "sphere attitude (sphere to inertial)")
-           + _vec("omega_b", 3, "rad/s", "body angular velocity, inertial frame")
-           + _vec("omega_s", 3, "rad/s", "sphere angular velocity, inertial frame")
-           + _vec("p", 2, "m", "ball-centre position, inertial frame")
-           + _vec("v", 2, "m/s", "ball-centre velocity, inertial frame")
-           + _vec("b3", 3, "1", "body z axis, third column of R_b")
-           + _vec("gyro", 3, "rad/s", "gyroscope, body frame")
-           + _vec("acc", 3, "1", "normalised accelerometer, body frame")
-           + _vec("mag", 3, "1", "normalised magnetometer, body frame")
-           + _vec("enc", 3, "rad", "wheel encoder angle relative to the body")
-           + [("energy", "J", "total energy (kinetic + m_b g l b3z)")])
+OUTPUTS = (
+    _mat("R_b", "body attitude (body to inertial)")
+    + _mat("R_s", "sphere attitude (sphere to inertial)")
+    + _vec("omega_b", 3, "rad/s", "body angular velocity, inertial frame")
+    + _vec("omega_s", 3, "rad/s", "sphere angular velocity, inertial frame")
+    + _vec("p", 2, "m", "ball-centre position, inertial frame")
+    + _vec("v", 2, "m/s", "ball-centre velocity, inertial frame")
+    + _vec("b3", 3, "1", "body z axis, third column of R_b")
+    + _vec("gyro", 3, "rad/s", "gyroscope, body frame")
+    + _vec("acc", 3, "1", "normalised accelerometer, body frame")
+    + _vec("mag", 3, "1", "normalised magnetometer, body frame")
+    + _vec("enc", 3, "rad", "wheel encoder angle relative to the body")
+    + [("energy", "J", "total energy (kinetic + m_b g l b3z)")]
+)
 OUTPUT_INDEX = {name: i for i, (name, _, _) in enumerate(OUTPUTS)}
 #: the standard state signals that observers estimate and controllers read
 STATE_SIGNALS = [o for o in OUTPUTS if o[0].split("[")[0] in ("R_b", "omega_b", "omega_s", "p", "v", "b3")]
@@ -80,11 +83,20 @@ class BallbotPlant:
     input_names = tuple(n for n, _, _ in INPUTS)
     output_names = tuple(n for n, _, _ in OUTPUTS) + ("fallen",)
 
-    def __init__(self, params=BallbotParams(), sensors=SensorParams(), initial=InitialState(),
-                 h_int=DEFAULT_H_INT, warn=None, wheels=None, fixed_ball=False):
+    def __init__(
+        self,
+        params=BallbotParams(),
+        sensors=SensorParams(),
+        initial=InitialState(),
+        h_int=DEFAULT_H_INT,
+        warn=None,
+        wheels=None,
+        fixed_ball=False,
+    ):
         if not (np.isfinite(h_int) and h_int > 0):
             raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
-        self.model = BallbotModel(params, *(wheels or (None, None)), fixed_ball=fixed_ball)
+        r_hat, u_hat = wheels or (None, None)
+        self.model = BallbotModel(params, r_hat, u_hat, fixed_ball=fixed_ball)
         self.sensors = sensors.validate()
         self.initial = initial.validate()
         self.h_int = float(h_int)
@@ -93,8 +105,14 @@ class BallbotPlant:
         self._c_sensors = _core.CSensors()
         s = self.sensors
         bias = np.concatenate([s.bias(), np.zeros(max(0, n - 3))])
-        lib.bb_sensors_init(ctypes.byref(self._c_sensors), n, bias.ctypes.data, s.sigma().ctypes,
-                            float(s.enc_quantum), np.asarray(s.mag_field, float).ctypes)
+        lib.bb_sensors_init(
+            ctypes.byref(self._c_sensors),
+            n,
+            bias.ctypes.data,
+            s.sigma().ctypes,
+            float(s.enc_quantum),
+            np.asarray(s.mag_field, float).ctypes,
+        )
         self.y = np.zeros(41 + n)
         self.reset()
 
@@ -113,9 +131,16 @@ class BallbotPlant:
 
     def _bind(self):
         """Addresses of the arrays the C core reads and writes (x, y, inputs, noise state)."""
-        self._u = np.zeros(self.model.n_wheels + 3)          # tau, tau_dist as handed to the core
-        self._p = (self.model.ref, self.x.ctypes.data, self._u.ctypes.data, self._u[self.model.n_wheels:].ctypes.data,
-                   ctypes.addressof(self._c_sensors), self.rng.ctypes.data, self.y.ctypes.data)
+        self._u = np.zeros(self.model.n_wheels + 3)  # tau, tau_dist as handed to the core
+        self._p = (
+            self.model.ref,
+            self.x.ctypes.data,
+            self._u.ctypes.data,
+            self._u[self.model.n_wheels :].ctypes.data,
+            ctypes.addressof(self._c_sensors),
+            self.rng.ctypes.data,
+            self.y.ctypes.data,
+        )
 
     def __getstate__(self):
         state = {k: v for k, v in self.__dict__.items() if k not in ("_p", "_u")}
@@ -129,23 +154,23 @@ class BallbotPlant:
 
     @property
     def R_b(self):
-        return self.x[_core.X_RB:_core.X_RB + 9].reshape(3, 3)
+        return self.x[_core.X_RB : _core.X_RB + 9].reshape(3, 3)
 
     @property
     def R_s(self):
-        return self.x[_core.X_RS:_core.X_RS + 9].reshape(3, 3)
+        return self.x[_core.X_RS : _core.X_RS + 9].reshape(3, 3)
 
     @property
     def omega_s(self):
-        return self.x[_core.X_WS:_core.X_WS + 3]
+        return self.x[_core.X_WS : _core.X_WS + 3]
 
     @property
     def omega_b(self):
-        return self.x[_core.X_WB:_core.X_WB + 3]
+        return self.x[_core.X_WB : _core.X_WB + 3]
 
     @property
     def phi(self):
-        return self.x[_core.X_PHI:]
+        return self.x[_core.X_PHI :]
 
     @property
     def fallen(self):
@@ -183,19 +208,27 @@ class BallbotPlant:
             bad = tau if name == "tau" else tau_dist
             raise ValueError(f"input '{name}' is not finite: {bad.tolist()} at t = {self.t:.6g} s")
         if status & _core.ST_TOO_MANY_SUBSTEPS:
-            raise ValueError(f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
-                             f"internal steps for the step of {h:g} s")
+            raise ValueError(
+                f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
+                f"internal steps for the step of {h:g} s"
+            )
         if status & _core.ST_STATE_NONFINITE:
-            raise FloatingPointError(f"the plant state became non-finite during [{self.t:.6g}, "
-                                     f"{self.t + h:.6g}] s; reduce h_int or check the inputs")
+            raise FloatingPointError(
+                f"the plant state became non-finite during [{self.t:.6g}, "
+                f"{self.t + h:.6g}] s; reduce h_int or check the inputs"
+            )
         if status & _core.ST_SATURATED:
-            self._warn_once("tau_max", f"motor torque {tau.tolist()} N.m saturated at tau_max = "
-                                       f"{self.model.params.tau_max} N.m (t = {self.t:.6g} s; warned once)")
+            self._warn_once(
+                "tau_max",
+                f"motor torque {tau.tolist()} N.m saturated at tau_max = "
+                f"{self.model.params.tau_max} N.m (t = {self.t:.6g} s; warned once)",
+            )
         self.t += h
         self._update_outputs()
         if self.x[_core.X_RB + 8] < 0.0:
-            self._warn_once("fallen", f"the body is below horizontal (b3z = {self.x[_core.X_RB + 8]:.3f}) "
-                                      f"at t = {self.t:.6g} s")
+            self._warn_once(
+                "fallen", f"the body is below horizontal (b3z = {self.x[_core.X_RB + 8]:.3f}) at t = {self.t:.6g} s"
+            )
 
     def _warn_once(self, key, msg):
         if key not in self.warned:

@@ -6,6 +6,7 @@ by an extension module's import); once loaded, a noted signal ends the command b
 anything, and later ones raise :class:`Interrupted`, which ends it with a one-line message. During
 a run the master's handlers take over (scenarios.master.request_stop).
 """
+
 import signal
 import sys
 
@@ -35,6 +36,7 @@ def main():
     from fmpy import model_description  # noqa: F401  (loads lxml now: validation imports it)
 
     from .cli import main as cli_main
+
     if PENDING:
         return 128 + PENDING[0]
     try:

@@ -1,4 +1,5 @@
 """The ``ballbot`` command: build and validate FMUs, list and run scenarios, write the report."""
+
 from __future__ import annotations
 
 import argparse
@@ -8,8 +9,9 @@ import os
 import signal
 import sys
 import tempfile
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 from .master import STOP, request_stop
 from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, scenario_files
@@ -59,6 +61,7 @@ def _load_problem(args):
 
 def cmd_build(args):
     from fmus.build import build_all
+
     for p in build_all(args.fmus):
         print(p)
     return 0
@@ -66,6 +69,7 @@ def cmd_build(args):
 
 def cmd_validate(args):
     from fmpy.validation import validate_fmu
+
     fmus = sorted(Path(args.fmus).glob("*.fmu"))
     if not fmus:
         print(f"no FMUs in {args.fmus}: run 'ballbot build' first", file=sys.stderr)
@@ -74,7 +78,7 @@ def cmd_validate(args):
     for f in fmus:
         try:
             problems = validate_fmu(str(f))
-        except Exception as e:             # not even a zip file
+        except Exception as e:  # not even a zip file
             problems = [f"cannot read the FMU: {type(e).__name__}: {e}"]
         print(f"{f.name}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
         for p in problems:
@@ -93,12 +97,17 @@ def cmd_list(args):
 def _table(header, rows):
     """Plain-text table with each column as wide as its widest cell."""
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header) - 1)]
-    return "\n".join("  ".join(f"{str(c):{w}s}" for c, w in zip(r, widths)) + "  " + str(r[-1]) for r in [header, *rows])
+    lines = [
+        "  ".join(f"{str(c):{w}s}" for c, w in zip(r[:-1], widths, strict=True)) + "  " + str(r[-1])
+        for r in [header, *rows]
+    ]
+    return "\n".join(lines)
 
 
 def cmd_run(args):
     from .master import run
     from .results import write_results
+
     names = [f.stem for f in scenario_files()] if args.all else args.names
     if not names:
         print("name scenarios to run, or --all", file=sys.stderr)
@@ -108,7 +117,7 @@ def cmd_run(args):
         return 2
     scenarios = []
     try:
-        for n in names:                        # validate everything before anything runs
+        for n in names:  # validate everything before anything runs
             scenarios.append(_load(args, n, dict(args.set), args.stop))
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -165,10 +174,14 @@ def _interrupts():
 def cmd_export_ssp(args):
     """Write the SSP package; what it cannot carry is a warning on stderr (and in the package)."""
     from .ssp import SspExportError, export_ssp
+
     try:
         sc = _load(args, args.name)
-        path = export_ssp(sc, args.output or Path(args.out) / f"{sc.name}.ssp",
-                          warn=lambda m: print(f"warning: {sc.name}.ssp: {m}", file=sys.stderr))
+        path = export_ssp(
+            sc,
+            args.output or Path(args.out) / f"{sc.name}.ssp",
+            warn=lambda m: print(f"warning: {sc.name}.ssp: {m}", file=sys.stderr),
+        )
     except (ScenarioError, SspExportError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -178,6 +191,7 @@ def cmd_export_ssp(args):
 
 def cmd_sweep(args):
     from .sweep import SWEEP_DIR, SweepInterrupted, load_sweep, run_sweep, write_sweep
+
     path = Path(args.spec)
     if not path.is_file():
         path = SWEEP_DIR / f"{args.spec}.toml"
@@ -194,23 +208,34 @@ def cmd_sweep(args):
     if problem:
         print(f"error: results folder {out}: {problem}", file=sys.stderr)
         return 2
-    journal = out / f"{sweep.name}.runs.jsonl"       # one line per finished run
+    journal = out / f"{sweep.name}.runs.jsonl"  # one line per finished run
     if not args.resume:
         journal.unlink(missing_ok=True)
     with _interrupts():
         try:
-            rows, seconds = run_sweep(sweep, args.fmus, workers=args.workers, scheduler=args.scheduler, progress=True,
-                                      journal=journal, timeout=args.timeout)
+            rows, seconds = run_sweep(
+                sweep,
+                args.fmus,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                progress=True,
+                journal=journal,
+                timeout=args.timeout,
+            )
         except SweepInterrupted as e:
             print(f"stopped: {e}", file=sys.stderr)
             return 128 + STOP[0]
     summary, figures = write_sweep(sweep, rows, seconds, out, where)
     journal.unlink()
-    print(f"{n} runs in {seconds:.1f} s ({n / seconds:.2f} runs/s); success rate: "
-          + ", ".join(f"{k} {'-' if v is None else f'{100 * v:.0f} %'}" for k, v in summary["success_rate"].items()))
+    print(
+        f"{n} runs in {seconds:.1f} s ({n / seconds:.2f} runs/s); success rate: "
+        + ", ".join(f"{k} {'-' if v is None else f'{100 * v:.0f} %'}" for k, v in summary["success_rate"].items())
+    )
     if summary["runs_without_outcome"]:
-        print(f"  {summary['runs_without_outcome']} runs ended without an outcome and are left out of the success"
-              " rates; the region of attraction is a lower bound where they cut it")
+        print(
+            f"  {summary['runs_without_outcome']} runs ended without an outcome and are left out of the success"
+            " rates; the region of attraction is a lower bound where they cut it"
+        )
     for f in summary["failed_runs"][:10]:
         print(f"  failed: {f['pipeline']} run {f['run']}: {f['status']}: {f['message']}")
     return 0
@@ -218,12 +243,14 @@ def cmd_sweep(args):
 
 def cmd_report(args):
     from .results import write_report
+
     print(write_report(args.out))
     return 0
 
 
 def cmd_docs(args):
     from .doctables import TABLES, update
+
     problem = _load_problem(args)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
@@ -251,9 +278,10 @@ def _assignment(text):
 
 def _version():
     from importlib.metadata import PackageNotFoundError, version
+
     try:
         return version("ballbot-fmi")
-    except PackageNotFoundError:                # run from a checkout that was never installed
+    except PackageNotFoundError:  # run from a checkout that was never installed
         return "unknown (not installed)"
 
 
@@ -274,21 +302,32 @@ def _positive_float(text):
 def main(argv=None):
     # the global options are accepted before and after the subcommand
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--fmus", default=argparse.SUPPRESS,
-                        help=f"folder of the built FMUs (default $BALLBOT_FMUS or {default_fmus()})")
+    common.add_argument(
+        "--fmus",
+        default=argparse.SUPPRESS,
+        help=f"folder of the built FMUs (default $BALLBOT_FMUS or {default_fmus()})",
+    )
     common.add_argument("--out", default=argparse.SUPPRESS, help="folder for results (default ./results)")
     ap = argparse.ArgumentParser(prog="ballbot", description=__doc__, parents=[common])
     ap.add_argument("--version", action="version", version=f"ballbot-fmi {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("build", help="build every FMU", parents=[common]).set_defaults(fn=cmd_build)
-    sub.add_parser("validate", help="fmpy validation of every built FMU", parents=[common]).set_defaults(fn=cmd_validate)
+    sub.add_parser("validate", help="fmpy validation of every built FMU", parents=[common]).set_defaults(
+        fn=cmd_validate
+    )
     sub.add_parser("list", help="list the scenarios", parents=[common]).set_defaults(fn=cmd_list)
     r = sub.add_parser("run", help="run scenarios", parents=[common])
     r.add_argument("names", nargs="*", help="scenario names or .toml files")
     r.add_argument("--all", action="store_true", help="run every scenario")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    r.add_argument("--set", action="append", type=_assignment, default=[], metavar="COMP.VAR=VALUE",
-                   help="replace a parameter or input value of the scenario (repeatable; validated like the file's)")
+    r.add_argument(
+        "--set",
+        action="append",
+        type=_assignment,
+        default=[],
+        metavar="COMP.VAR=VALUE",
+        help="replace a parameter or input value of the scenario (repeatable; validated like the file's)",
+    )
     r.add_argument("--stop", type=float, help="replace the scenario's stop time (s)")
     r.set_defaults(fn=cmd_run)
     sub.add_parser("report", help="write results/report.md", parents=[common]).set_defaults(fn=cmd_report)
@@ -297,8 +336,9 @@ def main(argv=None):
     w.add_argument("--workers", type=_positive_int, help="local worker processes (default one per core; 1 = serial)")
     w.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
     w.add_argument("--resume", action="store_true", help="keep the runs an interrupted sweep finished, run the rest")
-    w.add_argument("--timeout", type=_positive_float,
-                   help="seconds a run may take before it is stopped and recorded as failed")
+    w.add_argument(
+        "--timeout", type=_positive_float, help="seconds a run may take before it is stopped and recorded as failed"
+    )
     w.set_defaults(fn=cmd_sweep)
     d = sub.add_parser("docs", help="write the tables of numbers in docs/ from fresh runs", parents=[common])
     d.add_argument("--check", action="store_true", help="only compare: exit 1 naming the tables that differ")
@@ -315,10 +355,10 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:                # the reader of the output went away (| head)
+    except BrokenPipeError:  # the reader of the output went away (| head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except Exception as e:                 # a message, never a traceback
+    except Exception as e:  # a message, never a traceback
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
 

@@ -11,6 +11,7 @@ metric (scenarios.metrics.metric_unit). In a Markdown file the table sits betwee
 ``ballbot docs`` rewrites every table from fresh runs; ``ballbot docs --check`` only compares
 and names the stale ones (tests/test_docs.py runs the same comparison).
 """
+
 from __future__ import annotations
 
 import math
@@ -32,7 +33,7 @@ class Table:
     a function ``(status, values) -> str`` (then the title carries no unit)."""
 
     doc: str
-    first: str                     # title of the label column
+    first: str  # title of the label column
     rows: tuple
     columns: tuple
 
@@ -41,14 +42,32 @@ def _balances(status, values):
     return "yes" if status != "error" and values["min_b3z"] > 0.5 else "**no**"
 
 
-BIAS = {"plant.gyro_bias": [0.0175, -0.0122, 0.0087]}               # (1, -0.7, 0.5) deg/s
-CLEAN = {"plant.gyro_bias": [0.0, 0.0, 0.0], "plant.tau_max": 0.0, "plant.ripple_amplitude": 0.0,
-         "plant.enc_quantum": 0.0, "ctrl.delay": 0, "obs.bias_from_first_sample": False}
+BIAS = {"plant.gyro_bias": [0.0175, -0.0122, 0.0087]}  # (1, -0.7, 0.5) deg/s
+CLEAN = {
+    "plant.gyro_bias": [0.0, 0.0, 0.0],
+    "plant.tau_max": 0.0,
+    "plant.ripple_amplitude": 0.0,
+    "plant.enc_quantum": 0.0,
+    "ctrl.delay": 0,
+    "obs.bias_from_first_sample": False,
+}
 QUANTUM = {"plant.enc_quantum": 2 * math.pi / 2048}
-HARSH = {**BIAS, **QUANTUM, "plant.tau_max": 1.0, "plant.ripple_amplitude": 1.5, "ctrl.delay": 1,
-         "obs.bias_from_first_sample": True}
-ROBOT = {**BIAS, **QUANTUM, "plant.tau_max": 3.0, "plant.ripple_amplitude": 0.3, "ctrl.delay": 1,
-         "obs.bias_from_first_sample": True}
+HARSH = {
+    **BIAS,
+    **QUANTUM,
+    "plant.tau_max": 1.0,
+    "plant.ripple_amplitude": 1.5,
+    "ctrl.delay": 1,
+    "obs.bias_from_first_sample": True,
+}
+ROBOT = {
+    **BIAS,
+    **QUANTUM,
+    "plant.tau_max": 3.0,
+    "plant.ripple_amplitude": 0.3,
+    "ctrl.delay": 1,
+    "obs.bias_from_first_sample": True,
+}
 
 
 def _robot(label, changes):
@@ -56,41 +75,63 @@ def _robot(label, changes):
 
 
 TABLES = {
-    "linear-results": Table("linear.md", "scenario", (
-        ("linear-balance (5° start)", "linear-balance", {}),
-        ("linear-station (5°, rates, 0.36 m unknown offset)", "linear-station", {}),
-        ("linear-push (−5 N·m for 0.2 s)", "linear-push", {})), (
-        ("max tilt", "max_tilt", ".2f"),
-        ("attitude estimate error, max after 1 s", "attitude_estimate_error_max_after_1s", ".3f"),
-        ("attitude estimate error, rms", "attitude_estimate_error_rms", ".3f"),
-        ("final position", "final_position", ".3f"),
-        ("position estimate error", "position_estimate_error_final", ".3f"))),
-    "pipelines": Table("linear.md", "pipeline (observer + controller)", (
-        ("perfect state + sliding mode S² (station-smc-s2)", "station-smc-s2", {}),
-        ("geometric observer + sliding mode S² (station-observer)", "station-observer", {}),
-        ("Kalman + LQR (linear-station)", "linear-station", {}),
-        ("perfect state + LQR (combo-perfect-lqr)", "combo-perfect-lqr", {}),
-        ("geometric observer + LQR (combo-geometric-lqr)", "combo-geometric-lqr", {}),
-        ("Kalman + sliding mode S² at 200 Hz (combo-kalman-geometric)", "combo-kalman-geometric", {})), (
-        ("max tilt", "max_tilt", ".2f"), ("torque chatter", "chatter", ".3f"), ("effort", "effort", ".3g"))),
-    "robot-like": Table("linear.md", "imperfection", (
-        _robot("noise only", {}),
-        _robot("gyro bias, not removed", BIAS),
-        _robot("gyro bias, removed with the first sample", {**BIAS, "obs.bias_from_first_sample": True}),
-        _robot("encoder quantisation (2048/rev)", QUANTUM),
-        _robot("one sample of delay", {"ctrl.delay": 1}),
-        _robot("torque limit 3 N.m", {"plant.tau_max": 3.0}),
-        _robot("ripple 0.3 N.m", {"plant.ripple_amplitude": 0.3}),
-        _robot("all of the above (linear-robot-like)", ROBOT),
-        _robot("ripple 1.5 N.m", {"plant.ripple_amplitude": 1.5}),
-        _robot("gyro bias 5 dps, not removed", {"plant.gyro_bias": [5 * b for b in BIAS["plant.gyro_bias"]]}),
-        _robot("all, with ripple 1.5 N.m and torque limit 1 N.m", HARSH),
-        _robot("fix: the same without the sample of delay", {**HARSH, "ctrl.delay": 0}),
-        _robot("fix: the same with filter and LQR at 1 kHz", {**HARSH, "obs.period": 0.001, "ctrl.period": 0.001}),
-        _robot("fix: the same with a 3 N.m motor limit", {**HARSH, "plant.tau_max": 3.0}),
-        _robot("fix: the same with single-row wheels (no ripple)", {**HARSH, "plant.ripple_amplitude": 0.0})), (
-        ("balances", _balances, ""), ("max tilt", "max_tilt", ".2f"), ("final position", "final_position", ".3f"),
-        ("position estimate error", "position_estimate_error_final", ".3f"), ("effort", "effort", ".3g"))),
+    "linear-results": Table(
+        "linear.md",
+        "scenario",
+        (
+            ("linear-balance (5° start)", "linear-balance", {}),
+            ("linear-station (5°, rates, 0.36 m unknown offset)", "linear-station", {}),
+            ("linear-push (−5 N·m for 0.2 s)", "linear-push", {}),
+        ),
+        (
+            ("max tilt", "max_tilt", ".2f"),
+            ("attitude estimate error, max after 1 s", "attitude_estimate_error_max_after_1s", ".3f"),
+            ("attitude estimate error, rms", "attitude_estimate_error_rms", ".3f"),
+            ("final position", "final_position", ".3f"),
+            ("position estimate error", "position_estimate_error_final", ".3f"),
+        ),
+    ),
+    "pipelines": Table(
+        "linear.md",
+        "pipeline (observer + controller)",
+        (
+            ("perfect state + sliding mode S² (station-smc-s2)", "station-smc-s2", {}),
+            ("geometric observer + sliding mode S² (station-observer)", "station-observer", {}),
+            ("Kalman + LQR (linear-station)", "linear-station", {}),
+            ("perfect state + LQR (combo-perfect-lqr)", "combo-perfect-lqr", {}),
+            ("geometric observer + LQR (combo-geometric-lqr)", "combo-geometric-lqr", {}),
+            ("Kalman + sliding mode S² at 200 Hz (combo-kalman-geometric)", "combo-kalman-geometric", {}),
+        ),
+        (("max tilt", "max_tilt", ".2f"), ("torque chatter", "chatter", ".3f"), ("effort", "effort", ".3g")),
+    ),
+    "robot-like": Table(
+        "linear.md",
+        "imperfection",
+        (
+            _robot("noise only", {}),
+            _robot("gyro bias, not removed", BIAS),
+            _robot("gyro bias, removed with the first sample", {**BIAS, "obs.bias_from_first_sample": True}),
+            _robot("encoder quantisation (2048/rev)", QUANTUM),
+            _robot("one sample of delay", {"ctrl.delay": 1}),
+            _robot("torque limit 3 N.m", {"plant.tau_max": 3.0}),
+            _robot("ripple 0.3 N.m", {"plant.ripple_amplitude": 0.3}),
+            _robot("all of the above (linear-robot-like)", ROBOT),
+            _robot("ripple 1.5 N.m", {"plant.ripple_amplitude": 1.5}),
+            _robot("gyro bias 5 dps, not removed", {"plant.gyro_bias": [5 * b for b in BIAS["plant.gyro_bias"]]}),
+            _robot("all, with ripple 1.5 N.m and torque limit 1 N.m", HARSH),
+            _robot("fix: the same without the sample of delay", {**HARSH, "ctrl.delay": 0}),
+            _robot("fix: the same with filter and LQR at 1 kHz", {**HARSH, "obs.period": 0.001, "ctrl.period": 0.001}),
+            _robot("fix: the same with a 3 N.m motor limit", {**HARSH, "plant.tau_max": 3.0}),
+            _robot("fix: the same with single-row wheels (no ripple)", {**HARSH, "plant.ripple_amplitude": 0.0}),
+        ),
+        (
+            ("balances", _balances, ""),
+            ("max tilt", "max_tilt", ".2f"),
+            ("final position", "final_position", ".3f"),
+            ("position estimate error", "position_estimate_error_final", ".3f"),
+            ("effort", "effort", ".3g"),
+        ),
+    ),
 }
 
 
@@ -103,19 +144,24 @@ def render(name, fmu_dir):
         result = run(sc)
         runs.append((label, sc, result.status, evaluate(result)[0]))
     sc0 = runs[0][1]
-    header = [table.first] + [title if callable(metric) else f"{title} [{metric_unit(sc0.metrics[metric], sc0.unit)}]"
-                              for title, metric, _ in table.columns]
+    header = [table.first] + [
+        title if callable(metric) else f"{title} [{metric_unit(sc0.metrics[metric], sc0.unit)}]"
+        for title, metric, _ in table.columns
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for label, _, status, values in runs:
-        cells = [metric(status, values) if callable(metric) else format(values[metric], fmt)
-                 for _, metric, fmt in table.columns]
+        cells = [
+            metric(status, values) if callable(metric) else format(values[metric], fmt)
+            for _, metric, fmt in table.columns
+        ]
         lines.append("| " + " | ".join([label, *cells]) + " |")
     return "\n".join(lines)
 
 
 def _pattern(name):
-    return re.compile(rf"(<!-- table: {re.escape(name)} \(ballbot docs\) -->\n)(.*?)(\n<!-- end table: {re.escape(name)} -->)",
-                      re.S)
+    return re.compile(
+        rf"(<!-- table: {re.escape(name)} \(ballbot docs\) -->\n)(.*?)(\n<!-- end table: {re.escape(name)} -->)", re.S
+    )
 
 
 def current(name):
@@ -138,5 +184,5 @@ def update(fmu_dir, check=False, names=None):
             doc = path.read_text()
             if current(name) is None:
                 raise ValueError(f"{path} has no markers for table '{name}'")
-            path.write_text(_pattern(name).sub(lambda m: m.group(1) + text + m.group(3), doc))
+            path.write_text(_pattern(name).sub(lambda m, text=text: m.group(1) + text + m.group(3), doc))
     return stale

@@ -4,6 +4,7 @@ The FMU is extracted once per content hash into ``<fmu folder>/.extracted/``, so
 repeated runs reuse the same folder.
 Log messages of the instance are captured in :attr:`FmuInstance.log` (and echoed to ``logging``).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -19,8 +20,13 @@ from xml.etree import ElementTree
 
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 __all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing", "parameter_classes"]
 
@@ -46,7 +52,7 @@ def extracted_dir(path):
         extract(str(path), unzipdir=str(tmp))
         try:
             os.rename(tmp, target)
-        except OSError:                      # another process renamed its copy first
+        except OSError:  # another process renamed its copy first
             shutil.rmtree(tmp, ignore_errors=True)
     return target
 
@@ -105,16 +111,21 @@ class FmuInstance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
             from fmpy.logging import addLoggerProxy
+
             addLoggerProxy(byref(self._callbacks))
         except ImportError:  # pragma: no cover - fmpy without its logging proxy
             pass
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=str(extracted_dir(self.path)),
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=str(extracted_dir(self.path)),
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         try:
             self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
         except FMICallException:
             raise
-        except Exception as e:   # fmpy raises a plain Exception when fmi2Instantiate returns NULL
+        except Exception as e:  # fmpy raises a plain Exception when fmi2Instantiate returns NULL
             if str(e) != "Failed to instantiate model":
                 raise
             raise FMICallException(function="fmi2Instantiate", status=4) from None

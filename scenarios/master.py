@@ -21,6 +21,7 @@ Semantics (see README, "Master semantics"):
 - an error or discard from any FMU ends the run; the message names the component, the time and
   the status, and the results up to the last completed step are kept.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -44,6 +45,7 @@ def request_stop(signum, frame=None):
     first signal is the one reported."""
     STOP[0] = STOP[0] or signum
 
+
 __all__ = ["run", "RunResult"]
 
 
@@ -55,7 +57,7 @@ class RunResult:
     t: np.ndarray
     data: dict
     units: dict
-    status: str = "ok"                  # ok | stopped | error
+    status: str = "ok"  # ok | stopped | error
     message: str = ""
     wall_time: float = 0.0
     logs: dict = field(default_factory=dict)
@@ -93,7 +95,7 @@ class _Stepper:
         self.comp, self.inst = comp, inst
         self.out = _Port(inst, out_names)
         self.inp = _Port(inst, in_names)
-        self.plan = []       # (dst array, dst indices, src array, src indices), one per source port
+        self.plan = []  # (dst array, dst indices, src array, src indices), one per source port
         self.m = comp.period_steps
 
         # fmpy's raw ctypes functions (argument types set by fmpy), without its per-call Python
@@ -116,7 +118,7 @@ class _Stepper:
 
     def write(self):
         for dst, j, src, i in self.plan:
-            dst[j] = src[i]                 # numpy views of the ctypes buffers, one copy per source
+            dst[j] = src[i]  # numpy views of the ctypes buffers, one copy per source
         p = self.inp
         if p.real:
             status = self._set_real(self.c, p.rvr, len(p.real), p.rval)
@@ -141,8 +143,12 @@ def _progress(scenario, k, n, t0_wall, last):
     sim = k * scenario.step
     rtf = sim / max(now - t0_wall, 1e-9)
     end = "\n" if k >= n else ("\r" if sys.stderr.isatty() else "\n")
-    print(f"  {scenario.name}: {100 * frac:5.1f} %  t = {scenario.start + sim:8.3f} s  "
-          f"({rtf:5.1f}x real time)", end=end, file=sys.stderr, flush=True)
+    print(
+        f"  {scenario.name}: {100 * frac:5.1f} %  t = {scenario.start + sim:8.3f} s  ({rtf:5.1f}x real time)",
+        end=end,
+        file=sys.stderr,
+        flush=True,
+    )
     return now
 
 
@@ -165,7 +171,7 @@ def run(scenario, progress=False):
 
     steppers, logs = [], {}
     n = sc.n_steps
-    n_rec = n // sc.record_steps + 2   # + the row written at a stop or an error
+    n_rec = n // sc.record_steps + 2  # + the row written at a stop or an error
     rec = np.full((n_rec, len(sc.record)), np.nan)
     times = np.empty(n_rec)
     status, message, k_done, row, pre = "ok", "", 0, 0, None
@@ -192,8 +198,14 @@ def run(scenario, progress=False):
             g[1].append(i)
         for (dc, dkind, src, skind), (js, is_) in groups.items():
             dport, sport = by_name[dc].inp, by_name[src].out
-            by_name[dc].plan.append((dport.rnp if dkind == "r" else dport.bnp, np.array(js),
-                                     sport.rnp if skind == "r" else sport.bnp, np.array(is_)))
+            by_name[dc].plan.append(
+                (
+                    dport.rnp if dkind == "r" else dport.bnp,
+                    np.array(js),
+                    sport.rnp if skind == "r" else sport.bnp,
+                    np.array(is_),
+                )
+            )
         # a row at t_k holds the continuous components' outputs before their step (the values at
         # t_k) and the sampled components' outputs after theirs (the sample taken at t_k)
         record_plan = [(by_name[c].inst.sampled, *by_name[c].out.buffer(v)) for c, v in sc.record]
@@ -211,7 +223,7 @@ def run(scenario, progress=False):
         for st in steppers:
             current = st.comp.name
             st.read()
-        for st in steppers:             # initial values of the inputs (outputs at t0)
+        for st in steppers:  # initial values of the inputs (outputs at t0)
             current = st.comp.name
             st.write()
         row = 0
@@ -223,7 +235,7 @@ def run(scenario, progress=False):
         for k in range(n):
             t = sc.start + k * h
             take = k % sc.record_steps == 0
-            pre = [buf[i] for buf, i in cont_plan]      # the continuous outputs at t_k
+            pre = [buf[i] for buf, i in cont_plan]  # the continuous outputs at t_k
             active = schedule[k % cycle]
             if not gauss_seidel:
                 for st in active:
@@ -242,18 +254,22 @@ def run(scenario, progress=False):
                 row += 1
             k_done = k + 1
             if stop_buf is not None and stop_buf[0][stop_buf[1]]:
-                status, message = "stopped", f"stopped at t = {sc.start + k_done * h:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true"
-                final_row(row, sc.start + k_done * h)     # the state that met the condition
+                status, message = (
+                    "stopped",
+                    f"stopped at t = {sc.start + k_done * h:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true",
+                )
+                final_row(row, sc.start + k_done * h)  # the state that met the condition
                 row += 1
                 break
             if STOP[0]:
                 import signal
+
                 status = "interrupted"
                 message = f"interrupted at t = {sc.start + k_done * h:.6g} s ({signal.Signals(STOP[0]).name})"
                 break
             if progress:
                 last = _progress(sc, k_done, n, wall0, last)
-    except Exception as e:               # an FMU that cannot even be loaded (no binary ...) included
+    except Exception as e:  # an FMU that cannot even be loaded (no binary ...) included
         inst = next((s.inst for s in steppers if s.comp.name == current), None)
         if inst is not None:
             inst.failed = True
@@ -261,17 +277,21 @@ def run(scenario, progress=False):
         if inst is not None and getattr(e, "status", None) == 4:
             inst.fatal = True
         status_code = getattr(e, "status", None) if isinstance(e, FMICallException) else None
-        code = STATUS[status_code] if isinstance(status_code, int) and status_code < len(STATUS) \
+        code = (
+            STATUS[status_code]
+            if isinstance(status_code, int) and status_code < len(STATUS)
             else f"{type(e).__name__}: {e}"
+        )
         status = "error"
-        if phase == "step" and pre is not None:   # the values at the failing step's start time
+        if phase == "step" and pre is not None:  # the values at the failing step's start time
             times[row] = t
             rec[row, cont] = pre
             rec[row, samp] = [buf[i] for buf, i in samp_plan]
             row += 1
         if isinstance(e, FMICallException):
-            message = (f"component '{current}' returned {code} in {phase} at t = {t:.6g} s"
-                       + (f": {detail}" if detail else f" ({e})"))
+            message = f"component '{current}' returned {code} in {phase} at t = {t:.6g} s" + (
+                f": {detail}" if detail else f" ({e})"
+            )
         else:
             message = f"component '{current}' failed in {phase} at t = {t:.6g} s: {code}"
     finally:
@@ -283,5 +303,13 @@ def run(scenario, progress=False):
     names = [f"{c}.{v}" for c, v in sc.record]
     units = {name: sc.unit(name) for name in names}
     data = {name: rec[:row, j] for j, name in enumerate(names)}
-    return RunResult(scenario=sc, t=times[:row], data=data, units=units, status=status, message=message,
-                     wall_time=time.perf_counter() - wall0, logs=logs)
+    return RunResult(
+        scenario=sc,
+        t=times[:row],
+        data=data,
+        units=units,
+        status=status,
+        message=message,
+        wall_time=time.perf_counter() - wall0,
+        logs=logs,
+    )

@@ -4,6 +4,7 @@ A metric is ``name = {fn = "...", ...arguments}`` in a scenario's ``[metrics]`` 
 are ``component.variable`` (a vector name stands for all its elements). Expectations in
 ``[expect]`` bound metrics: ``name = {min = ..., max = ...}``.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,7 +48,7 @@ def _window(t, after, before=math.inf):
 
 
 def _max(values):
-    return float(np.max(values)) if values.size else math.nan     # nan: an empty window
+    return float(np.max(values)) if values.size else math.nan  # nan: an empty window
 
 
 def max_abs(data, t, signals, after=0.0, before=math.inf):
@@ -66,7 +67,7 @@ def rotation_error(data, t, signals, reference, after=0.0, before=math.inf):
     """Largest rotation angle (rad) between two recorded rotation matrices over the window."""
     A = _cols(data, signals).reshape(-1, 3, 3)
     B = _cols(data, reference).reshape(-1, 3, 3)
-    Re = np.einsum("kji,kjl->kil", B, A)                       # B^T A
+    Re = np.einsum("kji,kjl->kil", B, A)  # B^T A
     s = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), axis=1)
     angle = np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
     return _max(angle[_window(t, after, before)])
@@ -143,16 +144,22 @@ def chatter(data, t, signals, after=0.0):
 #: name -> (function, names of the signal arguments, unit of the value: ``{u}`` is the unit of
 #: the first signal)
 METRICS = {
-    "final": (final, ("signal",), "{u}"), "min": (minimum, ("signal",), "{u}"), "max": (maximum, ("signal",), "{u}"),
-    "max_abs": (max_abs, ("signals",), "{u}"), "relative_drift": (relative_drift, ("signal",), "1"),
+    "final": (final, ("signal",), "{u}"),
+    "min": (minimum, ("signal",), "{u}"),
+    "max": (maximum, ("signal",), "{u}"),
+    "max_abs": (max_abs, ("signals",), "{u}"),
+    "relative_drift": (relative_drift, ("signal",), "1"),
     "max_error": (max_error, ("signals", "reference"), "{u}"),
     "rotation_error": (rotation_error, ("signals", "reference"), "rad"),
     "max_increase": (max_increase, ("signal",), "{u}"),
-    "max_tilt": (max_tilt, ("signal",), "deg"), "settling_time": (settling_time, ("signals", "target"), "s"),
+    "max_tilt": (max_tilt, ("signal",), "deg"),
+    "settling_time": (settling_time, ("signals", "target"), "s"),
     "final_error": (final_error, ("signals", "target"), "{u}"),
     "rms_error": (rms_error, ("signals", "reference"), "{u}"),
-    "control_effort": (control_effort, ("signals",), "({u})2.s"), "end_time": (end_time, (), "s"),
-    "first_time_below": (first_time_below, ("signal",), "s"), "chatter": (chatter, ("signals",), "{u}"),
+    "control_effort": (control_effort, ("signals",), "({u})2.s"),
+    "end_time": (end_time, (), "s"),
+    "first_time_below": (first_time_below, ("signal",), "s"),
+    "chatter": (chatter, ("signals",), "{u}"),
 }
 
 
@@ -175,6 +182,7 @@ def _signal_args(spec, arg_names):
 def validate_metrics(metrics, expect, resolve):
     """Check metric functions, their arguments and signals; ``resolve(ref)`` -> (comp, [names])."""
     import inspect
+
     for name, spec in metrics.items():
         if not isinstance(spec, dict) or spec.get("fn") not in METRICS:
             raise ValueError(f"metric '{name}' needs fn = one of {', '.join(METRICS)}")

@@ -1,4 +1,5 @@
 """Result files of a run: CSV (with a units sidecar in the JSON), JSON metrics, PNG figures, report."""
+
 from __future__ import annotations
 
 import csv
@@ -51,12 +52,18 @@ def write_results(result, out_dir, figures=True):
     values, checks = evaluate(result)
     pngs = _figures(result, out) if figures and len(result.t) > 1 else []
     summary = {
-        "scenario": sc.name, "description": sc.description, "thesis": sc.thesis,
-        "status": result.status, "message": result.message,
+        "scenario": sc.name,
+        "description": sc.description,
+        "thesis": sc.thesis,
+        "status": result.status,
+        "message": result.message,
         "passed": result.status not in ENDED_EARLY and all(c["passed"] for c in checks.values()),
         "overrides": sc.overrides,
-        "step": sc.step, "stop": sc.stop, "end_time": float(result.t[-1]) if len(result.t) else sc.start,
-        "algorithm": sc.algorithm, "wall_time_s": result.wall_time,
+        "step": sc.step,
+        "stop": sc.stop,
+        "end_time": float(result.t[-1]) if len(result.t) else sc.start,
+        "algorithm": sc.algorithm,
+        "wall_time_s": result.wall_time,
         "metrics": {k: _json_number(v) for k, v in values.items()},
         "metric_units": {k: metric_unit(spec, sc.unit) for k, spec in sc.metrics.items()},
         "expectations": {k: {kk: _json_number(vv) for kk, vv in c.items()} for k, c in checks.items()},
@@ -78,12 +85,17 @@ def _groups(result):
 
 def _figures(result, out):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     sc = result.scenario
-    specs = sc.figures or [{"title": sc.description or sc.name,
-                            "signals": [g for g in _groups(result) if not g.endswith(("R_b", "R_s"))][:8]}]
+    specs = sc.figures or [
+        {
+            "title": sc.description or sc.name,
+            "signals": [g for g in _groups(result) if not g.endswith(("R_b", "R_s"))][:8],
+        }
+    ]
     paths = []
     for number, spec in enumerate(specs):
         fig = plt.figure(figsize=(8, 6))
@@ -91,8 +103,12 @@ def _figures(result, out):
             ax = fig.add_subplot(111)
             xs = spec["xy"]
             for j in range(0, len(xs), 2):
-                ax.plot(result.data[result.expand(xs[j])[0]], result.data[result.expand(xs[j + 1])[0]],
-                        label=f"{xs[j]} vs {xs[j + 1]}", ls="-" if j == 0 else "--")
+                ax.plot(
+                    result.data[result.expand(xs[j])[0]],
+                    result.data[result.expand(xs[j + 1])[0]],
+                    label=f"{xs[j]} vs {xs[j + 1]}",
+                    ls="-" if j == 0 else "--",
+                )
             ax.set_xlabel(f"{xs[0]} [{result.units[result.expand(xs[0])[0]]}]")
             ax.set_ylabel(f"{xs[1]} [{result.units[result.expand(xs[1])[0]]}]")
             ax.axis("equal")
@@ -110,7 +126,9 @@ def _figures(result, out):
                 ax.set_ylabel(f"{a} - {b} [{result.units[result.expand(a)[0]]}]")
             else:
                 Re = np.einsum("kji,kjl->kil", B.reshape(-1, 3, 3), A.reshape(-1, 3, 3))
-                s_ = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), 1)
+                s_ = 0.5 * np.stack(
+                    (Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), 1
+                )
                 ang = np.arctan2(np.linalg.norm(s_, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
                 ax.semilogy(result.t, np.maximum(ang, 1e-16), label=f"angle between {a} and {b}")
                 ax.set_ylabel("rotation angle [rad]")
@@ -131,7 +149,7 @@ def _figures(result, out):
         else:
             sigs = spec["signals"]
             axes = fig.subplots(len(sigs), 1, sharex=True, squeeze=False)[:, 0]
-            for ax, ref in zip(axes, sigs):
+            for ax, ref in zip(axes, sigs, strict=False):
                 for n in result.expand(ref):
                     ax.plot(result.t, result.data[n], label=n.split(".", 1)[1])
                 unit = result.units[result.expand(ref)[0]]
@@ -152,13 +170,18 @@ def write_report(out_dir):
     """Write ``report.md``: a metrics table of every result in ``out_dir`` and all figures."""
     out = Path(out_dir)
     summaries = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
-    lines = ["# ballbot-fmi scenario report", "",
-             "| scenario | thesis | status | passed | end time [s] | metrics |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "# ballbot-fmi scenario report",
+        "",
+        "| scenario | thesis | status | passed | end time [s] | metrics |",
+        "|---|---|---|---|---|---|",
+    ]
     for s in summaries:
         metrics = "; ".join(f"{k} = {_fmt(v, s['metric_units'][k])}" for k, v in s["metrics"].items())
-        lines.append(f"| {s['scenario']} | {s['thesis']} | {s['status']} | {'yes' if s['passed'] else '**no**'} "
-                     f"| {s['end_time']:.3f} | {metrics} |")
+        lines.append(
+            f"| {s['scenario']} | {s['thesis']} | {s['status']} | {'yes' if s['passed'] else '**no**'} "
+            f"| {s['end_time']:.3f} | {metrics} |"
+        )
     for s in summaries:
         lines += ["", f"## {s['scenario']}", "", s["description"], ""]
         if s["message"]:
@@ -167,8 +190,11 @@ def write_report(out_dir):
         for name, c in s["expectations"].items():
             unit = s["metric_units"][name]
             bounds = " and ".join(f"{k} {_fmt(c[k], unit)}" for k in ("min", "max") if k in c)
-            verdict = "not evaluated (the run ended early)" if not c.get("evaluated", True) else \
-                ("pass" if c["passed"] else "FAIL")
+            verdict = (
+                "not evaluated (the run ended early)"
+                if not c.get("evaluated", True)
+                else ("pass" if c["passed"] else "FAIL")
+            )
             lines.append(f"- {name} = {_fmt(c['value'], unit)} (expected {bounds}): {verdict}")
         for fig in s["figures"]:
             lines += ["", f"![{s['scenario']}]({fig})"]
@@ -185,8 +211,10 @@ def _side_by_side(metrics, units):
     if len(prefixes) < 2 or any(f"{p}_{n}" not in metrics for p in prefixes for n in names):
         return []
     rows = ["| metric | unit | " + " | ".join(prefixes) + " |", "|---|---|" + "---|" * len(prefixes)]
-    rows += [f"| {n} | {units[f'{prefixes[0]}_{n}']} | " + " | ".join(_fmt(metrics[f"{p}_{n}"]) for p in prefixes) + " |"
-             for n in names]
+    rows += [
+        f"| {n} | {units[f'{prefixes[0]}_{n}']} | " + " | ".join(_fmt(metrics[f"{p}_{n}"]) for p in prefixes) + " |"
+        for n in names
+    ]
     return rows + [""]
 
 

@@ -4,16 +4,17 @@ A scenario is validated completely before anything runs; every problem raises
 :class:`ScenarioError` naming the file, the line (where it can be found) and the key. The format
 is documented in ``scenarios/README.md``.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import difflib
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import tomllib
 from fmpy import read_model_description
 
 from plant.params import PARAMETER_SETS
@@ -23,11 +24,25 @@ from .fmu import parameter_classes
 __all__ = ["Scenario", "Component", "ScenarioError", "load_scenario", "scenario_files", "SCENARIO_DIR"]
 
 SCENARIO_DIR = Path(__file__).resolve().parent
-TOP_KEYS = {"description", "thesis", "step", "start", "stop", "algorithm", "stop_when", "record",
-            "record_step", "components", "connections", "metrics", "expect", "figures"}
+TOP_KEYS = {
+    "description",
+    "thesis",
+    "step",
+    "start",
+    "stop",
+    "algorithm",
+    "stop_when",
+    "record",
+    "record_step",
+    "components",
+    "connections",
+    "metrics",
+    "expect",
+    "figures",
+}
 COMPONENT_KEYS = {"fmu", "parameters", "parameter_set", "inputs", "period"}
 #: the most memory the recorded samples of one run may take
-MAX_RECORD_BYTES = 2 * 2 ** 30
+MAX_RECORD_BYTES = 2 * 2**30
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
@@ -41,10 +56,10 @@ class Component:
 
     name: str
     fmu: Path
-    variables: dict                      # name -> fmpy ModelVariable
+    variables: dict  # name -> fmpy ModelVariable
     parameters: dict = field(default_factory=dict)
-    inputs: dict = field(default_factory=dict)     # constant input values
-    period_steps: int = 1                # steps of the master per own step (multirate)
+    inputs: dict = field(default_factory=dict)  # constant input values
+    period_steps: int = 1  # steps of the master per own step (multirate)
 
 
 @dataclass
@@ -59,15 +74,15 @@ class Scenario:
     start: float
     stop: float
     algorithm: str
-    components: dict                     # name -> Component, in stepping order
-    connections: list                    # (src comp, src var, dst comp, dst var), expanded
-    record: list                         # (comp, var), expanded
+    components: dict  # name -> Component, in stepping order
+    connections: list  # (src comp, src var, dst comp, dst var), expanded
+    record: list  # (comp, var), expanded
     record_steps: int
     stop_when: tuple | None
     metrics: dict
     expect: dict
     figures: list
-    overrides: dict = field(default_factory=dict)   # values given on the command line (--set, --stop)
+    overrides: dict = field(default_factory=dict)  # values given on the command line (--set, --stop)
 
     def unit(self, ref):
         """Unit of the signal ``comp.var`` (of its first element for a vector): "1" for a Real
@@ -115,7 +130,7 @@ def _line_of(text, *tokens, table=""):
 class _Ctx:
     def __init__(self, path, text):
         self.path, self.text = path, text
-        self.cli = {}                        # key -> the command-line option that gave its value
+        self.cli = {}  # key -> the command-line option that gave its value
 
     def error(self, key, message, *tokens):
         if key in self.cli:
@@ -124,7 +139,7 @@ class _Ctx:
         table = ".".join(parts[:2]) if parts[0] == "components" and len(parts) > 2 else ""
         tokens = tokens or (parts[-1],)
         line = 0
-        if len(parts) > 3 and parts[2] in ("parameters", "inputs"):    # a key in the component's inline table first
+        if len(parts) > 3 and parts[2] in ("parameters", "inputs"):  # a key in the component's inline table first
             line = _line_of(self.text, *tokens, parts[2], table=table)
         line = line or _line_of(self.text, *tokens, table=table)
         where = f"{self.path}:{line}" if line else str(self.path)
@@ -168,11 +183,14 @@ def _bus(ctx, key, pair, components):
             raise ctx.error(key, f"unknown component '{c}' in {pair!r} (components: {', '.join(components)})", c)
     prefix = prefix + "." if prefix else ""
     outputs = {n for n, v in components[src].variables.items() if v.causality == "output"}
-    dnames = [n for n, v in components[dst].variables.items()
-              if v.causality == "input" and n.startswith(prefix) and n[len(prefix):] in outputs]
+    dnames = [
+        n
+        for n, v in components[dst].variables.items()
+        if v.causality == "input" and n.startswith(prefix) and n[len(prefix) :] in outputs
+    ]
     if not dnames:
         raise ctx.error(key, f"no input of '{pair[1]}' matches an output of '{src}' by name", src)
-    return src, [n[len(prefix):] for n in dnames], dst, dnames
+    return src, [n[len(prefix) :] for n in dnames], dst, dnames
 
 
 def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
@@ -211,7 +229,9 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
         raise ctx.error("start", f"the start time must be a finite number, got {start!r}", "start")
     stop = data.get("stop")
     if not _number(stop) or not stop > start:
-        raise ctx.error("stop", f"the stop time must be a finite number greater than start = {start}, got {stop!r}", "stop")
+        raise ctx.error(
+            "stop", f"the stop time must be a finite number greater than start = {start}, got {stop!r}", "stop"
+        )
     n = (stop - start) / step
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         raise ctx.error("stop", f"stop - start = {stop - start} is not a multiple of step = {step}", "stop")
@@ -228,19 +248,26 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
 
     connections, driven = [], {}
     if not isinstance(data.get("connections", []), list):
-        raise ctx.error("connections", "connections is a list of [\"source\", \"destination\"] pairs, got "
-                        f"{data['connections']!r}", "connections")
+        raise ctx.error(
+            "connections",
+            f'connections is a list of ["source", "destination"] pairs, got {data["connections"]!r}',
+            "connections",
+        )
     for i, pair in enumerate(data.get("connections", [])):
         key = f"connections[{i}]"
         if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
-            raise ctx.error(key, f"a connection is a pair [\"comp.output\", \"comp.input\"], got {pair!r}", str(pair[0]) if pair else "connections")
+            raise ctx.error(
+                key,
+                f'a connection is a pair ["comp.output", "comp.input"], got {pair!r}',
+                str(pair[0]) if pair else "connections",
+            )
         if "." in pair[0]:
             (sc, snames), (dc, dnames) = (_split(ctx, key, ref, components) for ref in pair)
         else:
             sc, snames, dc, dnames = _bus(ctx, key, pair, components)
         if len(snames) != len(dnames):
             raise ctx.error(key, f"'{pair[0]}' has {len(snames)} elements but '{pair[1]}' has {len(dnames)}", pair[0])
-        for s, d in zip(snames, dnames):
+        for s, d in zip(snames, dnames, strict=False):
             sv, dv = components[sc].variables[s], components[dc].variables[d]
             if sv.causality != "output":
                 raise ctx.error(key, f"'{sc}.{s}' is not an output (causality {sv.causality})", pair[0])
@@ -257,25 +284,43 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
     for cname, comp in components.items():
         for vname, v in comp.variables.items():
             if v.causality == "input" and (cname, vname) not in driven and vname not in comp.inputs:
-                raise ctx.error(f"components.{cname}", f"input '{cname}.{vname}' is not connected and has no "
-                                f"constant value (add a connection or components.{cname}.inputs)", f"[components.{cname}]")
+                raise ctx.error(
+                    f"components.{cname}",
+                    f"input '{cname}.{vname}' is not connected and has no "
+                    f"constant value (add a connection or components.{cname}.inputs)",
+                    f"[components.{cname}]",
+                )
 
     n_steps = int(round(n))
     for cname, comp in components.items():
         if n_steps % comp.period_steps:
-            raise ctx.error(f"components.{cname}.period", f"stop - start = {stop - start} is not a multiple of the "
-                            f"period {comp.period_steps * step} of '{cname}'", "period")
+            raise ctx.error(
+                f"components.{cname}.period",
+                f"stop - start = {stop - start} is not a multiple of the "
+                f"period {comp.period_steps * step} of '{cname}'",
+                "period",
+            )
     record = []
     if "record" in data and not (isinstance(data["record"], list) and all(isinstance(r, str) for r in data["record"])):
-        raise ctx.error("record", f"record is a list of \"component.variable\" names, got {data['record']!r}", "record")
-    for ref in data.get("record", [f"{c}.{v}" for c, comp in components.items() for v, mv in comp.variables.items()
-                                    if mv.causality == "output" and mv.type in ("Real", "Boolean")]):
+        raise ctx.error("record", f'record is a list of "component.variable" names, got {data["record"]!r}', "record")
+    for ref in data.get(
+        "record",
+        [
+            f"{c}.{v}"
+            for c, comp in components.items()
+            for v, mv in comp.variables.items()
+            if mv.causality == "output" and mv.type in ("Real", "Boolean")
+        ],
+    ):
         comp, names = _split(ctx, "record", ref, components)
         for n in names:
             v = components[comp].variables[n]
             if v.causality != "output" or v.type not in ("Real", "Boolean"):
-                raise ctx.error("record", f"'{comp}.{n}' is a {v.type} {v.causality}: only Real and Boolean "
-                                "outputs are recorded", ref)
+                raise ctx.error(
+                    "record",
+                    f"'{comp}.{n}' is a {v.type} {v.causality}: only Real and Boolean outputs are recorded",
+                    ref,
+                )
             record.append((comp, n))
     record_step = data.get("record_step", step)
     rs = record_step / step if _number(record_step) else float("nan")
@@ -284,18 +329,25 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
 
     rows = n_steps // int(round(rs)) + 2
     if rows * max(1, len(record)) * 8 > MAX_RECORD_BYTES:
-        raise ctx.error("stop", f"recording {len(record)} signals for {rows} samples needs "
-                        f"{rows * len(record) * 8 / 2 ** 30:.3g} GiB (the limit is {MAX_RECORD_BYTES / 2 ** 30:g} GiB): "
-                        "shorten the run, record fewer signals or set record_step", "stop")
+        raise ctx.error(
+            "stop",
+            f"recording {len(record)} signals for {rows} samples needs "
+            f"{rows * len(record) * 8 / 2**30:.3g} GiB (the limit is {MAX_RECORD_BYTES / 2**30:g} GiB): "
+            "shorten the run, record fewer signals or set record_step",
+            "stop",
+        )
 
     stop_when = None
     if "stop_when" in data:
         comp, names = _split(ctx, "stop_when", data["stop_when"], components)
         if len(names) != 1 or components[comp].variables[names[0]].type != "Boolean":
-            raise ctx.error("stop_when", f"stop_when must name one Boolean output, got '{data['stop_when']}'", "stop_when")
+            raise ctx.error(
+                "stop_when", f"stop_when must name one Boolean output, got '{data['stop_when']}'", "stop_when"
+            )
         stop_when = (comp, names[0])
 
     from .metrics import validate_metrics
+
     metrics = data.get("metrics", {})
     expect = data.get("expect", {})
     try:
@@ -307,16 +359,30 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
         raise ctx.error(f"metrics.{key}", str(e), key) from None
     figures = data.get("figures", [])
     for i, fig in enumerate(figures):
-        for ref in fig.get("signals", []) + fig.get("xy", []) + fig.get("difference", []) + fig.get("rotation_error", []):
+        for ref in (
+            fig.get("signals", []) + fig.get("xy", []) + fig.get("difference", []) + fig.get("rotation_error", [])
+        ):
             _recorded(ctx, f"figures[{i}]", ref, components, record)
 
-    return Scenario(name=path.stem, path=path, description=data.get("description", ""),
-                    overrides={**({"stop": float(stop_time)} if stop_time is not None else {}), **(overrides or {})},
-                    thesis=data.get("thesis", ""), step=float(step), start=float(start), stop=float(stop),
-                    algorithm=algorithm, components=components,
-                    connections=connections, record=record,
-                    record_steps=int(round(rs)), stop_when=stop_when, metrics=metrics, expect=expect,
-                    figures=figures)
+    return Scenario(
+        name=path.stem,
+        path=path,
+        description=data.get("description", ""),
+        overrides={**({"stop": float(stop_time)} if stop_time is not None else {}), **(overrides or {})},
+        thesis=data.get("thesis", ""),
+        step=float(step),
+        start=float(start),
+        stop=float(stop),
+        algorithm=algorithm,
+        components=components,
+        connections=connections,
+        record=record,
+        record_steps=int(round(rs)),
+        stop_when=stop_when,
+        metrics=metrics,
+        expect=expect,
+        figures=figures,
+    )
 
 
 def _command_line_values(ctx, data, overrides, stop):
@@ -330,8 +396,14 @@ def _command_line_values(ctx, data, overrides, stop):
     for ref, value in overrides.items():
         comp, _, var = ref.partition(".")
         if not var or comp not in names:
-            raise ScenarioError(f"{ctx.path}: [--set {ref}] " + (f"unknown component '{comp}'{_did_you_mean(comp, names)} "
-                                f"(components: {', '.join(names)})" if var else "write --set component.variable=value"))
+            raise ScenarioError(
+                f"{ctx.path}: [--set {ref}] "
+                + (
+                    f"unknown component '{comp}'{_did_you_mean(comp, names)} (components: {', '.join(names)})"
+                    if var
+                    else "write --set component.variable=value"
+                )
+            )
         by_component.setdefault(comp, {})[var] = value
     return by_component
 
@@ -355,14 +427,23 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
     if "parameter_set" in spec:
         set_name = spec["parameter_set"]
         if set_name not in PARAMETER_SETS:
-            raise ctx.error(f"{key}.parameter_set", f"unknown parameter set '{set_name}' "
-                            f"(known: {', '.join(PARAMETER_SETS)})", "parameter_set")
-        chosen = {n: v for n, v in _flatten(dataclasses.asdict(PARAMETER_SETS[set_name])).items()
-                  if n in variables and variables[n].causality == "parameter"}
+            raise ctx.error(
+                f"{key}.parameter_set",
+                f"unknown parameter set '{set_name}' (known: {', '.join(PARAMETER_SETS)})",
+                "parameter_set",
+            )
+        chosen = {
+            n: v
+            for n, v in _flatten(dataclasses.asdict(PARAMETER_SETS[set_name])).items()
+            if n in variables and variables[n].causality == "parameter"
+        }
         if not chosen:
-            raise ctx.error(f"{key}.parameter_set", f"FMU '{fmu.stem}' has none of the parameters of set "
-                            f"'{set_name}'", "parameter_set")
-        comp.parameters.update(chosen)      # the set's fields this FMU has (a controller has no tau_max)
+            raise ctx.error(
+                f"{key}.parameter_set",
+                f"FMU '{fmu.stem}' has none of the parameters of set '{set_name}'",
+                "parameter_set",
+            )
+        comp.parameters.update(chosen)  # the set's fields this FMU has (a controller has no tau_max)
     for table in ("parameters", "inputs"):
         if not isinstance(spec.get(table, {}), dict):
             raise ctx.error(f"{key}.{table}", f"{table} is a table {{ name = value, ... }}, got {spec[table]!r}", table)
@@ -373,11 +454,17 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
         for n, v in flat.items():
             if n not in variables:
                 params = [v.name for v in variables.values() if v.causality == "parameter"]
-                raise ctx.error(f"{key}.parameters.{pname}", f"FMU '{fmu.stem}' has no parameter "
-                                f"'{n}'{_did_you_mean(n, params)}", pname)
+                raise ctx.error(
+                    f"{key}.parameters.{pname}",
+                    f"FMU '{fmu.stem}' has no parameter '{n}'{_did_you_mean(n, params)}",
+                    pname,
+                )
             if variables[n].causality != "parameter":
-                raise ctx.error(f"{key}.parameters.{pname}", f"'{n}' of FMU '{fmu.stem}' is not a parameter "
-                                f"(causality {variables[n].causality})", pname)
+                raise ctx.error(
+                    f"{key}.parameters.{pname}",
+                    f"'{n}' of FMU '{fmu.stem}' is not a parameter (causality {variables[n].causality})",
+                    pname,
+                )
             _check_value(ctx, f"{key}.parameters.{pname}", pname, variables[n], v)
         comp.parameters.update(flat)
     _count_rows(ctx, key, spec, variables, comp)
@@ -386,15 +473,18 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
         for n, v in _flatten({iname: value}).items():
             if n not in variables or variables[n].causality != "input":
                 inputs = [v.name for v in variables.values() if v.causality == "input"]
-                raise ctx.error(f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'{_did_you_mean(n, inputs)}",
-                                iname)
+                raise ctx.error(
+                    f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'{_did_you_mean(n, inputs)}", iname
+                )
             _check_value(ctx, f"{key}.inputs.{iname}", iname, variables[n], v)
             comp.inputs[n] = v
     if "period" in spec:
         period = spec["period"]
         m = period / step if _number(period) else float("nan")
         if not (m >= 1 and abs(m - round(m)) < 1e-9):
-            raise ctx.error(f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period")
+            raise ctx.error(
+                f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period"
+            )
         comp.period_steps = int(round(m))
     _design_period(ctx, key, comp, step)
     _validate_library_parameters(ctx, key, spec, comp)
@@ -409,6 +499,7 @@ def _fmu_of(ctx, key, ref, fmu_dir):
     FMI 2.0 co-simulation and carry a binary for this platform.
     """
     from fmpy import platform, supported_platforms
+
     if not isinstance(ref, str) or not ref:
         raise ctx.error(f"{key}.fmu", f"fmu names a model of {fmu_dir} or an .fmu file, got {ref!r}", "fmu")
     if ref.endswith(".fmu"):
@@ -416,26 +507,34 @@ def _fmu_of(ctx, key, ref, fmu_dir):
         if not fmu.is_file():
             raise ctx.error(f"{key}.fmu", f"no FMU file {fmu}", "fmu")
     elif "/" in ref or "\\" in ref:
-        raise ctx.error(f"{key}.fmu", f"'{ref}' is neither a model name of {fmu_dir} (no folders) nor a path to "
-                        "an .fmu file", "fmu")
+        raise ctx.error(
+            f"{key}.fmu", f"'{ref}' is neither a model name of {fmu_dir} (no folders) nor a path to an .fmu file", "fmu"
+        )
     else:
         fmu = fmu_dir / f"{ref}.fmu"
         if not fmu.is_file():
             known = [p.stem for p in fmu_dir.glob("*.fmu")]
             listing = ", ".join(sorted(known)) or "none: run 'ballbot build'"
-            raise ctx.error(f"{key}.fmu", f"unknown FMU '{ref}'{_did_you_mean(ref, known)} (in {fmu_dir}: {listing})", "fmu")
+            raise ctx.error(
+                f"{key}.fmu", f"unknown FMU '{ref}'{_did_you_mean(ref, known)} (in {fmu_dir}: {listing})", "fmu"
+            )
     try:
         md = read_model_description(str(fmu), validate=False)
         platforms = supported_platforms(str(fmu))
-    except Exception as e:                 # a truncated or foreign file: zipfile, XML, fmpy errors
+    except Exception as e:  # a truncated or foreign file: zipfile, XML, fmpy errors
         raise ctx.error(f"{key}.fmu", f"{fmu} is not a readable FMU ({type(e).__name__}: {e})", "fmu") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise ctx.error(f"{key}.fmu", f"{fmu.name} is FMI {md.fmiVersion} "
-                        f"{'co-simulation' if md.coSimulation else 'model exchange only'}: the master runs FMI 2.0 "
-                        "co-simulation FMUs", "fmu")
+        raise ctx.error(
+            f"{key}.fmu",
+            f"{fmu.name} is FMI {md.fmiVersion} "
+            f"{'co-simulation' if md.coSimulation else 'model exchange only'}: the master runs FMI 2.0 "
+            "co-simulation FMUs",
+            "fmu",
+        )
     if platform not in platforms:
-        raise ctx.error(f"{key}.fmu", f"{fmu.name} has no binary for {platform} (it has: "
-                        f"{', '.join(platforms) or 'none'})", "fmu")
+        raise ctx.error(
+            f"{key}.fmu", f"{fmu.name} has no binary for {platform} (it has: {', '.join(platforms) or 'none'})", "fmu"
+        )
     return fmu, md
 
 
@@ -447,13 +546,21 @@ def _count_rows(ctx, key, spec, variables, comp):
     for pname, value in spec.get("parameters", {}).items():
         count = f"n_{pname}"
         var = variables.get(count)
-        if not (var is not None and var.type == "Integer" and isinstance(value, list) and value
-                and all(isinstance(r, list) for r in value)):
+        if not (
+            var is not None
+            and var.type == "Integer"
+            and isinstance(value, list)
+            and value
+            and all(isinstance(r, list) for r in value)
+        ):
             continue
         given = spec["parameters"].get(count)
         if given is not None and given != len(value):
-            raise ctx.error(f"{key}.parameters.{count}", f"'{count}' = {given!r} but {len(value)} rows of '{pname}' "
-                            "are given", count)
+            raise ctx.error(
+                f"{key}.parameters.{count}",
+                f"'{count}' = {given!r} but {len(value)} rows of '{pname}' are given",
+                count,
+            )
         comp.parameters[count] = len(value)
 
 
@@ -465,8 +572,15 @@ def _with_command_line_values(ctx, key, spec, variables, given):
     spec = {**spec, "parameters": dict(spec.get("parameters", {})), "inputs": dict(spec.get("inputs", {}))}
     for var, value in given.items():
         base = var.split("[")[0]
-        kind = "inputs" if any(n == var or n.startswith(base + "[") for n, v in variables.items()
-                               if v.causality == "input" and n.split("[")[0] == base) else "parameters"
+        kind = (
+            "inputs"
+            if any(
+                n == var or n.startswith(base + "[")
+                for n, v in variables.items()
+                if v.causality == "input" and n.split("[")[0] == base
+            )
+            else "parameters"
+        )
         spec[kind][var] = value
         ctx.cli[f"{key}.{kind}.{var}"] = f"--set {key.split('.', 1)[1]}.{var}"
     return spec
@@ -482,18 +596,19 @@ def _check_shape(ctx, key, token, variables, value, fmu_name):
     if not elements:
         if token in variables:
             raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a scalar, got a list of {len(value)}", token)
-        return                             # an unknown name: reported by the caller with its elements
+        return  # an unknown name: reported by the caller with its elements
     matrix = "," in elements[0]
     if not matrix and any(isinstance(x, (list, tuple)) for x in value):
-        raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' is a vector of {len(elements)} numbers; the value is "
-                        "nested", token)
+        raise ctx.error(
+            key, f"'{token}' of FMU '{fmu_name}' is a vector of {len(elements)} numbers; the value is nested", token
+        )
     given = set(_flatten({token: value}))
     rows = {n.split(",")[0] for n in given}
     wanted = {n for n in elements if n.split(",")[0] in rows} if matrix else set(elements)
     if given != wanted:
         what = "rows of" if matrix else "elements,"
-        size = (f"{len({n.split(',')[0] for n in elements})} {what} {len(elements) // len({n.split(',')[0] for n in elements})} columns"
-                if matrix else f"{len(elements)} elements")
+        n_rows = len({n.split(",")[0] for n in elements})
+        size = f"{n_rows} {what} {len(elements) // n_rows} columns" if matrix else f"{len(elements)} elements"
         raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' has {size}; the value gives {len(given)} numbers", token)
 
 
@@ -505,8 +620,12 @@ def _validate_library_parameters(ctx, key, spec, comp):
     import importlib
 
     from plant.params import parameters_from_values
-    values = {n: _typed(comp.parameters.get(n, v.start), v.type) for n, v in comp.variables.items()
-              if v.causality == "parameter"}
+
+    values = {
+        n: _typed(comp.parameters.get(n, v.start), v.type)
+        for n, v in comp.variables.items()
+        if v.causality == "parameter"
+    }
     for name in parameter_classes(comp.fmu):
         module, _, cls_name = name.partition(":")
         if module.split(".")[0] not in ("plant", "controller", "observer"):
@@ -514,8 +633,14 @@ def _validate_library_parameters(ctx, key, spec, comp):
         try:
             parameters_from_values(getattr(importlib.import_module(module), cls_name), values)
         except (ValueError, TypeError) as e:
-            bad = next((p for p in sorted(spec.get("parameters", {}), key=len, reverse=True)
-                        if f"'{p}'" in str(e) or f"'{p}[" in str(e)), None)
+            bad = next(
+                (
+                    p
+                    for p in sorted(spec.get("parameters", {}), key=len, reverse=True)
+                    if f"'{p}'" in str(e) or f"'{p}[" in str(e)
+                ),
+                None,
+            )
             where = f"{key}.parameters.{bad}" if bad else (f"{key}.parameter_set" if "parameter_set" in spec else key)
             raise ctx.error(where, f"{e} (FMU '{comp.fmu.stem}')", bad or "parameter_set") from None
 
@@ -529,15 +654,21 @@ def _design_period(ctx, key, comp, step):
     if var is None or var.causality != "parameter" or not parameter_classes(comp.fmu):
         return
     given = comp.parameters.get("period")
-    if given is not None and f"{key}.parameters.period" in ctx.cli:    # --set comp.period=T: sampled and designed at T
+    if given is not None and f"{key}.parameters.period" in ctx.cli:  # --set comp.period=T: sampled and designed at T
         m = given / step if _number(given) else float("nan")
         if not (m >= 1 and abs(m - round(m)) < 1e-9):
-            raise ctx.error(f"{key}.parameters.period", f"period {given!r} must be a positive multiple of step = {step}")
+            raise ctx.error(
+                f"{key}.parameters.period", f"period {given!r} must be a positive multiple of step = {step}"
+            )
         comp.period_steps = int(round(m))
     period = comp.period_steps * step
     if given is not None and not abs(float(given) - period) <= 1e-9 * period:
-        raise ctx.error(f"{key}.parameters.period", f"parameter 'period' of FMU '{comp.fmu.stem}' is the period its "
-                        f"design is made for and must be the component's period, {period:g} s; got {given!r}", "period")
+        raise ctx.error(
+            f"{key}.parameters.period",
+            f"parameter 'period' of FMU '{comp.fmu.stem}' is the period its "
+            f"design is made for and must be the component's period, {period:g} s; got {given!r}",
+            "period",
+        )
     comp.parameters.setdefault("period", period)
 
 
@@ -561,17 +692,24 @@ _PY_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "Strin
 
 def _check_value(ctx, key, token, var, value):
     """A value given in a scenario must have the FMU variable's type."""
-    ok = isinstance(value, _PY_TYPES.get(var.type, ())) and not (var.type in ("Real", "Integer") and isinstance(value, bool))
+    ok = isinstance(value, _PY_TYPES.get(var.type, ())) and not (
+        var.type in ("Real", "Integer") and isinstance(value, bool)
+    )
     if ok and var.type == "Real" and not math.isfinite(value):
         ok = False
-    if ok and var.type == "Integer" and not -2 ** 31 <= value < 2 ** 31:
+    if ok and var.type == "Integer" and not -(2**31) <= value < 2**31:
         raise ctx.error(key, f"'{var.name}' is a 32-bit Integer; {value!r} is out of its range", token)
     if ok and var.type in ("Real", "Integer"):
-        for bound, beyond in (("min", value < float(var.min) if var.min is not None else False),
-                              ("max", value > float(var.max) if var.max is not None else False)):
+        for bound, beyond in (
+            ("min", value < float(var.min) if var.min is not None else False),
+            ("max", value > float(var.max) if var.max is not None else False),
+        ):
             if beyond:
-                raise ctx.error(key, f"'{var.name}' = {value!r} is beyond its {bound} {getattr(var, bound)} "
-                                f"(model description)", token)
+                raise ctx.error(
+                    key,
+                    f"'{var.name}' = {value!r} is beyond its {bound} {getattr(var, bound)} (model description)",
+                    token,
+                )
     if not ok:
         raise ctx.error(key, f"'{var.name}' is {var.type}; the value {value!r} is not", token)
 

@@ -14,16 +14,19 @@ metrics or expectations. The step and the periods are written as annotations lib
 else as this project's annotation only; :func:`limitations` lists what a scenario loses, and
 :func:`export_ssp` passes each item to ``warn`` and into the package (a comment and an annotation).
 """
+
 from __future__ import annotations
 
 import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import Comment, Element, SubElement, register_namespace, tostring
 
-NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
 TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
 #: annotation types: the Open Simulation Platform's (read by libcosim) and this project's
 OSP, BALLBOT = "com.opensimulationplatform", "org.ballbot-fmi.master"
@@ -72,14 +75,17 @@ def _check_types(scenario):
     SspExportError
         Naming the component and variable.
     """
-    used = [(name, var, "a value") for name, comp in scenario.components.items()
-            for var, _, _ in component_values(comp)]
+    used = [
+        (name, var, "a value") for name, comp in scenario.components.items() for var, _, _ in component_values(comp)
+    ]
     used += [(c, v, "a connection") for s, sv, d, dv in scenario.connections for c, v in ((s, sv), (d, dv))]
     for name, var, what in used:
         typ = scenario.components[name].variables[var].type
         if typ not in TYPES:
-            raise SspExportError(f"{name}.{var} is an {typ} variable with {what}: the SSP export writes only "
-                                 f"{', '.join(TYPES)} connectors and values")
+            raise SspExportError(
+                f"{name}.{var} is an {typ} variable with {what}: the SSP export writes only "
+                f"{', '.join(TYPES)} connectors and values"
+            )
 
 
 def limitations(scenario):
@@ -98,26 +104,35 @@ def limitations(scenario):
         constant inputs (start values in the component's binding), connections, the description.
     """
     sc, out = scenario, []
-    out.append(f"step = {sc.step!r} s is not in SSP 1.0 (its DefaultExperiment has no step): written as libcosim's "
-               "osp:FixedStepAlgorithm annotation, other importers must be given it")
+    out.append(
+        f"step = {sc.step!r} s is not in SSP 1.0 (its DefaultExperiment has no step): written as libcosim's "
+        "osp:FixedStepAlgorithm annotation, other importers must be given it"
+    )
     if sc.algorithm == "gauss-seidel" and len(sc.components) > 1:
-        out.append(f"algorithm = \"gauss-seidel\" (order {', '.join(sc.components)}) is not in SSP 1.0: fixed-step "
-                   "importers (libcosim, fmpy) step every component on the others' outputs of the previous step "
-                   "(Jacobi), a step of delay on each connection; the order is in this project's annotation only")
+        out.append(
+            f'algorithm = "gauss-seidel" (order {", ".join(sc.components)}) is not in SSP 1.0: fixed-step '
+            "importers (libcosim, fmpy) step every component on the others' outputs of the previous step "
+            "(Jacobi), a step of delay on each connection; the order is in this project's annotation only"
+        )
     for name, comp in sc.components.items():
         if comp.period_steps > 1:
-            out.append(f"components.{name}.period = {comp.period_steps * sc.step!r} s is not in SSP 1.0: written as "
-                       "an osp:StepSizeHint annotation, which libcosim applies (it passes a slower component's outputs "
-                       "to a faster one only at common multiples of their periods, up to a period later than this "
-                       "project's master); other importers step it at every step")
+            out.append(
+                f"components.{name}.period = {comp.period_steps * sc.step!r} s is not in SSP 1.0: written as "
+                "an osp:StepSizeHint annotation, which libcosim applies (it passes a slower component's outputs "
+                "to a faster one only at common multiples of their periods, up to a period later than this "
+                "project's master); other importers step it at every step"
+            )
     if sc.stop_when:
-        out.append(f"stop_when = \"{'.'.join(sc.stop_when)}\" is not carried: an importer runs to the stop time")
-    out.append(f"record ({len(sc.record)} signals every {sc.record_steps * sc.step!r} s) is not carried: an importer "
-               "records what it is asked for")
+        out.append(f'stop_when = "{".".join(sc.stop_when)}" is not carried: an importer runs to the stop time')
+    out.append(
+        f"record ({len(sc.record)} signals every {sc.record_steps * sc.step!r} s) is not carried: an importer "
+        "records what it is asked for"
+    )
     for key in ("metrics", "expect", "figures"):
         if getattr(sc, key):
-            out.append(f"{key} ({len(getattr(sc, key))}) are not carried: nothing in the package computes or "
-                       "checks them")
+            out.append(
+                f"{key} ({len(getattr(sc, key))}) are not carried: nothing in the package computes or checks them"
+            )
     return out
 
 
@@ -140,8 +155,11 @@ def _ssv(name, values):
 
 def _component(elements, scenario, name, comp, connected):
     """One ``ssd:Component``: connectors, its own parameter binding, its period as a step-size hint."""
-    c = SubElement(elements, _q("ssd", "Component"),
-                   {"name": name, "source": f"resources/{comp.fmu.name}", "type": "application/x-fmu-sharedlibrary"})
+    c = SubElement(
+        elements,
+        _q("ssd", "Component"),
+        {"name": name, "source": f"resources/{comp.fmu.name}", "type": "application/x-fmu-sharedlibrary"},
+    )
     connectors = SubElement(c, _q("ssd", "Connectors"))
     for var, v in comp.variables.items():
         # every output, and the inputs that a connection drives (a constant input is a start value
@@ -151,8 +169,11 @@ def _component(elements, scenario, name, comp, connected):
             conn = SubElement(connectors, _q("ssd", "Connector"), {"name": var, "kind": v.causality})
             SubElement(conn, _q("ssc", TYPES[v.type]))
     if component_values(comp):
-        SubElement(SubElement(c, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"),
-                   {"source": f"resources/{name}.ssv"})
+        SubElement(
+            SubElement(c, _q("ssd", "ParameterBindings")),
+            _q("ssd", "ParameterBinding"),
+            {"source": f"resources/{name}.ssv"},
+        )
     if comp.period_steps > 1:
         SubElement(_annotation(c, OSP), _q("osp", "StepSizeHint"), {"value": repr(comp.period_steps * scenario.step)})
 
@@ -160,10 +181,17 @@ def _component(elements, scenario, name, comp, connected):
 def _master_annotation(system, scenario, notes):
     """This project's annotation: the master semantics and what the package does not carry."""
     sc = scenario
-    master = SubElement(_annotation(system, BALLBOT), "Master",
-                        {"algorithm": sc.algorithm, "step": repr(sc.step), "order": " ".join(sc.components),
-                         "periods": " ".join(f"{n}={c.period_steps * sc.step!r}" for n, c in sc.components.items()),
-                         "thesis": sc.thesis})
+    master = SubElement(
+        _annotation(system, BALLBOT),
+        "Master",
+        {
+            "algorithm": sc.algorithm,
+            "step": repr(sc.step),
+            "order": " ".join(sc.components),
+            "periods": " ".join(f"{n}={c.period_steps * sc.step!r}" for n, c in sc.components.items()),
+            "thesis": sc.thesis,
+        },
+    )
     for note in notes:
         SubElement(master, "NotCarried").text = note
 
@@ -171,8 +199,12 @@ def _master_annotation(system, scenario, notes):
 def _ssd(scenario, notes):
     sc = scenario
     root = Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": sc.name})
-    root.append(Comment(" What this package does not carry, or carries as an annotation only (ballbot "
-                        "export-ssp):\n     - " + "\n     - ".join(n.replace("--", "-") for n in notes) + " "))
+    root.append(
+        Comment(
+            " What this package does not carry, or carries as an annotation only (ballbot "
+            "export-ssp):\n     - " + "\n     - ".join(n.replace("--", "-") for n in notes) + " "
+        )
+    )
     system = SubElement(root, _q("ssd", "System"), {"name": sc.name, "description": sc.description})
     elements = SubElement(system, _q("ssd", "Elements"))
     connected = {(dst, dv) for _, _, dst, dv in sc.connections}
@@ -180,11 +212,15 @@ def _ssd(scenario, notes):
         _component(elements, sc, name, comp, connected)
     connections = SubElement(system, _q("ssd", "Connections"))
     for src, sv, dst, dv in sc.connections:
-        SubElement(connections, _q("ssd", "Connection"),
-                   {"startElement": src, "startConnector": sv, "endElement": dst, "endConnector": dv})
+        SubElement(
+            connections,
+            _q("ssd", "Connection"),
+            {"startElement": src, "startConnector": sv, "endElement": dst, "endConnector": dv},
+        )
     _master_annotation(system, sc, notes)
-    experiment = SubElement(root, _q("ssd", "DefaultExperiment"),
-                            {"startTime": repr(sc.start), "stopTime": repr(sc.stop)})
+    experiment = SubElement(
+        root, _q("ssd", "DefaultExperiment"), {"startTime": repr(sc.start), "stopTime": repr(sc.stop)}
+    )
     algorithm = SubElement(_annotation(experiment, OSP), _q("osp", "Algorithm"))
     SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(sc.step)})
     return root

@@ -34,6 +34,7 @@ Every pipeline runs the same samples: the base of a random factor is the value i
 pipeline's scenario, and the drawn value is set in every pipeline, so all pipelines meet the
 same drawn robots (a pipeline whose scenario has a different value gets the drawn one).
 """
+
 from __future__ import annotations
 
 import copy
@@ -44,12 +45,12 @@ import math
 import os
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from .master import STOP
 from .metrics import metric_unit
@@ -69,11 +70,11 @@ class Sweep:
     name: str
     path: Path
     description: str
-    pipelines: dict            # label -> scenario path
+    pipelines: dict  # label -> scenario path
     stop: float | None
-    samples: list              # list of {key: value}; keys: "tilt", "direction" or "comp.var"
-    success: list              # conditions {metric, min, max} a successful run meets
-    units: dict = field(default_factory=dict)   # metric -> unit, from the pipelines' scenarios
+    samples: list  # list of {key: value}; keys: "tilt", "direction" or "comp.var"
+    success: list  # conditions {metric, min, max} a successful run meets
+    units: dict = field(default_factory=dict)  # metric -> unit, from the pipelines' scenarios
 
 
 def _err(path, key, msg):
@@ -92,7 +93,7 @@ def load_sweep(path, fmu_dir):
             raise _err(path, key, f"unknown key '{key}'")
     pipes = data.get("pipelines")
     if not isinstance(pipes, dict) or not pipes:
-        raise _err(path, "pipelines", "a sweep needs pipelines = { label = \"scenario\", ... }")
+        raise _err(path, "pipelines", 'a sweep needs pipelines = { label = "scenario", ... }')
     scenarios = {}
     for label, name in pipes.items():
         p = SCENARIO_DIR / f"{name}.toml"
@@ -113,13 +114,13 @@ def load_sweep(path, fmu_dir):
     if not vary:
         raise _err(path, "vary", "a sweep needs at least one [[vary]] entry")
     for i, v in enumerate(vary):
-        if "targets" in v:                       # several variables scaled by one factor
+        if "targets" in v:  # several variables scaled by one factor
             if not (isinstance(v["targets"], list) and v["targets"] and v.get("dist") in ("uniform", "normal")):
                 raise _err(path, f"vary[{i}].targets", "targets = [...] takes dist = uniform or normal")
             v["target"] = v["targets"][0]
         key = v.get("name") or v.get("target")
         if key is None or (v.get("name") and v["name"] not in SPECIAL):
-            raise _err(path, f"vary[{i}]", f"give target = \"comp.var\" or name = one of {', '.join(SPECIAL)}")
+            raise _err(path, f"vary[{i}]", f'give target = "comp.var" or name = one of {", ".join(SPECIAL)}')
         for target in v.get("targets", [v["target"]] if "target" in v else []):
             comp, _, var = target.partition(".")
             for label, sc in scenarios.items():
@@ -133,17 +134,28 @@ def load_sweep(path, fmu_dir):
             raise _err(path, f"vary[{i}].dist", "random sampling needs values or dist = uniform, normal or seed")
         if v.get("dist") in ("uniform", "normal") and "values" not in v:
             spread = v.get("spread")
-            if not (isinstance(spread, (int, float)) and not isinstance(spread, bool) and math.isfinite(spread)
-                    and 0 < spread < (1 if v["dist"] == "uniform" else math.inf)):
-                raise _err(path, f"vary[{i}].spread", f"dist = {v['dist']} needs a spread in (0, "
-                           f"{'1' if v['dist'] == 'uniform' else 'inf'}), got {spread!r}")
+            if not (
+                isinstance(spread, (int, float))
+                and not isinstance(spread, bool)
+                and math.isfinite(spread)
+                and 0 < spread < (1 if v["dist"] == "uniform" else math.inf)
+            ):
+                raise _err(
+                    path,
+                    f"vary[{i}].spread",
+                    f"dist = {v['dist']} needs a spread in (0, "
+                    f"{'1' if v['dist'] == 'uniform' else 'inf'}), got {spread!r}",
+                )
         values = v.get("values", [])
         if not isinstance(values, list):
             raise _err(path, f"vary[{i}].values", f"values is a list, got {values!r}")
         for x in values:
             numeric = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            variables = [sc.components[target.partition(".")[0]].variables[target.partition(".")[2]]
-                         for sc in scenarios.values() for target in v.get("targets", [v["target"]] if "target" in v else [])]
+            variables = [
+                sc.components[target.partition(".")[0]].variables[target.partition(".")[2]]
+                for sc in scenarios.values()
+                for target in v.get("targets", [v["target"]] if "target" in v else [])
+            ]
             if key in SPECIAL or any(var.type in ("Real", "Integer") for var in variables):
                 if not numeric:
                     raise _err(path, f"vary[{i}].values", f"'{key}' takes finite numbers, got {x!r}")
@@ -151,7 +163,7 @@ def load_sweep(path, fmu_dir):
                     raise _err(path, f"vary[{i}].values", f"'{key}' is an Integer, got {x!r}")
     if kind == "grid":
         keys = [v.get("name") or v["target"] for v in vary]
-        samples = [dict(zip(keys, combo)) for combo in itertools.product(*(v["values"] for v in vary))]
+        samples = [dict(zip(keys, combo, strict=False)) for combo in itertools.product(*(v["values"] for v in vary))]
     else:
         n, seed = sample.get("n"), sample.get("seed", 0)
         if not isinstance(n, int) or n < 1:
@@ -168,7 +180,11 @@ def load_sweep(path, fmu_dir):
                 elif v["dist"] == "seed":
                     s[key] = int(seed * 100003 + k)
                 else:
-                    f = rng.uniform(1 - v["spread"], 1 + v["spread"]) if v["dist"] == "uniform" else rng.normal(1, v["spread"])
+                    f = (
+                        rng.uniform(1 - v["spread"], 1 + v["spread"])
+                        if v["dist"] == "uniform"
+                        else rng.normal(1, v["spread"])
+                    )
                     for target in v.get("targets", [key]):
                         comp, _, var = target.partition(".")
                         base = first.components[comp].parameters.get(var, first.components[comp].variables[var].start)
@@ -178,18 +194,26 @@ def load_sweep(path, fmu_dir):
     success = success if isinstance(success, list) else [success]
     for cond in success:
         if not isinstance(cond, dict) or "metric" not in cond or not ({"min", "max"} & set(cond)):
-            raise _err(path, "success", "each success condition is { metric = \"...\", min = ..., max = ... }")
+            raise _err(path, "success", 'each success condition is { metric = "...", min = ..., max = ... }')
         for label, sc in scenarios.items():
             if cond["metric"] not in sc.metrics:
                 raise _err(path, "success.metric", f"pipeline '{label}' has no metric '{cond['metric']}'")
     units = {"tilt": "deg", "direction": "deg"}
     for sc in scenarios.values():
         units.update({m: metric_unit(spec, sc.unit) for m, spec in sc.metrics.items()})
-    return Sweep(path.stem, path, data.get("description", ""), {k: sc.path for k, sc in scenarios.items()},
-                 float(stop) if stop is not None else None, samples, success, units)
+    return Sweep(
+        path.stem,
+        path,
+        data.get("description", ""),
+        {k: sc.path for k, sc in scenarios.items()},
+        float(stop) if stop is not None else None,
+        samples,
+        success,
+        units,
+    )
 
 
-@lru_cache(maxsize=None)
+@cache
 def _scenario(path, fmu_dir):
     return load_scenario(Path(path), fmu_dir)
 
@@ -198,8 +222,10 @@ def run_one(task):
     """One run (in any process): ``(scenario path, fmu dir, overrides, stop)`` -> row dict."""
     from controller.linear import euler_from_rotation
     from plant.so3 import exp_so3
+
     from .master import run
     from .results import evaluate
+
     path, fmu_dir, overrides, stop = task
     sc = copy.deepcopy(_scenario(str(path), str(fmu_dir)))
     if stop is not None:
@@ -220,7 +246,7 @@ def run_one(task):
         res = run(sc)
         values, _ = evaluate(res)
         return {"status": res.status, "message": res.message, **values}
-    except Exception as e:          # a broken run is a row, never a lost sweep
+    except Exception as e:  # a broken run is a row, never a lost sweep
         return {"status": "exception", "message": f"{type(e).__name__}: {e}"}
 
 
@@ -234,8 +260,11 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
     goes on. SIGINT/SIGTERM (``scenarios.master.request_stop``) end the sweep after the runs in
     progress are stopped; the journal keeps every finished run.
     """
-    tasks = [(label, k, (str(path), str(fmu_dir), s, sweep.stop))
-             for label, path in sweep.pipelines.items() for k, s in enumerate(sweep.samples)]
+    tasks = [
+        (label, k, (str(path), str(fmu_dir), s, sweep.stop))
+        for label, path in sweep.pipelines.items()
+        for k, s in enumerate(sweep.samples)
+    ]
     done = _read_journal(journal, tasks)
     todo = [i for i in range(len(tasks)) if i not in done]
     t0 = time.perf_counter()
@@ -253,8 +282,12 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
             outs[i] = out
             if log:
                 label, k, _ = tasks[i]
-                log.write(json.dumps({"pipeline": label, "run": k, "overrides": tasks[i][2][2], "out": out},
-                                     default=_json_default) + "\n")
+                log.write(
+                    json.dumps(
+                        {"pipeline": label, "run": k, "overrides": tasks[i][2][2], "out": out}, default=_json_default
+                    )
+                    + "\n"
+                )
                 log.flush()
             if progress and (n % max(1, len(todo) // 10) == 0 or n == len(todo)):
                 print(f"  {n}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
@@ -264,9 +297,10 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
         if log:
             log.close()
     if len(outs) < len(tasks):
-        raise SweepInterrupted(f"sweep {sweep.name} interrupted after {len(outs)} of {len(tasks)} runs"
-                               + (f"; 'ballbot sweep {sweep.name} --resume' runs the other {len(tasks) - len(outs)}"
-                                  if journal else ""))
+        raise SweepInterrupted(
+            f"sweep {sweep.name} interrupted after {len(outs)} of {len(tasks)} runs"
+            + (f"; 'ballbot sweep {sweep.name} --resume' runs the other {len(tasks) - len(outs)}" if journal else "")
+        )
     seconds = time.perf_counter() - t0
     rows = []
     for i, (label, k, (_, _, s, _)) in enumerate(tasks):
@@ -295,19 +329,21 @@ def _read_journal(journal, tasks):
     for line in Path(journal).read_text().splitlines():
         try:
             entry = json.loads(line)
-        except json.JSONDecodeError:            # a line cut by an interrupt: that run runs again
+        except json.JSONDecodeError:  # a line cut by an interrupt: that run runs again
             continue
         key = (entry.get("pipeline"), entry.get("run"))
         i = index.get(key)
-        same = i is not None and json.dumps(entry.get("overrides"), sort_keys=True, default=_json_default) == \
-            json.dumps(tasks[i][2][2], sort_keys=True, default=_json_default)
-        if same and isinstance(entry.get("out"), dict):      # a run of an edited spec runs again
+        same = i is not None and json.dumps(
+            entry.get("overrides"), sort_keys=True, default=_json_default
+        ) == json.dumps(tasks[i][2][2], sort_keys=True, default=_json_default)
+        if same and isinstance(entry.get("out"), dict):  # a run of an edited spec runs again
             done[i] = entry["out"]
     return done
 
 
 def _dask(scheduler, args, todo):
     from distributed import Client, as_completed
+
     client = scheduler if hasattr(scheduler, "map") else Client(scheduler)
     futures = {client.submit(run_one, args[i], pure=False): i for i in todo}
     for future in as_completed(futures):
@@ -317,8 +353,10 @@ def _dask(scheduler, args, todo):
 def _worker(conn):
     """A sweep worker process: runs tasks from ``conn`` until it receives None."""
     import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)         # the parent decides when to stop
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     from .master import run  # noqa: F401  (imported before "ready": start-up is not run time)
+
     conn.send("ready")
     while True:
         task = conn.recv()
@@ -334,15 +372,16 @@ def _local_pool(args, todo, workers, timeout):
     import multiprocessing
     from collections import deque
     from multiprocessing.connection import wait
+
     ctx = multiprocessing.get_context("spawn")
-    pending, busy = deque(todo), {}             # connection -> [process, task index, start time]
+    pending, busy = deque(todo), {}  # connection -> [process, task index, start time]
 
     def start():
         parent, child = ctx.Pipe()
         p = ctx.Process(target=_worker, args=(child,), daemon=True)
         p.start()
         child.close()
-        busy[parent] = [p, None, 0.0]             # fed once it says "ready"
+        busy[parent] = [p, None, 0.0]  # fed once it says "ready"
 
     def feed(conn):
         if pending and not STOP[0]:
@@ -379,7 +418,9 @@ def _local_pool(args, todo, workers, timeout):
                     except (EOFError, OSError):
                         p.join()
                         code = p.exitcode
-                        yield from replace(conn, f"worker died: {'signal %d' % -code if code and code < 0 else f'exit code {code}'}")
+                        yield from replace(
+                            conn, f"worker died: {f'signal {-code}' if code and code < 0 else f'exit code {code}'}"
+                        )
                         continue
                     if message != "ready":
                         yield message
@@ -400,7 +441,9 @@ def _local_pool(args, todo, workers, timeout):
 def _meets(value, bounds):
     if value is None or not isinstance(value, (int, float)) or math.isnan(value):
         return False
-    return (value >= bounds["min"] if "min" in bounds else True) and (value <= bounds["max"] if "max" in bounds else True)
+    return (value >= bounds["min"] if "min" in bounds else True) and (
+        value <= bounds["max"] if "max" in bounds else True
+    )
 
 
 def write_sweep(sweep, rows, seconds, out_dir, workers_label):
@@ -413,12 +456,22 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         w.writeheader()
         w.writerows(rows)
     judged = [r for r in rows if r["status"] not in NO_OUTCOME]
-    summary = {"sweep": sweep.name, "description": sweep.description, "runs": len(rows), "seconds": seconds,
-               "runs_per_second": len(rows) / seconds if seconds > 0 else None, "executor": workers_label,
-               "success_rate": {p: _rate([r["success"] for r in judged if r["pipeline"] == p]) for p in sweep.pipelines},
-               "runs_without_outcome": len(rows) - len(judged), "units": sweep.units,
-               "failed_runs": [{"pipeline": r["pipeline"], "run": r["run"], "status": r["status"], "message": r["message"]}
-                               for r in rows if r["status"] not in ("ok", "stopped")]}
+    summary = {
+        "sweep": sweep.name,
+        "description": sweep.description,
+        "runs": len(rows),
+        "seconds": seconds,
+        "runs_per_second": len(rows) / seconds if seconds > 0 else None,
+        "executor": workers_label,
+        "success_rate": {p: _rate([r["success"] for r in judged if r["pipeline"] == p]) for p in sweep.pipelines},
+        "runs_without_outcome": len(rows) - len(judged),
+        "units": sweep.units,
+        "failed_runs": [
+            {"pipeline": r["pipeline"], "run": r["run"], "status": r["status"], "message": r["message"]}
+            for r in rows
+            if r["status"] not in ("ok", "stopped")
+        ],
+    }
     figures = []
     if any("tilt" in r for r in rows):
         roa, cut = region_of_attraction(rows, sweep)
@@ -427,11 +480,27 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         figures.append(_roa_figure(sweep, roa, cut, out))
     else:
         figures.append(_distribution_figure(sweep, judged, out))
-    summary["metrics"] = {p: {k: _stats([r[k] for r in rows if r["pipeline"] == p and r["status"] in ("ok", "stopped")
-                                         and isinstance(r.get(k), float)])
-                              for k in sorted({k for r in rows if r["pipeline"] == p for k, v in r.items()
-                                               if isinstance(v, float) and "." not in k and k not in SPECIAL})}
-                          for p in sweep.pipelines}
+    summary["metrics"] = {
+        p: {
+            k: _stats(
+                [
+                    r[k]
+                    for r in rows
+                    if r["pipeline"] == p and r["status"] in ("ok", "stopped") and isinstance(r.get(k), float)
+                ]
+            )
+            for k in sorted(
+                {
+                    k
+                    for r in rows
+                    if r["pipeline"] == p
+                    for k, v in r.items()
+                    if isinstance(v, float) and "." not in k and k not in SPECIAL
+                }
+            )
+        }
+        for p in sweep.pipelines
+    }
     (out / f"{sweep.name}.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary, figures
 
@@ -445,25 +514,32 @@ def _stats(values):
     v = np.array([x for x in values if math.isfinite(x)])
     if not v.size:
         return None
-    return {"mean": float(v.mean()), "p05": float(np.percentile(v, 5)), "p50": float(np.median(v)),
-            "p95": float(np.percentile(v, 95)), "n": int(v.size)}
+    return {
+        "mean": float(v.mean()),
+        "p05": float(np.percentile(v, 5)),
+        "p50": float(np.median(v)),
+        "p95": float(np.percentile(v, 95)),
+        "n": int(v.size),
+    }
 
 
 def _distribution_figure(sweep, rows, out):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     pipes = list(sweep.pipelines)
     names = [m for m in ("min_b3z", "max_tilt", "effort") if any(m in r for r in rows)]
     fig, axes = plt.subplots(1, 1 + len(names), figsize=(4 + 4 * len(names), 4), squeeze=False)
     ax = axes[0, 0]
     rates = [_rate([r["success"] for r in rows if r["pipeline"] == p]) for p in pipes]
-    rates = [np.nan if x is None else 100 * x for x in rates]     # no bar for a pipeline without outcomes
+    rates = [np.nan if x is None else 100 * x for x in rates]  # no bar for a pipeline without outcomes
     ax.bar(range(len(pipes)), rates, color=[f"C{i}" for i in range(len(pipes))])
     ax.set_xticks(range(len(pipes)), pipes, rotation=20, fontsize=8)
     ax.set_xlabel("pipeline")
     ax.set_ylabel("success rate [%]")
-    for ax, m in zip(axes[0, 1:], names):
+    for ax, m in zip(axes[0, 1:], names, strict=False):
         for i, p in enumerate(pipes):
             v = [r[m] for r in rows if r["pipeline"] == p and isinstance(r.get(m), float) and math.isfinite(r[m])]
             if v:
@@ -489,7 +565,7 @@ def region_of_attraction(rows, sweep):
     bound, not the region's edge.
     """
     groups = {}
-    extra = [k for k in rows[0] if "." in k]            # other varied parameters split the maps
+    extra = [k for k in rows[0] if "." in k]  # other varied parameters split the maps
     for r in rows:
         key = r["pipeline"] + "".join(f" {k}={r[k]}" for k in extra)
         groups.setdefault(key, {}).setdefault(float(r.get("direction", 0.0)), []).append(r)
@@ -511,17 +587,25 @@ def region_of_attraction(rows, sweep):
 
 def _roa_figure(sweep, roa, cut, out):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(111, projection="polar")
     for e, (key, by_dir) in enumerate(roa.items()):
         d = np.radians(list(by_dir) + [list(by_dir)[0]])
         t = list(by_dir.values()) + [list(by_dir.values())[0]]
         ax.plot(d, t, color=f"C{e % 10}", ls="-" if e < 10 else "--", label=key)
-        if key in cut:                     # lower bounds only: a run without an outcome stopped the walk
-            ax.plot(np.radians(list(cut[key])), [by_dir[c] for c in cut[key]], "x", color=f"C{e % 10}", ms=9,
-                    label=f"{key}: cut by a run without outcome")
+        if key in cut:  # lower bounds only: a run without an outcome stopped the walk
+            ax.plot(
+                np.radians(list(cut[key])),
+                [by_dir[c] for c in cut[key]],
+                "x",
+                color=f"C{e % 10}",
+                ms=9,
+                label=f"{key}: cut by a run without outcome",
+            )
     ax.set_xlabel("tilt direction [deg]")
     ax.set_ylabel("largest recoverable tilt [deg]", labelpad=28)
     ax.set_title(f"{sweep.name}: largest recoverable tilt by tilt direction", fontsize=10)

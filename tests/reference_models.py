@@ -5,6 +5,7 @@ with the floor contact force and the spherical-joint force kept as explicit
 unknowns; everything is solved as one 18x18 linear system.  All vectors are
 in the inertial frame (z up, gravity ``-g e3``) unless stated otherwise.
 """
+
 import numpy as np
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -114,21 +115,29 @@ def newton_euler_accelerations(R_s, R_b, omega_s, omega_b, tau, tau_dist, prm):
     A = np.zeros((18, 18))
     b = np.zeros(18)
     # 1) ball Newton: ms a_k - F_c - F_j = -ms g e3 + sum F_w
-    A[0:3, ak] = ms * I3; A[0:3, Fc] = -I3; A[0:3, Fj] = -I3
+    A[0:3, ak] = ms * I3
+    A[0:3, Fc] = -I3
+    A[0:3, Fj] = -I3
     b[0:3] = -ms * g * E3 + Fsum
     # 2) ball Euler about centre: js ws_dot - r x F_c = sum rho_j x F_w,j
-    A[3:6, ws] = js * I3; A[3:6, Fc] = -skew(r)
+    A[3:6, ws] = js * I3
+    A[3:6, Fc] = -skew(r)
     b[3:6] = Mball
     # 3) body Newton: mb a_b + F_j = -mb g e3 - sum F_w
-    A[6:9, ab] = mb * I3; A[6:9, Fj] = I3
+    A[6:9, ab] = mb * I3
+    A[6:9, Fj] = I3
     b[6:9] = -mb * g * E3 - Fsum
     # 4) body Euler about CoM: Jin wb_dot - (-d) x (-F_j) = -wb x Jin wb + M + tau_dist
-    A[9:12, wbd] = Jin; A[9:12, Fj] = -skew(d)  # (-d) x (-F_j) = d x F_j
+    A[9:12, wbd] = Jin
+    A[9:12, Fj] = -skew(d)  # (-d) x (-F_j) = d x F_j
     b[9:12] = -np.cross(wb, Jin @ wb) + Mbody + np.asarray(tau_dist, float)
     # 5) rolling: a_k - r x ws_dot = 0
-    A[12:15, ak] = I3; A[12:15, ws] = -skew(r)
+    A[12:15, ak] = I3
+    A[12:15, ws] = -skew(r)
     # 6) joint kinematics: a_b - a_k + d x wb_dot = wb x (wb x d)
-    A[15:18, ab] = I3; A[15:18, ak] = -I3; A[15:18, wbd] = skew(d)
+    A[15:18, ab] = I3
+    A[15:18, ak] = -I3
+    A[15:18, wbd] = skew(d)
     b[15:18] = np.cross(wb, np.cross(wb, d))
     x = np.linalg.solve(A, b)
     return x[ws], x[wbd]
@@ -158,9 +167,13 @@ def total_energy(R_b, omega_s, omega_b, prm):
     vk = np.cross(r, ws)
     vb = vk + np.cross(wb, d)
     Jin = R_b @ np.diag(prm["j_b"]) @ R_b.T
-    return (0.5 * prm["m_s"] * vk @ vk + 0.5 * prm["j_s"] * ws @ ws
-            + 0.5 * prm["m_b"] * vb @ vb + 0.5 * wb @ Jin @ wb
-            + prm["m_b"] * prm["g"] * d[2])
+    return (
+        0.5 * prm["m_s"] * vk @ vk
+        + 0.5 * prm["j_s"] * ws @ ws
+        + 0.5 * prm["m_b"] * vb @ vb
+        + 0.5 * wb @ Jin @ wb
+        + prm["m_b"] * prm["g"] * d[2]
+    )
 
 
 def planar_upright_eigenvalues(prm, axis="y"):
@@ -189,10 +202,10 @@ def planar_upright_eigenvalues(prm, axis="y"):
     """
     jb = prm["j_b"][1] if axis == "y" else prm["j_b"][0]
     ms, mb, rs, l, g = prm["m_s"], prm["m_b"], prm["r_s"], prm["l"], prm["g"]
-    a = (ms + mb) * rs ** 2 + prm["j_s"]
+    a = (ms + mb) * rs**2 + prm["j_s"]
     b = mb * rs * l
-    c = mb * l ** 2 + jb
-    return np.array([np.sqrt(a * mb * g * l / (a * c - b ** 2))])
+    c = mb * l**2 + jb
+    return np.array([np.sqrt(a * mb * g * l / (a * c - b**2))])
 
 
 def _power(R_b, omega_s, omega_b, tau, tau_dist, prm):
@@ -200,8 +213,7 @@ def _power(R_b, omega_s, omega_b, tau, tau_dist, prm):
     Fw, rho = wheel_forces(R_b, tau, prm)
     r = np.array([0.0, 0.0, -prm["r_s"]])
     vk = np.cross(r, omega_s)
-    P = sum(Fw[j] @ (vk + np.cross(omega_s, rho[j]))
-            - Fw[j] @ (vk + np.cross(omega_b, rho[j])) for j in range(3))
+    P = sum(Fw[j] @ (vk + np.cross(omega_s, rho[j])) - Fw[j] @ (vk + np.cross(omega_b, rho[j])) for j in range(3))
     return P + np.asarray(tau_dist, float) @ np.asarray(omega_b, float)
 
 
@@ -217,12 +229,13 @@ def _rk4_step(state, h, tau, tau_dist, prm):
         return skew(ws) @ Rs, skew(wb) @ Rb, wsd, wbd
 
     def add(s, k, c):
-        return tuple(si + c * ki for si, ki in zip(s, k))
+        return tuple(si + c * ki for si, ki in zip(s, k, strict=False))
 
-    k1 = f(state); k2 = f(add(state, k1, h / 2))
-    k3 = f(add(state, k2, h / 2)); k4 = f(add(state, k3, h))
-    new = tuple(s + h / 6 * (a + 2 * b + 2 * c + d)
-                for s, a, b, c, d in zip(state, k1, k2, k3, k4))
+    k1 = f(state)
+    k2 = f(add(state, k1, h / 2))
+    k3 = f(add(state, k2, h / 2))
+    k4 = f(add(state, k3, h))
+    new = tuple(s + h / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=False))
     return _orth(new[0]), _orth(new[1]), new[2], new[3]
 
 
@@ -233,18 +246,18 @@ def _rotvec(v):
 
 
 if __name__ == "__main__":
-    prm = dict(m_s=3.07, m_b=12.93, j_s=0.0255, j_b=[1.400, 1.406, 0.183], l=0.4,
-               r_s=0.115, r_w=0.05, g=9.81, alpha=np.pi / 4)
+    prm = dict(
+        m_s=3.07, m_b=12.93, j_s=0.0255, j_b=[1.400, 1.406, 0.183], l=0.4, r_s=0.115, r_w=0.05, g=9.81, alpha=np.pi / 4
+    )
     z3 = np.zeros(3)
     # (a) energy conservation, tau = 0
-    s = (np.eye(3), _rotvec([0.05, -0.03, 0.2]), np.array([0.3, -0.2, 0.5]),
-         np.array([0.1, 0.2, -0.4]))
+    s = (np.eye(3), _rotvec([0.05, -0.03, 0.2]), np.array([0.3, -0.2, 0.5]), np.array([0.1, 0.2, -0.4]))
     E0 = total_energy(s[1], s[2], s[3], prm)
     h, n = 1e-3, 500
     for _ in range(n):
         s = _rk4_step(s, h, z3, z3, prm)
     E1 = total_energy(s[1], s[2], s[3], prm)
-    print(f"(a) E0={E0:.12f} E(t={n*h:.2f})={E1:.12f} rel.drift={(E1-E0)/abs(E0):.2e}")
+    print(f"(a) E0={E0:.12f} E(t={n * h:.2f})={E1:.12f} rel.drift={(E1 - E0) / abs(E0):.2e}")
     assert abs(E1 - E0) < 1e-8 * abs(E0)
     # (b) planar eigenvalue, and check against the 3D model at small tilt
     lam_y = planar_upright_eigenvalues(prm, "y")[0]
@@ -253,8 +266,9 @@ if __name__ == "__main__":
     _, wbd_y = newton_euler_accelerations(np.eye(3), _rotvec([0, eps, 0]), z3, z3, z3, z3, prm)
     _, wbd_x = newton_euler_accelerations(np.eye(3), _rotvec([eps, 0, 0]), z3, z3, z3, z3, prm)
     print(f"(b) lambda_y={lam_y:.10f} 1/s  lambda_x={lam_x:.10f} 1/s")
-    print(f"    3D check: sqrt(wbd_y/eps)={np.sqrt(wbd_y[1]/eps):.10f} "
-          f"sqrt(wbd_x/eps)={np.sqrt(wbd_x[0]/eps):.10f}")
+    print(
+        f"    3D check: sqrt(wbd_y/eps)={np.sqrt(wbd_y[1] / eps):.10f} sqrt(wbd_x/eps)={np.sqrt(wbd_x[0] / eps):.10f}"
+    )
     assert abs(np.sqrt(wbd_y[1] / eps) - lam_y) < 1e-6 * lam_y
     assert abs(np.sqrt(wbd_x[0] / eps) - lam_x) < 1e-6 * lam_x
     # (c) power balance dE/dt = P with nonzero tau, tau_dist
@@ -269,6 +283,6 @@ if __name__ == "__main__":
         dEdt = (Es[i + 1] - Es[i - 1]) / (2 * h)
         P = _power(traj[i][1], traj[i][2], traj[i][3], tau, td, prm)
         errs.append(abs(dEdt - P))
-        print(f"(c) t={i*h:.4f}: dE/dt={dEdt:.9f} P={P:.9f} diff={dEdt-P:.2e}")
+        print(f"(c) t={i * h:.4f}: dE/dt={dEdt:.9f} P={P:.9f} diff={dEdt - P:.2e}")
     assert max(errs) < 1e-6
     print("all self-checks passed")

@@ -1,5 +1,6 @@
 """The ``ballbot`` command as installed: version, --set/--stop, options after the subcommand,
 use from any folder, "did you mean", aligned tables (issue: outside use, must-show 1)."""
+
 import json
 import os
 import subprocess
@@ -10,39 +11,59 @@ BALLBOT = Path(sys.executable).parent / "ballbot"
 
 
 def ballbot(*args, cwd, env=None):
-    return subprocess.run([str(BALLBOT), *args], cwd=cwd, capture_output=True, text=True, timeout=600,
-                          env={**os.environ, **(env or {})})
+    return subprocess.run(
+        [str(BALLBOT), *args], cwd=cwd, capture_output=True, text=True, timeout=600, env={**os.environ, **(env or {})}
+    )
 
 
 def test_version_names_the_installed_package(tmp_path):
     from importlib.metadata import version
+
     r = ballbot("--version", cwd=tmp_path)
     assert r.returncode == 0 and r.stdout.strip() == f"ballbot-fmi {version('ballbot-fmi')}"
 
 
 def test_set_and_stop_change_the_run_and_are_recorded(tmp_path, fmu_dir):
-    r = ballbot("run", "fall-open-loop", "--set", "plant.theta0=[0.3, 0.0, 0.0]", "--set", "plant.m_b=10.0", "--stop", "0.2",
-                "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), cwd=tmp_path)
+    r = ballbot(
+        "run",
+        "fall-open-loop",
+        "--set",
+        "plant.theta0=[0.3, 0.0, 0.0]",
+        "--set",
+        "plant.m_b=10.0",
+        "--stop",
+        "0.2",
+        "--fmus",
+        str(fmu_dir),
+        "--out",
+        str(tmp_path / "r"),
+        cwd=tmp_path,
+    )
     summary = json.loads((tmp_path / "r" / "fall-open-loop.json").read_text())
     assert summary["overrides"] == {"stop": 0.2, "plant.theta0": [0.3, 0.0, 0.0], "plant.m_b": 10.0}
     assert summary["stop"] == 0.2 and 0.15 < summary["end_time"] <= 0.2
     header = (tmp_path / "r" / "fall-open-loop.csv").read_text().splitlines()[0].split(",")
-    first = dict(zip(header, (tmp_path / "r" / "fall-open-loop.csv").read_text().splitlines()[1].split(",")))
+    row = (tmp_path / "r" / "fall-open-loop.csv").read_text().splitlines()[1].split(",")
+    first = dict(zip(header, row, strict=True))
     b3x = float(first["plant.b3[1]"]) ** 2 + float(first["plant.b3[2]"]) ** 2
-    assert abs(b3x - __import__("math").sin(0.3) ** 2) < 1e-12        # the tilt of --set, not the file's
-    assert r.returncode == 1 and "t_horizontal" in r.stdout              # its expectation is not met in 0.2 s
+    assert abs(b3x - __import__("math").sin(0.3) ** 2) < 1e-12  # the tilt of --set, not the file's
+    assert r.returncode == 1 and "t_horizontal" in r.stdout  # its expectation is not met in 0.2 s
 
 
 def test_set_values_are_validated_like_file_values(tmp_path, fmu_dir):
-    cases = [(("--set", "ctrl.k=-3"), "[--set ctrl.k] parameter 'k' must be > 0"),
-             (("--set", "ctrl.kk=3"), "[--set ctrl.kk] FMU 'GeometricController' has no parameter 'kk'; did you mean 'k'?"),
-             (("--set", "ctl.k=3"), "[--set ctl.k] unknown component 'ctl'; did you mean 'ctrl'?"),
-             (("--set", "plant.theta0=[0.1, 0.2]"), "[--set plant.theta0] 'theta0' of FMU 'BallbotPlant' has 3 elements"),
-             (("--set", "ctrl.law=\"pid\""), "[--set ctrl.law] parameter 'law' must be one of computed-torque"),
-             (("--set", "k=3"), "write component.variable=value"),
-             (("--set", "plant.theta0=[[0.1], [0.2], [0.3]]"), "'theta0' of FMU 'BallbotPlant' is a vector of 3 numbers; "
-                                                             "the value is nested"),
-             (("--stop", "1.0005"), "[--stop 1.0005] stop - start = 1.0005 is not a multiple of step = 0.001")]
+    cases = [
+        (("--set", "ctrl.k=-3"), "[--set ctrl.k] parameter 'k' must be > 0"),
+        (("--set", "ctrl.kk=3"), "[--set ctrl.kk] FMU 'GeometricController' has no parameter 'kk'; did you mean 'k'?"),
+        (("--set", "ctl.k=3"), "[--set ctl.k] unknown component 'ctl'; did you mean 'ctrl'?"),
+        (("--set", "plant.theta0=[0.1, 0.2]"), "[--set plant.theta0] 'theta0' of FMU 'BallbotPlant' has 3 elements"),
+        (("--set", 'ctrl.law="pid"'), "[--set ctrl.law] parameter 'law' must be one of computed-torque"),
+        (("--set", "k=3"), "write component.variable=value"),
+        (
+            ("--set", "plant.theta0=[[0.1], [0.2], [0.3]]"),
+            "'theta0' of FMU 'BallbotPlant' is a vector of 3 numbers; the value is nested",
+        ),
+        (("--stop", "1.0005"), "[--stop 1.0005] stop - start = 1.0005 is not a multiple of step = 0.001"),
+    ]
     for option, message in cases:
         r = ballbot("run", "push", *option, "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), cwd=tmp_path)
         assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, (option, r.stderr)
@@ -50,11 +71,13 @@ def test_set_values_are_validated_like_file_values(tmp_path, fmu_dir):
 
 
 def test_global_options_work_before_and_after_the_subcommand(tmp_path, fmu_dir):
-    for args in (("--fmus", str(fmu_dir), "--out", str(tmp_path / "a"), "run", "fall-open-loop"),
-                 ("run", "fall-open-loop", "--fmus", str(fmu_dir), "--out", str(tmp_path / "b"))):
+    for args in (
+        ("--fmus", str(fmu_dir), "--out", str(tmp_path / "a"), "run", "fall-open-loop"),
+        ("run", "fall-open-loop", "--fmus", str(fmu_dir), "--out", str(tmp_path / "b")),
+    ):
         assert ballbot(*args, cwd=tmp_path).returncode == 0
     assert (tmp_path / "a" / "fall-open-loop.json").exists() and (tmp_path / "b" / "fall-open-loop.json").exists()
-    assert json.loads((tmp_path / "a" / "fall-open-loop.json").read_text())["overrides"] == {}   # none given
+    assert json.loads((tmp_path / "a" / "fall-open-loop.json").read_text())["overrides"] == {}  # none given
 
 
 def test_any_working_folder_finds_the_scenarios_and_the_fmus(tmp_path, fmu_dir):
@@ -79,5 +102,5 @@ def test_list_columns_are_aligned(tmp_path):
     thesis, description = header.index("thesis"), header.index("description")
     assert r.returncode == 0 and header.split() == ["scenario", "thesis", "description"] and len(rows) >= 30
     for row in rows:
-        assert row[thesis - 2:thesis] == "  " and row[description - 2:description] == "  ", row
+        assert row[thesis - 2 : thesis] == "  " and row[description - 2 : description] == "  ", row
         assert row[description] != " " and row.split()[0] == row[:thesis].strip(), row

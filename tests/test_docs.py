@@ -1,11 +1,14 @@
 """Numbers in the docs come from runs: every generated table equals a fresh run's, and a stale
 one is named and rewritten (issue: outside use, must-show 6)."""
+
 import shutil
 
 import pytest
 
 from scenarios import doctables
 from scenarios.doctables import TABLES, current, render, update
+
+pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
 
 @pytest.mark.parametrize("name", list(TABLES))
@@ -22,5 +25,5 @@ def test_a_stale_table_is_named_and_rewritten(fmu_dir, tmp_path, monkeypatch):
     fresh = current("linear-results")
     doc.write_text(doc.read_text().replace(fresh, fresh.replace("| 5.", "| 6.", 1)))
     assert update(fmu_dir, check=True, names=["linear-results"]) == ["linear-results"]
-    assert current("linear-results") != fresh                            # --check writes nothing
+    assert current("linear-results") != fresh  # --check writes nothing
     assert update(fmu_dir, names=["linear-results"]) == ["linear-results"] and current("linear-results") == fresh

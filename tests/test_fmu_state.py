@@ -1,4 +1,5 @@
 """FMU state: get/set and serialise capture everything, bit for bit, for every FMU (noise on)."""
+
 import math
 
 import pytest
@@ -20,8 +21,17 @@ PARAMETERS = {
 }
 PERIOD = {"LqrController": 0.005, "KalmanObserver": 0.005}
 #: the model identifiers of the FMUs built from fmus/build.py's FMUS (checked below)
-NAMES = ["BallbotPlant", "DisturbanceSchedule", "ReferenceGenerator", "GeometricController", "PerfectObserver",
-         "GeometricObserver", "Pendulum3D", "LqrController", "KalmanObserver"]
+NAMES = [
+    "BallbotPlant",
+    "DisturbanceSchedule",
+    "ReferenceGenerator",
+    "GeometricController",
+    "PerfectObserver",
+    "GeometricObserver",
+    "Pendulum3D",
+    "LqrController",
+    "KalmanObserver",
+]
 
 
 def _inputs(f, k):
@@ -31,7 +41,7 @@ def _inputs(f, k):
         if v.causality != "input" or v.type != "Real":
             continue
         base = name.split(".")[-1]
-        if base.startswith("R_b["):                         # a rotation near identity
+        if base.startswith("R_b["):  # a rotation near identity
             i, jj = (int(c) for c in base[4:-1].split(","))
             values[name] = float(rot_from_theta([0.01 * math.sin(0.3 * k + a) for a in range(3)])[i - 1, jj - 1])
         elif base.startswith("acc[3]"):
@@ -75,7 +85,7 @@ def test_get_step_set_step_is_bit_identical(fmu_dir, name):
     first = _steps(f, 7, 9, h)
     f.slave.setFMUstate(state)
     again = _steps(f, 7, 9, h)
-    assert first == again                                     # bit for bit, noise included
+    assert first == again  # bit for bit, noise included
     # the serialised state restores the same, also after more steps
     blob = f.slave.serializeFMUstate(state)
     _steps(f, 16, 3, h)
@@ -85,7 +95,7 @@ def test_get_step_set_step_is_bit_identical(fmu_dir, name):
     f.slave.freeFMUstate(state)
     f.slave.freeFMUstate(restored)
     if name in ("BallbotPlant", "Pendulum3D"):
-        assert len({tuple(o) for o in first}) == len(first)   # the outputs (and the noise) really move
+        assert len({tuple(o) for o in first}) == len(first)  # the outputs (and the noise) really move
     f.free()
 
 
@@ -96,7 +106,7 @@ def _rss_kib():
 
 @pytest.mark.parametrize("name", NAMES)
 def test_100_instantiate_free_cycles(fmu_dir, name, capsys):
-    f = FmuInstance(fmu_dir / f"{name}.fmu", "cycle")        # loads the library once
+    f = FmuInstance(fmu_dir / f"{name}.fmu", "cycle")  # loads the library once
     s, h = f.slave, PERIOD.get(name, 1e-3)
     f.initialize(parameters=PARAMETERS.get(name))
     reference = _steps(f, 0, 2, h)
@@ -105,7 +115,7 @@ def test_100_instantiate_free_cycles(fmu_dir, name, capsys):
     for _ in range(100):
         s.instantiate(callbacks=f._callbacks, loggingOn=True)
         f.initialize(parameters=PARAMETERS.get(name))
-        assert _steps(f, 0, 2, h) == reference                 # every instance starts afresh
+        assert _steps(f, 0, 2, h) == reference  # every instance starts afresh
         s.fmi2Terminate(s.component)
         s.fmi2FreeInstance(s.component)
     growth = _rss_kib() - rss0
@@ -117,11 +127,12 @@ def test_100_instantiate_free_cycles(fmu_dir, name, capsys):
 
 def test_load_unload_cycles_threads_and_outputs_before_the_first_step(fmu_dir):
     import threading
+
     path = fmu_dir / "BallbotPlant.fmu"
-    for _ in range(5):                                         # load, instantiate, free, unload
+    for _ in range(5):  # load, instantiate, free, unload
         f = FmuInstance(path, "plant")
         f.initialize(parameters={"theta0[1]": 0.3})
-        assert f.get(["b3[2]"])[0] == pytest.approx(-math.sin(0.3))   # outputs before any doStep
+        assert f.get(["b3[2]"])[0] == pytest.approx(-math.sin(0.3))  # outputs before any doStep
         f.free()
     f = FmuInstance(path, "threaded")
     f.initialize(parameters={"theta0[1]": 0.3})
@@ -131,6 +142,6 @@ def test_load_unload_cycles_threads_and_outputs_before_the_first_step(fmu_dir):
     worker.join()
     main = FmuInstance(path, "main")
     main.initialize(parameters={"theta0[1]": 0.3})
-    assert done and done[0] == _steps(main, 0, 20, 1e-3)      # doStep from another thread: same result
+    assert done and done[0] == _steps(main, 0, 20, 1e-3)  # doStep from another thread: same result
     f.free()
     main.free()

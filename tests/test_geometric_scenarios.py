@@ -1,4 +1,5 @@
 """Section 5-5 reproduced through the FMUs and the master (issue: geometric control, must-show)."""
+
 import math
 
 import numpy as np
@@ -18,9 +19,9 @@ def test_friction_ct_settles_at_constant_tilt_while_the_ball_runs_away(scenario_
     res = scenario_result("friction-ct-s2")
     late = res.t > res.t[-1] - 2.0
     b3z = res.data["plant.b3[3]"][late]
-    assert np.ptp(b3z) < 0.01 and math.degrees(math.acos(b3z[-1])) > 50   # constant, large tilt
+    assert np.ptp(b3z) < 0.01 and math.degrees(math.acos(b3z[-1])) > 50  # constant, large tilt
     speed = np.hypot(res.data["plant.v[1]"], res.data["plant.v[2]"])[late]
-    assert np.min(speed) > 1.0                                               # still running away
+    assert np.min(speed) > 1.0  # still running away
     assert scenario_result("friction-smc-s2").data["ctrl.V1"][-1] < 1e-4
 
 
@@ -36,7 +37,7 @@ def test_station_keeping_returns_and_the_s2_path_is_straighter(scenario_result):
     for res in (so3, s2):
         assert np.linalg.norm(xy(res)[-1]) < 0.01
     d_so3, d_s2 = _lateral_deviation(xy(so3)), _lateral_deviation(xy(s2))
-    assert d_s2 < 0.5 * d_so3, (d_s2, d_so3)                                # Figure 5-14
+    assert d_s2 < 0.5 * d_so3, (d_s2, d_so3)  # Figure 5-14
 
 
 def test_p2p_backs_away_first_from_upright_rest(scenario_result):
@@ -55,8 +56,8 @@ def test_p2p_15_15_converges_upright_and_overshoots_the_tilt_limit(scenario_resu
     assert res.data["plant.b3[3]"].min() > 0
     max_tilt = math.degrees(math.acos(res.data["plant.b3[3]"].min()))
     desired = math.degrees(math.acos(res.data["ctrl.b_d[3]"].min()))
-    assert desired == pytest.approx(45.0, abs=0.01)          # b_d is held at the 45 deg limit
-    assert max_tilt > 45.0                                    # the body overshoots it (Figure 5-16)
+    assert desired == pytest.approx(45.0, abs=0.01)  # b_d is held at the 45 deg limit
+    assert max_tilt > 45.0  # the body overshoots it (Figure 5-16)
 
 
 def test_persistent_push_steady_error_matches_the_static_balance(scenario_result):
@@ -65,10 +66,10 @@ def test_persistent_push_steady_error_matches_the_static_balance(scenario_result
     lean: C_p e_p = -(v_dot) with v_dot_y = -r_s f_x(b3)."""
     res = scenario_result("push-persistent")
     p = NOMINAL
-    s = 20.0 / (p.m_b * p.g * p.l)                                            # sin of the lean
-    a = p.j_s + (p.m_s + p.m_b) * p.r_s ** 2
+    s = 20.0 / (p.m_b * p.g * p.l)  # sin of the lean
+    a = p.j_s + (p.m_s + p.m_b) * p.r_s**2
     f_x = p.m_b * p.g * p.l * s / (a + p.m_b * p.r_s * p.l * math.sqrt(1 - s * s))
-    e_y = p.r_s * f_x / 4.0                                                   # C_p = 4
+    e_y = p.r_s * f_x / 4.0  # C_p = 4
     assert res.data["plant.b3[2]"][-1] == pytest.approx(-s, abs=2e-3)
     assert res.data["plant.p[2]"][-1] == pytest.approx(e_y, abs=0.01)
     assert res.data["plant.p[1]"][-1] == pytest.approx(4.0, abs=0.01)
@@ -79,7 +80,7 @@ def test_persistent_push_steady_error_matches_the_static_balance(scenario_result
 def test_push_recovers(scenario_result):
     res = scenario_result("push")
     during = (res.t > 1.0) & (res.t < 2.0)
-    assert np.max(np.abs(res.data["plant.p[2]"][during])) > 0.05     # it was pushed off the line
+    assert np.max(np.abs(res.data["plant.p[2]"][during])) > 0.05  # it was pushed off the line
     assert np.linalg.norm(xy(res)[-1] - [4.0, 0.0]) < 0.05
 
 
@@ -92,7 +93,7 @@ def test_circle_radius_is_smaller_and_triangle_lags(scenario_result):
     err = np.linalg.norm(xy(tri) - ref, axis=1)
     # lag: the error is smallest when the reference is shifted back in time by some 0.1 s
     shifts = range(0, 200, 5)
-    errs = [np.mean(np.linalg.norm(xy(tri)[s:] - ref[:len(ref) - s], axis=1)) for s in shifts]
+    errs = [np.mean(np.linalg.norm(xy(tri)[s:] - ref[: len(ref) - s], axis=1)) for s in shifts]
     best = list(shifts)[int(np.argmin(errs))] * 0.005
     assert 0.1 < best < 1.0 and np.mean(err) < 0.5
 
@@ -100,8 +101,9 @@ def test_circle_radius_is_smaller_and_triangle_lags(scenario_result):
 def test_sampled_sliding_mode_at_200_hz(scenario_result):
     """h (eta/Delta + k) < 1 keeps the boundary layer: 1 kHz with the thesis' gains and 200 Hz with
     Delta = 0.3 converge; 200 Hz with the thesis' Delta = 0.05 chatters."""
-    fast, slow, tuned = (scenario_result(n) for n in ("station-smc-s2-1khz", "station-smc-s2-200hz",
-                                                        "station-smc-s2-200hz-tuned"))
+    fast, slow, tuned = (
+        scenario_result(n) for n in ("station-smc-s2-1khz", "station-smc-s2-200hz", "station-smc-s2-200hz-tuned")
+    )
     late = lambda r: r.t > r.t[-1] - 3.0
     chatter = lambda r: np.std(np.diff(r.data["ctrl.tau[1]"][late(r)]))
     assert chatter(slow) > 10 * chatter(fast) and chatter(slow) > 10 * chatter(tuned)

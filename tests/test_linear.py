@@ -1,16 +1,25 @@
 """The linear pipeline (chapter 7): linearisation, ZOH, dlqr, Kalman, Euler angles, scenarios."""
+
 import math
 
 import numpy as np
 import pytest
 import scipy.signal
-
 from conftest import ref_params
-from controller.linear import (LinearDesign, LqrWeights, dare_residual, dlqr, euler_from_rotation,
-                               kalman_gain, linear_models, zoh)
+from reference_models import planar_upright_eigenvalues
+
+from controller.linear import (
+    LinearDesign,
+    LqrWeights,
+    dare_residual,
+    dlqr,
+    euler_from_rotation,
+    kalman_gain,
+    linear_models,
+    zoh,
+)
 from plant import PARAMETER_SETS, BallbotModel
 from plant.so3 import rot_from_theta, vee
-from reference_models import planar_upright_eigenvalues
 from scenarios.fmu import FMICallException, FmuInstance
 
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
@@ -20,7 +29,7 @@ def _nonlinear_xc_dot(model, x, u):
     """x_c = [v, omega_b, p, theta] -> its derivative through the full nonlinear model."""
     rs = model.params.r_s
     v, wb, th = x[0:2], x[2:5], x[7:10]
-    ws = np.array([-v[1] / rs, v[0] / rs, 0.0])                         # (7-10), (7-11), omega_s,z = 0
+    ws = np.array([-v[1] / rs, v[0] / rs, 0.0])  # (7-10), (7-11), omega_s,z = 0
     R = rot_from_theta(th)
     ws_dot, wb_dot = model.accelerations(R, ws, wb, u)
     # theta_dot from omega_b = E(theta) theta_dot (the thesis' relation), solved numerically
@@ -38,10 +47,20 @@ def test_linearisation_matches_finite_differences_of_the_nonlinear_model():
     model = BallbotModel(NOMINAL)
     A_c, B_c, A_o, B_o, C_o = linear_models(NOMINAL)
     eps = 1e-6
-    A_fd = np.column_stack([(_nonlinear_xc_dot(model, eps * e, np.zeros(3)) - _nonlinear_xc_dot(model, -eps * e, np.zeros(3)))
-                            / (2 * eps) for e in np.eye(10)])
-    B_fd = np.column_stack([(_nonlinear_xc_dot(model, np.zeros(10), eps * e) - _nonlinear_xc_dot(model, np.zeros(10), -eps * e))
-                            / (2 * eps) for e in np.eye(3)])
+    A_fd = np.column_stack(
+        [
+            (_nonlinear_xc_dot(model, eps * e, np.zeros(3)) - _nonlinear_xc_dot(model, -eps * e, np.zeros(3)))
+            / (2 * eps)
+            for e in np.eye(10)
+        ]
+    )
+    B_fd = np.column_stack(
+        [
+            (_nonlinear_xc_dot(model, np.zeros(10), eps * e) - _nonlinear_xc_dot(model, np.zeros(10), -eps * e))
+            / (2 * eps)
+            for e in np.eye(3)
+        ]
+    )
     np.testing.assert_allclose(A_c, A_fd, atol=1e-6)
     np.testing.assert_allclose(B_c, B_fd, atol=1e-6)
     unstable = np.sort(np.linalg.eigvals(A_c).real)[-2:]
@@ -75,9 +94,9 @@ def test_discrete_designs_are_stable_and_solve_their_riccati_equations():
     d = LinearDesign(NOMINAL, 0.005)
     assert np.max(np.abs(np.linalg.eigvals(d.Ad_c - d.Bd_c @ d.K))) < 1.0
     assert np.max(np.abs(np.linalg.eigvals(d.Ad_o - d.L @ d.C_o))) < 1.0
-    assert dare_residual(d.Ad_o, d.C_o, d.Qw, d.Rv, d.P) < 1e-9                               # (7-27)
+    assert dare_residual(d.Ad_o, d.C_o, d.Qw, d.Rv, d.P) < 1e-9  # (7-27)
     S = d.C_o @ d.P @ d.C_o.T + d.Rv
-    np.testing.assert_allclose(d.L, d.Ad_o @ d.P @ d.C_o.T @ np.linalg.inv(S), atol=1e-10)     # (7-28)
+    np.testing.assert_allclose(d.L, d.Ad_o @ d.P @ d.C_o.T @ np.linalg.inv(S), atol=1e-10)  # (7-28)
     Q, R = LqrWeights().matrices()
     P = d.P_lqr
     K = np.linalg.solve(R + d.Bd_c.T @ P @ d.Bd_c, d.Bd_c.T @ P @ d.Ad_c)
@@ -85,8 +104,10 @@ def test_discrete_designs_are_stable_and_solve_their_riccati_equations():
     assert np.max(np.abs(res)) / np.max(np.abs(P)) < 1e-9 and np.allclose(K, d.K)
 
 
-@pytest.mark.parametrize("name, Q, R", [("Q", -np.eye(10), np.eye(3)), ("R", np.eye(10), np.zeros((3, 3))),
-                                        ("Q", np.triu(np.ones((10, 10))), np.eye(3))])       # not symmetric
+@pytest.mark.parametrize(
+    "name, Q, R",
+    [("Q", -np.eye(10), np.eye(3)), ("R", np.eye(10), np.zeros((3, 3))), ("Q", np.triu(np.ones((10, 10))), np.eye(3))],
+)  # not symmetric
 def test_bad_lqr_weights_are_named(name, Q, R):
     A_c, B_c, *_ = linear_models(NOMINAL)
     Ad, Bd = zoh(A_c, B_c, 0.005)
@@ -98,7 +119,7 @@ def test_non_stabilisable_design_is_rejected():
     A_c, B_c, *_ = linear_models(NOMINAL)
     Ad, Bd = zoh(A_c, B_c, 0.005)
     with pytest.raises(ValueError, match="stabilis"):
-        dlqr(Ad, np.zeros_like(Bd), np.eye(10), np.eye(3))          # no input: the unstable modes stay
+        dlqr(Ad, np.zeros_like(Bd), np.eye(10), np.eye(3))  # no input: the unstable modes stay
     with pytest.raises(ValueError, match="'R_kalman'"):
         kalman_gain(np.eye(12), np.eye(9, 12), np.eye(12), -np.eye(9))
     with pytest.raises(ValueError, match="'theta_max'"):
@@ -110,7 +131,7 @@ def test_euler_angles_with_atan2_in_every_quadrant():
     for _ in range(200):
         th = np.array([rng.uniform(-math.pi, math.pi), rng.uniform(-1.5, 1.5), rng.uniform(-math.pi, math.pi)])
         np.testing.assert_allclose(euler_from_rotation(rot_from_theta(th)), th, atol=1e-12)
-    th = np.array([0.2, 0.3, 2.8])              # theta3 in the second quadrant: arcsin(R21/cos) fails
+    th = np.array([0.2, 0.3, 2.8])  # theta3 in the second quadrant: arcsin(R21/cos) fails
     assert abs(math.asin(rot_from_theta(th)[1, 0] / math.cos(0.3)) - 2.8) > 1.0
     assert euler_from_rotation(rot_from_theta(th))[2] == pytest.approx(2.8)
 
@@ -121,11 +142,20 @@ def test_linear_pipeline_keeps_the_nonlinear_plant_upright_with_noise(scenario_r
         assert res.status == "ok" and res.data["plant.b3[3]"].min() > math.cos(math.radians(10)), name
     st = scenario_result("linear-station")
     e = np.hypot(st.data["obs.p[1]"] - st.data["plant.p[1]"], st.data["obs.p[2]"] - st.data["plant.p[2]"])
-    assert e[-1] == pytest.approx(math.hypot(0.3, 0.2), abs=0.05)     # the unobservable start offset stays
+    assert e[-1] == pytest.approx(math.hypot(0.3, 0.2), abs=0.05)  # the unobservable start offset stays
 
 
-@pytest.mark.parametrize("name", ["station-smc-s2", "station-observer", "linear-station",
-                                  "combo-perfect-lqr", "combo-geometric-lqr", "combo-kalman-geometric"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "station-smc-s2",
+        "station-observer",
+        "linear-station",
+        "combo-perfect-lqr",
+        "combo-geometric-lqr",
+        "combo-kalman-geometric",
+    ],
+)
 def test_every_observer_controller_pipeline_runs(scenario_result, name):
     """perfect / geometric / Kalman observer x geometric / LQR controller, by scenario file only."""
     res = scenario_result(name)
@@ -149,6 +179,7 @@ def test_lqr_fmu_checks_its_period(fmu_dir):
 def test_non_finite_inputs_of_the_linear_pipeline_are_errors():
     from controller.linear import LqrController
     from observer.kalman import KalmanObserver
+
     d = LinearDesign(NOMINAL, 0.005)
     with pytest.raises(ValueError, match="'omega_b'"):
         LqrController(d).update(np.eye(3), [np.nan, 0, 0], np.zeros(3), [0, 0], [0, 0])
@@ -163,6 +194,7 @@ def test_non_finite_inputs_of_the_linear_pipeline_are_errors():
 def test_kalman_heading_does_not_jump_at_pi():
     """A heading crossing +-pi (atan2 jumps by 2 pi) must not make the estimate jump."""
     from observer.kalman import KalmanObserver
+
     d = LinearDesign(NOMINAL, 0.005)
     kf = KalmanObserver(d)
     m0 = np.array([0.39, 0, -0.92]) / np.linalg.norm([0.39, 0, -0.92])
@@ -172,5 +204,5 @@ def test_kalman_heading_does_not_jump_at_pi():
         R = rot_from_theta(np.array([0.0, 0.0, psi]))
         kf.update([0, 0, 0], R.T @ [0, 0, 1], R.T @ m0, [0, 0, 0], [0, 0, 0], 0.005)
         estimates.append(kf.x[8])
-    assert np.max(np.abs(np.diff(estimates))) < 0.05                 # no 2 pi jump
+    assert np.max(np.abs(np.diff(estimates))) < 0.05  # no 2 pi jump
     assert abs(math.remainder(estimates[-1] - 3.4, 2 * math.pi)) < 0.02

@@ -1,11 +1,12 @@
 """The co-simulation master: analytic coupling, ZOH semantics, multirate, errors, result files."""
+
 import csv
 import json
 
 import numpy as np
 import pytest
-
 from conftest import write_scenario
+
 from plant import BallbotParams, BallbotPlant, InitialState
 from scenarios.master import run
 from scenarios.results import write_results
@@ -21,7 +22,9 @@ def test_push_on_a_hanging_body_matches_the_analytic_spin(tmp_path, fmu_dir):
     the ball (M12 e3 = 0, no bias terms), so omega_b,z(t) = A clip(t - t0, 0, T) / j_bz exactly.
     The pulse starts on the grid: any hidden delay or advance of one step would show.
     """
-    path = write_scenario(tmp_path, f"""
+    path = write_scenario(
+        tmp_path,
+        f"""
 connections = [["push.tau_dist", "plant.tau_dist"]]
 step = 0.001
 stop = 0.5
@@ -33,7 +36,8 @@ parameters = {{ shape = "pulse", start = 0.1, duration = 0.2, amplitude = [0.0, 
 fmu = "BallbotPlant"
 {HANGING_AT_REST}
 inputs = {{ tau = [0.0, 0.0, 0.0] }}
-""")
+""",
+    )
     res = run(load_scenario(path, fmu_dir))
     assert res.status == "ok", res.message
     jz = BallbotParams().j_b[2]
@@ -68,7 +72,7 @@ def python_zoh_loop(m, delay=False, k=(-0.8, -0.5, -0.3), n=300, h=1e-3):
     plant = BallbotPlant(initial=InitialState(theta0=(0.1, -0.05, 0.3), omega_s0=(1.0, -0.5, 0.2)))
     K = np.array(k)
     tau = np.zeros(3)
-    prev = np.zeros(3)      # Jacobi: the gain's output at t0 (computed from its start input 0)
+    prev = np.zeros(3)  # Jacobi: the gain's output at t0 (computed from its start input 0)
     out = [plant.omega_b.copy()]
     for i in range(n):
         if i % m == 0:
@@ -87,7 +91,7 @@ def test_sampled_controller_reproduces_zoh_loop_sample_for_sample(tmp_path, test
     assert res.status == "ok", res.message
     wb = np.column_stack([res.data[f"plant.omega_b[{i}]"] for i in (1, 2, 3)])
     ref = python_zoh_loop(m)
-    assert len(wb) == 300 and np.max(np.abs(wb - ref[:300])) < 1e-13    # rows t_0 .. t_299
+    assert len(wb) == 300 and np.max(np.abs(wb - ref[:300])) < 1e-13  # rows t_0 .. t_299
     # the loop is closed: the row at t_k shows the torque computed from omega_s(t_k), held m steps
     y, ws = res.data["gain.y[1]"], res.data["plant.omega_s[1]"]
     np.testing.assert_allclose(y[::m], -0.8 * ws[::m], rtol=0, atol=1e-15)
@@ -131,13 +135,16 @@ inputs = { tau_dist = [0.0, 0.0, 0.0] }
 def test_initialisation_error_is_reported(tmp_path, fmu_dir):
     """The FMU's own refusal reaches the result (validation catches m_b < 0 before any run, so
     the value is put in after it, as an FMU from elsewhere would refuse a value)."""
-    path = write_scenario(tmp_path, """
+    path = write_scenario(
+        tmp_path,
+        """
 step = 0.001
 stop = 0.01
 [components.plant]
 fmu = "BallbotPlant"
 inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
-""")
+""",
+    )
     sc = load_scenario(path, fmu_dir)
     sc.components["plant"].parameters["m_b"] = -3.0
     res = run(sc)
@@ -147,13 +154,16 @@ inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
 
 def test_result_files_have_units_metrics_and_figures(tmp_path, fmu_dir):
     from scenarios.scenario import SCENARIO_DIR
+
     sc = load_scenario(SCENARIO_DIR / "fall-open-loop.toml", fmu_dir)
     res = run(sc)
     write_results(res, tmp_path)
     with open(tmp_path / "fall-open-loop.csv") as f:
         rows = list(csv.reader(f))
     assert rows[0][0] == "time" and "plant.b3[3]" in rows[0]
-    assert len(rows) - 1 == len(res.t) and float(rows[-1][0]) == pytest.approx(0.342)   # the row where fallen became true
+    assert len(rows) - 1 == len(res.t) and float(rows[-1][0]) == pytest.approx(
+        0.342
+    )  # the row where fallen became true
     data = json.loads((tmp_path / "fall-open-loop.json").read_text())
     assert data["units"]["plant.omega_b[1]"] == "rad/s" and data["units"]["time"] == "s"
     assert data["passed"] and data["metrics"]["t_horizontal"] == pytest.approx(0.342)
@@ -163,7 +173,9 @@ def test_result_files_have_units_metrics_and_figures(tmp_path, fmu_dir):
 
 def test_grid_is_not_accumulated(tmp_path, fmu_dir):
     """t_k = t0 + k h: the rows are exactly 1.0 + k 1e-4 up to the last step's start, 2.0 - 1e-4."""
-    path = write_scenario(tmp_path, """
+    path = write_scenario(
+        tmp_path,
+        """
 step = 0.0001
 start = 1.0
 stop = 2.0
@@ -171,16 +183,21 @@ record = ["plant.energy"]
 [components.plant]
 fmu = "BallbotPlant"
 inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
-""")
+""",
+    )
     res = run(load_scenario(path, fmu_dir))
     assert res.t[-1] == 1.0 + 9999 * 0.0001 and res.t[5000] == 1.0 + 5000 * 0.0001 and len(res.t) == 10000
 
 
 def test_every_figure_gets_its_own_file(tmp_path, fmu_dir):
     from scenarios.scenario import SCENARIO_DIR
+
     res = run(load_scenario(SCENARIO_DIR / "swing-hanging.toml", fmu_dir))
-    res.scenario.figures = [{"title": "a", "signals": ["plant.b3", "plant.omega_b"], "overlay": True},
-                            {"title": "b", "signals": ["plant.energy"]}, {"title": "c", "xy": ["plant.p[1]", "plant.p[2]"]}]
+    res.scenario.figures = [
+        {"title": "a", "signals": ["plant.b3", "plant.omega_b"], "overlay": True},
+        {"title": "b", "signals": ["plant.energy"]},
+        {"title": "c", "xy": ["plant.p[1]", "plant.p[2]"]},
+    ]
     summary = write_results(res, tmp_path)
     assert summary["figures"] == ["swing-hanging.png", "swing-hanging-2.png", "swing-hanging-3.png"]
     assert all((tmp_path / f).stat().st_size > 5000 for f in summary["figures"])

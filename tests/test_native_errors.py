@@ -1,18 +1,24 @@
 """Fault injection on the native plant FMUs: every illegal call, argument, parameter, input and FMU
 state is an error status with a log message naming the call or variable, never OK, never a crash,
 and the instance keeps answering (FMI 2 and FMI 3)."""
+
 import ctypes
 import math
 
 import pytest
+from conftest import expect_error
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 from fmpy.fmi3 import FMU3Slave
 
 from plant import omni_wheel_layout
-from conftest import expect_error
 from scenarios.fmu import FmuInstance
 
 ERROR = 3
@@ -28,6 +34,7 @@ def plant(fmu_dir):
         f = FmuInstance(fmu_dir / "BallbotPlant.fmu", name)
         made.append(f)
         return f
+
     yield make
     for f in made:
         f.slave.freeInstance()
@@ -49,30 +56,38 @@ def test_calls_out_of_order_are_errors_and_the_instance_goes_on(plant):
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     expect_error(f, s.enterInitializationMode, says="fmi2EnterInitializationMode is not allowed in initialization")
-    expect_error(f, lambda: s.setupExperiment(startTime=0.0), says="fmi2SetupExperiment is not allowed in initialization")
+    expect_error(
+        f, lambda: s.setupExperiment(startTime=0.0), says="fmi2SetupExperiment is not allowed in initialization"
+    )
     expect_error(f, s.doStep, 0.0, 1e-3, says="fmi2DoStep is not allowed in initialization mode")
     s.exitInitializationMode()
     expect_error(f, s.exitInitializationMode, says="fmi2ExitInitializationMode is not allowed in step mode")
     expect_error(f, lambda: s.setupExperiment(startTime=0.0), says="fmi2SetupExperiment is not allowed in step mode")
-    s.doStep(0.0, 1e-3)                                           # still works after the refusals
+    s.doStep(0.0, 1e-3)  # still works after the refusals
     s.terminate()
     expect_error(f, s.doStep, 1e-3, 1e-3, says="fmi2DoStep is not allowed in terminated mode")
     assert f.get(["fmu_error"]) == [True]
-    s.reset()                                                     # reset leads back to a working instance
+    s.reset()  # reset leads back to a working instance
     initialised(f)
     s.doStep(0.0, 1e-3)
     assert math.isfinite(f.get(["energy"])[0])
 
 
-@pytest.mark.parametrize("t, h, says", [
-    (0.0, 0.0, "step size must be > 0"), (0.0, -1e-3, "step size must be > 0"),
-    (float("nan"), 1e-3, "must be finite"), (0.0, float("inf"), "must be finite"),
-    (-1e-3, 1e-3, "does not continue from the FMU's time"), (5e-3, 1e-3, "does not continue from the FMU's time"),
-])
+@pytest.mark.parametrize(
+    "t, h, says",
+    [
+        (0.0, 0.0, "step size must be > 0"),
+        (0.0, -1e-3, "step size must be > 0"),
+        (float("nan"), 1e-3, "must be finite"),
+        (0.0, float("inf"), "must be finite"),
+        (-1e-3, 1e-3, "does not continue from the FMU's time"),
+        (5e-3, 1e-3, "does not continue from the FMU's time"),
+    ],
+)
 def test_bad_step_arguments(plant, t, h, says):
     f = initialised(plant())
     expect_error(f, f.slave.doStep, t, h, says=says)
-    f.slave.doStep(0.0, 1e-3)                                     # the time did not move
+    f.slave.doStep(0.0, 1e-3)  # the time did not move
 
 
 def test_steps_beyond_the_stop_time_and_going_back_through_a_state(plant):
@@ -83,7 +98,7 @@ def test_steps_beyond_the_stop_time_and_going_back_through_a_state(plant):
     state = s.getFMUstate()
     s.doStep(1e-3, 1e-3)
     expect_error(f, s.doStep, 2e-3, 1e-3, says="beyond the stop time")
-    s.setFMUstate(state)                                          # back to t = 1 ms, legally
+    s.setFMUstate(state)  # back to t = 1 ms, legally
     s.doStep(1e-3, 1e-3)
     s.freeFMUstate(state)
 
@@ -100,7 +115,7 @@ def test_variable_access_errors(plant):
     expect_error(f, s.getInteger, [f.vr("energy")], says="is of type Real, not Integer")
     expect_error(f, s.setReal, [f.vr("tau[1]")], [float("inf")], says="'tau[1]' is not finite")
     expect_error(f, s.setString, [f.vr("wheel_layout")], ["x" * 100], says="'wheel_layout' is fixed")
-    assert f.get(["m_b"]) == [12.93]                              # nothing was stored
+    assert f.get(["m_b"]) == [12.93]  # nothing was stored
     s.doStep(0.0, 1e-3)
 
 
@@ -112,30 +127,35 @@ def test_a_set_call_with_one_bad_value_changes_nothing(plant):
     assert f.get(["m_b", "l"]) == [12.93, 0.4]
 
 
-@pytest.mark.parametrize("parameters, says", [
-    ({"m_b": -1.0}, "parameter 'm_b' must be > 0"),
-    ({"j_b[3]": 5.0}, "'j_b' violates the triangle inequality"),
-    ({"D_v2[2]": -0.1}, "parameter 'D_v2' must be >= 0"),
-    ({"alpha": 2.0}, "parameter 'alpha' must lie in (0, pi/2)"),
-    ({"coulomb_width": 0.0}, "parameter 'coulomb_width' must be > 0"),
-    ({"tau_max": -1.0}, "parameter 'tau_max' must be >= 0"),
-    ({"gyro_noise": -0.1}, "parameter 'gyro_noise' must be >= 0"),
-    ({"mag_field[1]": 0.0, "mag_field[3]": 0.0}, "parameter 'mag_field' must be a non-zero vector"),
-    ({"seed": -1}, "parameter 'seed' must be >= 0"),
-    ({"h_int": 0.0}, "parameter 'h_int' must be > 0"),
-    ({"wheel_layout": "omni4"}, "parameter 'wheel_layout' must be omni3 or custom"),
-    ({"wheel_layout": "custom", "r_hat[1,1]": 2.0}, "wheel vectors 'r_hat' must be unit vectors"),
-    ({"wheel_layout": "custom", **{f"u_hat[{j + 1},{i + 1}]": R_HAT[j][i] for j in range(3) for i in range(3)}},
-     "rank < 3"),                                                 # u_hat = r_hat: W = 0
-    ({"omega_b0[1]": 1e200}, "non-finite energy"),
-])
+@pytest.mark.parametrize(
+    "parameters, says",
+    [
+        ({"m_b": -1.0}, "parameter 'm_b' must be > 0"),
+        ({"j_b[3]": 5.0}, "'j_b' violates the triangle inequality"),
+        ({"D_v2[2]": -0.1}, "parameter 'D_v2' must be >= 0"),
+        ({"alpha": 2.0}, "parameter 'alpha' must lie in (0, pi/2)"),
+        ({"coulomb_width": 0.0}, "parameter 'coulomb_width' must be > 0"),
+        ({"tau_max": -1.0}, "parameter 'tau_max' must be >= 0"),
+        ({"gyro_noise": -0.1}, "parameter 'gyro_noise' must be >= 0"),
+        ({"mag_field[1]": 0.0, "mag_field[3]": 0.0}, "parameter 'mag_field' must be a non-zero vector"),
+        ({"seed": -1}, "parameter 'seed' must be >= 0"),
+        ({"h_int": 0.0}, "parameter 'h_int' must be > 0"),
+        ({"wheel_layout": "omni4"}, "parameter 'wheel_layout' must be omni3 or custom"),
+        ({"wheel_layout": "custom", "r_hat[1,1]": 2.0}, "wheel vectors 'r_hat' must be unit vectors"),
+        (
+            {"wheel_layout": "custom", **{f"u_hat[{j + 1},{i + 1}]": R_HAT[j][i] for j in range(3) for i in range(3)}},
+            "rank < 3",
+        ),  # u_hat = r_hat: W = 0
+        ({"omega_b0[1]": 1e200}, "non-finite energy"),
+    ],
+)
 def test_invalid_parameters_fail_initialisation_naming_them(plant, parameters, says):
     f = plant()
     expect_error(f, f.initialize, 0.0, parameters, says=says)
     expect_error(f, f.slave.doStep, 0.0, 1e-3, says="not allowed in error (after an earlier error) mode")
-    assert math.isfinite(f.slave.getReal([f.vr("energy")])[0])   # getters still answer
+    assert math.isfinite(f.slave.getReal([f.vr("energy")])[0])  # getters still answer
     f.slave.reset()
-    initialised(f).slave.doStep(0.0, 1e-3)                        # and reset recovers
+    initialised(f).slave.doStep(0.0, 1e-3)  # and reset recovers
 
 
 def test_outputs_in_initialization_mode_follow_the_parameters_or_fail(plant):
@@ -172,12 +192,12 @@ def test_fmu_state_bytes_are_checked(plant, fmu_dir):
         "NaN value": (blob[:-200] + b"\xff" * 8 + blob[-192:], "holds"),
         "R_b not a rotation": (_patched_rotation(blob, fmu_dir / "BallbotPlant.fmu"), "an R_b that is not a rotation"),
     }
-    for name, (data, says) in cases.items():
+    for data, says in cases.values():
         expect_error(f, s.deSerializeFMUstate, data, says=says)
-    restored = s.deSerializeFMUstate(blob)                        # the real bytes still restore
+    restored = s.deSerializeFMUstate(blob)  # the real bytes still restore
     s.setFMUstate(restored)
     s.doStep(1e-3, 1e-3)
-    other = FmuInstance(fmu_dir / "Pendulum3D.fmu", "pendulum")   # another model's state is refused
+    other = FmuInstance(fmu_dir / "Pendulum3D.fmu", "pendulum")  # another model's state is refused
     other.initialize()
     expect_error(other, other.slave.deSerializeFMUstate, blob, says="a serialized state of this FMU has")
     expect_error(other, other.slave.setFMUstate, state, says="was not made by this FMU")
@@ -192,11 +212,12 @@ def _patched_rotation(blob, fmu):
     Layout (fmus/native/fmu.c): a 96-byte header, the numeric variable values (8 bytes each),
     one 64-byte String slot, then the model state x = [R_s (9), R_b (9), ...]."""
     import struct
+
     md = read_model_description(str(fmu))
     n_store = sum(1 for v in md.modelVariables if v.type != "String")
     rb = 96 + 8 * n_store + 64 + 8 * 9
-    assert struct.unpack_from("<d", blob, rb - 72)[0] == 1.0      # R_s(1,1) of the upright start
-    return blob[:rb] + struct.pack("<d", 0.0) + blob[rb + 8:]
+    assert struct.unpack_from("<d", blob, rb - 72)[0] == 1.0  # R_s(1,1) of the upright start
+    return blob[:rb] + struct.pack("<d", 0.0) + blob[rb + 8 :]
 
 
 def test_a_state_from_initialization_mode_restores_its_parameters(fmu_dir):
@@ -227,7 +248,7 @@ def _raw_instantiate(fmu_dir, tmp_path, guid=None, fmu_type=1):
     """fmi2Instantiate called directly: returns (component or None, log messages)."""
     path = fmu_dir / "BallbotPlant.fmu"
     md = read_model_description(str(path))
-    d = extract(str(path), unzipdir=str(tmp_path / f"x{guid}{fmu_type}"))   # never over a loaded library
+    d = extract(str(path), unzipdir=str(tmp_path / f"x{guid}{fmu_type}"))  # never over a loaded library
     slave = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="BallbotPlant", instanceName="raw")
     log = []
     cb = fmi2CallbackFunctions()
@@ -246,7 +267,7 @@ def test_a_wrong_guid_or_model_exchange_is_refused_at_instantiation(fmu_dir, tmp
     assert not comp and "co-simulation only" in log[-1]
     slave.freeLibrary()
     slave, comp, log, cb = _raw_instantiate(fmu_dir, tmp_path)
-    assert comp                                                    # no resources needed
+    assert comp  # no resources needed
     slave.fmi2FreeInstance(comp)
     slave.freeLibrary()
 
@@ -257,8 +278,12 @@ def test_fmi3_errors_name_the_call_and_arrays_are_checked(fmu_dir, tmp_path):
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     log = []
-    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
-                  modelIdentifier="BallbotPlant", instanceName="p3")
+    s = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+        modelIdentifier="BallbotPlant",
+        instanceName="p3",
+    )
     s.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
 
     def error(call, *args, says):

@@ -3,6 +3,7 @@
 Each test uses only the .fmu file (and, where a host needs it, a venv of its own), as a user of
 another modelling tool would; the library (the same C core through ctypes) is the reference.
 """
+
 import json
 import math
 import os
@@ -21,13 +22,17 @@ from fmpy.validation import validate_fmu
 from fmus.native.build import CFLAGS, MODELS, PLATFORMS, fmi_headers
 from plant import OUTPUTS, BallbotPlant, InitialState
 
+pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "run_plant.c"
 REAL_OUTPUTS = [n for n, _, _ in OUTPUTS]
 #: the open-loop fall of scenarios/fall-open-loop.toml (5-5-1 initial state)
 FALL = InitialState(theta0=(0.5235987755982988, 0.6981317007977318, 1.9198621771937625), omega_b0=(0.2, 0.1, 0.05))
-FALL_START = {**{f"theta0[{i + 1}]": v for i, v in enumerate(FALL.theta0)},
-              **{f"omega_b0[{i + 1}]": v for i, v in enumerate(FALL.omega_b0)}}
+FALL_START = {
+    **{f"theta0[{i + 1}]": v for i, v in enumerate(FALL.theta0)},
+    **{f"omega_b0[{i + 1}]": v for i, v in enumerate(FALL.omega_b0)},
+}
 IN_CI = bool(os.environ.get("CI"))
 
 
@@ -57,11 +62,21 @@ def isolated_venv(tmp_path_factory):
             subprocess.run([sys.executable, "-m", "venv", str(d)], check=True)
             py = d / "bin" / "python"
             subprocess.run([str(py), "-m", "pip", "install", "-q", *packages], check=True, timeout=900)
-            probe = subprocess.run([str(py), "-c", "import importlib.util as u; print([m for m in ('numba', 'plant', "
-                                    "'controller', 'pythonfmu') if u.find_spec(m)])"], capture_output=True, text=True, cwd=d)
-            assert probe.stdout.strip() == "[]", probe.stdout          # really nothing of ours
+            probe = subprocess.run(
+                [
+                    str(py),
+                    "-c",
+                    "import importlib.util as u; print([m for m in ('numba', 'plant', "
+                    "'controller', 'pythonfmu') if u.find_spec(m)])",
+                ],
+                capture_output=True,
+                text=True,
+                cwd=d,
+            )
+            assert probe.stdout.strip() == "[]", probe.stdout  # really nothing of ours
             made[packages] = py
         return made[packages]
+
     return make
 
 
@@ -97,9 +112,11 @@ def test_fmpy_alone_runs_the_open_loop_fall(fmu_dir, isolated_venv, tmp_path):
     """In a venv with only fmpy: simulate_fmu equals the library to 1e-12 at every step."""
     py = isolated_venv("fmpy")
     out = tmp_path / "fall.json"
-    script = (f"import json, fmpy; r = fmpy.simulate_fmu({str(fmu_dir / 'BallbotPlant.fmu')!r}, stop_time=0.3, "
-              f"step_size=1e-3, output_interval=1e-3, start_values={FALL_START!r}, output={REAL_OUTPUTS!r}); "
-              f"json.dump([[float(x) for x in row] for row in r], open({str(out)!r}, 'w'))")
+    script = (
+        f"import json, fmpy; r = fmpy.simulate_fmu({str(fmu_dir / 'BallbotPlant.fmu')!r}, stop_time=0.3, "
+        f"step_size=1e-3, output_interval=1e-3, start_values={FALL_START!r}, output={REAL_OUTPUTS!r}); "
+        f"json.dump([[float(x) for x in row] for row in r], open({str(out)!r}, 'w'))"
+    )
     subprocess.run([str(py), "-c", script], check=True, timeout=300, cwd=tmp_path)
     rows = np.array(json.loads(out.read_text()))
     assert rows.shape == (301, 1 + len(REAL_OUTPUTS))
@@ -112,8 +129,11 @@ def _compile_host(tmp_path, target=None):
         subprocess.run(["cc", "-O1", "-Wall", "-Werror", "-o", str(exe), str(EXAMPLE), "-ldl"], check=True)
     else:
         exe = tmp_path / "run_plant.exe"
-        subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", target, "-O1", "-o", str(exe), str(EXAMPLE)],
-                       check=True, cwd=tmp_path)
+        subprocess.run(
+            [sys.executable, "-m", "ziglang", "cc", "-target", target, "-O1", "-o", str(exe), str(EXAMPLE)],
+            check=True,
+            cwd=tmp_path,
+        )
     return exe
 
 
@@ -150,13 +170,16 @@ def test_a_c_host_runs_the_plant_without_preload_under_valgrind(fmu_dir, tmp_pat
     valgrind = shutil.which("valgrind")
     if valgrind is None and IN_CI:
         pytest.fail("valgrind is missing: .ci/run installs it")
-    cmd = ([valgrind, "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite", "-q"]
-           if valgrind else []) + [str(exe), str(unzipped), *args]
+    cmd = (
+        [valgrind, "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=definite", "-q"]
+        if valgrind
+        else []
+    ) + [str(exe), str(unzipped), *args]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     traj = _host_trajectory(out.stdout)
     np.testing.assert_array_equal(traj[:, 1], _library_b3z())
-    assert traj[-1, 1] < math.cos(0.3)                         # the body did fall further
+    assert traj[-1, 1] < math.cos(0.3)  # the body did fall further
 
 
 def test_libcosim_runs_the_plant(fmu_dir, isolated_venv, tmp_path):
@@ -175,7 +198,7 @@ from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimSlave import CosimLocalSlave
 ex = CosimExecution.from_step_size(step_size=1_000_000)                 # 1 ms in ns
 i = ex.add_local_slave(CosimLocalSlave(fmu_path={str(fmu)!r}, instance_name="plant"))
-ex.real_initial_value(i, {vr['theta0[1]']}, 0.3)
+ex.real_initial_value(i, {vr["theta0[1]"]}, 0.3)
 obs = CosimObserver.create_last_value()
 ex.add_observer(obs)
 assert ex.simulate_until(target_time=200_000_000)
@@ -201,9 +224,20 @@ def test_a_build_from_sources_gives_the_shipped_results(fmu_dir, tmp_path, fmi):
     platform = "linux64" if fmi == 2 else "x86_64-linux"
     (d / "binaries" / platform).mkdir(parents=True)
     sources = sorted(str(p) for p in (d / "sources").glob("*.c"))
-    cmd = ["cc", "-shared", "-fPIC", *CFLAGS, *(["-DFMI_VERSION=3"] if fmi == 3 else []), f"-I{d / 'sources'}",
-           f"-I{fmi_headers(fmi)}", *sources, "-lm", "-o", str(d / "binaries" / platform / "BallbotPlant.so")]
-    assert " ".join(CFLAGS) in (ROOT / "docs" / "other-tools.md").read_text()      # the documented line
+    cmd = [
+        "cc",
+        "-shared",
+        "-fPIC",
+        *CFLAGS,
+        *(["-DFMI_VERSION=3"] if fmi == 3 else []),
+        f"-I{d / 'sources'}",
+        f"-I{fmi_headers(fmi)}",
+        *sources,
+        "-lm",
+        "-o",
+        str(d / "binaries" / platform / "BallbotPlant.so"),
+    ]
+    assert " ".join(CFLAGS) in (ROOT / "docs" / "other-tools.md").read_text()  # the documented line
     subprocess.run(cmd, check=True)
     rebuilt = tmp_path / "BallbotPlant.fmu"
     with zipfile.ZipFile(rebuilt, "w") as z:
@@ -212,19 +246,32 @@ def test_a_build_from_sources_gives_the_shipped_results(fmu_dir, tmp_path, fmi):
                 z.write(p, p.relative_to(d).as_posix())
     start = FALL_START if fmi == 2 else {"theta0": list(FALL.theta0), "omega_b0": list(FALL.omega_b0)}
     outputs = ["energy", "p"] if fmi == 3 else ["energy", "p[1]", "p[2]"]
-    runs = [simulate_fmu(str(f), stop_time=0.3, step_size=1e-3, output_interval=1e-3, start_values=start,
-                         output=outputs) for f in (shipped, rebuilt)]
+    runs = [
+        simulate_fmu(str(f), stop_time=0.3, step_size=1e-3, output_interval=1e-3, start_values=start, output=outputs)
+        for f in (shipped, rebuilt)
+    ]
     for name in outputs:
         np.testing.assert_allclose(runs[1][name], runs[0][name], rtol=0, atol=1e-12)
 
 
 def test_fmi3_arrays_give_the_fmi2_trajectory(fmu_dir):
-    r2 = simulate_fmu(str(fmu_dir / "BallbotPlant.fmu"), stop_time=0.3, step_size=1e-3, output_interval=1e-3,
-                      start_values=FALL_START, output=[f"R_b[{i},{j}]" for i in (1, 2, 3) for j in (1, 2, 3)])
-    r3 = simulate_fmu(str(fmu_dir / "fmi3" / "BallbotPlant.fmu"), stop_time=0.3, step_size=1e-3,
-                      output_interval=1e-3, start_values={"theta0": list(FALL.theta0), "omega_b0": list(FALL.omega_b0)},
-                      output=["R_b"])
-    assert r3["R_b"].shape == (301, 3, 3)                       # one 3x3 array variable
+    r2 = simulate_fmu(
+        str(fmu_dir / "BallbotPlant.fmu"),
+        stop_time=0.3,
+        step_size=1e-3,
+        output_interval=1e-3,
+        start_values=FALL_START,
+        output=[f"R_b[{i},{j}]" for i in (1, 2, 3) for j in (1, 2, 3)],
+    )
+    r3 = simulate_fmu(
+        str(fmu_dir / "fmi3" / "BallbotPlant.fmu"),
+        stop_time=0.3,
+        step_size=1e-3,
+        output_interval=1e-3,
+        start_values={"theta0": list(FALL.theta0), "omega_b0": list(FALL.omega_b0)},
+        output=["R_b"],
+    )
+    assert r3["R_b"].shape == (301, 3, 3)  # one 3x3 array variable
     for i in (1, 2, 3):
         for j in (1, 2, 3):
             np.testing.assert_array_equal(r3["R_b"][:, i - 1, j - 1], r2[f"R_b[{i},{j}]"])
@@ -246,13 +293,25 @@ def test_the_win64_binary_under_wine_reproduces_linux64(fmu_dir, tmp_path):
         if IN_CI:
             pytest.fail("wine is missing: .ci/run installs it")
         pytest.skip("needs wine (Debian package wine)")
-    linux = subprocess.run([str(_compile_host(tmp_path)), *map(str, [_host_args(fmu_dir, tmp_path)[0],
-                            *_host_args(fmu_dir, tmp_path)[1]])], capture_output=True, text=True, check=True)
+    linux = subprocess.run(
+        [
+            str(_compile_host(tmp_path)),
+            *map(str, [_host_args(fmu_dir, tmp_path)[0], *_host_args(fmu_dir, tmp_path)[1]]),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     exe = _compile_host(tmp_path, "x86_64-windows-gnu")
     unzipped, args = _host_args(fmu_dir, tmp_path)
     env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(tmp_path / "wineprefix"))
-    out = subprocess.run([wine, str(exe), "Z:" + str(unzipped).replace("/", "\\"), *args], env=env,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [wine, str(exe), "Z:" + str(unzipped).replace("/", "\\"), *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     win, lin = _host_trajectory(out.stdout), _host_trajectory(linux.stdout)
     assert win.shape == lin.shape == (20, 2)
@@ -260,9 +319,18 @@ def test_the_win64_binary_under_wine_reproduces_linux64(fmu_dir, tmp_path):
 
 
 #: FMI 2 model-exchange functions: a co-simulation-only FMU need not export them (FMI 2.0, 2.1.2)
-FMI2_ME_ONLY = {"fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
-                "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives",
-                "fmi2GetEventIndicators", "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates"}
+FMI2_ME_ONLY = {
+    "fmi2EnterEventMode",
+    "fmi2NewDiscreteStates",
+    "fmi2EnterContinuousTimeMode",
+    "fmi2CompletedIntegratorStep",
+    "fmi2SetTime",
+    "fmi2SetContinuousStates",
+    "fmi2GetDerivatives",
+    "fmi2GetEventIndicators",
+    "fmi2GetContinuousStates",
+    "fmi2GetNominalsOfContinuousStates",
+}
 
 
 def _fmi_functions(fmi):
@@ -279,17 +347,17 @@ def _fmi_functions(fmi):
 def _macho_exports(data):
     """(cpu type, external defined symbol names) of a 64-bit Mach-O dynamic library."""
     magic, cputype, _, filetype, ncmds, _, _, _ = struct.unpack_from("<IiiIIIII", data, 0)
-    assert magic == 0xFEEDFACF and filetype == 6                  # MH_MAGIC_64, MH_DYLIB
+    assert magic == 0xFEEDFACF and filetype == 6  # MH_MAGIC_64, MH_DYLIB
     off, names = 32, set()
     for _ in range(ncmds):
         cmd, size = struct.unpack_from("<II", data, off)
-        if cmd == 0x2:                                            # LC_SYMTAB
+        if cmd == 0x2:  # LC_SYMTAB
             symoff, nsyms, stroff, _ = struct.unpack_from("<IIII", data, off + 8)
             for k in range(nsyms):
                 strx, ntype, sect, _, _ = struct.unpack_from("<IBBhQ", data, symoff + 16 * k)
-                if ntype & 0x01 and (ntype & 0x0E) == 0x0E:       # N_EXT, N_SECT
+                if ntype & 0x01 and (ntype & 0x0E) == 0x0E:  # N_EXT, N_SECT
                     end = data.index(b"\0", stroff + strx)
-                    names.add(data[stroff + strx:end].decode().lstrip("_"))
+                    names.add(data[stroff + strx : end].decode().lstrip("_"))
         off += size
     return cputype, names
 
@@ -297,10 +365,10 @@ def _macho_exports(data):
 def _pe_exports(data):
     """(machine, exported names) of a PE32+ DLL."""
     pe = struct.unpack_from("<I", data, 0x3C)[0]
-    assert data[pe:pe + 4] == b"PE\0\0"
+    assert data[pe : pe + 4] == b"PE\0\0"
     machine, nsec, _, _, _, opt_size, _ = struct.unpack_from("<HHIIIHH", data, pe + 4)
     opt = pe + 24
-    assert struct.unpack_from("<H", data, opt)[0] == 0x20B        # PE32+
+    assert struct.unpack_from("<H", data, opt)[0] == 0x20B  # PE32+
     export_rva = struct.unpack_from("<I", data, opt + 112)[0]
     sections = [struct.unpack_from("<8sIIII", data, opt + opt_size + 40 * i) for i in range(nsec)]
 
@@ -309,13 +377,14 @@ def _pe_exports(data):
             if va <= rva < va + max(vsize, rsize):
                 return rva - va + raw
         raise ValueError(rva)
+
     e = at(export_rva)
-    n_names = struct.unpack_from("<I", data, e + 24)[0]             # NumberOfNames
-    names_rva = struct.unpack_from("<I", data, e + 32)[0]           # AddressOfNames
+    n_names = struct.unpack_from("<I", data, e + 24)[0]  # NumberOfNames
+    names_rva = struct.unpack_from("<I", data, e + 32)[0]  # AddressOfNames
     out = set()
     for k in range(n_names):
         p = at(struct.unpack_from("<I", data, at(names_rva) + 4 * k)[0])
-        out.add(data[p:data.index(b"\0", p)].decode())
+        out.add(data[p : data.index(b"\0", p)].decode())
     return machine, out
 
 
@@ -352,8 +421,9 @@ def test_fmutool_check_is_clean(fmu_dir, isolated_venv):
     py = isolated_venv("fmu-manipulation-toolbox")
     fmutool = py.parent / "fmutool"
     for path in native_fmus(fmu_dir):
-        out = subprocess.run([str(fmutool), "-input", str(path), "-check"], capture_output=True, text=True,
-                             timeout=300, cwd=path.parent)
+        out = subprocess.run(
+            [str(fmutool), "-input", str(path), "-check"], capture_output=True, text=True, timeout=300, cwd=path.parent
+        )
         text = out.stdout + out.stderr
         assert out.returncode == 0 and "No semantic error" in text, text
         assert "ERROR" not in text and "WARNING" not in text, text

@@ -1,10 +1,11 @@
 """Geometric observers (chapter 6): attitude reconstruction, convergence, the printed (6-50), bad input."""
+
 import math
 
 import numpy as np
 import pytest
-
 from conftest import random_rotation
+
 from controller.geometric import AttitudeGains, GeometricController
 from observer.attitude import measured_attitude, triad
 from observer.geometric import GeometricObserver, ObserverGains
@@ -34,8 +35,14 @@ def test_attitude_reconstruction_is_exact_for_noiseless_sensors():
 
 def _errors(obs, plant):
     s = obs.state_outputs()
-    return np.array([rotation_angle(obs.R_hat.T @ plant.R_b), np.linalg.norm(s[9:12] - plant.omega_b),
-                     np.linalg.norm(s[12:15] - plant.omega_s), np.linalg.norm(obs.x[26:29] - plant.phi)])
+    return np.array(
+        [
+            rotation_angle(obs.R_hat.T @ plant.R_b),
+            np.linalg.norm(s[9:12] - plant.omega_b),
+            np.linalg.norm(s[12:15] - plant.omega_s),
+            np.linalg.norm(obs.x[26:29] - plant.phi),
+        ]
+    )
 
 
 def _ballbot_run(form, T=10.0, start_at_truth=False):
@@ -46,7 +53,7 @@ def _ballbot_run(form, T=10.0, start_at_truth=False):
     if start_at_truth:
         obs.x[:] = plant.x
     tau, errs = np.zeros(3), []
-    for k in range(int(round(T / 1e-3))):
+    for _ in range(int(round(T / 1e-3))):
         y = plant.y
         obs.update(y[31:34], y[34:37], y[37:40], y[40:43], tau, h=1e-3)
         errs.append(_errors(obs, plant))
@@ -58,7 +65,7 @@ def _ballbot_run(form, T=10.0, start_at_truth=False):
 def test_the_observer_as_printed_in_6_50_does_not_converge_the_derived_one_does():
     printed = _ballbot_run("printed")
     derived = _ballbot_run("derived")
-    assert np.all(printed[-1000:].max(axis=0)[:3] > 1e-2)            # attitude, body and sphere rates
+    assert np.all(printed[-1000:].max(axis=0)[:3] > 1e-2)  # attitude, body and sphere rates
     assert np.all(derived[3000:].max(axis=0) < 1e-4)
     assert np.all(derived[-1] < 1e-10)
 
@@ -74,14 +81,15 @@ def test_pendulum_observer_scenario_converges_with_non_increasing_V(scenario_res
     res = scenario_result("observer-pendulum")
     A = np.column_stack([res.data[f"obs.R_b[{i},{j}]"] for i in (1, 2, 3) for j in (1, 2, 3)]).reshape(-1, 3, 3)
     B = np.column_stack([res.data[f"pend.R_b[{i},{j}]"] for i in (1, 2, 3) for j in (1, 2, 3)]).reshape(-1, 3, 3)
-    angle = np.array([rotation_angle(b.T @ a) for a, b in zip(A, B)])
-    w_err = np.linalg.norm(np.column_stack([res.data[f"obs.omega_b[{i}]"] - res.data[f"pend.omega_b[{i}]"]
-                                            for i in (1, 2, 3)]), axis=1)
+    angle = np.array([rotation_angle(b.T @ a) for a, b in zip(A, B, strict=False)])
+    w_err = np.linalg.norm(
+        np.column_stack([res.data[f"obs.omega_b[{i}]"] - res.data[f"pend.omega_b[{i}]"] for i in (1, 2, 3)]), axis=1
+    )
     late = res.t >= 3.0
     assert angle[late].max() < 1e-6 and w_err[late].max() < 1e-6
-    assert angle[0] > 1.0                                              # it started far away (R_hat = I)
+    assert angle[0] > 1.0  # it started far away (R_hat = I)
     V = res.data["obs.V"]
-    assert np.max(np.diff(V)) <= 1e-12 * V[0]                          # Figure 6-2: V never increases
+    assert np.max(np.diff(V)) <= 1e-12 * V[0]  # Figure 6-2: V never increases
 
 
 def test_station_keeping_on_the_observer(scenario_result):
@@ -98,8 +106,8 @@ def test_dead_reckoned_position_drifts(scenario_result):
     e = np.hypot(res.data["geo.p[1]"] - res.data["plant.p[1]"], res.data["geo.p[2]"] - res.data["plant.p[2]"])
     late = res.t > 10.0
     slope = np.polyfit(res.t[late], e[late], 1)[0]
-    assert slope > 3e-4                                               # > 0.3 mm/s, steadily
-    assert np.hypot(res.data["plant.p[1]"][-1], res.data["plant.p[2]"][-1]) < 1e-3   # the robot itself stays
+    assert slope > 3e-4  # > 0.3 mm/s, steadily
+    assert np.hypot(res.data["plant.p[1]"][-1], res.data["plant.p[2]"][-1]) < 1e-3  # the robot itself stays
 
 
 def test_parallel_or_zero_readings_keep_the_last_attitude_with_a_flag():
@@ -118,8 +126,10 @@ def test_parallel_or_zero_readings_keep_the_last_attitude_with_a_flag():
     assert not obs.fallback
 
 
-@pytest.mark.parametrize("field, value", [("L1", (10.0, 0.0, 10.0)), ("alpha_obs", -1.0), ("L4", (20.0, 20.0, -1.0)),
-                                          ("kind", "ekf"), ("form", "typo")])
+@pytest.mark.parametrize(
+    "field, value",
+    [("L1", (10.0, 0.0, 10.0)), ("alpha_obs", -1.0), ("L4", (20.0, 20.0, -1.0)), ("kind", "ekf"), ("form", "typo")],
+)
 def test_bad_observer_parameters_are_named(field, value):
     with pytest.raises(ValueError, match=f"'{field}'"):
         GeometricObserver(ObserverGains(**{field: value}))
@@ -131,7 +141,7 @@ def test_observer_fmu_flags_a_fallback_and_rejects_bad_gains(fmu_dir):
     f.set({"acc[3]": 1.0, "mag[1]": 0.39, "mag[3]": -0.92})
     f.slave.doStep(0.0, 1e-3)
     assert f.get(["attitude_fallback"]) == [False]
-    f.set({"mag[1]": 0.0, "mag[3]": 1.0})                        # parallel to acc
+    f.set({"mag[1]": 0.0, "mag[3]": 1.0})  # parallel to acc
     f.slave.doStep(1e-3, 1e-3)
     assert f.get(["attitude_fallback"]) == [True]
     assert any("parallel" in m for s, m in f.log if s == "WARNING")

@@ -1,7 +1,11 @@
 """Every FMU of the project validates, with its model structure (the native plant in other hosts:
 test_native_plant.py)."""
+
+import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
+
+pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
 
 def test_every_fmu_validates_with_model_structure(fmu_dir):

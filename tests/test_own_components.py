@@ -1,14 +1,15 @@
 """Your own FMUs in a scenario: a controller FMU built outside the project's build list (with
 pythonfmu's own command, no project code inside) balances the plant; a component FMU is checked
 against its model description before the run (issue: outside use, must-show 2)."""
+
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import write_scenario
+
 from scenarios.scenario import ScenarioError, load_scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "state_feedback.py"
@@ -45,8 +46,9 @@ final_position = {{ max = 0.01 }}
 def own_fmu(tmp_path_factory):
     """docs/examples/state_feedback.py built by ``pythonfmu build`` into a folder of the user's."""
     d = tmp_path_factory.mktemp("my_fmus")
-    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(EXAMPLE), "-d", str(d)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "pythonfmu", "build", "-f", str(EXAMPLE), "-d", str(d)], check=True, capture_output=True
+    )
     return d / "StateFeedback.fmu"
 
 
@@ -54,18 +56,32 @@ def _gain():
     """The LQR gain of the linear pipeline's design at the loop's 1 ms (controller.linear)."""
     from controller.linear import KalmanNoise, LinearDesign, LqrWeights
     from plant import BallbotParams
+
     return LinearDesign(BallbotParams(), 0.001, LqrWeights(), KalmanNoise()).K.tolist()
 
 
 def test_the_example_is_a_valid_fmu(own_fmu):
     from fmpy.validation import validate_fmu
+
     assert validate_fmu(str(own_fmu)) == []
 
 
 def test_a_controller_fmu_from_outside_the_build_balances_the_plant(own_fmu, fmu_dir, tmp_path):
     spec = write_scenario(tmp_path, LOOP.format(fmu=own_fmu, K=_gain()), name="mine")
-    r = subprocess.run([str(Path(sys.executable).parent / "ballbot"), "run", str(spec), "--fmus", str(fmu_dir),
-                        "--out", str(tmp_path / "r")], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            str(Path(sys.executable).parent / "ballbot"),
+            "run",
+            str(spec),
+            "--fmus",
+            str(fmu_dir),
+            "--out",
+            str(tmp_path / "r"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     summary = json.loads((tmp_path / "r" / "mine.json").read_text())
     assert r.returncode == 0 and summary["passed"], (r.stdout, r.stderr)
     assert summary["metrics"]["min_b3z"] > 0.995 and summary["metrics"]["final_position"] < 0.01
@@ -78,15 +94,30 @@ def test_an_fmu_file_is_found_relative_to_the_scenario(own_fmu, fmu_dir, tmp_pat
     assert sc.components["mine"].fmu == tmp_path / "fmus" / "StateFeedback.fmu"
 
 
-@pytest.mark.parametrize("change, message", [
-    (lambda t, f: t.replace('"plant", "mine"]', '"plant.b3", "mine.tau"]'), r"'mine.tau\[1\]' is not an input \(causality output\)"),
-    (lambda t, f: t.replace("K = ", "Kp = "), r"FMU 'StateFeedback' has no parameter 'Kp\[1,1\]'; did you mean 'K\[1,1\]'"),
-    (lambda t, f: t.replace("[components.mine]", "[components.mine]\ninputs = { dummy = 1.0 }"), r"has no input 'dummy'"),
-    (lambda t, f: t.replace('fmu = "BallbotPlant"', f'fmu = "{f / "fmi3" / "BallbotPlant.fmu"}"'),
-     r"BallbotPlant.fmu is FMI 3.0 .*: the master runs FMI 2.0 co-simulation FMUs"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            lambda t, f: t.replace('"plant", "mine"]', '"plant.b3", "mine.tau"]'),
+            r"'mine.tau\[1\]' is not an input \(causality output\)",
+        ),
+        (
+            lambda t, f: t.replace("K = ", "Kp = "),
+            r"FMU 'StateFeedback' has no parameter 'Kp\[1,1\]'; did you mean 'K\[1,1\]'",
+        ),
+        (
+            lambda t, f: t.replace("[components.mine]", "[components.mine]\ninputs = { dummy = 1.0 }"),
+            r"has no input 'dummy'",
+        ),
+        (
+            lambda t, f: t.replace('fmu = "BallbotPlant"', f'fmu = "{f / "fmi3" / "BallbotPlant.fmu"}"'),
+            r"BallbotPlant.fmu is FMI 3.0 .*: the master runs FMI 2.0 co-simulation FMUs",
+        ),
+    ],
+)
 def test_an_fmu_of_your_own_is_checked_against_its_model_description(own_fmu, fmu_dir, tmp_path, change, message):
     import re
+
     text = change(LOOP.format(fmu=own_fmu, K=_gain()), own_fmu if "FMI 3" not in message else fmu_dir)
     with pytest.raises(ScenarioError) as err:
         load_scenario(write_scenario(tmp_path, text), fmu_dir)

@@ -1,13 +1,14 @@
 """The plant FMU: same trajectory as the library, valid model description, FMI error handling."""
+
 import math
 
 import numpy as np
 import pytest
+from conftest import HANGING, THESIS_551
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from conftest import HANGING, THESIS_551
-from plant import BallbotPlant, OUTPUTS
+from plant import OUTPUTS, BallbotPlant
 from scenarios.fmu import FMICallException, FmuInstance
 
 REAL_OUTPUTS = [n for n, _, _ in OUTPUTS]
@@ -33,7 +34,7 @@ def test_validates_with_correct_model_structure(fmu_dir):
     md = read_model_description(str(path))
     outputs = [v for v in md.modelVariables if v.causality == "output"]
     assert {u.variable.name for u in md.outputs} == {v.name for v in outputs}
-    assert all(u.dependencies == [] for u in md.outputs)              # no direct feedthrough
+    assert all(u.dependencies == [] for u in md.outputs)  # no direct feedthrough
     assert {u.variable.name for u in md.initialUnknowns} == {v.name for v in outputs}
     for u in md.initialUnknowns:
         assert all(d.causality == "parameter" for d in u.dependencies)
@@ -75,13 +76,14 @@ def test_outputs_are_valid_before_the_first_step(fmu_dir):
     f.free()
 
 
-@pytest.mark.parametrize("name, value", [("m_b", -1.0), ("r_w", 0.0), ("j_b[3]", 5.0),
-                                         ("h_int", 0.0), ("l", float("nan"))])
+@pytest.mark.parametrize(
+    "name, value", [("m_b", -1.0), ("r_w", 0.0), ("j_b[3]", 5.0), ("h_int", 0.0), ("l", float("nan"))]
+)
 def test_bad_parameter_fails_initialisation_with_fmi2Error(fmu_dir, name, value):
     f = FmuInstance(fmu_dir / "BallbotPlant.fmu", "bad")
     with pytest.raises(FMICallException) as err:
         f.initialize(parameters={name: value})
-    assert err.value.status == 3                                   # fmi2Error
+    assert err.value.status == 3  # fmi2Error
     base = name.split("[")[0]
     assert f"'{base}'" in f.last_error()
     f.free()
@@ -97,7 +99,7 @@ def test_non_finite_input_is_refused_when_set_and_the_run_goes_on(fmu_dir):
     assert err.value.status == 3
     assert "'tau[2]' is not finite" in f.last_error()
     assert f.get(["tau[2]"]) == [0.0] and f.get(REAL_OUTPUTS) == before
-    f.slave.doStep(1e-3, 1e-3)                                     # the instance works on
+    f.slave.doStep(1e-3, 1e-3)  # the instance works on
     assert np.all(np.isfinite(f.get(REAL_OUTPUTS)))
     f.free()
 
@@ -119,6 +121,7 @@ def test_custom_wheel_layout(fmu_dir):
     must give the default robot's motion under (c, a, b)."""
     from plant import omni_wheel_layout
     from plant.so3 import rot_z
+
     r, u = omni_wheel_layout(math.pi / 4)
     Rz = rot_z(2 * math.pi / 3)
     params = {"wheel_layout": "custom"}
@@ -132,7 +135,7 @@ def test_custom_wheel_layout(fmu_dir):
         f.set({"tau[1]": 0.5, "tau[2]": -0.2, "tau[3]": 0.1})
         f.slave.doStep(k * 1e-3, 1e-3)
         ref.advance(1e-3, (0.1, 0.5, -0.2))
-    got = dict(zip(REAL_OUTPUTS, f.get(REAL_OUTPUTS)))
+    got = dict(zip(REAL_OUTPUTS, f.get(REAL_OUTPUTS), strict=False))
     for name in ("omega_s[1]", "omega_s[2]", "omega_b[1]", "omega_b[2]", "p[1]", "p[2]", "b3[1]", "b3[2]"):
         assert got[name] == pytest.approx(ref.output(name), abs=1e-12), name
     f.free()

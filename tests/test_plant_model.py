@@ -1,14 +1,22 @@
 """Physics and mathematics of the plant library (issue: plant, must-show 1-5 and bad input)."""
+
 import math
 
 import numpy as np
 import pytest
-
 from conftest import HANGING, THESIS_551, random_rotation, ref_params
-from plant import (PARAMETER_SETS, BallbotModel, BallbotParams, BallbotPlant, InitialState,
-                   SensorParams, static_tilt_acceleration)
-from plant.so3 import dexpinv_so3, exp_so3, hat, orthogonality_error, rot_from_theta, vee
 from reference_models import newton_euler_accelerations, planar_upright_eigenvalues, total_energy
+
+from plant import (
+    PARAMETER_SETS,
+    BallbotModel,
+    BallbotParams,
+    BallbotPlant,
+    InitialState,
+    SensorParams,
+    static_tilt_acceleration,
+)
+from plant.so3 import dexpinv_so3, exp_so3, hat, orthogonality_error, rot_from_theta, vee
 
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
 
@@ -18,12 +26,12 @@ def test_hat_vee_exp_identities():
     rng = np.random.default_rng(1)
     for _ in range(20):
         a, b = rng.standard_normal(3), rng.standard_normal(3)
-        np.testing.assert_allclose(hat(a) @ b, np.cross(a, b), atol=1e-15)          # (3-2)
-        np.testing.assert_allclose(vee(hat(a)), a, atol=1e-15)                       # (3-3)
-        assert -0.5 * np.trace(hat(a) @ hat(b)) == pytest.approx(a @ b)              # (3-6), x2
+        np.testing.assert_allclose(hat(a) @ b, np.cross(a, b), atol=1e-15)  # (3-2)
+        np.testing.assert_allclose(vee(hat(a)), a, atol=1e-15)  # (3-3)
+        assert -0.5 * np.trace(hat(a) @ hat(b)) == pytest.approx(a @ b)  # (3-6), x2
         R = exp_so3(a)
         assert orthogonality_error(R) < 1e-14 and np.linalg.det(R) == pytest.approx(1.0)
-        np.testing.assert_allclose(R @ hat(b) @ R.T, hat(R @ b), atol=1e-14)          # (3-13)
+        np.testing.assert_allclose(R @ hat(b) @ R.T, hat(R @ b), atol=1e-14)  # (3-13)
 
 
 def test_dexpinv_inverts_the_derivative_of_exp():
@@ -59,7 +67,7 @@ def test_energy_conserved_and_rotations_stay_rotations(initial, T):
     assert drift < 1e-10, drift
     assert worst < 1e-12, worst
     if initial is THESIS_551:
-        assert plant.output("b3[3]") < 0.25          # it really falls (horizontal at ~0.34 s)
+        assert plant.output("b3[3]") < 0.25  # it really falls (horizontal at ~0.34 s)
 
 
 def test_fall_passes_horizontal_near_0_34_s():
@@ -72,8 +80,10 @@ def test_fall_passes_horizontal_near_0_34_s():
 
 def test_spin_of_the_sphere_about_z_is_decoupled():
     """Errata: omega_s,z is decoupled from the other states (tau = 0, no friction)."""
-    plant = BallbotPlant(initial=InitialState(theta0=(0.3, -0.2, 0.4), omega_b0=(0.3, 0.1, -0.4),
-                                              omega_s0=(0.2, 0.5, 1.3)), warn=lambda m: None)
+    plant = BallbotPlant(
+        initial=InitialState(theta0=(0.3, -0.2, 0.4), omega_b0=(0.3, 0.1, -0.4), omega_s0=(0.2, 0.5, 1.3)),
+        warn=lambda m: None,
+    )
     for _ in range(300):
         plant.advance(1e-3)
     assert plant.omega_s[2] == pytest.approx(1.3, abs=1e-12)
@@ -84,7 +94,7 @@ def test_spin_of_the_sphere_about_z_is_decoupled():
 def test_mass_matrix_spd_and_lemma1(name):
     p = PARAMETER_SETS[name]
     model = BallbotModel(p)
-    c = p.l * p.m_b * p.r_s / (p.j_s + p.m_b * p.r_s ** 2 + p.m_s * p.r_s ** 2)     # (5-9)
+    c = p.l * p.m_b * p.r_s / (p.j_s + p.m_b * p.r_s**2 + p.m_s * p.r_s**2)  # (5-9)
     assert model.lemma1_c == pytest.approx(c, rel=1e-15)
     rng = np.random.default_rng(3)
     for _ in range(50):
@@ -93,7 +103,7 @@ def test_mass_matrix_spd_and_lemma1(name):
         assert np.max(np.abs(M - M.T)) < 1e-12
         assert np.min(np.linalg.eigvalsh(M)) > 0
         M11, M12, M21, M22 = model.mass_blocks(R)
-        np.testing.assert_allclose(M11, np.diag(np.diag(M11)), atol=0)              # M11 diagonal
+        np.testing.assert_allclose(M11, np.diag(np.diag(M11)), atol=0)  # M11 diagonal
         b = R[:, 2]
         lemma = np.array([[c * b[2] + 1, 0, 0], [0, c * b[2] + 1, 0], [-c * b[0], -c * b[1], 1]])
         np.testing.assert_allclose(np.eye(3) + M21 @ np.linalg.inv(M11), lemma, atol=1e-12)
@@ -119,8 +129,9 @@ def test_equations_of_motion_match_newton_euler(name):
 
 def test_input_and_friction_power_equals_energy_rate():
     """dE/dt along the exact vector field = q_r^T (B tau - D) + tau_dist . omega_b."""
-    p = NOMINAL.with_(D_c1=(0.1, 0.1, 0.1), D_c2=(0.1, 0.1, 0.1), D_v1=(0.2, 0.2, 0.2),
-                      D_v2=(1.0, 1.0, 2.0), coulomb_width=0.05)
+    p = NOMINAL.with_(
+        D_c1=(0.1, 0.1, 0.1), D_c2=(0.1, 0.1, 0.1), D_v1=(0.2, 0.2, 0.2), D_v2=(1.0, 1.0, 2.0), coulomb_width=0.05
+    )
     model = BallbotModel(p)
     rng = np.random.default_rng(5)
     for _ in range(30):
@@ -130,7 +141,7 @@ def test_input_and_friction_power_equals_energy_rate():
         a_s, a_b = model.accelerations(Rb, ws, wb, tau, dist)
         E = lambda e: model.energy(exp_so3(e * wb) @ Rb, ws + e * a_s, wb + e * a_b)
         D = lambda h: (E(h) - E(-h)) / (2 * h)
-        dE = (4 * D(5e-5) - D(1e-4)) / 3           # Richardson: O(h^4) truncation
+        dE = (4 * D(5e-5) - D(1e-4)) / 3  # Richardson: O(h^4) truncation
         P = model.power(Rb, ws, wb, tau, dist)
         assert dE == pytest.approx(P, rel=1e-9, abs=1e-9)
 
@@ -149,16 +160,17 @@ def test_upright_linearisation_eigenvalues_match_planar_formula():
     model = BallbotModel(NOMINAL)
     zero = np.zeros(3)
 
-    def f(x):   # x = (exponential coordinates of R_b, omega_s, omega_b)
+    def f(x):  # x = (exponential coordinates of R_b, omega_s, omega_b)
         a_s, a_b = model.accelerations(exp_so3(x[:3]), x[3:6], x[6:9], zero)
-        return np.concatenate((x[6:9], a_s, a_b))   # d/dt Theta = omega_b to first order
+        return np.concatenate((x[6:9], a_s, a_b))  # d/dt Theta = omega_b to first order
 
     eps = 1e-6
     A = np.column_stack([(f(eps * e) - f(-eps * e)) / (2 * eps) for e in np.eye(9)])
     ev = np.linalg.eigvals(A)
     unstable = np.sort(ev.real[ev.real > 1e-6])
-    expected = np.sort(np.concatenate([np.ravel(planar_upright_eigenvalues(ref_params(NOMINAL), axis))
-                                       for axis in ("x", "y")]))
+    expected = np.sort(
+        np.concatenate([np.ravel(planar_upright_eigenvalues(ref_params(NOMINAL), axis)) for axis in ("x", "y")])
+    )
     np.testing.assert_allclose(unstable, expected, rtol=1e-7)
 
 
@@ -180,7 +192,7 @@ def test_static_tilt_relation_from_the_model(direction):
     tau = -np.linalg.solve(g2, f2)
     a_s = f1 + g1 @ tau
     assert np.linalg.norm(a_s) == pytest.approx(static_tilt_acceleration(NOMINAL, tilt), rel=1e-12)
-    assert abs(a_s[2]) < 1e-12                                          # z-component is zero
+    assert abs(a_s[2]) < 1e-12  # z-component is zero
 
 
 def test_partition_reproduces_accelerations():
@@ -221,15 +233,14 @@ def test_noiseless_sensors_follow_section_6_1():
     acc = [plant.output(f"acc[{i}]") for i in (1, 2, 3)]
     mag = [plant.output(f"mag[{i}]") for i in (1, 2, 3)]
     m = np.array(SensorParams().mag_field) / np.linalg.norm(SensorParams().mag_field)
-    np.testing.assert_allclose(gyro, Rb.T @ plant.omega_b, atol=1e-15)               # (6-3)
-    np.testing.assert_allclose(acc, Rb.T @ [0, 0, 1], atol=1e-15)                    # (6-5)
-    np.testing.assert_allclose(mag, Rb.T @ m, atol=1e-15)                             # (6-6)
+    np.testing.assert_allclose(gyro, Rb.T @ plant.omega_b, atol=1e-15)  # (6-3)
+    np.testing.assert_allclose(acc, Rb.T @ [0, 0, 1], atol=1e-15)  # (6-5)
+    np.testing.assert_allclose(mag, Rb.T @ m, atol=1e-15)  # (6-6)
 
 
 def test_encoders_measure_wheel_angle_relative_to_body():
     """Spinning the whole robot rigidly about z (omega_s = omega_b) turns no wheel (errata)."""
-    plant = BallbotPlant(initial=InitialState(omega_b0=(0, 0, 1.0), omega_s0=(0, 0, 1.0)),
-                         warn=lambda m: None)
+    plant = BallbotPlant(initial=InitialState(omega_b0=(0, 0, 1.0), omega_s0=(0, 0, 1.0)), warn=lambda m: None)
     for _ in range(100):
         plant.advance(1e-3)
     assert max(abs(plant.output(f"enc[{i}]")) for i in (1, 2, 3)) < 1e-14
@@ -291,19 +302,29 @@ def test_ripple_frequency_follows_wheel_speed():
         quiet.advance(h)
         wb.append(plant.omega_b[2] - quiet.omega_b[2])
     wheel_rate = np.abs(plant.phi) / (n * h)
-    assert np.ptp(wheel_rate) < 1e-9                       # one speed for all wheels
+    assert np.ptp(wheel_rate) < 1e-9  # one speed for all wheels
     acc = np.diff(wb) / h
     freqs = np.fft.rfftfreq(len(acc), h)
     peak = freqs[np.argmax(np.abs(np.fft.rfft(acc * np.hanning(len(acc))))[1:]) + 1]
-    assert peak == pytest.approx(10.0 * wheel_rate[0] / (2 * math.pi), abs=0.25)   # 1/(n h) bins
+    assert peak == pytest.approx(10.0 * wheel_rate[0] / (2 * math.pi), abs=0.25)  # 1/(n h) bins
 
 
 # --- bad input -------------------------------------------------------------------------------
-@pytest.mark.parametrize("change, name", [
-    (dict(m_b=0.0), "m_b"), (dict(m_s=-1.0), "m_s"), (dict(r_s=0.0), "r_s"), (dict(r_w=-0.05), "r_w"),
-    (dict(j_b=(1.0, 1.0, 2.5)), "j_b"), (dict(l=float("nan")), "l"), (dict(j_s=float("inf")), "j_s"),
-    (dict(D_v2=(0.0, -1.0, 0.0)), "D_v2"), (dict(alpha=0.0), "alpha"), (dict(coulomb_width=0.0), "coulomb_width"),
-])
+@pytest.mark.parametrize(
+    "change, name",
+    [
+        (dict(m_b=0.0), "m_b"),
+        (dict(m_s=-1.0), "m_s"),
+        (dict(r_s=0.0), "r_s"),
+        (dict(r_w=-0.05), "r_w"),
+        (dict(j_b=(1.0, 1.0, 2.5)), "j_b"),
+        (dict(l=float("nan")), "l"),
+        (dict(j_s=float("inf")), "j_s"),
+        (dict(D_v2=(0.0, -1.0, 0.0)), "D_v2"),
+        (dict(alpha=0.0), "alpha"),
+        (dict(coulomb_width=0.0), "coulomb_width"),
+    ],
+)
 def test_non_physical_parameters_are_named(change, name):
     with pytest.raises(ValueError, match=f"'{name}'"):
         BallbotModel(BallbotParams(**change))
@@ -335,16 +356,18 @@ def test_fixed_ball_is_the_3d_pendulum_of_6_31():
     rng = np.random.default_rng(20)
     model = BallbotModel(NOMINAL, fixed_ball=True)
     p = NOMINAL
-    J = np.diag(p.j_b) + p.m_b * p.l ** 2 * np.diag([1.0, 1.0, 0.0])
+    J = np.diag(p.j_b) + p.m_b * p.l**2 * np.diag([1.0, 1.0, 0.0])
     pb = np.array([0.0, 0.0, p.l])
     for _ in range(20):
         R, w, tau = random_rotation(rng), rng.standard_normal(3), rng.standard_normal(3)
         wb = R.T @ w
-        wdot_b = np.linalg.solve(J, np.cross(J @ wb, wb) - p.m_b * p.g * np.cross(pb, R.T @ [0, 0, 1])
-                                 + R.T @ tau)                                            # (6-31)
+        wdot_b = np.linalg.solve(
+            J, np.cross(J @ wb, wb) - p.m_b * p.g * np.cross(pb, R.T @ [0, 0, 1]) + R.T @ tau
+        )  # (6-31)
         np.testing.assert_allclose(model.pendulum_acceleration(R, w, tau), R @ wdot_b, atol=1e-12)
-    pend = BallbotPlant(initial=InitialState(theta0=(-0.7, 1.05, -1.9), omega_b0=(0.2, 0.1, 0.05)),
-                        fixed_ball=True, warn=lambda m: None)
+    pend = BallbotPlant(
+        initial=InitialState(theta0=(-0.7, 1.05, -1.9), omega_b0=(0.2, 0.1, 0.05)), fixed_ball=True, warn=lambda m: None
+    )
     E0 = pend.output("energy")
     for _ in range(3000):
         pend.advance(1e-3)

@@ -1,6 +1,7 @@
 """Fault injection on the pythonfmu FMUs (behind fmus/shim): illegal calls, arguments, variables,
 GUID, resources and FMU-state bytes give fmi2Error with a message naming the call or variable,
 never fmi2OK, never a crash; no state bytes can run code; the instance keeps answering."""
+
 import math
 import pickle
 import shutil
@@ -8,11 +9,10 @@ import struct
 from pathlib import Path
 
 import pytest
+from conftest import expect_error
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from conftest import expect_error
 from scenarios.fmu import FmuInstance
 
 ERROR = 3
@@ -26,6 +26,7 @@ def controller(fmu_dir):
         f = FmuInstance(fmu_dir / "GeometricController.fmu", name)
         made.append(f)
         return f
+
     yield make
     for f in made:
         f.slave.freeInstance()
@@ -47,15 +48,21 @@ def test_call_sequence_is_enforced(controller):
     expect_error(f, s.doStep, 1e-3, 1e-3, says="fmi2DoStep is not allowed in terminated mode")
 
 
-@pytest.mark.parametrize("t, h, says", [(0.0, 0.0, "step size must be > 0"), (0.0, -1e-3, "step size must be > 0"),
-                                        (float("nan"), 1e-3, "must be finite"),
-                                        (-1e-3, 1e-3, "does not continue from the FMU's time"),
-                                        (3e-3, 1e-3, "does not continue from the FMU's time")])
+@pytest.mark.parametrize(
+    "t, h, says",
+    [
+        (0.0, 0.0, "step size must be > 0"),
+        (0.0, -1e-3, "step size must be > 0"),
+        (float("nan"), 1e-3, "must be finite"),
+        (-1e-3, 1e-3, "does not continue from the FMU's time"),
+        (3e-3, 1e-3, "does not continue from the FMU's time"),
+    ],
+)
 def test_step_arguments_are_checked(controller, t, h, says):
     f = controller()
     f.initialize()
     expect_error(f, f.slave.doStep, t, h, says=says)
-    f.slave.doStep(0.0, 1e-3)                                      # nothing moved
+    f.slave.doStep(0.0, 1e-3)  # nothing moved
 
 
 def test_variables_are_checked_before_python_sees_them(controller):
@@ -69,44 +76,48 @@ def test_variables_are_checked_before_python_sees_them(controller):
     expect_error(f, s.setReal, [f.vr("law")], [1.0], says="variable 'law' (value reference")
     expect_error(f, s.setReal, [f.vr("R_b[1,1]")], [float("nan")], says="'R_b[1,1]' is not finite")
     s.doStep(0.0, 1e-3)
-    assert f.get(["fmu_error"]) == [False]                          # none of it reached Python
+    assert f.get(["fmu_error"]) == [False]  # none of it reached Python
 
 
 def test_a_parameter_error_at_initialisation_and_the_calls_after_it(controller):
     f = controller()
     expect_error(f, f.initialize, 0.0, {"eta": -1.0}, says="'eta'")
     expect_error(f, f.slave.doStep, 0.0, 1e-3, says="not allowed in error (after an earlier error) mode")
-    assert math.isfinite(f.get(["tau[1]"])[0])                      # getters still answer
+    assert math.isfinite(f.get(["tau[1]"])[0])  # getters still answer
 
 
 def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     path = fmu_dir / "GeometricController.fmu"
     md = read_model_description(str(path))
     d = extract(str(path), unzipdir=str(tmp_path / "ok"))
-    f = FmuInstance(path, "probe")                                  # for its logger callbacks
-    bad = FMU2Slave(guid="{wrong}", unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="wrong-guid")
+    f = FmuInstance(path, "probe")  # for its logger callbacks
+    bad = FMU2Slave(
+        guid="{wrong}", unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="wrong-guid"
+    )
     with pytest.raises(Exception, match="Failed to instantiate"):
         bad.instantiate(callbacks=f._callbacks)
     assert "is not this FMU's" in f.log[-1][1]
     d2 = extract(str(path), unzipdir=str(tmp_path / "noresources"))
     shutil.rmtree(f"{d2}/resources")
-    bare = FMU2Slave(guid=md.guid, unzipDirectory=d2, modelIdentifier=md.coSimulation.modelIdentifier,
-                     instanceName="no-resources")
-    with pytest.raises(Exception, match="Failed to instantiate"):   # no segfault inside pythonfmu
+    bare = FMU2Slave(
+        guid=md.guid, unzipDirectory=d2, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-resources"
+    )
+    with pytest.raises(Exception, match="Failed to instantiate"):  # no segfault inside pythonfmu
         bare.instantiate(callbacks=f._callbacks)
     assert "resources are missing" in f.log[-1][1]
     d3 = extract(str(path), unzipdir=str(tmp_path / "noslave"))
-    (Path(d3) / "resources" / "geometric_controller.py").unlink()   # pythonfmu would segfault here
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=d3, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="no-slave")
+    (Path(d3) / "resources" / "geometric_controller.py").unlink()  # pythonfmu would segfault here
+    slave = FMU2Slave(
+        guid=md.guid, unzipDirectory=d3, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-slave"
+    )
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(callbacks=f._callbacks)
     assert "no slave module" in f.log[-1][1]
     d4 = extract(str(path), unzipdir=str(tmp_path / "nopackage"))
-    shutil.rmtree(Path(d4) / "resources" / "controller")           # the host's copy would be used
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=d4, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="no-package")
+    shutil.rmtree(Path(d4) / "resources" / "controller")  # the host's copy would be used
+    slave = FMU2Slave(
+        guid=md.guid, unzipDirectory=d4, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-package"
+    )
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(callbacks=f._callbacks)
     assert "the package 'controller' it ships is missing" in f.log[-1][1]
@@ -116,9 +127,9 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
 def _with_checksum(b):
     """Serialised guard state ``b`` with its FNV-1a 64 checksum recomputed (bytes 148..156 hold it,
     over bytes 8..148 and the body; written independently of fmus/shim)."""
-    h = 0xcbf29ce484222325
+    h = 0xCBF29CE484222325
     for x in b[8:148] + b[156:]:
-        h = ((h ^ x) * 0x100000001b3) % 2 ** 64
+        h = ((h ^ x) * 0x100000001B3) % 2**64
     return b[:148] + struct.pack("<Q", h) + b[156:]
 
 
@@ -134,19 +145,20 @@ def test_state_bytes_cannot_run_code_and_foreign_bytes_are_errors(controller, tm
     class Exploit:
         def __reduce__(self):
             return (shutil.copy, (__file__, str(marker)))
+
     evil = pickle.dumps({"vals": [], "component": Exploit()})
     expect_error(f, s.deSerializeFMUstate, evil, says="not a ballbot-fmi FMU state")
     expect_error(f, s.deSerializeFMUstate, b"\0" * 300, says="not a ballbot-fmi FMU state")
-    expect_error(f, s.deSerializeFMUstate, blob[:100], says="")     # truncated
+    expect_error(f, s.deSerializeFMUstate, blob[:100], says="")  # truncated
     expect_error(f, s.deSerializeFMUstate, blob[:-1], says="altered or truncated (checksum)")
-    expect_error(f, s.deSerializeFMUstate, blob[:8] + struct.pack("<d", 5.0) + blob[16:], says="checksum")   # time
+    expect_error(f, s.deSerializeFMUstate, blob[:8] + struct.pack("<d", 5.0) + blob[16:], says="checksum")  # time
     expect_error(f, s.deSerializeFMUstate, blob[:156] + evil, says="altered or truncated (checksum)")
     # a forger who recomputes the checksum: the Python side refuses the pickle body at fmi2SetFMUstate
     forged = s.deSerializeFMUstate(_with_checksum(blob[:156] + evil))
     expect_error(f, s.setFMUstate, forged, says="not a ballbot-fmi FMU state")
     assert not marker.exists()
     s.freeFMUstate(forged)
-    restored = s.deSerializeFMUstate(blob)                           # the real bytes still work
+    restored = s.deSerializeFMUstate(blob)  # the real bytes still work
     s.setFMUstate(restored)
     s.doStep(1e-3, 1e-3)
     for st in (state, restored):
@@ -172,7 +184,7 @@ def test_a_state_of_another_fmu_cannot_be_restored_or_freed_through_this_one(fmu
     theirs = other.slave.getFMUstate()
     expect_error(f, f.slave.setFMUstate, theirs, says="not made by this FMU")
     expect_error(f, f.slave.freeFMUstate, theirs, says="not made by this FMU")
-    other.slave.setFMUstate(theirs)                                 # still theirs, still valid
+    other.slave.setFMUstate(theirs)  # still theirs, still valid
     other.slave.freeFMUstate(theirs)
     other.free()
 
@@ -182,10 +194,18 @@ def test_illegal_boolean_and_string_values_are_errors(controller):
     s = f.slave
     expect_error(f, s.setBoolean, [f.vr("position_control")], [2], says="neither fmi2True (1) nor fmi2False (0)")
     from ctypes import c_char_p, c_uint
-    raw = (c_char_p * 1)(b"\xff\xfe")                                # fmpy would encode a str first
-    expect_error(f, s.fmi2SetString, s.component, (c_uint * 1)(f.vr("law")), 1, raw,
-                 says="the value for 'law' is not valid UTF-8")
-    s.setString([f.vr("law")], ["computed-torque"])                # the instance keeps working
+
+    raw = (c_char_p * 1)(b"\xff\xfe")  # fmpy would encode a str first
+    expect_error(
+        f,
+        s.fmi2SetString,
+        s.component,
+        (c_uint * 1)(f.vr("law")),
+        1,
+        raw,
+        says="the value for 'law' is not valid UTF-8",
+    )
+    s.setString([f.vr("law")], ["computed-torque"])  # the instance keeps working
     f.initialize()
 
 
@@ -199,8 +219,8 @@ def test_a_state_taken_after_an_error_restores_into_error_mode(controller):
     broken = s.getFMUstate()
     s.setFMUstate(good)
     s.setReal([f.vr("omega_b[1]")], [0.0])
-    s.doStep(0.0, 1e-3)                                              # back before the error
-    s.setFMUstate(broken)                                            # legal: fmi2OK, this FMU's state
+    s.doStep(0.0, 1e-3)  # back before the error
+    s.setFMUstate(broken)  # legal: fmi2OK, this FMU's state
     expect_error(f, s.doStep, 1e-3, 1e-3, says="fmi2DoStep is not allowed in error")
     for st in (good, broken):
         s.freeFMUstate(st)
@@ -216,9 +236,14 @@ def test_a_non_finite_output_is_an_error_of_the_step_that_made_it(fmu_dir):
     f.free()
 
 
-@pytest.mark.parametrize("fmu, parameter, value", [("LqrController", "theta_max", 1e-300),
-                                                    ("LqrController", "tau_rms", 1e300),
-                                                    ("KalmanObserver", "gyro_std", 1e300)])
+@pytest.mark.parametrize(
+    "fmu, parameter, value",
+    [
+        ("LqrController", "theta_max", 1e-300),
+        ("LqrController", "tau_rms", 1e300),
+        ("KalmanObserver", "gyro_std", 1e300),
+    ],
+)
 def test_design_parameters_whose_squares_overflow_are_named(fmu_dir, fmu, parameter, value):
     f = FmuInstance(fmu_dir / f"{fmu}.fmu", "lin")
     f.slave.setupExperiment(startTime=0.0)
@@ -230,18 +255,28 @@ def test_design_parameters_whose_squares_overflow_are_named(fmu_dir, fmu, parame
 
 def test_a_truncated_variable_table_is_refused_at_instantiation(fmu_dir, tmp_path):
     import zipfile
+
     bad = tmp_path / "GeometricController.fmu"
     with zipfile.ZipFile(fmu_dir / "GeometricController.fmu") as src, zipfile.ZipFile(bad, "w") as dst:
         for item in src.infolist():
             data = src.read(item.filename)
             dst.writestr(item, data[: len(data) // 2] if item.filename.endswith("fmi_variables.txt") else data)
     md = read_model_description(str(bad))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(bad)), modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="t")
+    s = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(bad)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="t",
+    )
     messages = []
-    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
-        fmi2CallbackFreeMemoryTYPE
     from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append(msg.decode()))
     cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)

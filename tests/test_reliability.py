@@ -1,9 +1,14 @@
 """Processes with many FMUs, threads and concurrent runs: every process exits 0, results intact."""
+
 import json
 import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
 THREADS = """
 import sys, threading
@@ -36,9 +41,10 @@ def test_twenty_processes_with_four_fmus_in_four_threads_all_exit_0(fmu_dir):
 
 def _all_processes_exit_0(script, fmu_dir, n):
     """Run ``script`` in ``n`` Python processes (two at a time); every one must exit 0."""
+
     def one(_):
-        return subprocess.run([sys.executable, "-c", script, str(fmu_dir)], capture_output=True, text=True,
-                              timeout=300)
+        return subprocess.run([sys.executable, "-c", script, str(fmu_dir)], capture_output=True, text=True, timeout=300)
+
     with ThreadPoolExecutor(max_workers=2) as pool:
         runs = list(pool.map(one, range(n)))
     bad = [(r.returncode, r.stdout[-500:], r.stderr[-500:]) for r in runs if r.returncode != 0]
@@ -93,28 +99,66 @@ def test_eight_concurrent_runs_on_a_freshly_built_fmu_folder(fmu_dir, tmp_path):
     fresh.mkdir()
     for f in fmu_dir.glob("*.fmu"):
         shutil.copy2(f, fresh / f.name)
-    procs = [subprocess.Popen([sys.executable, "-m", "scenarios.cli", "--fmus", str(fresh), "--out",
-                               str(tmp_path / f"out{k}"), "run", "fall-open-loop", "push"], cwd=tmp_path,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in range(8)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "scenarios.cli",
+                "--fmus",
+                str(fresh),
+                "--out",
+                str(tmp_path / f"out{k}"),
+                "run",
+                "fall-open-loop",
+                "push",
+            ],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for k in range(8)
+    ]
     results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
     assert all(rc == 0 for rc, _ in results), results
     for k in range(8):
         for name in ("fall-open-loop", "push"):
             assert json.loads((tmp_path / f"out{k}" / f"{name}.json").read_text())["passed"]
     folders = [p.name for p in (fresh / ".extracted").iterdir()]
-    assert not [n for n in folders if n.startswith(".")], folders      # no half-extracted leftovers
-    assert sorted(n.split("-")[0] for n in folders) == ["BallbotPlant", "DisturbanceSchedule", "GeometricController",
-                                                        "PerfectObserver", "ReferenceGenerator"]   # one each
+    assert not [n for n in folders if n.startswith(".")], folders  # no half-extracted leftovers
+    assert sorted(n.split("-")[0] for n in folders) == [
+        "BallbotPlant",
+        "DisturbanceSchedule",
+        "GeometricController",
+        "PerfectObserver",
+        "ReferenceGenerator",
+    ]  # one each
 
 
 def _run_and_signal(tmp_path, fmu_dir, signum, out="r"):
-    import signal
     import time
-    p = subprocess.Popen([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(tmp_path / out),
-                          "run", "position-drift", "push"], cwd=tmp_path, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "scenarios.cli",
+            "--fmus",
+            str(fmu_dir),
+            "--out",
+            str(tmp_path / out),
+            "run",
+            "position-drift",
+            "push",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.time() + 120
-    while not (tmp_path / out).exists() and time.time() < deadline:    # the run has started
+    while not (tmp_path / out).exists() and time.time() < deadline:  # the run has started
         time.sleep(0.05)
     time.sleep(1.5)
     p.send_signal(signum)
@@ -124,37 +168,67 @@ def _run_and_signal(tmp_path, fmu_dir, signum, out="r"):
 
 def test_ctrl_c_and_sigterm_stop_the_batch_and_keep_the_partial_results(tmp_path, fmu_dir):
     import signal
+
     for signum, code, name in ((signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")):
         rc, stdout, stderr = _run_and_signal(tmp_path, fmu_dir, signum, out=name)
         assert rc == code, (rc, stderr[-2000:])
-        assert f"interrupted at t = " in stdout and f"({name})" in stdout
+        assert "interrupted at t = " in stdout and f"({name})" in stdout
         assert "Traceback" not in stderr and "FATAL" not in stdout + stderr
         summary = json.loads((tmp_path / name / "position-drift.json").read_text())
         assert summary["status"] == "interrupted" and not summary["passed"]
         assert all(not c["evaluated"] for c in summary["expectations"].values())
         assert 0 < summary["end_time"] < 30.0
-        assert not (tmp_path / name / "push.json").exists()            # the batch stopped
+        assert not (tmp_path / name / "push.json").exists()  # the batch stopped
 
 
 def test_an_unwritable_results_folder_is_refused_before_running(tmp_path, fmu_dir):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(blocker / "r"),
-                        "run", "fall-open-loop"], cwd=tmp_path, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "scenarios.cli",
+            "--fmus",
+            str(fmu_dir),
+            "--out",
+            str(blocker / "r"),
+            "run",
+            "fall-open-loop",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "error: results folder" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_an_fmu_without_its_binary_for_this_platform_is_refused_before_the_run(tmp_path, fmu_dir):
     import zipfile
+
     d = tmp_path / "fmus"
     d.mkdir()
     with zipfile.ZipFile(fmu_dir / "BallbotPlant.fmu") as src, zipfile.ZipFile(d / "BallbotPlant.fmu", "w") as dst:
         for item in src.infolist():
             if not item.filename.startswith("binaries/linux64/"):
                 dst.writestr(item, src.read(item.filename))
-    r = subprocess.run([sys.executable, "-m", "scenarios.cli", "--fmus", str(d), "--out", str(tmp_path / "r"), "run",
-                        "fall-open-loop"], cwd=tmp_path, capture_output=True, text=True)
-    assert r.returncode == 2 and "Traceback" not in r.stderr                # refused before anything runs
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "scenarios.cli",
+            "--fmus",
+            str(d),
+            "--out",
+            str(tmp_path / "r"),
+            "run",
+            "fall-open-loop",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr  # refused before anything runs
     assert "[components.plant.fmu] BallbotPlant.fmu has no binary for linux64 (it has: c-code, win64)" in r.stderr
 
 
@@ -166,16 +240,22 @@ def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path
     import signal
     import time
     from pathlib import Path
-    exe = Path(sys.executable).parent / "ballbot"                 # the installed command
+
+    exe = Path(sys.executable).parent / "ballbot"  # the installed command
     for signum in (signal.SIGINT, signal.SIGTERM):
         for delay in (0.06, 0.1, 0.15, 0.2, 0.3, 0.5):
-            p = subprocess.Popen([str(exe), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "position-drift"],
-                                 cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            p = subprocess.Popen(
+                [str(exe), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "position-drift"],
+                cwd=tmp_path,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
             time.sleep(delay)
             p.send_signal(signum)
             stdout, stderr = p.communicate(timeout=120)
             assert p.returncode == 128 + signum and "Traceback" not in stderr, (signum, delay, p.returncode, stderr)
             summary = tmp_path / "r" / "position-drift.json"
-            if summary.exists():                                      # the signal came once the run had started
+            if summary.exists():  # the signal came once the run had started
                 assert json.loads(summary.read_text())["status"] == "interrupted"
                 summary.unlink()

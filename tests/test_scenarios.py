@@ -1,15 +1,18 @@
 """Every shipped scenario runs and meets its own expectations; the ballbot command works."""
+
 import json
 import math
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from scenarios.results import evaluate
 from scenarios.scenario import scenario_files
+
+pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
 
 @pytest.mark.parametrize("path", scenario_files(), ids=lambda p: p.stem)
@@ -66,7 +69,7 @@ def test_command_line_list_run_report_validate(tmp_path, fmu_dir):
 
 def test_command_line_rejects_a_bad_scenario_before_running(tmp_path, fmu_dir):
     bad = tmp_path / "bad.toml"
-    bad.write_text("step = 0\nstop = 1\n[components.plant]\nfmu = \"BallbotPlant\"\n")
+    bad.write_text('step = 0\nstop = 1\n[components.plant]\nfmu = "BallbotPlant"\n')
     r = ballbot("--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "fall-open-loop", str(bad), cwd=tmp_path)
     assert r.returncode == 2 and "bad.toml:1: [step]" in r.stderr
-    assert not (tmp_path / "r").exists()            # nothing ran
+    assert not (tmp_path / "r").exists()  # nothing ran

@@ -1,10 +1,13 @@
 """Sweeps: identical results serially, on local workers and on a Dask cluster; failures kept."""
+
 import json
 
 import pytest
 
 from scenarios.scenario import ScenarioError
 from scenarios.sweep import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
+
+pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
 TINY = """
 description = "tiny"
@@ -38,15 +41,20 @@ def tiny(tmp_path_factory, fmu_dir):
 
 def test_serial_local_workers_and_dask_give_identical_rows(tiny, fmu_dir, capsys):
     from distributed import Client, LocalCluster
+
     serial, t1 = run_sweep(tiny, fmu_dir, workers=1)
     local, t2 = run_sweep(tiny, fmu_dir, workers=2)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         dask, t3 = run_sweep(tiny, fmu_dir, scheduler=client)
     assert len(serial) == 8 and _same(serial, local) and _same(serial, dask)
     with capsys.disabled():
-        print(f"\n  tiny sweep, 8 runs: serial {8 / t1:.2f} runs/s, 2 local workers {8 / t2:.2f} runs/s "
-              f"(with process start-up), Dask LocalCluster {8 / t3:.2f} runs/s")
+        print(
+            f"\n  tiny sweep, 8 runs: serial {8 / t1:.2f} runs/s, 2 local workers {8 / t2:.2f} runs/s "
+            f"(with process start-up), Dask LocalCluster {8 / t3:.2f} runs/s"
+        )
 
 
 def test_failed_runs_are_rows_with_their_error(tiny, fmu_dir, tmp_path):
@@ -62,37 +70,68 @@ def test_failed_runs_are_rows_with_their_error(tiny, fmu_dir, tmp_path):
 
 
 def test_region_of_attraction_stops_at_the_first_failure():
-    rows = [{"pipeline": "a", "tilt": t, "direction": 0.0, "success": ok, "status": "ok"}
-            for t, ok in ((0.0, True), (10.0, True), (20.0, False), (30.0, True))]
+    rows = [
+        {"pipeline": "a", "tilt": t, "direction": 0.0, "success": ok, "status": "ok"}
+        for t, ok in ((0.0, True), (10.0, True), (20.0, False), (30.0, True))
+    ]
     assert region_of_attraction(rows, None) == ({"a": {0.0: 10.0}}, {})
 
 
 def test_a_run_without_an_outcome_cuts_the_region_of_attraction_and_is_marked():
     """A killed run is neither recovered nor fallen: the boundary found below it is a lower bound,
     and the summary names the run that cut it."""
-    rows = [{"pipeline": "a", "tilt": t, "direction": d, "success": ok, "status": st, "message": m}
-            for d in (0.0, 90.0)
-            for t, ok, st, m in ((0.0, True, "ok", ""), (10.0, False, "failed", "worker died: signal 9"),
-                                 (20.0, True, "ok", ""), (30.0, False, "stopped", ""))]
-    rows[-3:] = [dict(r, status="ok", success=True) for r in rows[-3:-1]] + [rows[-1]]   # direction 90: no fault
+    rows = [
+        {"pipeline": "a", "tilt": t, "direction": d, "success": ok, "status": st, "message": m}
+        for d in (0.0, 90.0)
+        for t, ok, st, m in (
+            (0.0, True, "ok", ""),
+            (10.0, False, "failed", "worker died: signal 9"),
+            (20.0, True, "ok", ""),
+            (30.0, False, "stopped", ""),
+        )
+    ]
+    rows[-3:] = [dict(r, status="ok", success=True) for r in rows[-3:-1]] + [rows[-1]]  # direction 90: no fault
     roa, cut = region_of_attraction(rows, None)
     assert roa == {"a": {0.0: 0.0, 90.0: 20.0}}
     assert cut == {"a": {0.0: {"tilt": 10.0, "message": "worker died: signal 9"}}}
 
 
-@pytest.mark.parametrize("text, pattern", [
-    ("pipelines = { a = \"no-such-scenario\" }\n[[vary]]\nname = \"tilt\"\nvalues = [1.0]\n", "unknown scenario"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\ntarget = \"plant.mass\"\nvalues = [1.0]\n", "has no 'plant.mass'"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"yaw\"\nvalues = [1.0]\n", "name = one of tilt, direction"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\n[[vary]]\ntarget = \"plant.m_b\"\ndist = \"uniform\"\nspread = 0.1\n", "needs n >= 1"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\nn = 3\n[[vary]]\ntarget = \"plant.m_b\"\n", "needs values or dist"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[sample]\nkind = \"random\"\nn = 3\n[[vary]]\ntarget = \"plant.m_b\"\n"
-     "dist = \"uniform\"\n", "needs a spread in"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"tilt\"\nvalues = [\"steep\"]\n", "takes finite numbers"),
-    ("pipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\ntarget = \"plant.seed\"\nvalues = [1.5]\n", "is an Integer"),
-    ("stop = 0.0005\npipelines = { a = \"attitude-smc-s2\" }\n[[vary]]\nname = \"tilt\"\nvalues = [1.0]\n",
-     "shorter than one step"),
-])
+@pytest.mark.parametrize(
+    "text, pattern",
+    [
+        ('pipelines = { a = "no-such-scenario" }\n[[vary]]\nname = "tilt"\nvalues = [1.0]\n', "unknown scenario"),
+        (
+            'pipelines = { a = "attitude-smc-s2" }\n[[vary]]\ntarget = "plant.mass"\nvalues = [1.0]\n',
+            "has no 'plant.mass'",
+        ),
+        (
+            'pipelines = { a = "attitude-smc-s2" }\n[[vary]]\nname = "yaw"\nvalues = [1.0]\n',
+            "name = one of tilt, direction",
+        ),
+        (
+            'pipelines = { a = "attitude-smc-s2" }\n[sample]\nkind = "random"\n[[vary]]\ntarget = "plant.m_b"\ndist = "uniform"\nspread = 0.1\n',
+            "needs n >= 1",
+        ),
+        (
+            'pipelines = { a = "attitude-smc-s2" }\n[sample]\nkind = "random"\nn = 3\n[[vary]]\ntarget = "plant.m_b"\n',
+            "needs values or dist",
+        ),
+        (
+            'pipelines = { a = "attitude-smc-s2" }\n[sample]\nkind = "random"\nn = 3\n[[vary]]\ntarget = "plant.m_b"\n'
+            'dist = "uniform"\n',
+            "needs a spread in",
+        ),
+        (
+            'pipelines = { a = "attitude-smc-s2" }\n[[vary]]\nname = "tilt"\nvalues = ["steep"]\n',
+            "takes finite numbers",
+        ),
+        ('pipelines = { a = "attitude-smc-s2" }\n[[vary]]\ntarget = "plant.seed"\nvalues = [1.5]\n', "is an Integer"),
+        (
+            'stop = 0.0005\npipelines = { a = "attitude-smc-s2" }\n[[vary]]\nname = "tilt"\nvalues = [1.0]\n',
+            "shorter than one step",
+        ),
+    ],
+)
 def test_sweep_spec_errors(tmp_path, fmu_dir, text, pattern):
     p = tmp_path / "bad.toml"
     p.write_text(text)
@@ -105,7 +144,7 @@ def test_shipped_sweeps_validate(fmu_dir):
     mc = load_sweep(SWEEP_DIR / "mc-uncertainty.toml", fmu_dir)
     assert len(mc.samples) == 200 and len(mc.pipelines) == 3
     j = [(s["plant.j_b[1]"], s["plant.j_b[2]"], s["plant.j_b[3]"]) for s in mc.samples]
-    assert all(a <= b + c and b <= a + c for a, b, c in j)           # one factor keeps them physical
+    assert all(a <= b + c and b <= a + c for a, b, c in j)  # one factor keeps them physical
 
 
 LONG = TINY.replace("stop = 0.2", "stop = 8.0").replace("values = [12.93, -1.0]", "values = [12.93, 13.0]")
@@ -114,9 +153,26 @@ LONG = TINY.replace("stop = 0.2", "stop = 8.0").replace("values = [12.93, -1.0]"
 def _sweep_cli(spec, fmu_dir, out, *extra):
     import subprocess
     import sys
-    return subprocess.Popen([sys.executable, "-m", "scenarios.cli", "--fmus", str(fmu_dir), "--out", str(out), "sweep",
-                             str(spec), "--workers", "2", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "scenarios.cli",
+            "--fmus",
+            str(fmu_dir),
+            "--out",
+            str(out),
+            "sweep",
+            str(spec),
+            "--workers",
+            "2",
+            *extra,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _journal_lines(path):
@@ -125,6 +181,7 @@ def _journal_lines(path):
 
 def _wait(cond, seconds=120):
     import time
+
     end = time.time() + seconds
     while not cond() and time.time() < end:
         time.sleep(0.05)
@@ -135,6 +192,7 @@ def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_di
     import csv
     import os
     import signal
+
     spec = tmp_path / "long.toml"
     spec.write_text(LONG)
     p = _sweep_cli(spec, fmu_dir, tmp_path / "r")
@@ -148,20 +206,21 @@ def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_di
             if b"spawn_main" in cmd and b"resource_tracker" not in cmd:
                 out.append(int(child))
         return out
+
     _wait(lambda: len(workers()) == 2)
     os.kill(workers()[0], signal.SIGKILL)
     _, stderr = p.communicate(timeout=300)
     assert p.returncode == 0, stderr
     rows = list(csv.DictReader(open(tmp_path / "r" / "sweeps" / "long.csv")))
-    assert len(rows) == 8                                         # every run has its row
+    assert len(rows) == 8  # every run has its row
     died = [r for r in rows if r["status"] == "failed"]
     assert len(died) == 1 and died[0]["message"] == "worker died: signal 9" and died[0]["success"] == "False"
     assert all(r["status"] == "ok" for r in rows if r not in died)
     assert not journal.exists()
     summary = json.loads((tmp_path / "r" / "sweeps" / "long.json").read_text())
-    assert summary["runs_without_outcome"] == 1                  # left out of the success rates
+    assert summary["runs_without_outcome"] == 1  # left out of the success rates
     assert set(summary["success_rate"].values()) == {1.0}
-    (key, by_dir), = summary["region_of_attraction_cut_by_runs_without_outcome"].items()
+    ((key, by_dir),) = summary["region_of_attraction_cut_by_runs_without_outcome"].items()
     assert key.startswith(died[0]["pipeline"]) and list(by_dir.values())[0]["message"] == "worker died: signal 9"
 
 
@@ -174,6 +233,7 @@ def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, fmu_dir):
 
 def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, fmu_dir):
     import signal
+
     spec = tmp_path / "long.toml"
     spec.write_text(LONG)
     whole = _sweep_cli(spec, fmu_dir, tmp_path / "whole")
@@ -189,14 +249,21 @@ def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, fmu_
     resumed = _sweep_cli(spec, fmu_dir, tmp_path / "part", "--resume")
     _, stderr = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, stderr
-    assert f"{8 - kept}/{8 - kept} runs" in stderr                  # only the missing runs ran
-    assert (tmp_path / "part" / "sweeps" / "long.csv").read_text() == (tmp_path / "whole" / "sweeps" / "long.csv").read_text()
+    assert f"{8 - kept}/{8 - kept} runs" in stderr  # only the missing runs ran
+    assert (tmp_path / "part" / "sweeps" / "long.csv").read_text() == (
+        tmp_path / "whole" / "sweeps" / "long.csv"
+    ).read_text()
 
 
 def test_bad_worker_and_timeout_options_are_refused(tmp_path):
     import subprocess
     import sys
+
     for option in (["--workers", "0"], ["--workers", "-2"], ["--timeout", "0"], ["--timeout", "nan"]):
-        r = subprocess.run([sys.executable, "-m", "scenarios.cli", "sweep", "roa-attitude", *option], cwd=tmp_path,
-                           capture_output=True, text=True)
+        r = subprocess.run(
+            [sys.executable, "-m", "scenarios.cli", "sweep", "roa-attitude", *option],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 2 and "must be a positive" in r.stderr, (option, r.stderr)

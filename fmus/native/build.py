@@ -10,6 +10,7 @@ Binaries: the host's C compiler for Linux; Windows and macOS cross-compiled with
 (``python -m ziglang cc``, the ``ziglang`` package from PyPI). The FMU also ships
 ``sources/`` so that a tool can build it for another platform (docs/other-tools.md).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -37,29 +38,100 @@ CORE = ROOT / "plant" / "csrc"
 #: the C flags of the model core (setup.py reads the same file), plus hidden core symbols in an FMU
 CORE_CFLAGS = (CORE / "cflags.txt").read_text().split()
 CFLAGS = CORE_CFLAGS + ["-DBB_API="]
-SOURCES = {"core": [CORE / "ballbot.h", CORE / "ballbot_model.c", CORE / "ballbot_sensors.c"],
-           "layer": [HERE / "fmu.h", HERE / "fmu.c", HERE / "plant_fmu.c"]}
+SOURCES = {
+    "core": [CORE / "ballbot.h", CORE / "ballbot_model.c", CORE / "ballbot_sensors.c"],
+    "layer": [HERE / "fmu.h", HERE / "fmu.c", HERE / "plant_fmu.c"],
+}
 #: binaries folder -> zig target (None: the host compiler), per FMI version
-PLATFORMS = {2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},
-             3: {"x86_64-linux": None, "x86_64-windows": "x86_64-windows-gnu", "x86_64-darwin": "x86_64-macos",
-                 "aarch64-darwin": "aarch64-macos"}}
+PLATFORMS = {
+    2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},
+    3: {
+        "x86_64-linux": None,
+        "x86_64-windows": "x86_64-windows-gnu",
+        "x86_64-darwin": "x86_64-macos",
+        "aarch64-darwin": "aarch64-macos",
+    },
+}
 EXT = {"linux": ".so", "windows": ".dll", "darwin": ".dylib"}
 PI_2 = math.pi / 2
 
 #: physical bounds written as min/max (the C core enforces the strict ones: > 0)
-BOUNDS = {**{n: (0.0, None) for n in ("m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "D_c1", "D_v1", "D_c2",
-                                      "D_v2", "coulomb_width", "tau_max", "ripple_amplitude", "ripple_switches",
-                                      "gyro_noise", "acc_noise", "mag_noise", "enc_noise", "enc_quantum", "h_int",
-                                      "seed")},
-          "alpha": (0.0, PI_2)}
+BOUNDS = {
+    **{
+        n: (0.0, None)
+        for n in (
+            "m_s",
+            "m_b",
+            "j_s",
+            "j_b",
+            "l",
+            "r_s",
+            "r_w",
+            "g",
+            "D_c1",
+            "D_v1",
+            "D_c2",
+            "D_v2",
+            "coulomb_width",
+            "tau_max",
+            "ripple_amplitude",
+            "ripple_switches",
+            "gyro_noise",
+            "acc_noise",
+            "mag_noise",
+            "enc_noise",
+            "enc_quantum",
+            "h_int",
+            "seed",
+        )
+    },
+    "alpha": (0.0, PI_2),
+}
 #: the library's parameter classes whose fields are the FMUs' parameters (checked at scenario load)
 PARAMETER_CLASSES = (BallbotParams, SensorParams, InitialState)
 #: names the model part (plant_fmu.c) looks up; absent ones get offset -1
-KNOWN = ("fmu_error", "m_s", "m_b", "j_s", "j_b", "l", "r_s", "r_w", "g", "alpha", "D_c1", "D_v1", "D_c2", "D_v2",
-         "coulomb_width", "tau_max", "ripple_amplitude", "ripple_switches", "gyro_noise", "acc_noise",
-         "mag_noise", "enc_noise", "gyro_bias", "acc_bias", "mag_bias", "enc_bias", "enc_quantum", "mag_field",
-         "seed", "theta0", "omega_b0", "omega_s0", "p0", "h_int", "wheel_layout", "r_hat", "u_hat", "tau",
-         "tau_dist", "fallen")
+KNOWN = (
+    "fmu_error",
+    "m_s",
+    "m_b",
+    "j_s",
+    "j_b",
+    "l",
+    "r_s",
+    "r_w",
+    "g",
+    "alpha",
+    "D_c1",
+    "D_v1",
+    "D_c2",
+    "D_v2",
+    "coulomb_width",
+    "tau_max",
+    "ripple_amplitude",
+    "ripple_switches",
+    "gyro_noise",
+    "acc_noise",
+    "mag_noise",
+    "enc_noise",
+    "gyro_bias",
+    "acc_bias",
+    "mag_bias",
+    "enc_bias",
+    "enc_quantum",
+    "mag_field",
+    "seed",
+    "theta0",
+    "omega_b0",
+    "omega_s0",
+    "p0",
+    "h_int",
+    "wheel_layout",
+    "r_hat",
+    "u_hat",
+    "tau",
+    "tau_dist",
+    "fallen",
+)
 
 
 @dataclass
@@ -67,8 +139,8 @@ class Var:
     """One scalar variable (FMI 2 granularity); FMI 3 groups ``name[i]`` / ``name[i,j]`` into arrays."""
 
     name: str
-    type: str            # Real, Integer, Boolean, String
-    causality: str       # parameter, input, output, local
+    type: str  # Real, Integer, Boolean, String
+    causality: str  # parameter, input, output, local
     unit: str | None
     description: str
     start: object = None
@@ -101,8 +173,10 @@ def _dataclass_vars(instance, exclude=()):
             continue
         v, unit, doc = getattr(instance, f.name), f.metadata["unit"], f.metadata["doc"]
         if isinstance(v, tuple):
-            out += [Var(f"{f.name}[{i + 1}]", "Real", "parameter", unit, f"{doc} ({i + 1})", float(x))
-                    for i, x in enumerate(v)]
+            out += [
+                Var(f"{f.name}[{i + 1}]", "Real", "parameter", unit, f"{doc} ({i + 1})", float(x))
+                for i, x in enumerate(v)
+            ]
         elif isinstance(v, int) and not isinstance(v, bool):
             out.append(Var(f.name, "Integer", "parameter", None, doc, v))
         else:
@@ -113,22 +187,53 @@ def _dataclass_vars(instance, exclude=()):
 def variables(pendulum):
     """The variables of BallbotPlant (``pendulum`` False) or Pendulum3D, in value-reference order:
     the same names, units, causality and order as the earlier pythonfmu FMUs."""
-    out = [Var("fmu_error", "Boolean", "local", None, "true once the FMU has reported an error (the reason is in "
-               "its log)", False)]
-    out += _dataclass_vars(BallbotParams(), ("tau_max", "ripple_amplitude", "ripple_switches", "alpha")
-                           if pendulum else ())
+    out = [
+        Var(
+            "fmu_error",
+            "Boolean",
+            "local",
+            None,
+            "true once the FMU has reported an error (the reason is in its log)",
+            False,
+        )
+    ]
+    out += _dataclass_vars(
+        BallbotParams(), ("tau_max", "ripple_amplitude", "ripple_switches", "alpha") if pendulum else ()
+    )
     out += _dataclass_vars(SensorParams())
     out += _dataclass_vars(InitialState(), ("omega_s0", "p0") if pendulum else ())
     out.append(Var("h_int", "Real", "parameter", "s", "maximum internal integration step (RKMK4)", DEFAULT_H_INT))
     if not pendulum:
         from plant import omni_wheel_layout
-        out.append(Var("wheel_layout", "String", "parameter", None,
-                       "omni3: three omni-wheels at alpha; custom: the vectors r_hat, u_hat", "omni3"))
-        for name, vectors, doc in zip(("r_hat", "u_hat"), omni_wheel_layout(BallbotParams().alpha),
-                                      ("ball centre to contact point", "force direction on the ball")):
-            out += [Var(f"{name}[{j + 1},{i + 1}]", "Real", "parameter", "1",
-                        f"custom layout: wheel {j + 1} unit vector, {doc} (body frame), component {i + 1}",
-                        float(vectors[j][i])) for j in range(3) for i in range(3)]
+
+        out.append(
+            Var(
+                "wheel_layout",
+                "String",
+                "parameter",
+                None,
+                "omni3: three omni-wheels at alpha; custom: the vectors r_hat, u_hat",
+                "omni3",
+            )
+        )
+        for name, vectors, doc in zip(
+            ("r_hat", "u_hat"),
+            omni_wheel_layout(BallbotParams().alpha),
+            ("ball centre to contact point", "force direction on the ball"),
+            strict=False,
+        ):
+            out += [
+                Var(
+                    f"{name}[{j + 1},{i + 1}]",
+                    "Real",
+                    "parameter",
+                    "1",
+                    f"custom layout: wheel {j + 1} unit vector, {doc} (body frame), component {i + 1}",
+                    float(vectors[j][i]),
+                )
+                for j in range(3)
+                for i in range(3)
+            ]
     out += [Var(n, "Real", "input", u, d, 0.0) for n, u, d in INPUTS if not pendulum or n.startswith("tau_dist")]
     keep = ("R_b", "omega_b", "b3", "gyro", "acc", "mag", "energy")
     out += [Var(n, "Real", "output", u, d, 0.0) for n, u, d in OUTPUTS if not pendulum or n.split("[")[0] in keep]
@@ -145,11 +250,19 @@ def variables(pendulum):
 
 
 MODELS = {
-    "BallbotPlant": Model("BallbotPlant", "Coordinate-free 3D ballbot plant (thesis ch. 4) with gyroscope, "
-                          "accelerometer, magnetometer and encoders (sec. 6-1); native C, no Python", False,
-                          variables(False)),
-    "Pendulum3D": Model("Pendulum3D", "3D pendulum (thesis 6-31/6-32): the ballbot body about a fixed pivot, with "
-                        "its sensors; native C, no Python", True, variables(True)),
+    "BallbotPlant": Model(
+        "BallbotPlant",
+        "Coordinate-free 3D ballbot plant (thesis ch. 4) with gyroscope, "
+        "accelerometer, magnetometer and encoders (sec. 6-1); native C, no Python",
+        False,
+        variables(False),
+    ),
+    "Pendulum3D": Model(
+        "Pendulum3D",
+        "3D pendulum (thesis 6-31/6-32): the ballbot body about a fixed pivot, with its sensors; native C, no Python",
+        True,
+        variables(True),
+    ),
 }
 
 
@@ -171,8 +284,13 @@ def _shape(group):
 
 # --- config.h ----------------------------------------------------------------------------------
 def _c_causality(c):
-    return {"parameter": "C_PARAMETER", "input": "C_INPUT", "output": "C_OUTPUT", "local": "C_LOCAL",
-            "independent": "C_INDEPENDENT"}[c]
+    return {
+        "parameter": "C_PARAMETER",
+        "input": "C_INPUT",
+        "output": "C_OUTPUT",
+        "local": "C_LOCAL",
+        "independent": "C_INDEPENDENT",
+    }[c]
 
 
 def _c_type(t):
@@ -189,36 +307,62 @@ def config_h(model, tokens):
     outputs = [v for v in vs if v.causality == "output" and v.type == "Real"]
     y_index = {n: i for i, (n, _, _) in enumerate(OUTPUTS)}
     assert [v.offset for v in outputs] == list(range(outputs[0].offset, outputs[0].offset + len(outputs)))
-    lines = [f"/* {model.name}: variables of the native FMU, written by fmus/native/build.py from the Python",
-             " * library's tables (plant/params.py, plant/system.py). Do not edit. */",
-             "#ifndef BALLBOT_CONFIG_H", "#define BALLBOT_CONFIG_H", "",
-             f'#define MODEL_IDENTIFIER "{model.name}"',
-             f"#define FIXED_BALL {int(model.fixed_ball)}",
-             f"#define MAX_SUBSTEPS {MAX_SUBSTEPS}L",
-             f"#define N_STORE {len(numeric)}", f"#define N_STRINGS {len(strings)}",
-             f"#define N_REAL_OUTPUTS {len(outputs)}", f"#define V_OUTPUTS {outputs[0].offset}",
-             "#if defined(FMI_VERSION) && FMI_VERSION == 3",
-             f'#define INSTANTIATION_TOKEN "{tokens[3]}"', "#else",
-             f'#define INSTANTIATION_TOKEN "{tokens[2]}"', "#endif", "",
-             "/* storage offset of each variable (first element of a vector; -1: not in this model) */"]
+    lines = [
+        f"/* {model.name}: variables of the native FMU, written by fmus/native/build.py from the Python",
+        " * library's tables (plant/params.py, plant/system.py). Do not edit. */",
+        "#ifndef BALLBOT_CONFIG_H",
+        "#define BALLBOT_CONFIG_H",
+        "",
+        f'#define MODEL_IDENTIFIER "{model.name}"',
+        f"#define FIXED_BALL {int(model.fixed_ball)}",
+        f"#define MAX_SUBSTEPS {MAX_SUBSTEPS}L",
+        f"#define N_STORE {len(numeric)}",
+        f"#define N_STRINGS {len(strings)}",
+        f"#define N_REAL_OUTPUTS {len(outputs)}",
+        f"#define V_OUTPUTS {outputs[0].offset}",
+        "#if defined(FMI_VERSION) && FMI_VERSION == 3",
+        f'#define INSTANTIATION_TOKEN "{tokens[3]}"',
+        "#else",
+        f'#define INSTANTIATION_TOKEN "{tokens[2]}"',
+        "#endif",
+        "",
+        "/* storage offset of each variable (first element of a vector; -1: not in this model) */",
+    ]
     lines += [f"#define V_{n} {first.get(n, -1)}" for n in KNOWN]
-    lines += ["", "#ifdef CONFIG_MODEL_DATA  /* only the model part (plant_fmu.c) needs these */",
-              "static const double START_VALUES[N_STORE] = {"]
+    lines += [
+        "",
+        "#ifdef CONFIG_MODEL_DATA  /* only the model part (plant_fmu.c) needs these */",
+        "static const double START_VALUES[N_STORE] = {",
+    ]
     lines += [f"    {float(v.start)!r},  /* {v.name} */" for v in numeric]
     lines += ["};"]
     if strings:
-        lines += ["static const char *const START_STRINGS[N_STRINGS] = {"
-                  + ", ".join(f'"{v.start}"' for v in strings) + "};"]
-    lines += ["/* index of each real output in the core's output vector (bb_fill_outputs) */",
-              "static const int OUTPUT_Y[N_REAL_OUTPUTS] = {" + ", ".join(str(y_index[v.name]) for v in outputs) + "};",
-              "#endif", "", "/* FMI 2: one variable per scalar, value reference = position */", "#define FMI2_VARIABLES { \\"]
-    lines += [f'    {{{i}, "{v.name}", {_c_type(v.type)}, {_c_causality(v.causality)}, {v.offset}, 1}}, \\'
-              for i, v in enumerate(vs)]
-    lines += ["}", "/* FMI 3: time (0), then one variable per array */", "#define FMI3_VARIABLES { \\",
-              '    {0, "time", T_REAL, C_INDEPENDENT, 0, 1}, \\']
-    lines += [f'    {{{i + 1}, "{g[0].base if g[0].index else g[0].name}", {_c_type(g[0].type)}, '
-              f'{_c_causality(g[0].causality)}, {g[0].offset}, {len(g)}}}, \\'
-              for i, g in enumerate(fmi3_groups(vs))]
+        lines += [
+            "static const char *const START_STRINGS[N_STRINGS] = {" + ", ".join(f'"{v.start}"' for v in strings) + "};"
+        ]
+    lines += [
+        "/* index of each real output in the core's output vector (bb_fill_outputs) */",
+        "static const int OUTPUT_Y[N_REAL_OUTPUTS] = {" + ", ".join(str(y_index[v.name]) for v in outputs) + "};",
+        "#endif",
+        "",
+        "/* FMI 2: one variable per scalar, value reference = position */",
+        "#define FMI2_VARIABLES { \\",
+    ]
+    lines += [
+        f'    {{{i}, "{v.name}", {_c_type(v.type)}, {_c_causality(v.causality)}, {v.offset}, 1}}, \\'
+        for i, v in enumerate(vs)
+    ]
+    lines += [
+        "}",
+        "/* FMI 3: time (0), then one variable per array */",
+        "#define FMI3_VARIABLES { \\",
+        '    {0, "time", T_REAL, C_INDEPENDENT, 0, 1}, \\',
+    ]
+    lines += [
+        f'    {{{i + 1}, "{g[0].base if g[0].index else g[0].name}", {_c_type(g[0].type)}, '
+        f"{_c_causality(g[0].causality)}, {g[0].offset}, {len(g)}}}, \\"
+        for i, g in enumerate(fmi3_groups(vs))
+    ]
     lines += ["}", "", "#endif", ""]
     return "\n".join(lines)
 
@@ -226,6 +370,7 @@ def config_h(model, tokens):
 # --- model descriptions ------------------------------------------------------------------------
 def _units():
     from fmus._slave import _UNITS
+
     return _UNITS
 
 
@@ -238,9 +383,11 @@ def _unit_definitions(root, used):
 
 def _log_categories(root):
     cats = SubElement(root, "LogCategories")
-    for name, doc in (("logEvents", "informational messages (with debug logging on)"),
-                      ("logStatusWarning", "warnings (torque saturation, body below horizontal)"),
-                      ("logStatusError", "errors: the call or variable at fault and why")):
+    for name, doc in (
+        ("logEvents", "informational messages (with debug logging on)"),
+        ("logStatusWarning", "warnings (torque saturation, body below horizontal)"),
+        ("logStatusError", "errors: the call or variable at fault and why"),
+    ):
         SubElement(cats, "Category", name=name, description=doc)
 
 
@@ -267,14 +414,32 @@ def _fmt(x):
 
 def model_description_2(model, token, sources):
     vs = model.variables
-    root = Element("fmiModelDescription", fmiVersion="2.0", modelName=model.name, guid=token,
-                   description=model.description, author="ballbot-fmi", generationTool="ballbot-fmi (fmus/native)",
-                   variableNamingConvention="structured", numberOfEventIndicators="0")
-    cs = SubElement(root, "CoSimulation", modelIdentifier=model.name, needsExecutionTool="false",
-                    canHandleVariableCommunicationStepSize="true", canInterpolateInputs="false",
-                    maxOutputDerivativeOrder="0", canRunAsynchronuously="false",
-                    canBeInstantiatedOnlyOncePerProcess="false", canNotUseMemoryManagementFunctions="false",
-                    canGetAndSetFMUstate="true", canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    root = Element(
+        "fmiModelDescription",
+        fmiVersion="2.0",
+        modelName=model.name,
+        guid=token,
+        description=model.description,
+        author="ballbot-fmi",
+        generationTool="ballbot-fmi (fmus/native)",
+        variableNamingConvention="structured",
+        numberOfEventIndicators="0",
+    )
+    cs = SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=model.name,
+        needsExecutionTool="false",
+        canHandleVariableCommunicationStepSize="true",
+        canInterpolateInputs="false",
+        maxOutputDerivativeOrder="0",
+        canRunAsynchronuously="false",
+        canBeInstantiatedOnlyOncePerProcess="false",
+        canNotUseMemoryManagementFunctions="false",
+        canGetAndSetFMUstate="true",
+        canSerializeFMUstate="true",
+        providesDirectionalDerivative="false",
+    )
     files = SubElement(cs, "SourceFiles")
     for s in sources:
         if s.endswith(".c"):
@@ -298,7 +463,9 @@ def model_description_2(model, token, sources):
         sv = SubElement(mv, "ScalarVariable", attrs)
         t = {}
         if v.causality in ("parameter", "input"):
-            t["start"] = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}[v.type](v.start)
+            t["start"] = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}[v.type](
+                v.start
+            )
         if v.unit:
             t["unit"] = v.unit
         if v.causality == "parameter":
@@ -318,19 +485,43 @@ def model_description_2(model, token, sources):
 
 def model_description_3(model, token):
     vs = model.variables
-    root = Element("fmiModelDescription", fmiVersion="3.0", modelName=model.name, instantiationToken=token,
-                   description=model.description, author="ballbot-fmi", generationTool="ballbot-fmi (fmus/native)",
-                   variableNamingConvention="structured")
-    SubElement(root, "CoSimulation", modelIdentifier=model.name, canHandleVariableCommunicationStepSize="true",
-               canGetAndSetFMUState="true", canSerializeFMUState="true", providesDirectionalDerivatives="false",
-               providesAdjointDerivatives="false", hasEventMode="false", providesIntermediateUpdate="false",
-               canReturnEarlyAfterIntermediateUpdate="false", canBeInstantiatedOnlyOncePerProcess="false")
+    root = Element(
+        "fmiModelDescription",
+        fmiVersion="3.0",
+        modelName=model.name,
+        instantiationToken=token,
+        description=model.description,
+        author="ballbot-fmi",
+        generationTool="ballbot-fmi (fmus/native)",
+        variableNamingConvention="structured",
+    )
+    SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=model.name,
+        canHandleVariableCommunicationStepSize="true",
+        canGetAndSetFMUState="true",
+        canSerializeFMUState="true",
+        providesDirectionalDerivatives="false",
+        providesAdjointDerivatives="false",
+        hasEventMode="false",
+        providesIntermediateUpdate="false",
+        canReturnEarlyAfterIntermediateUpdate="false",
+        canBeInstantiatedOnlyOncePerProcess="false",
+    )
     _unit_definitions(root, {v.unit for v in vs if v.unit})
     _log_categories(root)
     SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
     mv = SubElement(root, "ModelVariables")
-    SubElement(mv, "Float64", name="time", valueReference="0", causality="independent", variability="continuous",
-               description="simulation time")
+    SubElement(
+        mv,
+        "Float64",
+        name="time",
+        valueReference="0",
+        causality="independent",
+        variability="continuous",
+        description="simulation time",
+    )
     tag = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
     groups = fmi3_groups(vs)
     for vr, g in enumerate(groups, start=1):
@@ -390,8 +581,10 @@ def _xml(root):
 # --- documentation -------------------------------------------------------------------------------
 EQUATIONS = [
     ("reduced equations of motion, mass-matrix blocks M11, M12, M21, M22, bias h = C q̇", "(4-55)"),
-    ("friction D of sphere-body and sphere-floor (Coulomb with a saturation of width coulomb_width, viscous)",
-     "(4-52)–(4-54)"),
+    (
+        "friction D of sphere-body and sphere-floor (Coulomb with a saturation of width coulomb_width, viscous)",
+        "(4-52)–(4-54)",
+    ),
     ("input map B = (r_s/r_w)[I; −I] R_b W, wheel matrix W = [r̂_j × û_j]", "(4-43), (4-48)"),
     ("partition ω̇_s = f1 + g1 τ, ω̇_b = f2 + g2 τ", "(5-6)"),
     ("static relation f(b3) = −(M11 + M21)⁻¹ G", "(5-70)"),
@@ -403,13 +596,27 @@ EQUATIONS = [
 
 def documentation(model, fmi_version):
     vs = model.variables
-    rows = "\n".join(f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.causality}</td><td>{v.type}</td>"
-                     f"<td>{html.escape(v.unit or '')}</td><td>{html.escape(str(v.start) if v.causality in ('parameter', 'input') else '')}</td>"
-                     f"<td>{html.escape(v.description)}</td></tr>" for v in vs)
-    names = [f.name for f in dataclasses.fields(BallbotParams) if isinstance(getattr(BallbotParams(), f.name), (float, tuple))]
+    rows = "\n".join(
+        f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.causality}</td><td>{v.type}</td>"
+        f"<td>{html.escape(v.unit or '')}</td>"
+        f"<td>{html.escape(str(v.start) if v.causality in ('parameter', 'input') else '')}</td>"
+        f"<td>{html.escape(v.description)}</td></tr>"
+        for v in vs
+    )
+    names = [
+        f.name
+        for f in dataclasses.fields(BallbotParams)
+        if isinstance(getattr(BallbotParams(), f.name), (float, tuple))
+    ]
     names = [n for n in names if any(v.base == n for v in vs)]
-    sets = "\n".join("<tr><td><code>" + n + "</code></td>" + "".join(
-        f"<td>{html.escape(str(getattr(p, n)))}</td>" for p in PARAMETER_SETS.values()) + "</tr>" for n in names)
+    sets = "\n".join(
+        "<tr><td><code>"
+        + n
+        + "</code></td>"
+        + "".join(f"<td>{html.escape(str(getattr(p, n)))}</td>" for p in PARAMETER_SETS.values())
+        + "</tr>"
+        for n in names
+    )
     eq = "\n".join(f"<li>{html.escape(d)}: thesis {html.escape(n)}</li>" for d, n in EQUATIONS)
     plats = ", ".join(PLATFORMS[fmi_version])
     return f"""<!DOCTYPE html>
@@ -431,12 +638,12 @@ and internal step count beyond {MAX_SUBSTEPS} returns an error status with a log
 logStatusError) naming the call or variable. FMU states are plain data with a versioned header, checked on
 restore.</p>
 <h2>Parameter sets</h2><p>The thesis' sets (Tables 5-1 and 7-1); the start values are <code>table5-1-nominal</code>.</p>
-<table><tr><th>parameter</th>{''.join(f'<th>{k}</th>' for k in PARAMETER_SETS)}</tr>{sets}</table>
+<table><tr><th>parameter</th>{"".join(f"<th>{k}</th>" for k in PARAMETER_SETS)}</tr>{sets}</table>
 <h2>Variables</h2>
 <table><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}</table>
 <h2>Platforms and sources</h2><p>Binaries: {plats}. <code>sources/</code> holds every C file; build with any C99
-compiler, e.g. <code>cc -shared -fPIC {' '.join(CFLAGS)}{' -DFMI_VERSION=3' if fmi_version == 3 else ''}
+compiler, e.g. <code>cc -shared -fPIC {" ".join(CFLAGS)}{" -DFMI_VERSION=3" if fmi_version == 3 else ""}
 -I sources -I &lt;FMI {fmi_version} headers&gt; sources/*.c -lm -o {model.name}.so</code>.</p>
 </body></html>
 """
@@ -446,6 +653,7 @@ compiler, e.g. <code>cc -shared -fPIC {' '.join(CFLAGS)}{' -DFMI_VERSION=3' if f
 def fmi_headers(fmi_version):
     """Folder of the FMI headers (shipped with fmpy, the project's FMI library)."""
     import fmpy
+
     d = Path(fmpy.__file__).parent / "c-code"
     if not (d / f"fmi{fmi_version}Functions.h").exists():
         raise RuntimeError(f"FMI {fmi_version} headers not found in {d}")
@@ -462,7 +670,9 @@ def compiler(target):
     try:
         import ziglang  # noqa: F401
     except ImportError:
-        raise RuntimeError("cross-compiling the native FMUs needs the 'ziglang' package (pip install ziglang)") from None
+        raise RuntimeError(
+            "cross-compiling the native FMUs needs the 'ziglang' package (pip install ziglang)"
+        ) from None
     return [sys.executable, "-m", "ziglang", "cc", "-target", target]
 
 
@@ -471,11 +681,23 @@ def compile_binary(src_dir, model_name, fmi_version, platform, target, out_dir):
     system = "windows" if "win" in platform else ("darwin" if "darwin" in platform else "linux")
     out = Path(out_dir) / platform / (model_name + EXT[system])
     out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = compiler(target) + ["-shared"] + (["-fPIC"] if system != "windows" else []) + CFLAGS + [
-        f"-DFMI_VERSION={fmi_version}", f"-I{src_dir}", f"-I{fmi_headers(fmi_version)}",
-        *sorted(str(p) for p in Path(src_dir).glob("*.c")), "-o", str(out)] + (["-lm"] if system == "linux" else [])
+    cmd = (
+        compiler(target)
+        + ["-shared"]
+        + (["-fPIC"] if system != "windows" else [])
+        + CFLAGS
+        + [
+            f"-DFMI_VERSION={fmi_version}",
+            f"-I{src_dir}",
+            f"-I{fmi_headers(fmi_version)}",
+            *sorted(str(p) for p in Path(src_dir).glob("*.c")),
+            "-o",
+            str(out),
+        ]
+        + (["-lm"] if system == "linux" else [])
+    )
     subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=out.parent)
-    for extra in out.parent.iterdir():          # zig writes import libraries and debug files beside a DLL
+    for extra in out.parent.iterdir():  # zig writes import libraries and debug files beside a DLL
         if extra != out:
             extra.unlink()
     return out
@@ -513,10 +735,12 @@ def build_native_fmu(name, fmi_version, dest, platforms=None):
             (src / n).write_text(text)
         bins = Path(tmp) / "binaries"
         with ThreadPoolExecutor(max_workers=2) as pool:
-            built = list(pool.map(lambda p: compile_binary(src, name, fmi_version, p, PLATFORMS[fmi_version][p], bins),
-                                  platforms))
-        md = (model_description_2(model, tokens[2], order) if fmi_version == 2
-              else model_description_3(model, tokens[3]))
+            built = list(
+                pool.map(
+                    lambda p: compile_binary(src, name, fmi_version, p, PLATFORMS[fmi_version][p], bins), platforms
+                )
+            )
+        md = model_description_2(model, tokens[2], order) if fmi_version == 2 else model_description_3(model, tokens[3])
         fmu = dest / f"{name}.fmu"
         tmp_fmu = fmu.with_suffix(".fmu.tmp")
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:

@@ -1,4 +1,5 @@
 """Test FMU: a sampled diagonal gain y = K u (a minimal discrete controller for master tests)."""
+
 from pythonfmu import Fmi2Causality
 
 from fmus._slave import Slave
