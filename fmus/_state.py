@@ -48,36 +48,50 @@ def _lookup(name):
 
 
 def _encode(v):
+    """Plain data of ``v``: JSON scalars as they are, containers and arrays and project objects
+    as tagged dicts (``l``, ``t``, ``s``, ``d``; ``a`` arrays; ``c`` ctypes structures; ``o``
+    objects)."""
     if v is None or isinstance(v, (bool, str)):
         return v
-    if isinstance(v, (int, np.integer)) and not isinstance(v, np.bool_):
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
         return int(v)
     if isinstance(v, (float, np.floating)):
         if not math.isfinite(v):
             raise ValueError(f"the FMU state holds a non-finite number {v!r}")
         return float(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, list):
-        return {"l": [_encode(x) for x in v]}
-    if isinstance(v, tuple):
-        return {"t": [_encode(x) for x in v]}
-    if isinstance(v, (set, frozenset)):
-        return {"s": [_encode(x) for x in sorted(v, key=repr)]}
-    if isinstance(v, dict):
-        return {"d": [[_encode(k), _encode(x)] for k, x in v.items()]}
+    for cls, tag in _CONTAINERS:
+        if isinstance(v, cls):
+            items = sorted(v, key=repr) if tag == "s" else v
+            return {
+                tag: [[_encode(k), _encode(x)] for k, x in v.items()] if tag == "d" else [_encode(x) for x in items]
+            }
     if isinstance(v, np.ndarray):
-        if v.dtype.kind not in _NUMERIC:
-            raise ValueError(f"the FMU state holds an array of dtype {v.dtype}")
-        if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
-            raise ValueError("the FMU state holds an array with non-finite values")
-        order = "F" if v.flags.f_contiguous and not v.flags.c_contiguous else "C"  # layout changes BLAS rounding
-        return {
-            "a": v.dtype.str,
-            "shape": list(v.shape),
-            "order": order,
-            "b": base64.b64encode(v.tobytes(order=order)).decode(),
-        }
+        return _encode_array(v)
+    return _encode_object(v)
+
+
+#: container types and their tags (dict items as [key, value] pairs, sets in a fixed order)
+_CONTAINERS = ((list, "l"), (tuple, "t"), ((set, frozenset), "s"), (dict, "d"))
+
+
+def _encode_array(v):
+    if v.dtype.kind not in _NUMERIC:
+        raise ValueError(f"the FMU state holds an array of dtype {v.dtype}")
+    if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+        raise ValueError("the FMU state holds an array with non-finite values")
+    order = "F" if v.flags.f_contiguous and not v.flags.c_contiguous else "C"  # layout changes BLAS rounding
+    return {
+        "a": v.dtype.str,
+        "shape": list(v.shape),
+        "order": order,
+        "b": base64.b64encode(v.tobytes(order=order)).decode(),
+    }
+
+
+def _encode_object(v):
+    """A ctypes structure by its bytes, a project object by its fields (only the project's classes)."""
     cls = type(v)
     if cls.__module__.split(".")[0] not in PACKAGES:
         raise ValueError(f"the FMU state cannot hold a {_class_name(cls)}")
@@ -87,59 +101,76 @@ def _encode(v):
         fields = {f.name: getattr(v, f.name) for f in dataclasses.fields(v)}
     else:
         getstate = getattr(cls, "__getstate__", None)
-        fields = (
-            v.__getstate__()
-            if getstate is not None and getstate is not getattr(object, "__getstate__", None)
-            else vars(v)
-        )
+        own = getstate is not None and getstate is not getattr(object, "__getstate__", None)
+        fields = v.__getstate__() if own else vars(v)
     return {"o": _class_name(cls), "v": {k: _encode(x) for k, x in fields.items()}}
 
 
 def _decode(v):
+    """The value that :func:`_encode` made plain; anything it cannot have made is a ``ValueError``."""
     if not isinstance(v, dict):
         if isinstance(v, float) and not math.isfinite(v):
             raise ValueError("the FMU state holds a non-finite number")
         if v is not None and not isinstance(v, (bool, int, float, str)):
             raise ValueError(f"the FMU state holds an unexpected value {v!r}")
         return v
-    if len(v) == 1 and "l" in v:
-        return [_decode(x) for x in v["l"]]
-    if len(v) == 1 and "t" in v:
-        return tuple(_decode(x) for x in v["t"])
-    if len(v) == 1 and "s" in v:
-        return {_decode(x) for x in v["s"]}
-    if len(v) == 1 and "d" in v:
-        return {_decode(k): _decode(x) for k, x in v["d"]}
-    if set(v) == {"a", "shape", "order", "b"}:
-        dtype = np.dtype(v["a"])
-        if dtype.kind not in _NUMERIC:
-            raise ValueError(f"the FMU state holds an array of dtype {dtype}")
-        data = base64.b64decode(v["b"], validate=True)
-        shape = tuple(int(n) for n in v["shape"])
-        if len(data) != dtype.itemsize * math.prod(shape):
-            raise ValueError("the FMU state holds an array whose size does not match its shape")
-        if v["order"] not in ("C", "F"):
-            raise ValueError("the FMU state holds an array of unknown memory order")
-        a = np.frombuffer(data, dtype=dtype).reshape(shape, order=v["order"]).copy(order=v["order"])
-        if dtype.kind == "f" and not np.all(np.isfinite(a)):
-            raise ValueError("the FMU state holds an array with non-finite values")
-        return a
-    if set(v) == {"c", "b"}:
-        cls = _lookup(v["c"])
-        data = base64.b64decode(v["b"], validate=True)
-        if not issubclass(cls, ctypes.Structure) or len(data) != ctypes.sizeof(cls):
-            raise ValueError(f"the FMU state holds a {v['c']} of the wrong size")
-        return cls.from_buffer_copy(data)
-    if set(v) == {"o", "v"}:
-        cls = _lookup(v["o"])
-        fields = {k: _decode(x) for k, x in v["v"].items()}
-        obj = cls.__new__(cls)
-        if hasattr(cls, "__setstate__") and cls.__setstate__ is not getattr(object, "__setstate__", None):
-            obj.__setstate__(fields)
-        else:
-            obj.__dict__.update(fields)
-        return obj
-    raise ValueError(f"the FMU state holds an unknown entry with keys {sorted(v)}")
+    if len(v) == 1 and next(iter(v)) in _DECODE_CONTAINERS:
+        ((tag, items),) = v.items()
+        return _DECODE_CONTAINERS[tag](items)
+    decode = _DECODE_TAGGED.get(frozenset(v))
+    if decode is None:
+        raise ValueError(f"the FMU state holds an unknown entry with keys {sorted(v)}")
+    return decode(v)
+
+
+_DECODE_CONTAINERS = {
+    "l": lambda items: [_decode(x) for x in items],
+    "t": lambda items: tuple(_decode(x) for x in items),
+    "s": lambda items: {_decode(x) for x in items},
+    "d": lambda items: {_decode(k): _decode(x) for k, x in items},
+}
+
+
+def _decode_array(v):
+    dtype = np.dtype(v["a"])
+    if dtype.kind not in _NUMERIC:
+        raise ValueError(f"the FMU state holds an array of dtype {dtype}")
+    data = base64.b64decode(v["b"], validate=True)
+    shape = tuple(int(n) for n in v["shape"])
+    if len(data) != dtype.itemsize * math.prod(shape):
+        raise ValueError("the FMU state holds an array whose size does not match its shape")
+    if v["order"] not in ("C", "F"):
+        raise ValueError("the FMU state holds an array of unknown memory order")
+    a = np.frombuffer(data, dtype=dtype).reshape(shape, order=v["order"]).copy(order=v["order"])
+    if dtype.kind == "f" and not np.all(np.isfinite(a)):
+        raise ValueError("the FMU state holds an array with non-finite values")
+    return a
+
+
+def _decode_structure(v):
+    cls = _lookup(v["c"])
+    data = base64.b64decode(v["b"], validate=True)
+    if not issubclass(cls, ctypes.Structure) or len(data) != ctypes.sizeof(cls):
+        raise ValueError(f"the FMU state holds a {v['c']} of the wrong size")
+    return cls.from_buffer_copy(data)
+
+
+def _decode_object(v):
+    cls = _lookup(v["o"])
+    fields = {k: _decode(x) for k, x in v["v"].items()}
+    obj = cls.__new__(cls)
+    if hasattr(cls, "__setstate__") and cls.__setstate__ is not getattr(object, "__setstate__", None):
+        obj.__setstate__(fields)
+    else:
+        obj.__dict__.update(fields)
+    return obj
+
+
+_DECODE_TAGGED = {
+    frozenset({"a", "shape", "order", "b"}): _decode_array,
+    frozenset({"c", "b"}): _decode_structure,
+    frozenset({"o", "v"}): _decode_object,
+}
 
 
 def _reject_constant(name):

@@ -105,13 +105,15 @@ def rot_from_theta(theta):
 
 
 def rotation_angle(R):
-    r"""Rotation angle of ``R`` in [0, pi], robust near 0 and pi.
+    r"""Rotation angle of ``R`` in [0, pi], robust near 0 and pi; ``R`` of shape (3, 3) gives a
+    float, a stack (..., 3, 3) an array of angles.
 
-    .. math:: \theta = \operatorname{atan2}(\|(R - R^T)^\vee\|, (\operatorname{tr} R - 1)/2)
+    .. math:: \theta = \operatorname{atan2}(\|\tfrac12(R - R^T)^\vee\|, (\operatorname{tr} R - 1)/2)
     """
-    s = np.linalg.norm(vee(np.asarray(R, dtype=float)))
-    c = 0.5 * (np.trace(R) - 1.0)
-    return math.atan2(s, c)
+    R = np.asarray(R, dtype=float)
+    skew = 0.5 * np.stack((R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]), -1)
+    angle = np.arctan2(np.linalg.norm(skew, axis=-1), 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0))
+    return float(angle) if angle.ndim == 0 else angle
 
 
 def orthogonality_error(R):

@@ -152,6 +152,156 @@ def _progress(scenario, k, n, t0_wall, last):
     return now
 
 
+class _Recorder:
+    """The recorded samples of one run. A row at t_k holds the continuous components' outputs
+    before their step (the values at t_k) and the sampled components' outputs after theirs (the
+    sample taken at t_k); one extra row may hold the state at a stop or at an error."""
+
+    def __init__(self, sc, by_name):
+        n_rec = sc.n_steps // sc.record_steps + 2
+        self.rec = np.full((n_rec, len(sc.record)), np.nan)
+        self.times = np.empty(n_rec)
+        self.row = 0
+        self.plan = [(by_name[c].inst.sampled, *by_name[c].out.buffer(v)) for c, v in sc.record]
+        self.cont = np.array([j for j, p in enumerate(self.plan) if not p[0]], dtype=int)
+        self.samp = np.array([j for j, p in enumerate(self.plan) if p[0]], dtype=int)
+        self.cont_plan = [self.plan[j][1:] for j in self.cont]
+        self.samp_plan = [self.plan[j][1:] for j in self.samp]
+
+    def continuous(self):
+        """The continuous outputs now (before the components step)."""
+        return [buf[i] for buf, i in self.cont_plan]
+
+    def take(self, t, pre):
+        """A row at ``t``: ``pre`` for the continuous outputs, the sampled ones as they are now."""
+        self.times[self.row] = t
+        self.rec[self.row, self.cont] = pre
+        self.rec[self.row, self.samp] = [buf[i] for buf, i in self.samp_plan]
+        self.row += 1
+
+    def final(self, t):
+        """A row at ``t`` of every output as it is now (the state that met a stop condition)."""
+        self.times[self.row] = t
+        self.rec[self.row] = [buf[i] for _, buf, i in self.plan]
+        self.row += 1
+
+
+class _Where:
+    """Where a run is, for the message of a failure: phase, component and time."""
+
+    def __init__(self, t):
+        self.phase, self.component, self.t = "instantiation", None, t
+
+
+def _needed(sc):
+    """Per component, the outputs the run reads: connected, recorded or the stop condition."""
+    needed = {name: set() for name in sc.components}
+    for src, sv, _, _ in sc.connections:
+        needed[src].add(sv)
+    for comp, var in sc.record:
+        needed[comp].add(var)
+    if sc.stop_when:
+        needed[sc.stop_when[0]].add(sc.stop_when[1])
+    return needed
+
+
+def _instantiate(sc, where, steppers):
+    """Instantiate and initialise every component in stepping order, appending to ``steppers``."""
+    needed = _needed(sc)
+    for name, comp in sc.components.items():
+        where.component = name
+        inst = FmuInstance(comp.fmu, name)
+        inputs = [d for _, _, dc, d in sc.connections if dc == name]
+        steppers.append(_Stepper(comp, inst, sorted(needed[name], key=list(comp.variables).index), inputs))
+        where.phase = "initialisation"
+        inst.initialize(sc.start, {**comp.parameters, **comp.inputs}, sc.stop)
+        where.phase = "instantiation"
+
+
+def _wire(sc, by_name):
+    """Each destination's copy plan: one (dst array, indices, src array, indices) per source port."""
+    groups = {}
+    for src, sv, dc, d in sc.connections:
+        dkind, j = by_name[dc].inp.index[d]
+        skind, i = by_name[src].out.index[sv]
+        g = groups.setdefault((dc, dkind, src, skind), ([], []))
+        g[0].append(j)
+        g[1].append(i)
+    for (dc, dkind, src, skind), (js, is_) in groups.items():
+        dport, sport = by_name[dc].inp, by_name[src].out
+        by_name[dc].plan.append(
+            (
+                dport.rnp if dkind == "r" else dport.bnp,
+                np.array(js),
+                sport.rnp if skind == "r" else sport.bnp,
+                np.array(is_),
+            )
+        )
+
+
+def _exchange(steppers, where, method):
+    for st in steppers:
+        where.component = st.comp.name
+        getattr(st, method)()
+
+
+def _loop(sc, steppers, recorder, where, progress, wall0):
+    """The master's steps (Gauss-Seidel or Jacobi, multirate); returns ``(status, message)``."""
+    import signal
+
+    stop_buf = (
+        {st.comp.name: st for st in steppers}[sc.stop_when[0]].out.buffer(sc.stop_when[1]) if sc.stop_when else None
+    )
+    gauss_seidel, h, n, last = sc.algorithm == "gauss-seidel", sc.step, sc.n_steps, wall0
+    cycle = math.lcm(*(st.m for st in steppers))
+    schedule = [[st for st in steppers if r % st.m == 0] for r in range(cycle)]
+    for k in range(n):
+        where.t = t = sc.start + k * h
+        where.pre = recorder.continuous()  # the continuous outputs at t_k
+        active = schedule[k % cycle]
+        if not gauss_seidel:
+            _exchange(active, where, "write")
+        for st in active:
+            where.component = st.comp.name
+            if gauss_seidel:
+                st.write()
+            st.step(t, st.m * h)
+            st.read()
+        if k % sc.record_steps == 0:
+            recorder.take(t, where.pre)
+        t_done = sc.start + (k + 1) * h
+        if stop_buf is not None and stop_buf[0][stop_buf[1]]:
+            recorder.final(t_done)
+            return "stopped", f"stopped at t = {t_done:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true"
+        if STOP[0]:
+            return "interrupted", f"interrupted at t = {t_done:.6g} s ({signal.Signals(STOP[0]).name})"
+        if progress:
+            last = _progress(sc, k + 1, n, wall0, last)
+    return "ok", ""
+
+
+def _failure(e, where, steppers):
+    """The message of a run that an FMU (or loading one) ended, naming component, phase and time."""
+    inst = next((s.inst for s in steppers if s.comp.name == where.component), None)
+    if inst is not None:
+        inst.failed = True
+        if getattr(e, "status", None) == 4:
+            inst.fatal = True
+    detail = inst.last_error() if inst else ""
+    status_code = getattr(e, "status", None) if isinstance(e, FMICallException) else None
+    code = (
+        STATUS[status_code]
+        if isinstance(status_code, int) and status_code < len(STATUS)
+        else f"{type(e).__name__}: {e}"
+    )
+    head = f"component '{where.component}'"
+    if isinstance(e, FMICallException):
+        return f"{head} returned {code} in {where.phase} at t = {where.t:.6g} s" + (
+            f": {detail}" if detail else f" ({e})"
+        )
+    return f"{head} failed in {where.phase} at t = {where.t:.6g} s: {code}"
+
+
 def run(scenario, progress=False):
     """Run a validated :class:`~scenarios.scenario.Scenario`; returns a :class:`RunResult`.
 
@@ -160,140 +310,22 @@ def run(scenario, progress=False):
     :func:`request_stop` the run ends with ``status = "interrupted"``, the samples kept likewise.
     """
     sc = scenario
-    needed = {name: set() for name in sc.components}
-    for src, sv, _, _ in sc.connections:
-        needed[src].add(sv)
-    for comp, var in sc.record:
-        needed[comp].add(var)
-    if sc.stop_when:
-        needed[sc.stop_when[0]].add(sc.stop_when[1])
-    inputs = {name: [d for s, sv, dc, d in sc.connections if dc == name] for name in sc.components}
-
-    steppers, logs = [], {}
-    n = sc.n_steps
-    n_rec = n // sc.record_steps + 2  # + the row written at a stop or an error
-    rec = np.full((n_rec, len(sc.record)), np.nan)
-    times = np.empty(n_rec)
-    status, message, k_done, row, pre = "ok", "", 0, 0, None
+    steppers, logs, recorder = [], {}, None
+    where = _Where(sc.start)
     wall0 = time.perf_counter()
-    t = sc.start
-    phase = "instantiation"
-    current = None
     try:
-        for name, comp in sc.components.items():
-            current = name
-            inst = FmuInstance(comp.fmu, name)
-            st = _Stepper(comp, inst, sorted(needed[name], key=list(comp.variables).index), inputs[name])
-            steppers.append(st)
-            phase = "initialisation"
-            inst.initialize(sc.start, {**comp.parameters, **comp.inputs}, sc.stop)
-            phase = "instantiation"
+        _instantiate(sc, where, steppers)
         by_name = {st.comp.name: st for st in steppers}
-        groups = {}
-        for src, sv, dc, d in sc.connections:
-            dkind, j = by_name[dc].inp.index[d]
-            skind, i = by_name[src].out.index[sv]
-            g = groups.setdefault((dc, dkind, src, skind), ([], []))
-            g[0].append(j)
-            g[1].append(i)
-        for (dc, dkind, src, skind), (js, is_) in groups.items():
-            dport, sport = by_name[dc].inp, by_name[src].out
-            by_name[dc].plan.append(
-                (
-                    dport.rnp if dkind == "r" else dport.bnp,
-                    np.array(js),
-                    sport.rnp if skind == "r" else sport.bnp,
-                    np.array(is_),
-                )
-            )
-        # a row at t_k holds the continuous components' outputs before their step (the values at
-        # t_k) and the sampled components' outputs after theirs (the sample taken at t_k)
-        record_plan = [(by_name[c].inst.sampled, *by_name[c].out.buffer(v)) for c, v in sc.record]
-        cont = np.array([j for j, p in enumerate(record_plan) if not p[0]], dtype=int)
-        samp = np.array([j for j, p in enumerate(record_plan) if p[0]], dtype=int)
-        cont_plan = [record_plan[j][1:] for j in cont]
-        samp_plan = [record_plan[j][1:] for j in samp]
-        stop_buf = by_name[sc.stop_when[0]].out.buffer(sc.stop_when[1]) if sc.stop_when else None
-
-        def final_row(r, t):
-            times[r] = t
-            rec[r] = [buf[i] for _, buf, i in record_plan]
-
-        phase = "step"
-        for st in steppers:
-            current = st.comp.name
-            st.read()
-        for st in steppers:  # initial values of the inputs (outputs at t0)
-            current = st.comp.name
-            st.write()
-        row = 0
-        gauss_seidel = sc.algorithm == "gauss-seidel"
-        last = wall0
-        h = sc.step
-        cycle = math.lcm(*(st.m for st in steppers))
-        schedule = [[st for st in steppers if r % st.m == 0] for r in range(cycle)]
-        for k in range(n):
-            t = sc.start + k * h
-            take = k % sc.record_steps == 0
-            pre = [buf[i] for buf, i in cont_plan]  # the continuous outputs at t_k
-            active = schedule[k % cycle]
-            if not gauss_seidel:
-                for st in active:
-                    current = st.comp.name
-                    st.write()
-            for st in active:
-                current = st.comp.name
-                if gauss_seidel:
-                    st.write()
-                st.step(t, st.m * h)
-                st.read()
-            if take:
-                times[row] = t
-                rec[row, cont] = pre
-                rec[row, samp] = [buf[i] for buf, i in samp_plan]
-                row += 1
-            k_done = k + 1
-            if stop_buf is not None and stop_buf[0][stop_buf[1]]:
-                status, message = (
-                    "stopped",
-                    f"stopped at t = {sc.start + k_done * h:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true",
-                )
-                final_row(row, sc.start + k_done * h)  # the state that met the condition
-                row += 1
-                break
-            if STOP[0]:
-                import signal
-
-                status = "interrupted"
-                message = f"interrupted at t = {sc.start + k_done * h:.6g} s ({signal.Signals(STOP[0]).name})"
-                break
-            if progress:
-                last = _progress(sc, k_done, n, wall0, last)
+        _wire(sc, by_name)
+        recorder = _Recorder(sc, by_name)
+        where.phase = "step"
+        _exchange(steppers, where, "read")
+        _exchange(steppers, where, "write")  # initial values of the inputs (outputs at t0)
+        status, message = _loop(sc, steppers, recorder, where, progress, wall0)
     except Exception as e:  # an FMU that cannot even be loaded (no binary ...) included
-        inst = next((s.inst for s in steppers if s.comp.name == current), None)
-        if inst is not None:
-            inst.failed = True
-        detail = inst.last_error() if inst else ""
-        if inst is not None and getattr(e, "status", None) == 4:
-            inst.fatal = True
-        status_code = getattr(e, "status", None) if isinstance(e, FMICallException) else None
-        code = (
-            STATUS[status_code]
-            if isinstance(status_code, int) and status_code < len(STATUS)
-            else f"{type(e).__name__}: {e}"
-        )
-        status = "error"
-        if phase == "step" and pre is not None:  # the values at the failing step's start time
-            times[row] = t
-            rec[row, cont] = pre
-            rec[row, samp] = [buf[i] for buf, i in samp_plan]
-            row += 1
-        if isinstance(e, FMICallException):
-            message = f"component '{current}' returned {code} in {phase} at t = {t:.6g} s" + (
-                f": {detail}" if detail else f" ({e})"
-            )
-        else:
-            message = f"component '{current}' failed in {phase} at t = {t:.6g} s: {code}"
+        status, message = "error", _failure(e, where, steppers)
+        if where.phase == "step" and getattr(where, "pre", None) is not None:
+            recorder.take(where.t, where.pre)  # the values at the failing step's start time
     finally:
         for st in steppers:
             logs[st.comp.name] = list(st.inst.log)
@@ -301,13 +333,14 @@ def run(scenario, progress=False):
     if progress and status != "ok":
         print(f"  {sc.name}: {message}", file=sys.stderr)
     names = [f"{c}.{v}" for c, v in sc.record]
-    units = {name: sc.unit(name) for name in names}
-    data = {name: rec[:row, j] for j, name in enumerate(names)}
+    row = recorder.row if recorder else 0
+    times = recorder.times if recorder else np.empty(0)
+    data = {name: (recorder.rec[:row, j] if recorder else np.empty(0)) for j, name in enumerate(names)}
     return RunResult(
         scenario=sc,
         t=times[:row],
         data=data,
-        units=units,
+        units={name: sc.unit(name) for name in names},
         status=status,
         message=message,
         wall_time=time.perf_counter() - wall0,

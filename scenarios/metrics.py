@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from plant.so3 import rotation_angle
+
 __all__ = ["METRICS", "compute_metrics", "check_expectations", "validate_metrics"]
 
 
@@ -65,12 +67,14 @@ def max_error(data, t, signals, reference, after=0.0, before=math.inf):
 
 def rotation_error(data, t, signals, reference, after=0.0, before=math.inf):
     """Largest rotation angle (rad) between two recorded rotation matrices over the window."""
+    return _max(rotation_angles(data, signals, reference)[_window(t, after, before)])
+
+
+def rotation_angles(data, signals, reference):
+    """Angle (rad) of B^T A per sample, A and B the recorded matrices of ``signals`` and ``reference``."""
     A = _cols(data, signals).reshape(-1, 3, 3)
     B = _cols(data, reference).reshape(-1, 3, 3)
-    Re = np.einsum("kji,kjl->kil", B, A)  # B^T A
-    s = 0.5 * np.stack((Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), axis=1)
-    angle = np.arctan2(np.linalg.norm(s, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
-    return _max(angle[_window(t, after, before)])
+    return rotation_angle(np.einsum("kji,kjl->kil", B, A))
 
 
 def max_increase(data, t, signal):
@@ -181,30 +185,38 @@ def _signal_args(spec, arg_names):
 
 def validate_metrics(metrics, expect, resolve):
     """Check metric functions, their arguments and signals; ``resolve(ref)`` -> (comp, [names])."""
+    for name, spec in metrics.items():
+        _check_metric(name, spec, resolve)
+    for name, bounds in expect.items():
+        _check_expectation(name, bounds, metrics)
+
+
+def _check_metric(name, spec, resolve):
     import inspect
 
-    for name, spec in metrics.items():
-        if not isinstance(spec, dict) or spec.get("fn") not in METRICS:
-            raise ValueError(f"metric '{name}' needs fn = one of {', '.join(METRICS)}")
-        fn, sig_args, _ = METRICS[spec["fn"]]
-        params = inspect.signature(fn).parameters
-        for a in spec:
-            if a != "fn" and a not in params:
-                raise ValueError(f"metric '{name}': {spec['fn']} takes no argument '{a}'")
-        for a, p in list(params.items())[2:]:
-            if p.default is inspect.Parameter.empty and a not in spec:
-                raise ValueError(f"metric '{name}': {spec['fn']} needs argument '{a}'")
-        for _, refs in _signal_args(spec, sig_args):
-            for ref in refs:
-                resolve(ref)
-    for name, bounds in expect.items():
-        if name not in metrics:
-            raise ValueError(f"expectation '{name}' names no metric of [metrics]")
-        if not isinstance(bounds, dict) or not set(bounds) <= {"min", "max"} or not bounds:
-            raise ValueError(f"expectation '{name}' must be a table with min and/or max")
-        for k, v in bounds.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                raise ValueError(f"expectation '{name}': {k} must be a number, got {v!r}")
+    if not isinstance(spec, dict) or spec.get("fn") not in METRICS:
+        raise ValueError(f"metric '{name}' needs fn = one of {', '.join(METRICS)}")
+    fn, sig_args, _ = METRICS[spec["fn"]]
+    params = inspect.signature(fn).parameters
+    for a in spec:
+        if a != "fn" and a not in params:
+            raise ValueError(f"metric '{name}': {spec['fn']} takes no argument '{a}'")
+    for a, p in list(params.items())[2:]:
+        if p.default is inspect.Parameter.empty and a not in spec:
+            raise ValueError(f"metric '{name}': {spec['fn']} needs argument '{a}'")
+    for _, refs in _signal_args(spec, sig_args):
+        for ref in refs:
+            resolve(ref)
+
+
+def _check_expectation(name, bounds, metrics):
+    if name not in metrics:
+        raise ValueError(f"expectation '{name}' names no metric of [metrics]")
+    if not isinstance(bounds, dict) or not set(bounds) <= {"min", "max"} or not bounds:
+        raise ValueError(f"expectation '{name}' must be a table with min and/or max")
+    for k, v in bounds.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+            raise ValueError(f"expectation '{name}': {k} must be a number, got {v!r}")
 
 
 def compute_metrics(metrics, t, data, expand):
@@ -219,11 +231,16 @@ def compute_metrics(metrics, t, data, expand):
     return out
 
 
+def within(value, bounds):
+    """True if ``value`` is a number meeting ``bounds`` ``{"min": ..., "max": ...}`` (either may
+    be missing); a missing or NaN value meets none (scenario expectations, sweep success)."""
+    if value is None or isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        return False
+    return (value >= bounds["min"] if "min" in bounds else True) and (
+        value <= bounds["max"] if "max" in bounds else True
+    )
+
+
 def check_expectations(expect, values):
     """Return ``{name: {"value", "min", "max", "passed"}}`` for every expectation."""
-    result = {}
-    for name, b in expect.items():
-        v = values[name]
-        ok = (v >= b["min"] if "min" in b else True) and (v <= b["max"] if "max" in b else True)
-        result[name] = {"value": v, **b, "passed": bool(ok)}
-    return result
+    return {name: {"value": values[name], **b, "passed": within(values[name], b)} for name, b in expect.items()}

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import check_expectations, compute_metrics, metric_unit
+from .metrics import check_expectations, compute_metrics, metric_unit, rotation_angles
 
 __all__ = ["write_results", "write_report", "evaluate"]
 
@@ -84,6 +84,7 @@ def _groups(result):
 
 
 def _figures(result, out):
+    """The PNG figures of a run: the scenario's ``[[figures]]``, or one of its recorded vectors."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -99,64 +100,10 @@ def _figures(result, out):
     paths = []
     for number, spec in enumerate(specs):
         fig = plt.figure(figsize=(8, 6))
-        if "xy" in spec:
-            ax = fig.add_subplot(111)
-            xs = spec["xy"]
-            for j in range(0, len(xs), 2):
-                ax.plot(
-                    result.data[result.expand(xs[j])[0]],
-                    result.data[result.expand(xs[j + 1])[0]],
-                    label=f"{xs[j]} vs {xs[j + 1]}",
-                    ls="-" if j == 0 else "--",
-                )
-            ax.set_xlabel(f"{xs[0]} [{result.units[result.expand(xs[0])[0]]}]")
-            ax.set_ylabel(f"{xs[1]} [{result.units[result.expand(xs[1])[0]]}]")
-            ax.axis("equal")
-            ax.legend(fontsize=7)
-            ax.grid(True)
-        elif "difference" in spec or "rotation_error" in spec:
-            # estimation errors: a - b elementwise, or the rotation angle between two matrices
-            ax = fig.add_subplot(111)
-            a, b = spec.get("difference") or spec["rotation_error"]
-            A = np.column_stack([result.data[n] for n in result.expand(a)])
-            B = np.column_stack([result.data[n] for n in result.expand(b)])
-            if "difference" in spec:
-                for e, n in enumerate(result.expand(a)):
-                    ax.plot(result.t, A[:, e] - B[:, e], color=f"C{e}", label=f"{n} - {result.expand(b)[e]}")
-                ax.set_ylabel(f"{a} - {b} [{result.units[result.expand(a)[0]]}]")
-            else:
-                Re = np.einsum("kji,kjl->kil", B.reshape(-1, 3, 3), A.reshape(-1, 3, 3))
-                s_ = 0.5 * np.stack(
-                    (Re[:, 2, 1] - Re[:, 1, 2], Re[:, 0, 2] - Re[:, 2, 0], Re[:, 1, 0] - Re[:, 0, 1]), 1
-                )
-                ang = np.arctan2(np.linalg.norm(s_, axis=1), 0.5 * (np.trace(Re, axis1=1, axis2=2) - 1.0))
-                ax.semilogy(result.t, np.maximum(ang, 1e-16), label=f"angle between {a} and {b}")
-                ax.set_ylabel("rotation angle [rad]")
-            ax.set_xlabel("time [s]")
-            ax.legend(fontsize=7)
-            ax.grid(True)
-        elif spec.get("overlay"):
-            # one axes: the first signal solid, the next ones dashed, colour by element index
-            ax = fig.add_subplot(111)
-            for j, ref in enumerate(spec["signals"]):
-                for e, n in enumerate(result.expand(ref)):
-                    ax.plot(result.t, result.data[n], color=f"C{e}", ls=["-", "--", ":"][min(j, 2)], label=n)
-            units = dict.fromkeys(result.units[result.expand(ref)[0]] for ref in spec["signals"])
-            ax.set_ylabel(f"{', '.join(spec['signals'])} [{', '.join(units)}]", fontsize=8)
-            ax.set_xlabel("time [s]")
-            ax.legend(fontsize=7, ncol=2)
-            ax.grid(True)
-        else:
-            sigs = spec["signals"]
-            axes = fig.subplots(len(sigs), 1, sharex=True, squeeze=False)[:, 0]
-            for ax, ref in zip(axes, sigs, strict=False):
-                for n in result.expand(ref):
-                    ax.plot(result.t, result.data[n], label=n.split(".", 1)[1])
-                unit = result.units[result.expand(ref)[0]]
-                ax.set_ylabel(f"{ref}\n[{unit}]", fontsize=8)
-                ax.legend(fontsize=7, loc="best")
-                ax.grid(True)
-            axes[-1].set_xlabel("time [s]")
+        kind = next((k for k in ("xy", "difference", "rotation_error") if k in spec), None)
+        if kind is None:
+            kind = "overlay" if spec.get("overlay") else "signals"
+        _FIGURE_KINDS[kind](fig, result, spec)
         fig.suptitle(spec.get("title", sc.name), fontsize=10)
         fig.tight_layout()
         path = out / f"{sc.name}{'' if number == 0 else f'-{number + 1}'}.png"
@@ -164,6 +111,83 @@ def _figures(result, out):
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _unit(result, ref):
+    return result.units[result.expand(ref)[0]]
+
+
+def _xy_figure(fig, result, spec):
+    """Pairs of signals against each other (a path in the plane)."""
+    ax = fig.add_subplot(111)
+    xs = spec["xy"]
+    for j in range(0, len(xs), 2):
+        x, y = result.expand(xs[j])[0], result.expand(xs[j + 1])[0]
+        ax.plot(result.data[x], result.data[y], label=f"{xs[j]} vs {xs[j + 1]}", ls="-" if j == 0 else "--")
+    ax.set_xlabel(f"{xs[0]} [{_unit(result, xs[0])}]")
+    ax.set_ylabel(f"{xs[1]} [{_unit(result, xs[1])}]")
+    ax.axis("equal")
+    _finish(ax)
+
+
+def _difference_figure(fig, result, spec):
+    """An estimation error a - b, element by element."""
+    ax = fig.add_subplot(111)
+    a, b = spec["difference"]
+    for e, (n, m) in enumerate(zip(result.expand(a), result.expand(b), strict=True)):
+        ax.plot(result.t, result.data[n] - result.data[m], color=f"C{e}", label=f"{n} - {m}")
+    ax.set_ylabel(f"{a} - {b} [{_unit(result, a)}]")
+    ax.set_xlabel("time [s]")
+    _finish(ax)
+
+
+def _rotation_error_figure(fig, result, spec):
+    """The rotation angle between two recorded rotation matrices (log scale)."""
+    ax = fig.add_subplot(111)
+    a, b = spec["rotation_error"]
+    angle = rotation_angles(result.data, result.expand(a), result.expand(b))
+    ax.semilogy(result.t, np.maximum(angle, 1e-16), label=f"angle between {a} and {b}")
+    ax.set_ylabel("rotation angle [rad]")
+    ax.set_xlabel("time [s]")
+    _finish(ax)
+
+
+def _overlay_figure(fig, result, spec):
+    """One axes: the first signal solid, the next ones dashed, colour by element index."""
+    ax = fig.add_subplot(111)
+    for j, ref in enumerate(spec["signals"]):
+        for e, n in enumerate(result.expand(ref)):
+            ax.plot(result.t, result.data[n], color=f"C{e}", ls=["-", "--", ":"][min(j, 2)], label=n)
+    units = dict.fromkeys(_unit(result, ref) for ref in spec["signals"])
+    ax.set_ylabel(f"{', '.join(spec['signals'])} [{', '.join(units)}]", fontsize=8)
+    ax.set_xlabel("time [s]")
+    _finish(ax, ncol=2)
+
+
+def _signals_figure(fig, result, spec):
+    """One subplot per signal, sharing the time axis."""
+    sigs = spec["signals"]
+    axes = fig.subplots(len(sigs), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, ref in zip(axes, sigs, strict=True):
+        for n in result.expand(ref):
+            ax.plot(result.t, result.data[n], label=n.split(".", 1)[1])
+        ax.set_ylabel(f"{ref}\n[{_unit(result, ref)}]", fontsize=8)
+        _finish(ax)
+    axes[-1].set_xlabel("time [s]")
+
+
+def _finish(ax, ncol=1):
+    ax.legend(fontsize=7, ncol=ncol, loc="best")
+    ax.grid(True)
+
+
+_FIGURE_KINDS = {
+    "xy": _xy_figure,
+    "difference": _difference_figure,
+    "rotation_error": _rotation_error_figure,
+    "overlay": _overlay_figure,
+    "signals": _signals_figure,
+}
 
 
 def write_report(out_dir):

@@ -210,17 +210,61 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
         For anything that would make the run fail or mean something else than written.
     """
     path = Path(path)
-    text = read_text(path)
-    ctx = _Ctx(path, text)
+    ctx = _Ctx(path, read_text(path))
+    data = _toml(ctx)
+    given = _command_line_values(ctx, data, overrides or {}, stop_time)
+    step, start, stop, n_steps = _timing(ctx, data)
+    algorithm = data.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise ctx.error("algorithm", f"unknown algorithm '{algorithm}' (use {' or '.join(ALGORITHMS)})", "algorithm")
+    raw_components = data.get("components")
+    if not isinstance(raw_components, dict) or not raw_components:
+        raise ctx.error("components", "a scenario needs at least one [components.NAME] table", "components")
+    components = {
+        name: _component(ctx, name, spec, Path(fmu_dir), step, given.get(name, {}))
+        for name, spec in raw_components.items()
+    }
+    connections = _connections(ctx, data, components)
+    _check_periods(ctx, components, n_steps, step)
+    record = _record(ctx, data, components)
+    record_steps = _record_steps(ctx, data, step, n_steps, len(record))
+    stop_when = _stop_when(ctx, data, components)
+    metrics, expect, figures = _evaluation(ctx, data, components, record)
+    return Scenario(
+        name=path.stem,
+        path=path,
+        description=data.get("description", ""),
+        overrides={**({"stop": float(stop_time)} if stop_time is not None else {}), **(overrides or {})},
+        thesis=data.get("thesis", ""),
+        step=float(step),
+        start=float(start),
+        stop=float(stop),
+        algorithm=algorithm,
+        components=components,
+        connections=connections,
+        record=record,
+        record_steps=record_steps,
+        stop_when=stop_when,
+        metrics=metrics,
+        expect=expect,
+        figures=figures,
+    )
+
+
+def _toml(ctx):
+    """The scenario file's tables, with only the known top-level keys."""
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(ctx.text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+        raise ScenarioError(f"{ctx.path}: not valid TOML: {e}") from None
     for key in data:
         if key not in TOP_KEYS:
             raise ctx.error(key, f"unknown key '{key}' (allowed: {', '.join(sorted(TOP_KEYS))})", key)
-    given = _command_line_values(ctx, data, overrides or {}, stop_time)
+    return data
 
+
+def _timing(ctx, data):
+    """``(step, start, stop, number of steps)``: positive step, finite times, stop on the grid."""
     step = data.get("step")
     if not _number(step) or step <= 0:
         raise ctx.error("step", f"the communication step must be a positive number, got {step!r}", "step")
@@ -235,17 +279,11 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
     n = (stop - start) / step
     if abs(n - round(n)) > 1e-9 * max(1.0, n):
         raise ctx.error("stop", f"stop - start = {stop - start} is not a multiple of step = {step}", "stop")
-    algorithm = data.get("algorithm", "gauss-seidel")
-    if algorithm not in ALGORITHMS:
-        raise ctx.error("algorithm", f"unknown algorithm '{algorithm}' (use {' or '.join(ALGORITHMS)})", "algorithm")
+    return step, start, stop, int(round(n))
 
-    components = {}
-    raw_components = data.get("components")
-    if not isinstance(raw_components, dict) or not raw_components:
-        raise ctx.error("components", "a scenario needs at least one [components.NAME] table", "components")
-    for name, spec in raw_components.items():
-        components[name] = _component(ctx, name, spec, Path(fmu_dir), step, given.get(name, {}))
 
+def _connections(ctx, data, components):
+    """The expanded ``(src comp, src var, dst comp, dst var)`` list; every input driven once."""
     connections, driven = [], {}
     if not isinstance(data.get("connections", []), list):
         raise ctx.error(
@@ -254,33 +292,9 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
             "connections",
         )
     for i, pair in enumerate(data.get("connections", [])):
-        key = f"connections[{i}]"
-        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
-            raise ctx.error(
-                key,
-                f'a connection is a pair ["comp.output", "comp.input"], got {pair!r}',
-                str(pair[0]) if pair else "connections",
-            )
-        if "." in pair[0]:
-            (sc, snames), (dc, dnames) = (_split(ctx, key, ref, components) for ref in pair)
-        else:
-            sc, snames, dc, dnames = _bus(ctx, key, pair, components)
-        if len(snames) != len(dnames):
-            raise ctx.error(key, f"'{pair[0]}' has {len(snames)} elements but '{pair[1]}' has {len(dnames)}", pair[0])
-        for s, d in zip(snames, dnames, strict=False):
-            sv, dv = components[sc].variables[s], components[dc].variables[d]
-            if sv.causality != "output":
-                raise ctx.error(key, f"'{sc}.{s}' is not an output (causality {sv.causality})", pair[0])
-            if dv.causality != "input":
-                raise ctx.error(key, f"'{dc}.{d}' is not an input (causality {dv.causality})", pair[1])
-            if sv.type != dv.type:
-                raise ctx.error(key, f"type mismatch: '{sc}.{s}' is {sv.type} but '{dc}.{d}' is {dv.type}", pair[0])
-            if (dc, d) in driven:
-                raise ctx.error(key, f"input '{dc}.{d}' is connected twice (also from '{driven[(dc, d)]}')", pair[1])
-            if d in components[dc].inputs:
-                raise ctx.error(key, f"input '{dc}.{d}' is both connected and given a constant value", pair[1])
-            driven[(dc, d)] = f"{sc}.{s}"
-            connections.append((sc, s, dc, d))
+        for link in _pairs(ctx, f"connections[{i}]", pair, components):
+            _check_link(ctx, f"connections[{i}]", pair, link, components, driven)
+            connections.append(link)
     for cname, comp in components.items():
         for vname, v in comp.variables.items():
             if v.causality == "input" and (cname, vname) not in driven and vname not in comp.inputs:
@@ -290,28 +304,66 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
                     f"constant value (add a connection or components.{cname}.inputs)",
                     f"[components.{cname}]",
                 )
+    return connections
 
-    n_steps = int(round(n))
+
+def _pairs(ctx, key, pair, components):
+    """The element-wise ``(sc, s, dc, d)`` links of one connection entry."""
+    if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+        raise ctx.error(
+            key,
+            f'a connection is a pair ["comp.output", "comp.input"], got {pair!r}',
+            str(pair[0]) if pair else "connections",
+        )
+    if "." in pair[0]:
+        (sc, snames), (dc, dnames) = (_split(ctx, key, ref, components) for ref in pair)
+    else:
+        sc, snames, dc, dnames = _bus(ctx, key, pair, components)
+    if len(snames) != len(dnames):
+        raise ctx.error(key, f"'{pair[0]}' has {len(snames)} elements but '{pair[1]}' has {len(dnames)}", pair[0])
+    return [(sc, s, dc, d) for s, d in zip(snames, dnames, strict=True)]
+
+
+def _check_link(ctx, key, pair, link, components, driven):
+    """Output to input, same type, an input driven once and not also given a constant."""
+    sc, s, dc, d = link
+    sv, dv = components[sc].variables[s], components[dc].variables[d]
+    if sv.causality != "output":
+        raise ctx.error(key, f"'{sc}.{s}' is not an output (causality {sv.causality})", pair[0])
+    if dv.causality != "input":
+        raise ctx.error(key, f"'{dc}.{d}' is not an input (causality {dv.causality})", pair[1])
+    if sv.type != dv.type:
+        raise ctx.error(key, f"type mismatch: '{sc}.{s}' is {sv.type} but '{dc}.{d}' is {dv.type}", pair[0])
+    if (dc, d) in driven:
+        raise ctx.error(key, f"input '{dc}.{d}' is connected twice (also from '{driven[(dc, d)]}')", pair[1])
+    if d in components[dc].inputs:
+        raise ctx.error(key, f"input '{dc}.{d}' is both connected and given a constant value", pair[1])
+    driven[(dc, d)] = f"{sc}.{s}"
+
+
+def _check_periods(ctx, components, n_steps, step):
     for cname, comp in components.items():
         if n_steps % comp.period_steps:
             raise ctx.error(
                 f"components.{cname}.period",
-                f"stop - start = {stop - start} is not a multiple of the "
+                f"stop - start = {n_steps * step:g} is not a multiple of the "
                 f"period {comp.period_steps * step} of '{cname}'",
                 "period",
             )
-    record = []
+
+
+def _record(ctx, data, components):
+    """The recorded ``(comp, var)`` list (default: every Real and Boolean output)."""
     if "record" in data and not (isinstance(data["record"], list) and all(isinstance(r, str) for r in data["record"])):
         raise ctx.error("record", f'record is a list of "component.variable" names, got {data["record"]!r}', "record")
-    for ref in data.get(
-        "record",
-        [
-            f"{c}.{v}"
-            for c, comp in components.items()
-            for v, mv in comp.variables.items()
-            if mv.causality == "output" and mv.type in ("Real", "Boolean")
-        ],
-    ):
+    every = [
+        f"{c}.{v}"
+        for c, comp in components.items()
+        for v, mv in comp.variables.items()
+        if mv.causality == "output" and mv.type in ("Real", "Boolean")
+    ]
+    record = []
+    for ref in data.get("record", every):
         comp, names = _split(ctx, "record", ref, components)
         for n in names:
             v = components[comp].variables[n]
@@ -322,30 +374,38 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
                     ref,
                 )
             record.append((comp, n))
+    return record
+
+
+def _record_steps(ctx, data, step, n_steps, n_signals):
+    """Master steps per recorded row; the record must fit in MAX_RECORD_BYTES."""
     record_step = data.get("record_step", step)
     rs = record_step / step if _number(record_step) else float("nan")
     if not rs >= 1 or abs(rs - round(rs)) > 1e-9:
         raise ctx.error("record_step", f"record_step must be a positive multiple of step = {step}", "record_step")
-
     rows = n_steps // int(round(rs)) + 2
-    if rows * max(1, len(record)) * 8 > MAX_RECORD_BYTES:
+    if rows * max(1, n_signals) * 8 > MAX_RECORD_BYTES:
         raise ctx.error(
             "stop",
-            f"recording {len(record)} signals for {rows} samples needs "
-            f"{rows * len(record) * 8 / 2**30:.3g} GiB (the limit is {MAX_RECORD_BYTES / 2**30:g} GiB): "
+            f"recording {n_signals} signals for {rows} samples needs "
+            f"{rows * n_signals * 8 / 2**30:.3g} GiB (the limit is {MAX_RECORD_BYTES / 2**30:g} GiB): "
             "shorten the run, record fewer signals or set record_step",
             "stop",
         )
+    return int(round(rs))
 
-    stop_when = None
-    if "stop_when" in data:
-        comp, names = _split(ctx, "stop_when", data["stop_when"], components)
-        if len(names) != 1 or components[comp].variables[names[0]].type != "Boolean":
-            raise ctx.error(
-                "stop_when", f"stop_when must name one Boolean output, got '{data['stop_when']}'", "stop_when"
-            )
-        stop_when = (comp, names[0])
 
+def _stop_when(ctx, data, components):
+    if "stop_when" not in data:
+        return None
+    comp, names = _split(ctx, "stop_when", data["stop_when"], components)
+    if len(names) != 1 or components[comp].variables[names[0]].type != "Boolean":
+        raise ctx.error("stop_when", f"stop_when must name one Boolean output, got '{data['stop_when']}'", "stop_when")
+    return comp, names[0]
+
+
+def _evaluation(ctx, data, components, record):
+    """``(metrics, expect, figures)``, every signal they name recorded."""
     from .metrics import validate_metrics
 
     metrics = data.get("metrics", {})
@@ -363,26 +423,7 @@ def load_scenario(path, fmu_dir, overrides=None, stop_time=None):
             fig.get("signals", []) + fig.get("xy", []) + fig.get("difference", []) + fig.get("rotation_error", [])
         ):
             _recorded(ctx, f"figures[{i}]", ref, components, record)
-
-    return Scenario(
-        name=path.stem,
-        path=path,
-        description=data.get("description", ""),
-        overrides={**({"stop": float(stop_time)} if stop_time is not None else {}), **(overrides or {})},
-        thesis=data.get("thesis", ""),
-        step=float(step),
-        start=float(start),
-        stop=float(stop),
-        algorithm=algorithm,
-        components=components,
-        connections=connections,
-        record=record,
-        record_steps=int(round(rs)),
-        stop_when=stop_when,
-        metrics=metrics,
-        expect=expect,
-        figures=figures,
-    )
+    return metrics, expect, figures
 
 
 def _command_line_values(ctx, data, overrides, stop):
@@ -414,6 +455,7 @@ def _did_you_mean(name, candidates):
 
 
 def _component(ctx, name, spec, fmu_dir, step, given=None):
+    """One ``[components.NAME]`` table, checked against its FMU's model description."""
     key = f"components.{name}"
     if not isinstance(spec, dict):
         raise ctx.error(key, "a component is a table with at least 'fmu'", f"[components.{name}]")
@@ -421,74 +463,72 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
         if k not in COMPONENT_KEYS:
             raise ctx.error(f"{key}.{k}", f"unknown key '{k}' (allowed: {', '.join(sorted(COMPONENT_KEYS))})", k)
     fmu, md = _fmu_of(ctx, key, spec.get("fmu"), fmu_dir)
-    variables = {v.name: v for v in md.modelVariables}
-    comp = Component(name=name, fmu=fmu, variables=variables)
-
+    comp = Component(name=name, fmu=fmu, variables={v.name: v for v in md.modelVariables})
     if "parameter_set" in spec:
-        set_name = spec["parameter_set"]
-        if set_name not in PARAMETER_SETS:
-            raise ctx.error(
-                f"{key}.parameter_set",
-                f"unknown parameter set '{set_name}' (known: {', '.join(PARAMETER_SETS)})",
-                "parameter_set",
-            )
-        chosen = {
-            n: v
-            for n, v in _flatten(dataclasses.asdict(PARAMETER_SETS[set_name])).items()
-            if n in variables and variables[n].causality == "parameter"
-        }
-        if not chosen:
-            raise ctx.error(
-                f"{key}.parameter_set",
-                f"FMU '{fmu.stem}' has none of the parameters of set '{set_name}'",
-                "parameter_set",
-            )
-        comp.parameters.update(chosen)  # the set's fields this FMU has (a controller has no tau_max)
+        comp.parameters.update(_parameter_set(ctx, key, spec["parameter_set"], comp))
     for table in ("parameters", "inputs"):
         if not isinstance(spec.get(table, {}), dict):
             raise ctx.error(f"{key}.{table}", f"{table} is a table {{ name = value, ... }}, got {spec[table]!r}", table)
-    spec = _with_command_line_values(ctx, key, spec, variables, given or {})
+    spec = _with_command_line_values(ctx, key, spec, comp.variables, given or {})
     for pname, value in spec.get("parameters", {}).items():
-        _check_shape(ctx, f"{key}.parameters.{pname}", pname, variables, value, fmu.stem)
-        flat = _flatten({pname: value})
-        for n, v in flat.items():
-            if n not in variables:
-                params = [v.name for v in variables.values() if v.causality == "parameter"]
-                raise ctx.error(
-                    f"{key}.parameters.{pname}",
-                    f"FMU '{fmu.stem}' has no parameter '{n}'{_did_you_mean(n, params)}",
-                    pname,
-                )
-            if variables[n].causality != "parameter":
-                raise ctx.error(
-                    f"{key}.parameters.{pname}",
-                    f"'{n}' of FMU '{fmu.stem}' is not a parameter (causality {variables[n].causality})",
-                    pname,
-                )
-            _check_value(ctx, f"{key}.parameters.{pname}", pname, variables[n], v)
-        comp.parameters.update(flat)
-    _count_rows(ctx, key, spec, variables, comp)
+        comp.parameters.update(_values(ctx, f"{key}.parameters.{pname}", pname, value, comp, "parameter"))
+    _count_rows(ctx, key, spec, comp.variables, comp)
     for iname, value in spec.get("inputs", {}).items():
-        _check_shape(ctx, f"{key}.inputs.{iname}", iname, variables, value, fmu.stem)
-        for n, v in _flatten({iname: value}).items():
-            if n not in variables or variables[n].causality != "input":
-                inputs = [v.name for v in variables.values() if v.causality == "input"]
-                raise ctx.error(
-                    f"{key}.inputs.{iname}", f"FMU '{fmu.stem}' has no input '{n}'{_did_you_mean(n, inputs)}", iname
-                )
-            _check_value(ctx, f"{key}.inputs.{iname}", iname, variables[n], v)
-            comp.inputs[n] = v
+        comp.inputs.update(_values(ctx, f"{key}.inputs.{iname}", iname, value, comp, "input"))
     if "period" in spec:
-        period = spec["period"]
-        m = period / step if _number(period) else float("nan")
-        if not (m >= 1 and abs(m - round(m)) < 1e-9):
-            raise ctx.error(
-                f"{key}.period", f"period {period!r} must be a positive multiple of step = {step}", "period"
-            )
-        comp.period_steps = int(round(m))
+        comp.period_steps = _period_steps(ctx, f"{key}.period", spec["period"], step)
     _design_period(ctx, key, comp, step)
     _validate_library_parameters(ctx, key, spec, comp)
     return comp
+
+
+def _parameter_set(ctx, key, set_name, comp):
+    """The fields of a named parameter set that the component's FMU has (a controller has no tau_max)."""
+    if set_name not in PARAMETER_SETS:
+        raise ctx.error(
+            f"{key}.parameter_set",
+            f"unknown parameter set '{set_name}' (known: {', '.join(PARAMETER_SETS)})",
+            "parameter_set",
+        )
+    variables = comp.variables
+    chosen = {
+        n: v
+        for n, v in _flatten(dataclasses.asdict(PARAMETER_SETS[set_name])).items()
+        if n in variables and variables[n].causality == "parameter"
+    }
+    if not chosen:
+        raise ctx.error(
+            f"{key}.parameter_set",
+            f"FMU '{comp.fmu.stem}' has none of the parameters of set '{set_name}'",
+            "parameter_set",
+        )
+    return chosen
+
+
+def _values(ctx, key, token, value, comp, causality):
+    """``{variable: value}`` of one parameter or input entry (vectors expanded), each checked
+    for existence, causality, shape and type."""
+    variables, fmu_name = comp.variables, comp.fmu.stem
+    _check_shape(ctx, key, token, variables, value, fmu_name)
+    flat = _flatten({token: value})
+    for n, v in flat.items():
+        if n not in variables or (causality == "input" and variables[n].causality != "input"):
+            candidates = [v.name for v in variables.values() if v.causality == causality]
+            raise ctx.error(key, f"FMU '{fmu_name}' has no {causality} '{n}'{_did_you_mean(n, candidates)}", token)
+        if variables[n].causality != causality:
+            raise ctx.error(
+                key, f"'{n}' of FMU '{fmu_name}' is not a {causality} (causality {variables[n].causality})", token
+            )
+        _check_value(ctx, key, token, variables[n], v)
+    return flat
+
+
+def _period_steps(ctx, key, period, step):
+    """Master steps per own step of a multirate component: a positive multiple of the step."""
+    m = period / step if _number(period) else float("nan")
+    if not (m >= 1 and abs(m - round(m)) < 1e-9):
+        raise ctx.error(key, f"period {period!r} must be a positive multiple of step = {step}", "period")
+    return int(round(m))
 
 
 def _fmu_of(ctx, key, ref, fmu_dir):
@@ -655,12 +695,7 @@ def _design_period(ctx, key, comp, step):
         return
     given = comp.parameters.get("period")
     if given is not None and f"{key}.parameters.period" in ctx.cli:  # --set comp.period=T: sampled and designed at T
-        m = given / step if _number(given) else float("nan")
-        if not (m >= 1 and abs(m - round(m)) < 1e-9):
-            raise ctx.error(
-                f"{key}.parameters.period", f"period {given!r} must be a positive multiple of step = {step}"
-            )
-        comp.period_steps = int(round(m))
+        comp.period_steps = _period_steps(ctx, f"{key}.parameters.period", given, step)
     period = comp.period_steps * step
     if given is not None and not abs(float(given) - period) <= 1e-9 * period:
         raise ctx.error(

@@ -37,6 +37,7 @@ same drawn robots (a pipeline whose scenario has a different value gets the draw
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import itertools
@@ -53,7 +54,7 @@ import numpy as np
 import tomllib
 
 from .master import STOP
-from .metrics import metric_unit
+from .metrics import metric_unit, within
 from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, read_text
 
 __all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
@@ -91,113 +92,17 @@ def load_sweep(path, fmu_dir):
     for key in data:
         if key not in ("description", "stop", "pipelines", "success", "sample", "vary"):
             raise _err(path, key, f"unknown key '{key}'")
-    pipes = data.get("pipelines")
-    if not isinstance(pipes, dict) or not pipes:
-        raise _err(path, "pipelines", 'a sweep needs pipelines = { label = "scenario", ... }')
-    scenarios = {}
-    for label, name in pipes.items():
-        p = SCENARIO_DIR / f"{name}.toml"
-        if not p.is_file():
-            raise _err(path, f"pipelines.{label}", f"unknown scenario '{name}'")
-        scenarios[label] = load_scenario(p, fmu_dir)
-    stop = data.get("stop")
-    if stop is not None and not (isinstance(stop, (int, float)) and math.isfinite(stop) and stop > 0):
-        raise _err(path, "stop", f"stop must be a positive number, got {stop!r}")
-    for label, sc in scenarios.items():
-        if stop is not None and round(stop / sc.step) < 1:
-            raise _err(path, "stop", f"stop = {stop} is shorter than one step ({sc.step} s) of pipeline '{label}'")
+    scenarios = _pipelines(path, data.get("pipelines"), fmu_dir)
+    stop = _sweep_stop(path, data.get("stop"), scenarios)
     sample = data.get("sample", {"kind": "grid"})
     kind = sample.get("kind", "grid")
     if kind not in ("grid", "random"):
         raise _err(path, "sample.kind", f"kind must be grid or random, got {kind!r}")
-    vary = data.get("vary", [])
-    if not vary:
+    if not data.get("vary"):
         raise _err(path, "vary", "a sweep needs at least one [[vary]] entry")
-    for i, v in enumerate(vary):
-        if "targets" in v:  # several variables scaled by one factor
-            if not (isinstance(v["targets"], list) and v["targets"] and v.get("dist") in ("uniform", "normal")):
-                raise _err(path, f"vary[{i}].targets", "targets = [...] takes dist = uniform or normal")
-            v["target"] = v["targets"][0]
-        key = v.get("name") or v.get("target")
-        if key is None or (v.get("name") and v["name"] not in SPECIAL):
-            raise _err(path, f"vary[{i}]", f'give target = "comp.var" or name = one of {", ".join(SPECIAL)}')
-        for target in v.get("targets", [v["target"]] if "target" in v else []):
-            comp, _, var = target.partition(".")
-            for label, sc in scenarios.items():
-                if comp not in sc.components or var not in sc.components[comp].variables:
-                    raise _err(path, f"vary[{i}].target", f"pipeline '{label}' has no '{target}'")
-                if sc.components[comp].variables[var].causality not in ("parameter", "input"):
-                    raise _err(path, f"vary[{i}].target", f"'{target}' is not a parameter or input")
-        if kind == "grid" and not (isinstance(v.get("values"), list) and v["values"]):
-            raise _err(path, f"vary[{i}].values", "a grid needs a non-empty list of values")
-        if kind == "random" and "values" not in v and v.get("dist") not in ("uniform", "normal", "seed"):
-            raise _err(path, f"vary[{i}].dist", "random sampling needs values or dist = uniform, normal or seed")
-        if v.get("dist") in ("uniform", "normal") and "values" not in v:
-            spread = v.get("spread")
-            if not (
-                isinstance(spread, (int, float))
-                and not isinstance(spread, bool)
-                and math.isfinite(spread)
-                and 0 < spread < (1 if v["dist"] == "uniform" else math.inf)
-            ):
-                raise _err(
-                    path,
-                    f"vary[{i}].spread",
-                    f"dist = {v['dist']} needs a spread in (0, "
-                    f"{'1' if v['dist'] == 'uniform' else 'inf'}), got {spread!r}",
-                )
-        values = v.get("values", [])
-        if not isinstance(values, list):
-            raise _err(path, f"vary[{i}].values", f"values is a list, got {values!r}")
-        for x in values:
-            numeric = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            variables = [
-                sc.components[target.partition(".")[0]].variables[target.partition(".")[2]]
-                for sc in scenarios.values()
-                for target in v.get("targets", [v["target"]] if "target" in v else [])
-            ]
-            if key in SPECIAL or any(var.type in ("Real", "Integer") for var in variables):
-                if not numeric:
-                    raise _err(path, f"vary[{i}].values", f"'{key}' takes finite numbers, got {x!r}")
-                if any(var.type == "Integer" for var in variables) and x != int(x):
-                    raise _err(path, f"vary[{i}].values", f"'{key}' is an Integer, got {x!r}")
-    if kind == "grid":
-        keys = [v.get("name") or v["target"] for v in vary]
-        samples = [dict(zip(keys, combo, strict=False)) for combo in itertools.product(*(v["values"] for v in vary))]
-    else:
-        n, seed = sample.get("n"), sample.get("seed", 0)
-        if not isinstance(n, int) or n < 1:
-            raise _err(path, "sample.n", f"random sampling needs n >= 1, got {n!r}")
-        rng = np.random.default_rng(seed)
-        first = next(iter(scenarios.values()))
-        samples = []
-        for k in range(n):
-            s = {}
-            for v in vary:
-                key = v.get("name") or v["target"]
-                if "values" in v:
-                    s[key] = v["values"][int(rng.integers(len(v["values"])))]
-                elif v["dist"] == "seed":
-                    s[key] = int(seed * 100003 + k)
-                else:
-                    f = (
-                        rng.uniform(1 - v["spread"], 1 + v["spread"])
-                        if v["dist"] == "uniform"
-                        else rng.normal(1, v["spread"])
-                    )
-                    for target in v.get("targets", [key]):
-                        comp, _, var = target.partition(".")
-                        base = first.components[comp].parameters.get(var, first.components[comp].variables[var].start)
-                        s[target] = float(base) * float(f)
-            samples.append(s)
-    success = data.get("success", {"metric": "min_b3z", "min": 0.0})
-    success = success if isinstance(success, list) else [success]
-    for cond in success:
-        if not isinstance(cond, dict) or "metric" not in cond or not ({"min", "max"} & set(cond)):
-            raise _err(path, "success", 'each success condition is { metric = "...", min = ..., max = ... }')
-        for label, sc in scenarios.items():
-            if cond["metric"] not in sc.metrics:
-                raise _err(path, "success.metric", f"pipeline '{label}' has no metric '{cond['metric']}'")
+    vary = [_vary(path, i, v, kind, scenarios) for i, v in enumerate(data["vary"])]
+    samples = _grid(vary) if kind == "grid" else _random(path, sample, vary, next(iter(scenarios.values())))
+    success = _success(path, data.get("success", {"metric": "min_b3z", "min": 0.0}), scenarios)
     units = {"tilt": "deg", "direction": "deg"}
     for sc in scenarios.values():
         units.update({m: metric_unit(spec, sc.unit) for m, spec in sc.metrics.items()})
@@ -206,11 +111,148 @@ def load_sweep(path, fmu_dir):
         path,
         data.get("description", ""),
         {k: sc.path for k, sc in scenarios.items()},
-        float(stop) if stop is not None else None,
+        stop,
         samples,
         success,
         units,
     )
+
+
+def _pipelines(path, pipes, fmu_dir):
+    """``{label: validated scenario}`` of ``pipelines = { label = "scenario" }``."""
+    if not isinstance(pipes, dict) or not pipes:
+        raise _err(path, "pipelines", 'a sweep needs pipelines = { label = "scenario", ... }')
+    scenarios = {}
+    for label, name in pipes.items():
+        p = SCENARIO_DIR / f"{name}.toml"
+        if not p.is_file():
+            raise _err(path, f"pipelines.{label}", f"unknown scenario '{name}'")
+        scenarios[label] = load_scenario(p, fmu_dir)
+    return scenarios
+
+
+def _sweep_stop(path, stop, scenarios):
+    """The sweep's stop time (s) or None; at least one step of every pipeline."""
+    if stop is None:
+        return None
+    if not (isinstance(stop, (int, float)) and math.isfinite(stop) and stop > 0):
+        raise _err(path, "stop", f"stop must be a positive number, got {stop!r}")
+    for label, sc in scenarios.items():
+        if round(stop / sc.step) < 1:
+            raise _err(path, "stop", f"stop = {stop} is shorter than one step ({sc.step} s) of pipeline '{label}'")
+    return float(stop)
+
+
+def _vary(path, i, spec, kind, scenarios):
+    """One checked ``[[vary]]`` entry, as a new dict with ``key`` and ``targets`` filled in."""
+    v = dict(spec)
+    if "targets" in v:  # several variables scaled by one factor
+        if not (isinstance(v["targets"], list) and v["targets"] and v.get("dist") in ("uniform", "normal")):
+            raise _err(path, f"vary[{i}].targets", "targets = [...] takes dist = uniform or normal")
+        v["target"] = v["targets"][0]
+    v["key"] = v.get("name") or v.get("target")
+    if v["key"] is None or (v.get("name") and v["name"] not in SPECIAL):
+        raise _err(path, f"vary[{i}]", f'give target = "comp.var" or name = one of {", ".join(SPECIAL)}')
+    v.setdefault("targets", [v["target"]] if "target" in v else [])
+    variables = [_target_variable(path, i, target, scenarios) for target in v["targets"]]
+    if kind == "grid" and not (isinstance(v.get("values"), list) and v["values"]):
+        raise _err(path, f"vary[{i}].values", "a grid needs a non-empty list of values")
+    if kind == "random" and "values" not in v and v.get("dist") not in ("uniform", "normal", "seed"):
+        raise _err(path, f"vary[{i}].dist", "random sampling needs values or dist = uniform, normal or seed")
+    if v.get("dist") in ("uniform", "normal") and "values" not in v:
+        if not v["targets"]:
+            raise _err(
+                path, f"vary[{i}].dist", f'dist = {v["dist"]} scales a target\'s value: give target = "comp.var"'
+            )
+        _check_spread(path, i, v)
+    _check_values(path, i, v, variables)
+    return v
+
+
+def _target_variable(path, i, target, scenarios):
+    """The model variable ``comp.var`` of every pipeline (each must have it as a parameter or input)."""
+    comp, _, var = target.partition(".")
+    found = []
+    for label, sc in scenarios.items():
+        if comp not in sc.components or var not in sc.components[comp].variables:
+            raise _err(path, f"vary[{i}].target", f"pipeline '{label}' has no '{target}'")
+        if sc.components[comp].variables[var].causality not in ("parameter", "input"):
+            raise _err(path, f"vary[{i}].target", f"'{target}' is not a parameter or input")
+        found.append(sc.components[comp].variables[var])
+    return found
+
+
+def _check_spread(path, i, v):
+    spread, upper = v.get("spread"), (1 if v["dist"] == "uniform" else math.inf)
+    if not (
+        isinstance(spread, (int, float))
+        and not isinstance(spread, bool)
+        and math.isfinite(spread)
+        and 0 < spread < upper
+    ):
+        raise _err(path, f"vary[{i}].spread", f"dist = {v['dist']} needs a spread in (0, {upper:g}), got {spread!r}")
+
+
+def _check_values(path, i, v, variables):
+    """Grid or pool values: finite numbers for tilt, direction and Real/Integer targets."""
+    values = v.get("values", [])
+    if not isinstance(values, list):
+        raise _err(path, f"vary[{i}].values", f"values is a list, got {values!r}")
+    numeric_target = v["key"] in SPECIAL or any(var.type in ("Real", "Integer") for group in variables for var in group)
+    integer = any(var.type == "Integer" for group in variables for var in group)
+    for x in values:
+        numeric = isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+        if numeric_target and not numeric:
+            raise _err(path, f"vary[{i}].values", f"'{v['key']}' takes finite numbers, got {x!r}")
+        if numeric_target and integer and x != int(x):
+            raise _err(path, f"vary[{i}].values", f"'{v['key']}' is an Integer, got {x!r}")
+
+
+def _grid(vary):
+    """Every combination of the grid values, in the order of the ``[[vary]]`` entries."""
+    keys = [v["key"] for v in vary]
+    return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(v["values"] for v in vary))]
+
+
+def _random(path, sample, vary, first):
+    """``n`` random draws (seeded): a pool value, a noise seed, or a factor on the base values of
+    the first pipeline's scenario."""
+    n, seed = sample.get("n"), sample.get("seed", 0)
+    if not isinstance(n, int) or n < 1:
+        raise _err(path, "sample.n", f"random sampling needs n >= 1, got {n!r}")
+    rng = np.random.default_rng(seed)
+    samples = []
+    for k in range(n):
+        s = {}
+        for v in vary:
+            if "values" in v:
+                s[v["key"]] = v["values"][int(rng.integers(len(v["values"])))]
+            elif v["dist"] == "seed":
+                s[v["key"]] = int(seed * 100003 + k)
+            else:
+                f = (
+                    rng.uniform(1 - v["spread"], 1 + v["spread"])
+                    if v["dist"] == "uniform"
+                    else rng.normal(1, v["spread"])
+                )
+                for target in v["targets"]:
+                    comp, _, var = target.partition(".")
+                    base = first.components[comp].parameters.get(var, first.components[comp].variables[var].start)
+                    s[target] = float(base) * float(f)
+        samples.append(s)
+    return samples
+
+
+def _success(path, success, scenarios):
+    """The success conditions ``[{metric, min, max}]``; every pipeline has each metric."""
+    success = success if isinstance(success, list) else [success]
+    for cond in success:
+        if not isinstance(cond, dict) or "metric" not in cond or not ({"min", "max"} & set(cond)):
+            raise _err(path, "success", 'each success condition is { metric = "...", min = ..., max = ... }')
+        for label, sc in scenarios.items():
+            if cond["metric"] not in sc.metrics:
+                raise _err(path, "success.metric", f"pipeline '{label}' has no metric '{cond['metric']}'")
+    return success
 
 
 @cache
@@ -269,33 +311,13 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
     todo = [i for i in range(len(tasks)) if i not in done]
     t0 = time.perf_counter()
     args = [t for _, _, t in tasks]
-    outs = dict(done)
-    log = open(journal, "a") if journal else None
-    try:
-        if scheduler is not None:
-            results = _dask(scheduler, args, todo)
-        elif workers == 1 and timeout is None:
-            results = ((i, run_one(args[i])) for i in todo)
-        else:
-            results = _local_pool(args, todo, workers or os.cpu_count(), timeout)
-        for n, (i, out) in enumerate(results, start=1):
-            outs[i] = out
-            if log:
-                label, k, _ = tasks[i]
-                log.write(
-                    json.dumps(
-                        {"pipeline": label, "run": k, "overrides": tasks[i][2][2], "out": out}, default=_json_default
-                    )
-                    + "\n"
-                )
-                log.flush()
-            if progress and (n % max(1, len(todo) // 10) == 0 or n == len(todo)):
-                print(f"  {n}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-            if STOP[0]:
-                break
-    finally:
-        if log:
-            log.close()
+    if scheduler is not None:
+        results = _dask(scheduler, args, todo)
+    elif workers == 1 and timeout is None:
+        results = ((i, run_one(args[i])) for i in todo)
+    else:
+        results = _local_pool(args, todo, workers or os.cpu_count(), timeout)
+    outs = {**done, **_collect(results, tasks, len(todo), journal, progress, t0)}
     if len(outs) < len(tasks):
         raise SweepInterrupted(
             f"sweep {sweep.name} interrupted after {len(outs)} of {len(tasks)} runs"
@@ -305,9 +327,28 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
     rows = []
     for i, (label, k, (_, _, s, _)) in enumerate(tasks):
         out = outs[i]
-        ok = out["status"] in ("ok", "stopped") and all(_meets(out.get(c["metric"]), c) for c in sweep.success)
+        ok = out["status"] in ("ok", "stopped") and all(within(out.get(c["metric"]), c) for c in sweep.success)
         rows.append({"pipeline": label, "run": k, **s, **out, "success": ok})
     return rows, seconds
+
+
+def _collect(results, tasks, n_todo, journal, progress, t0):
+    """``{task index: row}`` of the runs as they finish, each appended to the journal at once;
+    stops early after SIGINT/SIGTERM (scenarios.master.STOP)."""
+    outs = {}
+    with open(journal, "a") if journal else contextlib.nullcontext() as log:
+        for n, (i, out) in enumerate(results, start=1):
+            outs[i] = out
+            if log:
+                label, k, (_, _, overrides, _) = tasks[i]
+                entry = {"pipeline": label, "run": k, "overrides": overrides, "out": out}
+                log.write(json.dumps(entry, default=_json_default) + "\n")
+                log.flush()
+            if progress and (n % max(1, n_todo // 10) == 0 or n == n_todo):
+                print(f"  {n}/{n_todo} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+            if STOP[0]:
+                break
+    return outs
 
 
 class SweepInterrupted(Exception):
@@ -438,14 +479,6 @@ def _local_pool(args, todo, workers, timeout):
             p.join()
 
 
-def _meets(value, bounds):
-    if value is None or not isinstance(value, (int, float)) or math.isnan(value):
-        return False
-    return (value >= bounds["min"] if "min" in bounds else True) and (
-        value <= bounds["max"] if "max" in bounds else True
-    )
-
-
 def write_sweep(sweep, rows, seconds, out_dir, workers_label):
     """CSV of every run, JSON summary, figures (region of attraction or distributions)."""
     out = Path(out_dir)
@@ -456,6 +489,7 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         w.writeheader()
         w.writerows(rows)
     judged = [r for r in rows if r["status"] not in NO_OUTCOME]
+    failed = [r for r in rows if r["status"] not in ("ok", "stopped")]
     summary = {
         "sweep": sweep.name,
         "description": sweep.description,
@@ -466,11 +500,7 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         "success_rate": {p: _rate([r["success"] for r in judged if r["pipeline"] == p]) for p in sweep.pipelines},
         "runs_without_outcome": len(rows) - len(judged),
         "units": sweep.units,
-        "failed_runs": [
-            {"pipeline": r["pipeline"], "run": r["run"], "status": r["status"], "message": r["message"]}
-            for r in rows
-            if r["status"] not in ("ok", "stopped")
-        ],
+        "failed_runs": [{k: r[k] for k in ("pipeline", "run", "status", "message")} for r in failed],
     }
     figures = []
     if any("tilt" in r for r in rows):
@@ -480,29 +510,18 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         figures.append(_roa_figure(sweep, roa, cut, out))
     else:
         figures.append(_distribution_figure(sweep, judged, out))
-    summary["metrics"] = {
-        p: {
-            k: _stats(
-                [
-                    r[k]
-                    for r in rows
-                    if r["pipeline"] == p and r["status"] in ("ok", "stopped") and isinstance(r.get(k), float)
-                ]
-            )
-            for k in sorted(
-                {
-                    k
-                    for r in rows
-                    if r["pipeline"] == p
-                    for k, v in r.items()
-                    if isinstance(v, float) and "." not in k and k not in SPECIAL
-                }
-            )
-        }
-        for p in sweep.pipelines
-    }
+    summary["metrics"] = {p: _metric_stats([r for r in rows if r["pipeline"] == p]) for p in sweep.pipelines}
     (out / f"{sweep.name}.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary, figures
+
+
+def _metric_stats(rows):
+    """``{metric: statistics}`` of one pipeline's runs that ended normally (ok or stopped)."""
+    names = sorted(
+        {k for r in rows for k, v in r.items() if isinstance(v, float) and "." not in k and k not in SPECIAL}
+    )
+    ended = [r for r in rows if r["status"] in ("ok", "stopped")]
+    return {k: _stats([r[k] for r in ended if isinstance(r.get(k), float)]) for k in names}
 
 
 def _rate(successes):

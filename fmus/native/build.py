@@ -483,6 +483,33 @@ def model_description_2(model, token, sources):
     return _xml(root)
 
 
+def _variable_3(parent, vr, group):
+    """One FMI 3 variable: a scalar, or the array of a group of elements (``R_b[i,j]`` -> 3x3)."""
+    tag = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+    v = group[0]
+    shape = _shape(group)
+    doc = re.sub(r",? (component|row) \d.*$| \(\d+\)$", "", v.description)
+    attrs = dict(name=v.base if shape else v.name, valueReference=str(vr), description=doc, causality=v.causality)
+    if v.causality == "parameter":
+        attrs.update(variability="fixed", initial="exact")
+    elif v.causality in ("output", "local"):
+        attrs.update(variability="continuous" if v.type == "Real" and v.causality == "output" else "discrete")
+    else:
+        attrs.update(variability="continuous")
+    if v.causality in ("parameter", "input") and v.type != "String":
+        conv = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower()}[v.type]
+        attrs["start"] = " ".join(conv(x.start) for x in group)
+    if v.unit:
+        attrs["unit"] = v.unit
+    if v.causality == "parameter" and v.type != "String":
+        attrs.update(_bounds(v))
+    el = SubElement(parent, tag[v.type], attrs)
+    if v.type == "String":
+        SubElement(el, "Start", value=str(v.start))
+    for n in shape:
+        SubElement(el, "Dimension", start=str(n))
+
+
 def model_description_3(model, token):
     vs = model.variables
     root = Element(
@@ -522,32 +549,9 @@ def model_description_3(model, token):
         variability="continuous",
         description="simulation time",
     )
-    tag = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
     groups = fmi3_groups(vs)
     for vr, g in enumerate(groups, start=1):
-        v = g[0]
-        shape = _shape(g)
-        name = v.base if shape else v.name
-        doc = re.sub(r",? (component|row) \d.*$| \(\d+\)$", "", v.description)
-        attrs = dict(name=name, valueReference=str(vr), description=doc, causality=v.causality)
-        if v.causality == "parameter":
-            attrs.update(variability="fixed", initial="exact")
-        elif v.causality in ("output", "local"):
-            attrs.update(variability="continuous" if v.type == "Real" and v.causality == "output" else "discrete")
-        else:
-            attrs.update(variability="continuous")
-        if v.causality in ("parameter", "input") and v.type != "String":
-            conv = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower()}[v.type]
-            attrs["start"] = " ".join(conv(x.start) for x in g)
-        if v.unit:
-            attrs["unit"] = v.unit
-        if v.causality == "parameter" and v.type != "String":
-            attrs.update(_bounds(v))
-        el = SubElement(mv, tag[v.type], attrs)
-        if v.type == "String":
-            SubElement(el, "Start", value=str(v.start))
-        for n in shape:
-            SubElement(el, "Dimension", start=str(n))
+        _variable_3(mv, vr, g)
     ms = SubElement(root, "ModelStructure")
     for vr, g in enumerate(groups, start=1):
         if g[0].causality == "output":
