@@ -54,7 +54,6 @@ __all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS"
 
 KINDS = ("ballbot", "so3")
 FORMS = ("derived", "printed")
-ONES = (1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Coordinate-free 3D ballbot plant (thesis chapter 4) with its sensors (section 6-1)."""
 
 from .model import BallbotModel, static_tilt_acceleration, wheel_matrix
-from .params import PARAMETER_SETS, BallbotParams, InitialState, SensorParams, omni_wheel_layout, parameter_set
+from .params import PARAMETER_SETS, BallbotParams, InitialState, SensorParams, omni_wheel_layout
 from .system import DEFAULT_H_INT, INPUTS, OUTPUTS, BallbotPlant
 
 __all__ = [
@@ -11,7 +11,6 @@ __all__ = [
     "SensorParams",
     "InitialState",
     "PARAMETER_SETS",
-    "parameter_set",
     "omni_wheel_layout",
     "wheel_matrix",
     "static_tilt_acceleration",

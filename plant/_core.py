@@ -116,7 +116,6 @@ def _load():
         "bb_solve3": (c_int, [P, P, P]),
         "bb_mass_blocks": (None, [P, P, P, P, P, P]),
         "bb_bias": (None, [P, P, P, P, P, P]),
-        "bb_gravity_body": (None, [P, P, P]),
         "bb_friction": (None, [P, P, P, P, P]),
         "bb_input_matrix": (None, [P, P, P]),
         "bb_static_acceleration": (None, [P, P, P]),

@@ -128,12 +128,6 @@ class BallbotModel:
         )
         return h
 
-    def gravity(self, R_b):
-        r"""Gravity vector :math:`\bar G = [0; m_b g\,\rho\times e_3]`, shape (6,)."""
-        G = np.zeros(6)
-        lib.bb_gravity_body(self.ref, as_c(np.asarray(R_b)[:, 2]).ctypes, G[3:].ctypes.data)
-        return G
-
     def friction(self, omega_s, omega_b):
         """Friction vector :math:`D = [D^{0,s}; D^{0,b}]`, shape (6,)."""
         D = np.empty(6)

@@ -20,7 +20,6 @@ __all__ = [
     "SensorParams",
     "InitialState",
     "PARAMETER_SETS",
-    "parameter_set",
     "omni_wheel_layout",
     "ZERO3",
 ]
@@ -240,11 +239,3 @@ PARAMETER_SETS = {
     "table5-1-alternative": BallbotParams(m_s=5.0, m_b=20.0, j_s=0.5, j_b=(3.0, 3.0, 1.0), l=1.0),
     "table7-1": BallbotParams(m_b=12.97, j_b=(1.400, 1.406, 0.1831)),
 }
-
-
-def parameter_set(name):
-    """Return the named :class:`BallbotParams` set, or raise ``ValueError`` listing the names."""
-    try:
-        return PARAMETER_SETS[name]
-    except KeyError:
-        raise ValueError(f"unknown parameter set '{name}'; known: {', '.join(PARAMETER_SETS)}") from None

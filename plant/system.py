@@ -80,7 +80,6 @@ class BallbotPlant:
         Receives one-time warnings (fallen body, torque saturation); default ``logging``.
     """
 
-    input_names = tuple(n for n, _, _ in INPUTS)
     output_names = tuple(n for n, _, _ in OUTPUTS) + ("fallen",)
 
     def __init__(
