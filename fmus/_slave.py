@@ -223,7 +223,10 @@ class Slave(Fmi2Slave):
 
     def _check_outputs(self, call):
         """``ValueError`` naming the first Real output that is not finite after ``call``: a value
-        that overflows inside the library is an error there, never an fmi2OK with inf or NaN."""
+        that overflows inside the library is an error there, never an fmi2OK with inf or NaN
+        (every step: one pass in C over the outputs, the loop only to name the culprit)."""
+        if all(map(math.isfinite, map(self._vals.__getitem__, self._real_outputs))):
+            return
         for vr in self._real_outputs:
             if not math.isfinite(self._vals[vr]):
                 raise ValueError(

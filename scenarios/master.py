@@ -191,6 +191,7 @@ class _Where:
 
     def __init__(self, t):
         self.phase, self.component, self.t = "instantiation", None, t
+        self.pre = None  # the continuous outputs at the start of the step in progress
 
 
 def _needed(sc):
@@ -324,7 +325,7 @@ def run(scenario, progress=False):
         status, message = _loop(sc, steppers, recorder, where, progress, wall0)
     except Exception as e:  # an FMU that cannot even be loaded (no binary ...) included
         status, message = "error", _failure(e, where, steppers)
-        if where.phase == "step" and getattr(where, "pre", None) is not None:
+        if where.phase == "step" and where.pre is not None:
             recorder.take(where.t, where.pre)  # the values at the failing step's start time
     finally:
         for st in steppers:

@@ -477,8 +477,9 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
         comp.inputs.update(_values(ctx, f"{key}.inputs.{iname}", iname, value, comp, "input"))
     if "period" in spec:
         comp.period_steps = _period_steps(ctx, f"{key}.period", spec["period"], step)
-    _design_period(ctx, key, comp, step)
-    _validate_library_parameters(ctx, key, spec, comp)
+    classes = parameter_classes(comp.fmu)  # none for an FMU from elsewhere
+    _design_period(ctx, key, comp, step, classes)
+    _validate_library_parameters(ctx, key, spec, comp, classes)
     return comp
 
 
@@ -652,7 +653,7 @@ def _check_shape(ctx, key, token, variables, value, fmu_name):
         raise ctx.error(key, f"'{token}' of FMU '{fmu_name}' has {size}; the value gives {len(given)} numbers", token)
 
 
-def _validate_library_parameters(ctx, key, spec, comp):
+def _validate_library_parameters(ctx, key, spec, comp, classes):
     """Check the component's parameter values with the library classes the FMU declares (its
     vendor annotation), the way the FMU checks them at initialisation
     (plant.params.parameters_from_values): every value the FMU would reject is an error here,
@@ -666,7 +667,7 @@ def _validate_library_parameters(ctx, key, spec, comp):
         for n, v in comp.variables.items()
         if v.causality == "parameter"
     }
-    for name in parameter_classes(comp.fmu):
+    for name in classes:
         module, _, cls_name = name.partition(":")
         if module.split(".")[0] not in ("plant", "controller", "observer"):
             continue
@@ -685,13 +686,13 @@ def _validate_library_parameters(ctx, key, spec, comp):
             raise ctx.error(where, f"{e} (FMU '{comp.fmu.stem}')", bad or "parameter_set") from None
 
 
-def _design_period(ctx, key, comp, step):
+def _design_period(ctx, key, comp, step, classes):
     """A project FMU's ``period`` parameter is the sampling period its discrete design is made
     for (the LQR's and the Kalman filter's ZOH models): it takes the component's period; a
     different value in the file is an error, not a run that fails at its first step. Given on the
     command line (``--set ctrl.period=0.001``), it sets the component's period as well."""
     var = comp.variables.get("period")
-    if var is None or var.causality != "parameter" or not parameter_classes(comp.fmu):
+    if var is None or var.causality != "parameter" or not classes:
         return
     given = comp.parameters.get("period")
     if given is not None and f"{key}.parameters.period" in ctx.cli:  # --set comp.period=T: sampled and designed at T

@@ -88,3 +88,10 @@ def expect_error(f, call, *args, says):
     assert err.value.status == 3, err.value
     text = " | ".join(m for _, m in f.log[n:])
     assert says in text, text
+
+
+def cli_args(fmus, out, *args):
+    """The command line ``python -m scenarios.cli --fmus FMUS --out OUT ARGS...`` (as a list)."""
+    import sys
+
+    return [sys.executable, "-m", "scenarios.cli", "--fmus", str(fmus), "--out", str(out), *args]

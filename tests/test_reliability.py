@@ -7,6 +7,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
+from conftest import cli_args
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
@@ -101,18 +102,7 @@ def test_eight_concurrent_runs_on_a_freshly_built_fmu_folder(fmu_dir, tmp_path):
         shutil.copy2(f, fresh / f.name)
     procs = [
         subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "scenarios.cli",
-                "--fmus",
-                str(fresh),
-                "--out",
-                str(tmp_path / f"out{k}"),
-                "run",
-                "fall-open-loop",
-                "push",
-            ],
+            cli_args(str(fresh), str(tmp_path / f"out{k}"), "run", "fall-open-loop", "push"),
             cwd=tmp_path,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -140,18 +130,7 @@ def _run_and_signal(tmp_path, fmu_dir, signum, out="r"):
     import time
 
     p = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "scenarios.cli",
-            "--fmus",
-            str(fmu_dir),
-            "--out",
-            str(tmp_path / out),
-            "run",
-            "position-drift",
-            "push",
-        ],
+        cli_args(str(fmu_dir), str(tmp_path / out), "run", "position-drift", "push"),
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -185,17 +164,7 @@ def test_an_unwritable_results_folder_is_refused_before_running(tmp_path, fmu_di
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "scenarios.cli",
-            "--fmus",
-            str(fmu_dir),
-            "--out",
-            str(blocker / "r"),
-            "run",
-            "fall-open-loop",
-        ],
+        cli_args(str(fmu_dir), str(blocker / "r"), "run", "fall-open-loop"),
         cwd=tmp_path,
         capture_output=True,
         text=True,
@@ -213,17 +182,7 @@ def test_an_fmu_without_its_binary_for_this_platform_is_refused_before_the_run(t
             if not item.filename.startswith("binaries/linux64/"):
                 dst.writestr(item, src.read(item.filename))
     r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "scenarios.cli",
-            "--fmus",
-            str(d),
-            "--out",
-            str(tmp_path / "r"),
-            "run",
-            "fall-open-loop",
-        ],
+        cli_args(str(d), str(tmp_path / "r"), "run", "fall-open-loop"),
         cwd=tmp_path,
         capture_output=True,
         text=True,

@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from conftest import cli_args
 
 from scenarios.scenario import ScenarioError
 from scenarios.sweep import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
@@ -152,23 +153,9 @@ LONG = TINY.replace("stop = 0.2", "stop = 8.0").replace("values = [12.93, -1.0]"
 
 def _sweep_cli(spec, fmu_dir, out, *extra):
     import subprocess
-    import sys
 
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "scenarios.cli",
-            "--fmus",
-            str(fmu_dir),
-            "--out",
-            str(out),
-            "sweep",
-            str(spec),
-            "--workers",
-            "2",
-            *extra,
-        ],
+        cli_args(str(fmu_dir), str(out), "sweep", str(spec), "--workers", "2", *extra),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
