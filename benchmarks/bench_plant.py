@@ -59,7 +59,7 @@ def bench_fmu(path, n, read_all, wrapped=False):
     set_real, do_step, get_real, c = fns.fmi2SetReal, fns.fmi2DoStep, fns.fmi2GetReal, s.component
     tau_vr = (ctypes.c_uint * 3)(*[f.vr(f"tau[{i}]") for i in (1, 2, 3)])
     tau_val = (ctypes.c_double * 3)()
-    names = [name for name, _, _ in OUTPUTS] if read_all else ["b3[3]"]
+    names = [name for name, _, _ in OUTPUTS.scalars()] if read_all else ["b3[3]"]
     out_vr = (ctypes.c_uint * len(names))(*[f.vr(name) for name in names])
     out_val = (ctypes.c_double * len(names))()
     s.doStep(0.0, H)
@@ -91,7 +91,7 @@ def main():
         fmu1, y1 = bench_fmu(path, n, read_all=False)
         fmu_all, y_all = bench_fmu(path, n, read_all=True)
         wrapped, _ = bench_fmu(path, n, read_all=False, wrapped=True)
-    b3z = [name for name, _, _ in OUTPUTS].index("b3[3]")
+    b3z = OUTPUTS.index("b3[3]")
     print(
         f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
         f"{platform.python_version()}, numpy {np.__version__}"

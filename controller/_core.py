@@ -8,9 +8,7 @@ from ctypes import c_double, c_int32, c_void_p
 
 from plant._core import lib
 
-__all__ = ["lib", "CGeometricParams", "GC_IN", "GC_OUT"]
-
-GC_IN, GC_OUT = 26, 19
+__all__ = ["lib", "CGeometricParams"]
 
 
 class CGeometricParams(ctypes.Structure):
@@ -39,10 +37,6 @@ class CGeometricParams(ctypes.Structure):
 
 P = c_void_p
 for _name, _args in {
-    "bb_so3_errors": [P, P, P, P],
-    "bb_so3_error_rate": [P, P, P, P],
-    "bb_s2_errors": [P, P, P, P],
-    "bb_s2_error_rate": [P, P, P, P, P],
     "bb_attitude_from_axis": [P, P, P],
     "bb_geometric_update": [P, P, P, P, P],
 }.items():

@@ -26,16 +26,19 @@ steps (5-73, 5-74) on the upper half sphere (5-75); optional heading :math:`b_{1
 from __future__ import annotations
 
 import ctypes
-import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from plant import BallbotModel, BallbotParams
-from plant.params import _check_finite, _f, _one_of, _positive
+from plant.params import check_finite, check_one_of, check_positive, param
+from plant.signals import Layout, Signal
+from plant.system import CONTROLLER_STATE, INPUTS
+from plant.warn import WarnsOnce
 
-from ._core import GC_IN, GC_OUT, CGeometricParams, lib
+from ._core import CGeometricParams, lib
+from .reference import REFERENCE
 
 __all__ = [
     "AttitudeGains",
@@ -45,6 +48,7 @@ __all__ = [
     "MANIFOLDS",
     "SWITCHINGS",
     "CONTROLLER_OUTPUTS",
+    "KERNEL_INPUTS",
 ]
 
 LAWS = ("computed-torque", "sliding-mode")
@@ -57,22 +61,24 @@ class AttitudeGains:
     """Attitude law and gains; defaults are section 5-5-1's (k_p = 20, K_d = 10 I, alpha = 3,
     k = 30, eta = 0.1, Delta = 0.05)."""
 
-    law: str = _f("sliding-mode", "-", "computed-torque or sliding-mode")
-    manifold: str = _f("S2", "-", "SO3 (attitude with heading) or S2 (body axis only)")
-    switching: str = _f("sat", "-", "sliding-mode switching: sgn or sat (boundary layer Delta)")
-    k_p: float = _f(20.0, "1/s2", "computed torque: attitude gain k_p (5-12, 5-19)")
-    K_d: tuple = _f((10.0, 10.0, 10.0), "1/s", "computed torque: rate gain K_d, diagonal")
-    alpha_S: float = _f(3.0, "1/s", "sliding surface gain alpha (5-32, 5-46); named apart from the wheel angle alpha")
-    k: float = _f(30.0, "1/s", "sliding mode: linear reaching gain k")
-    eta: float = _f(0.1, "rad/s2", "sliding mode: switching gain eta")
-    Delta: float = _f(0.05, "rad/s", "sliding mode: boundary layer width Delta of sat (5-58)")
-    tau_sat: float = _f(100.0, "N.m", "torque limit of the controller output (warned when hit)")
+    law: str = param("sliding-mode", "-", "computed-torque or sliding-mode")
+    manifold: str = param("S2", "-", "SO3 (attitude with heading) or S2 (body axis only)")
+    switching: str = param("sat", "-", "sliding-mode switching: sgn or sat (boundary layer Delta)")
+    k_p: float = param(20.0, "1/s2", "computed torque: attitude gain k_p (5-12, 5-19)")
+    K_d: tuple = param((10.0, 10.0, 10.0), "1/s", "computed torque: rate gain K_d, diagonal")
+    alpha_S: float = param(
+        3.0, "1/s", "sliding surface gain alpha (5-32, 5-46); named apart from the wheel angle alpha"
+    )
+    k: float = param(30.0, "1/s", "sliding mode: linear reaching gain k")
+    eta: float = param(0.1, "rad/s2", "sliding mode: switching gain eta")
+    Delta: float = param(0.05, "rad/s", "sliding mode: boundary layer width Delta of sat (5-58)")
+    tau_sat: float = param(100.0, "N.m", "torque limit of the controller output (warned when hit)")
 
     def validate(self):
         for name, allowed in (("law", LAWS), ("manifold", MANIFOLDS), ("switching", SWITCHINGS)):
-            _one_of(self, name, allowed)
-        _check_finite(self)
-        _positive(self, "k_p", "K_d", "alpha_S", "k", "eta", "Delta", "tau_sat")
+            check_one_of(self, name, allowed)
+        check_finite(self)
+        check_positive(self, "k_p", "K_d", "alpha_S", "k", "eta", "Delta", "tau_sat")
         return self
 
 
@@ -80,19 +86,19 @@ class AttitudeGains:
 class PlannerParams:
     """Shape-space position planner (section 5-4); defaults are section 5-5-4's C_p = 4, C_d = 2."""
 
-    position_control: bool = _f(
+    position_control: bool = param(
         False, "-", "false: hold R_d = I (b_d = e3); true: plan b_d from the position reference"
     )
-    C_p: float = _f(4.0, "1/s2", "position gain C_p (5-63)")
-    C_d: float = _f(2.0, "1/s", "velocity gain C_d (5-63)")
-    C_i: float = _f(0.0, "1/s3", "integral gain on the position error (beyond the thesis, section 8-1); 0 = off")
-    max_tilt: float = _f(math.pi / 4, "rad", "maximum tilt of b_d, sets omega_s_dot_max (5-76)")
-    n_iter: int = _f(10, "1", "maximum Taylor-inversion iterations of (5-74); stops earlier at a step below 1e-12")
-    heading: tuple = _f((1.0, 0.0, 0.0), "1", "desired heading b1_d for SO(3) tracking (inertial)")
+    C_p: float = param(4.0, "1/s2", "position gain C_p (5-63)")
+    C_d: float = param(2.0, "1/s", "velocity gain C_d (5-63)")
+    C_i: float = param(0.0, "1/s3", "integral gain on the position error (beyond the thesis, section 8-1); 0 = off")
+    max_tilt: float = param(math.pi / 4, "rad", "maximum tilt of b_d, sets omega_s_dot_max (5-76)")
+    n_iter: int = param(10, "1", "maximum Taylor-inversion iterations of (5-74); stops earlier at a step below 1e-12")
+    heading: tuple = param((1.0, 0.0, 0.0), "1", "desired heading b1_d for SO(3) tracking (inertial)")
 
     def validate(self):
-        _check_finite(self)
-        _positive(self, "C_p", "C_d")
+        check_finite(self)
+        check_positive(self, "C_p", "C_d")
         if self.C_i < 0:
             raise ValueError(f"parameter 'C_i' must be >= 0, got {self.C_i!r}")
         if not 0 < self.max_tilt < math.pi / 2:
@@ -105,22 +111,28 @@ class PlannerParams:
         return self
 
 
-#: real outputs of the controller, in the order of GeometricController.y: (name, unit, doc)
-CONTROLLER_OUTPUTS = (
-    [(f"tau[{i}]", "N.m", f"motor torque {i}") for i in (1, 2, 3)]
-    + [(f"b_d[{i}]", "1", f"desired body axis b_d, component {i}") for i in (1, 2, 3)]
-    + [(f"e_att[{i}]", "1", f"attitude error e_R (SO3) or e_b3 (S2), component {i}") for i in (1, 2, 3)]
-    + [(f"e_omega[{i}]", "rad/s", f"rate error omega_b - omega_d (inertial), component {i}") for i in (1, 2, 3)]
-    + [(f"S[{i}]", "rad/s", f"sliding variable S (0 for computed torque), component {i}") for i in (1, 2, 3)]
-    + [
-        ("V1", "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
-        ("V2", "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)"),
-    ]
-    + [(f"omega_s_dot_d[{i}]", "rad/s2", f"planned sphere acceleration (5-77), component {i}") for i in (1, 2)]
+#: the C kernel's inputs of one sample (``BB_GC_IN`` of geometric_control.h), in its order
+KERNEL_INPUTS = Layout(
+    *CONTROLLER_STATE.select("R_b", "omega_s", "omega_b", "p", "v").signals,
+    *REFERENCE.signals,
+    Signal("dt", (), "s", "time since the last sample"),
 )
+#: real outputs of the controller, in the order of GeometricController.y (``BB_GC_OUT``)
+CONTROLLER_OUTPUTS = Layout(
+    INPUTS.signal("tau"),  # the plant's input
+    Signal("b_d", (3,), "1", "desired body axis b_d"),
+    Signal("e_att", (3,), "1", "attitude error e_R (SO3) or e_b3 (S2)"),
+    Signal("e_omega", (3,), "rad/s", "rate error omega_b - omega_d (inertial)"),
+    Signal("S", (3,), "rad/s", "sliding variable S (0 for computed torque)"),
+    Signal("V1", (), "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
+    Signal("V2", (), "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)"),
+    Signal("omega_s_dot_d", (2,), "rad/s2", "planned sphere acceleration (5-77)"),
+)
+_TAU, _B_D = CONTROLLER_OUTPUTS.slice("tau"), CONTROLLER_OUTPUTS.slice("b_d")
+_KERNEL_SIGNALS = tuple((n, KERNEL_INPUTS.slice(n)) for n in KERNEL_INPUTS.names if n != "dt")
 
 
-class GeometricController:
+class GeometricController(WarnsOnce):
     """Geometric attitude controller with the optional shape-space position planner.
 
     A sampled system: :meth:`update` takes the state and the reference at one sample and
@@ -139,8 +151,6 @@ class GeometricController:
         Receives one-time warnings (domain of Lemma 1, torque saturation).
     """
 
-    output_names = tuple(n for n, _, _ in CONTROLLER_OUTPUTS)
-
     def __init__(
         self, gains=AttitudeGains(), planner=PlannerParams(), model=BallbotParams(), use_friction=False, warn=None
     ):
@@ -148,13 +158,13 @@ class GeometricController:
         self.planner = planner.validate()
         self.model = BallbotModel(model)
         self.use_friction = bool(use_friction)
-        self._warn = warn or logging.getLogger("ballbot.controller").warning
+        self.init_warnings(warn, "ballbot.controller")
         tilt = self.planner.max_tilt
         #: the maximum sphere acceleration of (5-76), |f(b3_max)| with b3_max at max_tilt
         self.omega_s_dot_max = float(
             np.linalg.norm(self.model.static_acceleration(np.array([math.sin(tilt), 0.0, math.cos(tilt)])))
         )
-        self._in = np.zeros(GC_IN)
+        self._in = np.zeros(KERNEL_INPUTS.size)
         self.reset()
 
     def _c_params(self):
@@ -182,17 +192,17 @@ class GeometricController:
         )
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("_c", "_args")}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_c", "_args", "_R_b")}
 
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._bind()
 
-    def reset(self):
+    def reset(self) -> None:
         """Clear the integral state, the flags and the one-time warnings."""
         self.integral = np.zeros(2)
-        self.y = np.zeros(GC_OUT)  # before the first sample: no torque,
-        self.y[5] = 1.0  # b_d = e3
+        self.y = np.zeros(CONTROLLER_OUTPUTS.size)  # before the first sample: no torque,
+        self.y[_B_D] = (0.0, 0.0, 1.0)  # b_d = e3
         self.saturated = False
         self.out_of_domain = False
         self.warned = set()
@@ -201,6 +211,7 @@ class GeometricController:
     def _bind(self):
         """The C parameter struct and the addresses of the arrays the kernel reads and writes."""
         self._c = self._c_params()
+        self._R_b = KERNEL_INPUTS.split(self._in)["R_b"]  # (3, 3) view of the attitude input
         self._args = (
             self.model.ref,
             ctypes.addressof(self._c),
@@ -208,11 +219,6 @@ class GeometricController:
             self.integral.ctypes.data,
             self.y.ctypes.data,
         )
-
-    def _warn_once(self, key, msg):
-        if key not in self.warned:
-            self.warned.add(key)
-            self._warn(msg)
 
     def desired_attitude(self, b3d):
         """R_d = [b1', b2', b3_d] from the heading b1_d (section 5-4, errata)."""
@@ -243,55 +249,46 @@ class GeometricController:
         zero, and any torque beyond ``tau_sat`` is clipped, each with a flag and a warning. Inside the
         domain a non-finite result from finite inputs is a ``ValueError`` naming the input out of range.
         """
-        x = self._in
-        x[0:9] = np.ravel(R_b)
-        x[9:12], x[12:15] = omega_s, omega_b
-        x[15:17], x[17:19], x[19:21], x[21:23], x[23:25] = p, v, p_ref, v_ref, a_ref
-        x[25] = dt
+        x = KERNEL_INPUTS.pack(
+            self._in, R_b=R_b, omega_s=omega_s, omega_b=omega_b, p=p, v=v, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, dt=dt
+        )
         finite = lib.bb_geometric_update(*self._args)
-        tau = self.y[0:3]
+        tau = self.y[_TAU]
+        b3z = float(self._R_b[2, 2])
         if finite < 0:
-            if not np.all(np.isfinite(x[0:9])):
-                raise ValueError(f"input 'R_b' of the controller is not finite: {x[0:9].tolist()}")
+            R = self._R_b.ravel()
+            if not np.all(np.isfinite(R)):
+                raise ValueError(f"input 'R_b' of the controller is not finite: {R.tolist()}")
             # not an attitude (e.g. the zeros a host feeds before its first exchange): no torque, flagged
-            self._warn_once(
+            self.warn_once(
                 "rotation",
                 f"input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): "
-                f"{np.round(x[0:9], 6).tolist()}; torque 0 and out_of_domain raised",
+                f"{np.round(R, 6).tolist()}; torque 0 and out_of_domain raised",
             )
             self.y[:] = 0.0
-            self.y[5] = 1.0
+            self.y[_B_D] = (0.0, 0.0, 1.0)
             self.out_of_domain, self.saturated = True, False
-            return self.y[0:3].copy()
+            return self.y[_TAU].copy()
         if not finite:
             # cheap on the fast path: only a non-finite result looks at the inputs
-            inputs = (
-                ("R_b", slice(0, 9)),
-                ("omega_s", slice(9, 12)),
-                ("omega_b", slice(12, 15)),
-                ("p", slice(15, 17)),
-                ("v", slice(17, 19)),
-                ("p_ref", slice(19, 21)),
-                ("v_ref", slice(21, 23)),
-                ("a_ref", slice(23, 25)),
-            )
+            inputs = _KERNEL_SIGNALS
             for name, sl in inputs:
                 if not np.all(np.isfinite(x[sl])):
                     raise ValueError(f"input '{name}' of the controller is not finite: {x[sl].tolist()}")
-            if float(x[8]) > 0.0:  # inside Lemma 1's domain, finite inputs: they were out of range
+            if b3z > 0.0:  # inside Lemma 1's domain, finite inputs: they were out of range
                 name, sl = max(inputs, key=lambda item: float(np.max(np.abs(x[item[1]]))))
                 raise ValueError(
                     f"the attitude law overflowed: input '{name}' = {x[sl].tolist()} is beyond the range of the model"
                 )
-        self.out_of_domain = float(x[8]) <= 0.0
+        self.out_of_domain = b3z <= 0.0
         if self.out_of_domain:
-            self._warn_once(
+            self.warn_once(
                 "domain",
-                f"b3z = {x[8]:.3f} <= 0: outside the domain of Lemma 1; the torque "
+                f"b3z = {b3z:.3f} <= 0: outside the domain of Lemma 1; the torque "
                 "is kept finite and within tau_sat, and the flag out_of_domain is raised",
             )
         if not finite:  # outside the domain: g2 singular
-            self._warn_once(
+            self.warn_once(
                 "nonfinite",
                 "the attitude law gave a non-finite result outside the domain of Lemma 1 "
                 "(g2 singular); the torque and the non-finite diagnostics are set to 0",
@@ -302,7 +299,7 @@ class GeometricController:
         t0, t1, t2 = tau.tolist()
         self.saturated = max(abs(t0), abs(t1), abs(t2)) > lim
         if self.saturated:
-            self._warn_once(
+            self.warn_once(
                 "tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)"
             )
             np.clip(tau, -lim, lim, out=tau)

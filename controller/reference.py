@@ -15,11 +15,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from plant.params import _check_finite, _f, _one_of, dataclass_from_values
+from plant.params import check_finite, check_one_of, dataclass_from_values, param
+from plant.signals import Layout, Signal
 
-__all__ = ["Reference", "KINDS", "MAX_VERTICES"]
+__all__ = ["Reference", "REFERENCE", "KINDS", "MAX_VERTICES"]
 
 KINDS = ("setpoint", "circle", "segments")
+#: the position reference a controller reads (the outputs of :meth:`Reference.value`, inertial x-y)
+REFERENCE = Layout(
+    Signal("p_ref", (2,), "m", "reference position"),
+    Signal("v_ref", (2,), "m/s", "reference velocity"),
+    Signal("a_ref", (2,), "m/s2", "reference acceleration"),
+)
 MAX_VERTICES = 8
 
 
@@ -27,13 +34,13 @@ MAX_VERTICES = 8
 class Reference:
     """Parameters of a position reference (see module docstring)."""
 
-    kind: str = _f("setpoint", "-", "setpoint, circle or segments")
-    p_d: tuple = _f((0.0, 0.0), "m", "set point (x, y)")
-    center: tuple = _f((0.0, 0.0), "m", "centre of the circle")
-    radius: float = _f(2.0, "m", "radius a of the circle (5-78)")
-    rate: float = _f(2 * math.pi / 5, "rad/s", "angular frequency c of the circle (5-78)")
-    vertices: tuple = _f(((0.0, 0.0), (3.0, 1.5), (0.0, 3.0)), "m", "vertices of the segments")
-    t_delta: float = _f(3.0, "s", "time between two vertices")
+    kind: str = param("setpoint", "-", "setpoint, circle or segments")
+    p_d: tuple = param((0.0, 0.0), "m", "set point (x, y)")
+    center: tuple = param((0.0, 0.0), "m", "centre of the circle")
+    radius: float = param(2.0, "m", "radius a of the circle (5-78)")
+    rate: float = param(2 * math.pi / 5, "rad/s", "angular frequency c of the circle (5-78)")
+    vertices: tuple = param(((0.0, 0.0), (3.0, 1.5), (0.0, 3.0)), "m", "vertices of the segments")
+    t_delta: float = param(3.0, "s", "time between two vertices")
 
     @classmethod
     def from_parameters(cls, values):
@@ -49,8 +56,8 @@ class Reference:
         return replace(dataclass_from_values(cls, values), vertices=vertices)
 
     def validate(self):
-        _one_of(self, "kind", KINDS)
-        _check_finite(self)
+        check_one_of(self, "kind", KINDS)
+        check_finite(self)
         if self.kind == "circle" and not self.radius > 0:
             raise ValueError(f"parameter 'radius' must be > 0, got {self.radius!r}")
         if self.kind == "segments":

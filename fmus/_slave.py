@@ -388,14 +388,20 @@ class Slave(Fmi2Slave):
         vrs = [self.real(f"{name}[{i + 1}]", causality, unit, f"{doc} ({i + 1})", start[i]) for i in range(n)]
         return vrs[0]
 
-    def signals(self, table, causality, prefix=""):
-        """Declare Real variables from a ``(name, unit, doc)`` table; returns the first reference.
-        Rotation-matrix signals start at the identity (a zero matrix is no attitude)."""
+    def signals(self, layout, causality, prefix=""):
+        """Declare the Real variables of a :class:`plant.signals.Layout`, in its order; returns
+        the first value reference. Rotation-matrix signals start at the identity (a zero matrix is
+        no attitude)."""
 
         def start(n):
             return 1.0 if n.startswith("R_") and n[4:-1].split(",")[0] == n[4:-1].split(",")[-1] else 0.0
 
-        return [self.real(prefix + n, causality, u, d, start(n)) for n, u, d in table][0]
+        return [self.real(prefix + n, causality, u, d, start(n)) for n, u, d in layout.scalars()][0]
+
+    def inputs(self, first_vr, layout):
+        """The inputs declared by :meth:`signals` from ``first_vr``, split by the layout into named
+        arrays, or ``ValueError`` naming a non-finite one."""
+        return layout.split(self.finite_inputs(first_vr, layout.size))
 
     def dataclass_parameters(self, instance, exclude=()):
         """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``).

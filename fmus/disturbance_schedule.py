@@ -4,6 +4,9 @@ from pythonfmu import Fmi2Causality
 
 from fmus._slave import Slave
 from plant.disturbance import DisturbanceSchedule as Schedule
+from plant.system import INPUTS
+
+OUTPUT = INPUTS.select("tau_dist")
 
 
 class DisturbanceSchedule(Slave):
@@ -15,7 +18,7 @@ class DisturbanceSchedule(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.dataclass_parameters(Schedule())
-        self._out = self.vector("tau_dist", 3, Fmi2Causality.output, "N.m", "disturbance torque on the body, inertial")
+        self._out = self.signals(OUTPUT, Fmi2Causality.output)
 
     def initialize(self):
         self.component = self.dataclass_value(Schedule)

@@ -5,19 +5,14 @@ from pythonfmu import Fmi2Causality
 
 from controller.geometric import CONTROLLER_OUTPUTS, AttitudeGains, PlannerParams
 from controller.geometric import GeometricController as Law
+from controller.reference import REFERENCE
 from fmus._slave import Slave
 from plant import BallbotParams
-from plant.system import STATE_SIGNALS
+from plant.system import CONTROLLER_STATE
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 #: plant parameters that are not part of the controller's model
 NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
-INPUT_STATE = [s for s in STATE_SIGNALS if not s[0].startswith("b3")]
-REFERENCE = (
-    [(f"p_ref[{i}]", "m", f"reference position {i}") for i in (1, 2)]
-    + [(f"v_ref[{i}]", "m/s", f"reference velocity {i}") for i in (1, 2)]
-    + [(f"a_ref[{i}]", "m/s2", f"reference acceleration {i}") for i in (1, 2)]
-)
 
 
 class GeometricController(Slave):
@@ -38,7 +33,7 @@ class GeometricController(Slave):
             "rad/s2",
             "maximum sphere acceleration |f(b3_max)| at max_tilt (5-76)",
         )
-        self._x = self.signals(INPUT_STATE, IN)
+        self._x = self.signals(CONTROLLER_STATE, IN)
         self._r = self.signals(REFERENCE, IN)
         self._y = self.signals(CONTROLLER_OUTPUTS, OUT)
         self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
@@ -56,10 +51,9 @@ class GeometricController(Slave):
         self.set_outputs(self._y, self.component.y.tolist())
 
     def step(self, current_time, step_size):
-        v, x, r = self._vals, self._x, self._r  # the law checks its inputs (ValueError)
-        x, r = v[x : x + 19], v[r : r + 6]
-        self.component.update(
-            [x[0:3], x[3:6], x[6:9]], x[9:12], x[12:15], x[15:17], x[17:19], r[0:2], r[2:4], r[4:6], step_size
-        )
+        v = self._vals  # the law checks its inputs (ValueError)
+        x = CONTROLLER_STATE.split(v[self._x : self._x + CONTROLLER_STATE.size])
+        r = REFERENCE.split(v[self._r : self._r + REFERENCE.size])
+        self.component.update(**x, **r, dt=step_size)
         self.set_outputs(self._y, self.component.y.tolist())
         self._vals[self._sat], self._vals[self._dom] = self.component.saturated, self.component.out_of_domain

@@ -6,13 +6,12 @@ from fmus._slave import Slave
 from observer.geometric import OBSERVER_DIAGNOSTICS, ObserverGains
 from observer.geometric import GeometricObserver as Observer
 from plant import BallbotParams
-from plant.system import DEFAULT_H_INT, OUTPUTS, STATE_SIGNALS
+from plant.system import DEFAULT_H_INT, INPUTS, STATE_SIGNALS, sensor_layout
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
-SENSORS = [o for o in OUTPUTS if o[0].split("[")[0] in ("gyro", "acc", "mag", "enc")]
-TORQUES = [(f"tau[{i}]", "N.m", f"applied motor torque {i} (held since the last sample)") for i in (1, 2, 3)] + [
-    (f"tau_dist[{i}]", "N.m", f"known torque on the body, inertial, component {i}") for i in (1, 2, 3)
-]
+SENSORS = sensor_layout()
+#: the torques applied since the last sample (the plant's inputs)
+TORQUES = INPUTS
 NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 
 
@@ -45,8 +44,7 @@ class GeometricObserver(Slave):
         self._publish()
 
     def step(self, current_time, step_size):
-        y, u = self.finite_inputs(self._s, 12), self.finite_inputs(self._u, 6)
-        self.component.update(y[0:3], y[3:6], y[6:9], y[9:12], u[0:3], u[3:6], step_size)
+        self.component.update(**self.inputs(self._s, SENSORS), **self.inputs(self._u, TORQUES), h=step_size)
         self._publish()
 
     def _publish(self):

@@ -2,15 +2,17 @@
 
 from pythonfmu import Fmi2Causality
 
-from controller.linear import KalmanNoise, LinearDesign, LqrWeights
 from fmus._slave import Slave
+from observer.kalman import KalmanDesign, KalmanNoise
 from observer.kalman import KalmanObserver as Filter
 from plant import BallbotParams
-from plant.system import OUTPUTS, STATE_SIGNALS
+from plant.system import INPUTS, STATE_SIGNALS, sensor_layout
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
-SENSORS = [o for o in OUTPUTS if o[0].split("[")[0] in ("gyro", "acc", "mag", "enc")]
+SENSORS = sensor_layout()
+#: the motor torques applied since the last sample (the plant's input)
+TORQUES = INPUTS.select("tau")
 
 
 class KalmanObserver(Slave):
@@ -30,23 +32,19 @@ class KalmanObserver(Slave):
             "bias_from_first_sample", PAR, "subtract the first gyroscope sample as its bias (the robot's calibration)"
         )
         self._s = self.signals(SENSORS, IN)
-        self._u = self.vector("tau", 3, IN, "N.m", "applied motor torque (held since the last sample)")
+        self._u = self.signals(TORQUES, IN)
         self._x = self.signals(STATE_SIGNALS, OUT)
         self._fb = self.boolean("attitude_fallback", OUT, "acc/mag unusable this sample: last good attitude kept")
 
     def initialize(self):
-        design = LinearDesign(
-            self.dataclass_value(BallbotParams),
-            float(self.value("period")),
-            LqrWeights(),
-            self.dataclass_value(KalmanNoise),
+        design = KalmanDesign(
+            self.dataclass_value(BallbotParams), float(self.value("period")), self.dataclass_value(KalmanNoise)
         )
         acc_cal, mag_cal = ([float(self.value(f"{n}[{i}]")) for i in (1, 2, 3)] for n in ("acc_cal", "mag_cal"))
         self.component = Filter(design, acc_cal, mag_cal, bool(self.value("bias_from_first_sample")), warn=self.warning)
         self.set_outputs(self._x, self.component.state_outputs().tolist())
 
     def step(self, current_time, step_size):
-        y, u = self.finite_inputs(self._s, 12), self.finite_inputs(self._u, 3)
-        self.component.update(y[0:3], y[3:6], y[6:9], y[9:12], u, step_size)
+        self.component.update(**self.inputs(self._s, SENSORS), **self.inputs(self._u, TORQUES), h=step_size)
         self.set_outputs(self._x, self.component.state_outputs().tolist())
         self._vals[self._fb] = self.component.fallback

@@ -16,10 +16,9 @@ class PerfectObserver(Slave):
         super().__init__(**kwargs)
         self._in = self.signals(STATE_SIGNALS, Fmi2Causality.input, prefix="true.")
         self._out = self.signals(STATE_SIGNALS, Fmi2Causality.output)
-        self._n = len(STATE_SIGNALS)
 
     def initialize(self):
         self.step(0.0, 0.0)
 
     def step(self, current_time, step_size):
-        self.set_outputs(self._out, self.finite_inputs(self._in, self._n))
+        self.set_outputs(self._out, self.finite_inputs(self._in, STATE_SIGNALS.size))

@@ -2,7 +2,7 @@
 
 from pythonfmu import Fmi2Causality
 
-from controller.reference import MAX_VERTICES, Reference
+from controller.reference import MAX_VERTICES, REFERENCE, Reference
 from fmus._slave import Slave
 
 OUT, PAR = Fmi2Causality.output, Fmi2Causality.parameter
@@ -23,9 +23,7 @@ class ReferenceGenerator(Slave):
             xy = default.vertices[i] if i < len(default.vertices) else (0.0, 0.0)
             for j in range(2):
                 self.real(f"vertices[{i + 1},{j + 1}]", PAR, "m", f"vertex {i + 1}, {'xy'[j]}", xy[j])
-        self._out = self.vector("p_ref", 2, OUT, "m", "desired ball position")
-        self.vector("v_ref", 2, OUT, "m/s", "desired ball velocity")
-        self.vector("a_ref", 2, OUT, "m/s2", "desired ball acceleration")
+        self._out = self.signals(REFERENCE, OUT)
 
     def initialize(self):
         self.component = self.dataclass_value(Reference)
@@ -37,4 +35,4 @@ class ReferenceGenerator(Slave):
 
     def _publish(self, t):
         p, v, a = self.component.value(t)
-        self.set_outputs(self._out, [*p, *v, *a])
+        self.set_outputs(self._out, REFERENCE.pack(p_ref=p, v_ref=v, a_ref=a).tolist())

@@ -34,7 +34,6 @@ Position and ball velocity are dead-reckoned from :math:`\hat\omega_s` (not obse
 from __future__ import annotations
 
 import ctypes
-import logging
 import math
 from dataclasses import dataclass, replace
 
@@ -42,10 +41,12 @@ import numpy as np
 
 from plant import BallbotModel, BallbotParams
 from plant import _core as dyn
-from plant._core import as_c
-from plant.params import _check_finite, _f, _one_of, _positive
+from plant._core import as_c, state_layout
+from plant.params import check_finite, check_one_of, check_positive, param
+from plant.signals import Layout, Signal
 from plant.so3 import rot_from_theta
-from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
+from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS, STATE_SIGNALS
+from plant.warn import WarnsOnce
 
 from ._core import CObserverParams, lib
 from .attitude import measured_attitude, triad
@@ -61,46 +62,43 @@ class ObserverGains:
     """Observer structure and gains; defaults are section 6-3-1's (L1 = 10, alpha = 20, L2 = I,
     L3 = 10 I, L4 = 20 I); the calibration readings default to the plant's default field."""
 
-    kind: str = _f("ballbot", "-", "ballbot (section 6-3) or so3 (the 3D pendulum observer of 6-2)")
-    form: str = _f("derived", "-", "derived (consistent frames) or printed (the equations as printed)")
-    alpha_obs: float = _f(20.0, "1/s2", "attitude gain alpha of (6-19)/(6-35)")
-    L1: tuple = _f((10.0, 10.0, 10.0), "1/s", "body-rate gain L1, diagonal")
-    L2: tuple = _f((1.0, 1.0, 1.0), "s", "attitude gain L2, diagonal")
-    L3: tuple = _f((10.0, 10.0, 10.0), "1/s", "sphere-rate gain L3, diagonal")
-    L4: tuple = _f((20.0, 20.0, 20.0), "1/s", "encoder gain L4, diagonal")
-    acc_cal: tuple = _f((0.0, 0.0, 1.0), "1", "accelerometer reading at R_b = I (calibration, 6-16)")
-    mag_cal: tuple = _f((0.39, 0.0, -0.92), "1", "magnetometer reading at R_b = I (calibration, 6-16)")
-    theta_hat0: tuple = _f((0.0, 0.0, 0.0), "rad", "initial estimate R_hat(0) = Rz Ry Rx (default I)")
-    init_from_measurement: bool = _f(
+    kind: str = param("ballbot", "-", "ballbot (section 6-3) or so3 (the 3D pendulum observer of 6-2)")
+    form: str = param("derived", "-", "derived (consistent frames) or printed (the equations as printed)")
+    alpha_obs: float = param(20.0, "1/s2", "attitude gain alpha of (6-19)/(6-35)")
+    L1: tuple = param((10.0, 10.0, 10.0), "1/s", "body-rate gain L1, diagonal")
+    L2: tuple = param((1.0, 1.0, 1.0), "s", "attitude gain L2, diagonal")
+    L3: tuple = param((10.0, 10.0, 10.0), "1/s", "sphere-rate gain L3, diagonal")
+    L4: tuple = param((20.0, 20.0, 20.0), "1/s", "encoder gain L4, diagonal")
+    acc_cal: tuple = param((0.0, 0.0, 1.0), "1", "accelerometer reading at R_b = I (calibration, 6-16)")
+    mag_cal: tuple = param((0.39, 0.0, -0.92), "1", "magnetometer reading at R_b = I (calibration, 6-16)")
+    theta_hat0: tuple = param((0.0, 0.0, 0.0), "rad", "initial estimate R_hat(0) = Rz Ry Rx (default I)")
+    init_from_measurement: bool = param(
         False, "-", "start from the first sample: R_hat = R_y, omega_hat_b = omega_y, phi_hat = phi_y"
     )
 
     def validate(self):
-        _one_of(self, "kind", KINDS)
-        _one_of(self, "form", FORMS)
-        _check_finite(self)
-        _positive(self, "alpha_obs", "L1", "L2", "L3", "L4")
+        check_one_of(self, "kind", KINDS)
+        check_one_of(self, "form", FORMS)
+        check_finite(self)
+        check_positive(self, "alpha_obs", "L1", "L2", "L3", "L4")
         if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:
             raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
         return self
 
 
-#: diagnostics after the standard state outputs: (name, unit, doc)
-OBSERVER_DIAGNOSTICS = (
-    [(f"e_R[{i}]", "1", f"attitude error e_R of R_y^T R_hat, component {i}") for i in (1, 2, 3)]
-    + [
-        (f"e_omega_b[{i}]", "rad/s", f"body-rate error omega_hat - omega_y (inertial), component {i}")
-        for i in (1, 2, 3)
-    ]
-    + [(f"e_phi[{i}]", "rad", f"encoder error phi_hat - phi_y, wheel {i}") for i in (1, 2, 3)]
-    + [
-        ("V", "1/s2", "measurable Lyapunov value alpha phi(R_e) + |e_omega_b|^2/2 [+ |e_phi|^2/2] (6-19, 6-34)"),
-        ("att_angle", "rad", "rotation angle between R_hat and the measured R_y"),
-    ]
+#: diagnostics after the standard state outputs (the C kernel's ``diag`` array)
+OBSERVER_DIAGNOSTICS = Layout(
+    Signal("e_R", (3,), "1", "attitude error e_R of R_y^T R_hat"),
+    Signal("e_omega_b", (3,), "rad/s", "body-rate error omega_hat - omega_y (inertial)"),
+    Signal("e_phi", (3,), "rad", "encoder error phi_hat - phi_y, per wheel"),
+    Signal("V", (), "1/s2", "measurable Lyapunov value alpha phi(R_e) + |e_omega_b|^2/2 [+ |e_phi|^2/2] (6-19, 6-34)"),
+    Signal("att_angle", (), "rad", "rotation angle between R_hat and the measured R_y"),
 )
+#: the observer's state: the plant's state array for three wheels
+STATE = state_layout(3)
 
 
-class GeometricObserver:
+class GeometricObserver(WarnsOnce):
     """Sampled geometric observer; :meth:`update` takes one sample of the sensors.
 
     Parameters
@@ -125,9 +123,8 @@ class GeometricObserver:
             model = replace(model, D_c1=z, D_v1=z, D_c2=z, D_v2=z)
         self.model = BallbotModel(replace(model, ripple_amplitude=0.0, tau_max=0.0), fixed_ball=gains.kind == "so3")
         self.h_int = float(h_int)
-        self._warn = warn or logging.getLogger("ballbot.observer").warning
-        p = self.model.params
-        self.C = (p.r_s / p.r_w) * self.model.W.T  # encoder map, errata to (6-9)
+        self.init_warnings(warn, "ballbot.observer")
+        self.C = self.model.encoder_map  # errata to (6-9)
         self.C_inv = np.linalg.inv(self.C)
         self.M0 = triad(np.asarray(gains.acc_cal, float), np.asarray(gains.mag_cal, float))[0]
         g = self.gains
@@ -144,39 +141,32 @@ class GeometricObserver:
         )
         self.reset()
 
-    def reset(self):
-        x = np.zeros(dyn.X_PHI + 3)
-        x[dyn.X_RS : dyn.X_RS + 9] = np.eye(3).ravel()
-        x[dyn.X_RB : dyn.X_RB + 9] = rot_from_theta(np.asarray(self.gains.theta_hat0, float)).ravel()
-        self.x = x
+    def reset(self) -> None:
+        """Back to the initial estimate (R_hat from ``theta_hat0``, zero rates and angles)."""
+        self.x = STATE.pack(R_s=np.eye(3), R_b=rot_from_theta(np.asarray(self.gains.theta_hat0, float)))
         self.R_y = np.eye(3)
         self.started = False
         self.started_correcting = False
         self.fallback = False
         self.warned = set()
-        self.diag = np.zeros(len(OBSERVER_DIAGNOSTICS))
+        self.diag = np.zeros(OBSERVER_DIAGNOSTICS.size)
 
     @property
-    def R_hat(self):
-        return self.x[dyn.X_RB : dyn.X_RB + 9].reshape(3, 3)
+    def R_hat(self) -> np.ndarray:
+        """The attitude estimate, a (3, 3) view of the state."""
+        return STATE.split(self.x)["R_b"]
 
-    def state_outputs(self):
-        """The standard state signals of the estimate: R_b, omega_b, omega_s, p, v, b3."""
-        x, rs = self.x, self.model.params.r_s
-        ws = x[dyn.X_WS : dyn.X_WS + 3]
-        return np.concatenate(
-            (
-                x[dyn.X_RB : dyn.X_RB + 9],
-                x[dyn.X_WB : dyn.X_WB + 3],
-                ws,
-                x[dyn.X_P : dyn.X_P + 2],
-                [rs * ws[1], -rs * ws[0]],
-                x[[dyn.X_RB + 2, dyn.X_RB + 5, dyn.X_RB + 8]],
-            )
+    def state_outputs(self) -> np.ndarray:
+        """The standard state signals (:data:`plant.system.STATE_SIGNALS`) of the estimate."""
+        x = STATE.split(self.x)
+        R, ws = x["R_b"], x["omega_s"]
+        return STATE_SIGNALS.pack(
+            R_b=R, omega_b=x["omega_b"], omega_s=ws, p=x["p"], v=self.model.ball_velocity(ws), b3=R[:, 2]
         )
 
-    def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3):
-        """One sample: predict over the last period with the held ``tau``, then correct."""
+    def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3) -> None:
+        """One sample: predict over the last period with the held ``tau`` (N m, per wheel) and
+        ``tau_dist`` (N m, inertial), then correct with the readings (standard sensor signals)."""
         tau = np.asarray(tau, dtype=float)
         tau_dist = np.asarray(tau_dist, dtype=float)
         if self.started:  # prediction
@@ -200,16 +190,14 @@ class GeometricObserver:
         if ok:
             self.R_y = R_y
             if first and self.gains.init_from_measurement:
-                x = self.x
-                x[dyn.X_RB : dyn.X_RB + 9] = R_y.ravel()
-                x[dyn.X_WB : dyn.X_WB + 3] = R_y @ np.asarray(gyro, float)
+                STATE.pack(self.x, R_b=R_y, omega_b=R_y @ np.asarray(gyro, float))
                 if self.gains.kind == "ballbot":
-                    x[dyn.X_PHI : dyn.X_PHI + 3] = enc
-        elif "fallback" not in self.warned:
-            self.warned.add("fallback")
-            self._warn(
+                    STATE.pack(self.x, phi=enc)
+        else:
+            self.warn_once(
+                "fallback",
                 "accelerometer and magnetometer readings are zero or parallel: keeping the last "
-                "good attitude (flag attitude_fallback)"
+                "good attitude (flag attitude_fallback)",
             )
         self._correct(np.asarray(gyro, float), np.asarray(enc, float), h)
 

@@ -16,18 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .signals import Layout, Signal
+
 __all__ = [
     "lib",
     "CModel",
     "CSensors",
     "CRng",
     "MAX_WHEELS",
-    "X_RS",
-    "X_RB",
-    "X_P",
-    "X_WS",
-    "X_WB",
-    "X_PHI",
+    "state_layout",
     "ST_TAU_NONFINITE",
     "ST_DIST_NONFINITE",
     "ST_STATE_NONFINITE",
@@ -40,9 +37,20 @@ __all__ = [
 ]
 
 MAX_WHEELS = 8
-X_RS, X_RB, X_P, X_WS, X_WB, X_PHI = 0, 9, 18, 20, 23, 26
 ST_TAU_NONFINITE, ST_DIST_NONFINITE, ST_STATE_NONFINITE, ST_SATURATED, ST_TOO_MANY_SUBSTEPS = 1, 2, 4, 8, 16
 _D3 = c_double * 3
+
+
+def state_layout(n_wheels: int = 3) -> Layout:
+    """The C core's state array ``x`` (``BB_X_*`` of ``ballbot.h``), for ``n_wheels`` wheels."""
+    return Layout(
+        Signal("R_s", (3, 3), "1", "sphere attitude (sphere to inertial)"),
+        Signal("R_b", (3, 3), "1", "body attitude (body to inertial)"),
+        Signal("p", (2,), "m", "ball-centre position, inertial frame"),
+        Signal("omega_s", (3,), "rad/s", "sphere angular velocity, inertial frame"),
+        Signal("omega_b", (3,), "rad/s", "body angular velocity, inertial frame"),
+        Signal("phi", (n_wheels,), "rad", "wheel angle relative to the body"),
+    )
 
 
 class CModel(ctypes.Structure):
@@ -114,10 +122,15 @@ def _load():
         "bb_dexpinv_so3": (None, [P, P, P]),
         "bb_rot_from_theta": (None, [P, P]),
         "bb_solve3": (c_int, [P, P, P]),
+        "bb_so3_errors": (None, [P, P, P, P]),
+        "bb_so3_error_rate": (None, [P, P, P, P]),
+        "bb_s2_errors": (None, [P, P, P, P]),
+        "bb_s2_error_rate": (None, [P, P, P, P, P]),
         "bb_mass_blocks": (None, [P, P, P, P, P, P]),
         "bb_bias": (None, [P, P, P, P, P, P]),
         "bb_friction": (None, [P, P, P, P, P]),
         "bb_input_matrix": (None, [P, P, P]),
+        "bb_ball_velocity": (None, [P, P, P]),
         "bb_static_acceleration": (None, [P, P, P]),
         "bb_invert_static_relation": (None, [P, P, c_int, P]),
         "bb_accelerations": (None, [P, P, P, P, P, P, P, P, P]),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import ZERO3, _check_finite, _f, _length, _one_of
+from .params import ZERO3, check_finite, check_length, check_one_of, param
 
 __all__ = ["DisturbanceSchedule", "SHAPES"]
 
@@ -19,15 +19,15 @@ class DisturbanceSchedule:
               \text{pulse: } t_0 \le t < t_0 + \Delta t \\ 0 & \text{otherwise} \end{cases}
     """
 
-    shape: str = _f("none", "-", "none, step or pulse")
-    start: float = _f(1.0, "s", "time the torque starts")
-    duration: float = _f(0.2, "s", "length of a pulse")
-    amplitude: tuple = _f(ZERO3, "N.m", "torque on the body, inertial frame")
+    shape: str = param("none", "-", "none, step or pulse")
+    start: float = param(1.0, "s", "time the torque starts")
+    duration: float = param(0.2, "s", "length of a pulse")
+    amplitude: tuple = param(ZERO3, "N.m", "torque on the body, inertial frame")
 
     def validate(self):
-        _one_of(self, "shape", SHAPES)
-        _check_finite(self)
-        _length(self, "amplitude", 3)
+        check_one_of(self, "shape", SHAPES)
+        check_finite(self)
+        check_length(self, "amplitude", 3)
         if self.shape == "pulse" and not self.duration > 0:
             raise ValueError(f"parameter 'duration' must be > 0 for a pulse, got {self.duration!r}")
         return self

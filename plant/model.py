@@ -95,8 +95,27 @@ class BallbotModel:
         self.lemma1_c = p.l * p.m_b * p.r_s / (p.j_s + (p.m_b + p.m_s) * p.r_s**2)
 
     @property
-    def n_wheels(self):
+    def n_wheels(self) -> int:
+        """Number of wheels n (columns of the wheel map W)."""
         return self.W.shape[1]
+
+    @property
+    def encoder_map(self) -> np.ndarray:
+        r"""(n, 3) map :math:`C = (r_s/r_w) W^T` of the wheel angle rates,
+        :math:`\dot\varphi = C R_b^T(\omega_s - \omega_b)` (errata to (6-9))."""
+        return (self.params.r_s / self.params.r_w) * self.W.T
+
+    def ball_velocity(self, omega_s) -> np.ndarray:
+        r"""Ball-centre velocity :math:`v_k = \tilde r\,\omega_s` (4-32, errata), shape (2,), for
+        the sphere's inertial angular velocity ``omega_s`` (3,) (the C core's)."""
+        v = np.empty(2)
+        lib.bb_ball_velocity(self.ref, as_c(omega_s).ctypes, v.ctypes.data)
+        return v
+
+    @property
+    def ball_velocity_map(self) -> np.ndarray:
+        """(2, 3) matrix of :meth:`ball_velocity` (it is linear in omega_s)."""
+        return np.column_stack([self.ball_velocity(e) for e in np.eye(3)])
 
     def __getstate__(self):
         return {"params": self.params, "W": self.W, "fixed_ball": self.fixed_ball, "lemma1_c": self.lemma1_c}
@@ -220,7 +239,7 @@ class BallbotModel:
     # --- state and integration -------------------------------------------------------------
     def initial_state(self, theta0, omega_b0, omega_s0, p0):
         """State array ``[R_s, R_b, p, omega_s, omega_b, phi]`` with R_s = I, R_b = Rz Ry Rx (theta0)."""
-        x = np.empty(_core.X_PHI + self.n_wheels)
+        x = np.empty(_core.state_layout(self.n_wheels).size)
         lib.bb_initial_state(
             self.ref, as_c(theta0).ctypes, as_c(omega_b0).ctypes, as_c(omega_s0).ctypes, as_c(p0).ctypes, x.ctypes.data
         )

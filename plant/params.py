@@ -22,12 +22,22 @@ __all__ = [
     "PARAMETER_SETS",
     "omni_wheel_layout",
     "ZERO3",
+    "param",
+    "check_finite",
+    "check_one_of",
+    "check_positive",
+    "check_length",
+    "check_squares_representable",
+    "dataclass_from_values",
+    "parameters_from_values",
 ]
 
 ZERO3 = (0.0, 0.0, 0.0)
 
 
-def _f(default, unit, doc):
+def param(default, unit, doc):
+    """A parameter-dataclass field with its default, unit and meaning: the one place units are
+    written (the FMU adapters, validation and docs read them from ``field.metadata``)."""
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
@@ -80,7 +90,8 @@ def parameters_from_values(cls, values):
     return (build(values) if build else dataclass_from_values(cls, values)).validate()
 
 
-def _check_finite(obj):
+def check_finite(obj) -> None:
+    """``ValueError`` naming the first numeric field of ``obj`` that is not finite."""
     for f in fields(obj):
         v = getattr(obj, f.name)
         if v is None or isinstance(v, str):
@@ -90,21 +101,37 @@ def _check_finite(obj):
             raise ValueError(f"parameter '{f.name}' must be finite, got {v!r}")
 
 
-def _one_of(obj, name, allowed):
+def check_one_of(obj, name, allowed) -> None:
+    """``ValueError`` unless field ``name`` of ``obj`` is one of ``allowed``."""
     if getattr(obj, name) not in allowed:
         raise ValueError(f"parameter '{name}' must be one of {', '.join(allowed)}, got {getattr(obj, name)!r}")
 
 
-def _positive(obj, *names):
+def check_positive(obj, *names) -> None:
+    """``ValueError`` naming the first of the fields ``names`` (scalar or vector) not > 0."""
     for n in names:
         v = np.asarray(getattr(obj, n), dtype=float)
         if np.any(v <= 0):
             raise ValueError(f"parameter '{n}' must be > 0, got {getattr(obj, n)!r}")
 
 
-def _length(obj, name, n):
+def check_length(obj, name, n) -> None:
+    """``ValueError`` unless field ``name`` of ``obj`` has ``n`` elements."""
     if np.shape(getattr(obj, name)) != (n,):
         raise ValueError(f"parameter '{name}' must have {n} elements, got {getattr(obj, name)!r}")
+
+
+def check_squares_representable(obj, names, what) -> None:
+    """``ValueError`` naming the first field whose square (a weight or a variance) is zero or
+    overflows in floating point, which a Riccati solver would turn into a division by zero;
+    ``what`` describes the square, with ``{}`` for the field's name."""
+    for n in names:
+        v = float(getattr(obj, n))
+        if not 1e-150 < v < 1e150:
+            raise ValueError(
+                f"parameter '{n}' = {v!r}: the {what.format(n)} is not a representable positive "
+                "number (keep it within 1e-150..1e150)"
+            )
 
 
 @dataclass(frozen=True)
@@ -115,23 +142,23 @@ class BallbotParams:
     the errata), with r_s, r_w and g from Table 7-1, no friction and ideal actuators.
     """
 
-    m_s: float = _f(3.07, "kg", "mass of the sphere")
-    m_b: float = _f(12.93, "kg", "mass of the body")
-    j_s: float = _f(0.0255, "kg.m2", "moment of inertia of the (homogeneous) sphere")
-    j_b: tuple = _f((1.400, 1.406, 0.183), "kg.m2", "principal inertia of the body about its CoM (body frame)")
-    l: float = _f(0.4, "m", "height of the body CoM above the ball centre, p_b^r = [0, 0, l]")
-    r_s: float = _f(0.115, "m", "radius of the sphere")
-    r_w: float = _f(0.050, "m", "radius of the omni-wheels")
-    g: float = _f(9.81, "m/s2", "gravitational acceleration")
-    alpha: float = _f(math.pi / 4, "rad", "zenith angle of the wheel contact points")
-    D_c1: tuple = _f(ZERO3, "N.m", "Coulomb friction sphere-body, diagonal (4-52)")
-    D_v1: tuple = _f(ZERO3, "N.m.s/rad", "viscous friction sphere-body, diagonal (4-52)")
-    D_c2: tuple = _f(ZERO3, "N.m", "Coulomb friction sphere-floor, diagonal (4-53)")
-    D_v2: tuple = _f(ZERO3, "N.m.s/rad", "viscous friction sphere-floor, diagonal (4-53)")
-    coulomb_width: float = _f(0.01, "rad/s", "width of the saturation that replaces sgn in Coulomb friction")
-    tau_max: float = _f(0.0, "N.m", "motor torque limit per wheel; 0 disables the limit")
-    ripple_amplitude: float = _f(0.0, "N.m", "amplitude of the double-row omni-wheel torque ripple; 0 = off")
-    ripple_switches: float = _f(10.0, "1", "contact-row switches per wheel revolution (2 x rollers per row)")
+    m_s: float = param(3.07, "kg", "mass of the sphere")
+    m_b: float = param(12.93, "kg", "mass of the body")
+    j_s: float = param(0.0255, "kg.m2", "moment of inertia of the (homogeneous) sphere")
+    j_b: tuple = param((1.400, 1.406, 0.183), "kg.m2", "principal inertia of the body about its CoM (body frame)")
+    l: float = param(0.4, "m", "height of the body CoM above the ball centre, p_b^r = [0, 0, l]")
+    r_s: float = param(0.115, "m", "radius of the sphere")
+    r_w: float = param(0.050, "m", "radius of the omni-wheels")
+    g: float = param(9.81, "m/s2", "gravitational acceleration")
+    alpha: float = param(math.pi / 4, "rad", "zenith angle of the wheel contact points")
+    D_c1: tuple = param(ZERO3, "N.m", "Coulomb friction sphere-body, diagonal (4-52)")
+    D_v1: tuple = param(ZERO3, "N.m.s/rad", "viscous friction sphere-body, diagonal (4-52)")
+    D_c2: tuple = param(ZERO3, "N.m", "Coulomb friction sphere-floor, diagonal (4-53)")
+    D_v2: tuple = param(ZERO3, "N.m.s/rad", "viscous friction sphere-floor, diagonal (4-53)")
+    coulomb_width: float = param(0.01, "rad/s", "width of the saturation that replaces sgn in Coulomb friction")
+    tau_max: float = param(0.0, "N.m", "motor torque limit per wheel; 0 disables the limit")
+    ripple_amplitude: float = param(0.0, "N.m", "amplitude of the double-row omni-wheel torque ripple; 0 = off")
+    ripple_switches: float = param(10.0, "1", "contact-row switches per wheel revolution (2 x rollers per row)")
 
     def validate(self):
         """Raise ``ValueError`` naming the first non-physical parameter; return ``self``.
@@ -140,9 +167,9 @@ class BallbotParams:
         lengths, the inertia triangle inequality, non-negative friction, ...) by the C core,
         which the native FMUs share.
         """
-        _check_finite(self)
+        check_finite(self)
         for n in ("j_b", "D_c1", "D_v1", "D_c2", "D_v2"):
-            _length(self, n, 3)
+            check_length(self, n, 3)
         _core.model_struct(self)
         omni_wheel_layout(self.alpha)
         return self
@@ -164,26 +191,26 @@ class SensorParams:
     to off. The accelerometer and magnetometer readings are normalised after bias and noise.
     """
 
-    gyro_noise: float = _f(0.0, "rad/s", "gyroscope noise standard deviation, per axis")
-    acc_noise: float = _f(0.0, "1", "accelerometer noise std (normalised units), per axis")
-    mag_noise: float = _f(0.0, "1", "magnetometer noise std (normalised units), per axis")
-    enc_noise: float = _f(0.0, "rad", "encoder noise standard deviation, per wheel")
-    gyro_bias: tuple = _f(ZERO3, "rad/s", "constant gyroscope bias (body frame)")
-    acc_bias: tuple = _f(ZERO3, "1", "constant accelerometer bias (normalised units, body frame)")
-    mag_bias: tuple = _f(ZERO3, "1", "constant magnetometer bias (normalised units, body frame)")
-    enc_bias: tuple = _f(ZERO3, "rad", "constant encoder offset per wheel")
-    enc_quantum: float = _f(0.0, "rad", "encoder resolution (quantisation step); 0 = continuous")
-    mag_field: tuple = _f(
+    gyro_noise: float = param(0.0, "rad/s", "gyroscope noise standard deviation, per axis")
+    acc_noise: float = param(0.0, "1", "accelerometer noise std (normalised units), per axis")
+    mag_noise: float = param(0.0, "1", "magnetometer noise std (normalised units), per axis")
+    enc_noise: float = param(0.0, "rad", "encoder noise standard deviation, per wheel")
+    gyro_bias: tuple = param(ZERO3, "rad/s", "constant gyroscope bias (body frame)")
+    acc_bias: tuple = param(ZERO3, "1", "constant accelerometer bias (normalised units, body frame)")
+    mag_bias: tuple = param(ZERO3, "1", "constant magnetometer bias (normalised units, body frame)")
+    enc_bias: tuple = param(ZERO3, "rad", "constant encoder offset per wheel")
+    enc_quantum: float = param(0.0, "rad", "encoder resolution (quantisation step); 0 = continuous")
+    mag_field: tuple = param(
         (0.39, 0.0, -0.92), "1", "direction of the magnetic field m (inertial), normalised internally"
     )
-    seed: int = _f(0, "1", "seed of the sensor-noise generator")
+    seed: int = param(0, "1", "seed of the sensor-noise generator")
 
     def validate(self):
         """Raise ``ValueError`` naming the first invalid sensor parameter; return ``self``
         (shapes and the seed here, the value rules in the C core)."""
-        _check_finite(self)
+        check_finite(self)
         for n in ("gyro_bias", "acc_bias", "mag_bias", "enc_bias", "mag_field"):
-            _length(self, n, 3)
+            check_length(self, n, 3)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**63:
             raise ValueError(f"parameter 'seed' must be an integer in [0, 2**63), got {self.seed!r}")
         msg = ctypes.create_string_buffer(160)
@@ -219,16 +246,16 @@ class SensorParams:
 class InitialState:
     """Initial state: R_b(0) = Rz(theta3) Ry(theta2) Rx(theta1), R_s(0) = I, encoders at zero."""
 
-    theta0: tuple = _f(ZERO3, "rad", "initial attitude angles, used only to build R_b(0)")
-    omega_b0: tuple = _f(ZERO3, "rad/s", "initial body angular velocity (inertial)")
-    omega_s0: tuple = _f(ZERO3, "rad/s", "initial sphere angular velocity (inertial)")
-    p0: tuple = _f((0.0, 0.0), "m", "initial ball-centre position (x, y)")
+    theta0: tuple = param(ZERO3, "rad", "initial attitude angles, used only to build R_b(0)")
+    omega_b0: tuple = param(ZERO3, "rad/s", "initial body angular velocity (inertial)")
+    omega_s0: tuple = param(ZERO3, "rad/s", "initial sphere angular velocity (inertial)")
+    p0: tuple = param((0.0, 0.0), "m", "initial ball-centre position (x, y)")
 
     def validate(self):
-        _check_finite(self)
+        check_finite(self)
         for n in ("theta0", "omega_b0", "omega_s0"):
-            _length(self, n, 3)
-        _length(self, "p0", 2)
+            check_length(self, n, 3)
+        check_length(self, "p0", 2)
         return self
 
 

@@ -1,11 +1,31 @@
-"""SO(3) math used by every component.
+r"""Geometry on SO(3) and S^2 used by every component: the floor the controllers, observers and
+metrics build on.
 
-The exponential map, the inverse of its derivative and the initial attitude are the C core's
-(``plant/csrc/ballbot_model.c``, the plant integrator's own); the rest is small numpy.
+The exponential map, the inverse of its derivative, the initial attitude and the error functions
+are the C core's (``plant/csrc/ballbot_model.c``, the plant integrator's own); the rest is small
+numpy.
+
+Errors on SO(3), with :math:`R_e = R_d^T R` (3-34):
+
+.. math::
+    \phi(R_e) = \tfrac12\operatorname{tr}(I - R_e), \quad
+    e_R = \tfrac12 (R_d^T R - R^T R_d)^\vee, \quad
+    e_\omega = \omega - \omega_d, \quad
+    \dot e_R = \tfrac12\big(\operatorname{tr}(R_e) I - R_e^T\big) R^T e_\omega
+
+and on S^2, with :math:`b_3 = R e_3`:
+
+.. math::
+    \phi(b_3, b_d) = 1 - b_d^T b_3, \quad e_{b_3} = b_d \times b_3, \quad
+    \dot e_{b_3} = \tilde b_3 \tilde b_d\,\omega_d - \tilde b_d \tilde b_3\,\omega
+
+((5-5) and the last line of the derivation in 5-3-3, as corrected in the errata; all angular
+velocities inertial).
 Conventions: ``hat(a) @ b == np.cross(a, b)`` (thesis (3-1), (3-2)); rotation matrices map the
 moving frame into the inertial frame.
 """
 
+import ctypes
 import math
 
 import numpy as np
@@ -23,6 +43,11 @@ __all__ = [
     "rot_from_theta",
     "rotation_angle",
     "orthogonality_error",
+    "euler_from_rotation",
+    "so3_errors",
+    "so3_error_rate",
+    "s2_errors",
+    "s2_error_rate",
 ]
 
 
@@ -120,3 +145,56 @@ def orthogonality_error(R):
     r"""Frobenius norm of :math:`R^T R - I` (zero for an exact rotation)."""
     R = np.asarray(R, dtype=float)
     return float(np.linalg.norm(R.T @ R - np.eye(3)))
+
+
+def euler_from_rotation(R):
+    r"""Angles of :math:`R = R_z(\theta_3)R_y(\theta_2)R_x(\theta_1)` with atan2 (errata to 7-2-3),
+    the inverse of :func:`rot_from_theta` for :math:`|\theta_2| < \pi/2`.
+
+    .. math:: \theta_1 = \operatorname{atan2}(R_{32}, R_{33}), \quad
+              \theta_2 = \operatorname{atan2}(-R_{31}, \sqrt{R_{32}^2 + R_{33}^2}), \quad
+              \theta_3 = \operatorname{atan2}(R_{21}, R_{11})
+
+    Parameters
+    ----------
+    R : (3, 3) array_like
+        Rotation matrix.
+
+    Returns
+    -------
+    (3,) ndarray
+        :math:`(\theta_1, \theta_2, \theta_3)` in rad.
+    """
+    return np.array(
+        [math.atan2(R[2][1], R[2][2]), math.atan2(-R[2][0], math.hypot(R[2][1], R[2][2])), math.atan2(R[1][0], R[0][0])]
+    )
+
+
+def so3_errors(R, Rd):
+    """Return ``(phi, e_R)`` of (3-35), (3-36) for (3, 3) rotations ``R`` and ``Rd`` (C kernel)."""
+    phi, e_R = ctypes.c_double(), np.empty(3)
+    lib.bb_so3_errors(as_c(R).ctypes, as_c(Rd).ctypes, ctypes.byref(phi), e_R.ctypes)
+    return phi.value, e_R
+
+
+def so3_error_rate(R, Rd, e_w):
+    r"""Time derivative of e_R for the inertial rate error ``e_w`` (errata to 5-3-3):
+    :math:`\dot e_R = \tfrac12(\operatorname{tr}(R_e) I - R_e^T) R^T e_\omega`, shape (3,)."""
+    out = np.empty(3)
+    lib.bb_so3_error_rate(as_c(R).ctypes, as_c(Rd).ctypes, as_c(e_w).ctypes, out.ctypes)
+    return out
+
+
+def s2_errors(b3, bd):
+    """Return ``(phi, e_b3)`` of (5-2) and (5-5) (errata: e_b3 = b_d x b3) for unit (3,) axes."""
+    phi, e = ctypes.c_double(), np.empty(3)
+    lib.bb_s2_errors(as_c(b3).ctypes, as_c(bd).ctypes, ctypes.byref(phi), e.ctypes)
+    return phi.value, e
+
+
+def s2_error_rate(b3, bd, w, wd):
+    """Time derivative of e_b3, shape (3,), for body rate ``w`` and desired rate ``wd`` (both
+    inertial)."""
+    out = np.empty(3)
+    lib.bb_s2_error_rate(as_c(b3).ctypes, as_c(bd).ctypes, as_c(w).ctypes, as_c(wd).ctypes, out.ctypes)
+    return out

@@ -7,7 +7,6 @@ below are the project's standard signal names (README, "Signals").
 from __future__ import annotations
 
 import ctypes
-import logging
 import math
 
 import numpy as np
@@ -16,8 +15,20 @@ from . import _core
 from ._core import lib
 from .model import BallbotModel
 from .params import BallbotParams, InitialState, SensorParams
+from .signals import Layout, Signal
+from .warn import WarnsOnce
 
-__all__ = ["BallbotPlant", "INPUTS", "OUTPUTS", "STATE_SIGNALS", "DEFAULT_H_INT"]
+__all__ = [
+    "BallbotPlant",
+    "INPUTS",
+    "OUTPUTS",
+    "STATE_SIGNALS",
+    "CONTROLLER_STATE",
+    "DEFAULT_H_INT",
+    "plant_inputs",
+    "plant_outputs",
+    "sensor_layout",
+]
 
 #: default internal integration step (s); see docs/benchmarks.md for accuracy and speed
 DEFAULT_H_INT = 1e-3
@@ -25,40 +36,44 @@ DEFAULT_H_INT = 1e-3
 MAX_SUBSTEPS = 100_000
 
 
-def _vec(name, n, unit, doc):
-    return [(f"{name}[{i + 1}]", unit, f"{doc}, component {i + 1}") for i in range(n)]
+def plant_inputs(n_wheels: int = 3) -> Layout:
+    """Real inputs of the plant (the C core's ``tau``, then ``tau_dist``)."""
+    return Layout(
+        Signal("tau", (n_wheels,), "N.m", "motor torque of wheel"),
+        Signal("tau_dist", (3,), "N.m", "disturbance torque on the body, inertial frame"),
+    )
 
 
-def _mat(name, doc):
-    return [(f"{name}[{i + 1},{j + 1}]", "1", f"{doc}, row {i + 1} column {j + 1}") for i in range(3) for j in range(3)]
+def plant_outputs(n_wheels: int = 3) -> Layout:
+    """Real outputs of the plant in the order of :attr:`BallbotPlant.y` (the C core's
+    ``bb_fill_outputs``); ``fallen`` is separate (Boolean)."""
+    state = _core.state_layout(n_wheels).select("R_b", "R_s", "omega_b", "omega_s", "p")
+    return Layout(
+        *state.signals,
+        Signal("v", (2,), "m/s", "ball-centre velocity, inertial frame"),
+        Signal("b3", (3,), "1", "body z axis, third column of R_b"),
+        Signal("gyro", (3,), "rad/s", "gyroscope, body frame"),
+        Signal("acc", (3,), "1", "normalised accelerometer, body frame"),
+        Signal("mag", (3,), "1", "normalised magnetometer, body frame"),
+        Signal("enc", (n_wheels,), "rad", "wheel encoder angle relative to the body"),
+        Signal("energy", (), "J", "total energy (kinetic + m_b g l b3z)"),
+    )
 
 
-#: inputs: (name, unit, description)
-INPUTS = _vec("tau", 3, "N.m", "motor torque of wheel") + _vec(
-    "tau_dist", 3, "N.m", "disturbance torque on the body, inertial frame"
-)
-
-#: real-valued outputs in the order of :attr:`BallbotPlant.y`; ``fallen`` is separate (Boolean)
-OUTPUTS = (
-    _mat("R_b", "body attitude (body to inertial)")
-    + _mat("R_s", "sphere attitude (sphere to inertial)")
-    + _vec("omega_b", 3, "rad/s", "body angular velocity, inertial frame")
-    + _vec("omega_s", 3, "rad/s", "sphere angular velocity, inertial frame")
-    + _vec("p", 2, "m", "ball-centre position, inertial frame")
-    + _vec("v", 2, "m/s", "ball-centre velocity, inertial frame")
-    + _vec("b3", 3, "1", "body z axis, third column of R_b")
-    + _vec("gyro", 3, "rad/s", "gyroscope, body frame")
-    + _vec("acc", 3, "1", "normalised accelerometer, body frame")
-    + _vec("mag", 3, "1", "normalised magnetometer, body frame")
-    + _vec("enc", 3, "rad", "wheel encoder angle relative to the body")
-    + [("energy", "J", "total energy (kinetic + m_b g l b3z)")]
-)
-OUTPUT_INDEX = {name: i for i, (name, _, _) in enumerate(OUTPUTS)}
+#: the three-wheel robot's inputs and outputs (the BallbotPlant FMU's)
+INPUTS, OUTPUTS = plant_inputs(), plant_outputs()
 #: the standard state signals that observers estimate and controllers read
-STATE_SIGNALS = [o for o in OUTPUTS if o[0].split("[")[0] in ("R_b", "omega_b", "omega_s", "p", "v", "b3")]
+STATE_SIGNALS = OUTPUTS.select("R_b", "omega_b", "omega_s", "p", "v", "b3")
+#: what a controller reads of the state (b3 is the last column of R_b)
+CONTROLLER_STATE = STATE_SIGNALS.select("R_b", "omega_b", "omega_s", "p", "v")
 
 
-class BallbotPlant:
+def sensor_layout(n_wheels: int = 3) -> Layout:
+    """The sensor readings an observer reads: gyro, acc, mag and one encoder per wheel."""
+    return plant_outputs(n_wheels).select("gyro", "acc", "mag", "enc")
+
+
+class BallbotPlant(WarnsOnce):
     r"""The coordinate-free 3D ballbot (chapter 4) with its sensors (section 6-1).
 
     State: :math:`R_s, R_b \in SO(3)`, ball position :math:`p`, :math:`\omega_s, \omega_b`
@@ -80,8 +95,6 @@ class BallbotPlant:
         Receives one-time warnings (fallen body, torque saturation); default ``logging``.
     """
 
-    output_names = tuple(n for n, _, _ in OUTPUTS) + ("fallen",)
-
     def __init__(
         self,
         params=BallbotParams(),
@@ -99,7 +112,7 @@ class BallbotPlant:
         self.sensors = sensors.validate()
         self.initial = initial.validate()
         self.h_int = float(h_int)
-        self._warn = warn or logging.getLogger("ballbot.plant").warning
+        self.init_warnings(warn, "ballbot.plant")
         n = self.model.n_wheels
         self._c_sensors = _core.CSensors()
         s = self.sensors
@@ -112,7 +125,9 @@ class BallbotPlant:
             float(s.enc_quantum),
             np.asarray(s.mag_field, float).ctypes,
         )
-        self.y = np.zeros(41 + n)
+        #: layouts of the state array ``x`` and the output array ``y`` for this wheel count
+        self.state_layout, self.output_layout = _core.state_layout(n), plant_outputs(n)
+        self.y = np.zeros(self.output_layout.size)
         self.reset()
 
     # --- state ---------------------------------------------------------------------------
@@ -151,34 +166,49 @@ class BallbotPlant:
         self._c_sensors = _core.CSensors.from_buffer_copy(state["_c_sensors"])
         self._bind()
 
-    @property
-    def R_b(self):
-        return self.x[_core.X_RB : _core.X_RB + 9].reshape(3, 3)
+    def state(self) -> dict[str, np.ndarray]:
+        """Views of the state array by name: ``R_s``, ``R_b`` (3, 3), ``p``, ``omega_s``,
+        ``omega_b``, ``phi`` (one angle per wheel)."""
+        return self.state_layout.split(self.x)
 
     @property
-    def R_s(self):
-        return self.x[_core.X_RS : _core.X_RS + 9].reshape(3, 3)
+    def R_b(self) -> np.ndarray:
+        """Body attitude (body to inertial), a (3, 3) view of the state."""
+        return self.state()["R_b"]
 
     @property
-    def omega_s(self):
-        return self.x[_core.X_WS : _core.X_WS + 3]
+    def R_s(self) -> np.ndarray:
+        """Sphere attitude (sphere to inertial), a (3, 3) view of the state."""
+        return self.state()["R_s"]
 
     @property
-    def omega_b(self):
-        return self.x[_core.X_WB : _core.X_WB + 3]
+    def omega_s(self) -> np.ndarray:
+        """Sphere angular velocity (rad/s, inertial), a view of the state."""
+        return self.state()["omega_s"]
 
     @property
-    def phi(self):
-        return self.x[_core.X_PHI :]
+    def omega_b(self) -> np.ndarray:
+        """Body angular velocity (rad/s, inertial), a view of the state."""
+        return self.state()["omega_b"]
 
     @property
-    def fallen(self):
+    def phi(self) -> np.ndarray:
+        """Wheel angles relative to the body (rad), a view of the state."""
+        return self.state()["phi"]
+
+    @property
+    def b3z(self) -> float:
+        """Vertical component of the body axis, :math:`e_3^T R_b e_3`."""
+        return float(self.R_b[2, 2])
+
+    @property
+    def fallen(self) -> bool:
         """True while the body is below horizontal (:math:`b_{3,z} < 0`)."""
-        return bool(self.x[_core.X_RB + 8] < 0.0)
+        return self.b3z < 0.0
 
-    def output(self, name):
-        """Value of one output by its standard name."""
-        return self.fallen if name == "fallen" else float(self.y[OUTPUT_INDEX[name]])
+    def output(self, name: str) -> float | bool:
+        """Value of one output by its standard scalar name (``"b3[3]"``, ``"fallen"``)."""
+        return self.fallen if name == "fallen" else float(self.y[self.output_layout.index(name)])
 
     # --- simulation ------------------------------------------------------------------------
     def advance(self, h, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0)):
@@ -217,22 +247,15 @@ class BallbotPlant:
                 f"{self.t + h:.6g}] s; reduce h_int or check the inputs"
             )
         if status & _core.ST_SATURATED:
-            self._warn_once(
+            self.warn_once(
                 "tau_max",
                 f"motor torque {tau.tolist()} N.m saturated at tau_max = "
                 f"{self.model.params.tau_max} N.m (t = {self.t:.6g} s; warned once)",
             )
         self.t += h
         self._update_outputs()
-        if self.x[_core.X_RB + 8] < 0.0:
-            self._warn_once(
-                "fallen", f"the body is below horizontal (b3z = {self.x[_core.X_RB + 8]:.3f}) at t = {self.t:.6g} s"
-            )
-
-    def _warn_once(self, key, msg):
-        if key not in self.warned:
-            self.warned.add(key)
-            self._warn(msg)
+        if self.fallen:
+            self.warn_once("fallen", f"the body is below horizontal (b3z = {self.b3z:.3f}) at t = {self.t:.6g} s")
 
     def _update_outputs(self):
         model, x, _, _, sensors, rng, y = self._p

@@ -262,8 +262,7 @@ def _scenario(path, fmu_dir):
 
 def run_one(task):
     """One run (in any process): ``(scenario path, fmu dir, overrides, stop)`` -> row dict."""
-    from controller.linear import euler_from_rotation
-    from plant.so3 import exp_so3
+    from plant.so3 import euler_from_rotation, exp_so3
 
     from .master import run
     from .results import evaluate

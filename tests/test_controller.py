@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from conftest import random_rotation
 
-from controller.errors import s2_error_rate, s2_errors, sat, sgn, so3_error_rate, so3_errors
 from controller.geometric import AttitudeGains, GeometricController, PlannerParams
+from controller.switching import sat, sgn
 from plant import PARAMETER_SETS, BallbotModel, static_tilt_acceleration
-from plant.so3 import exp_so3, hat
+from plant.so3 import exp_so3, hat, s2_error_rate, s2_errors, so3_error_rate, so3_errors
 
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
 

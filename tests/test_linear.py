@@ -8,18 +8,11 @@ import scipy.signal
 from conftest import ref_params
 from reference_models import planar_upright_eigenvalues
 
-from controller.linear import (
-    LinearDesign,
-    LqrWeights,
-    dare_residual,
-    dlqr,
-    euler_from_rotation,
-    kalman_gain,
-    linear_models,
-    zoh,
-)
+from controller.linear import LqrController, LqrDesign, LqrWeights, dlqr
+from observer.kalman import KalmanDesign, KalmanObserver, dare_residual, kalman_gain
 from plant import PARAMETER_SETS, BallbotModel
-from plant.so3 import rot_from_theta, vee
+from plant.linear import OBSERVER_LINEAR_STATE, linear_models, zoh
+from plant.so3 import euler_from_rotation, rot_from_theta, vee
 from scenarios.fmu import FMICallException, FmuInstance
 
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
@@ -91,12 +84,12 @@ def test_zoh_matches_scipy_cont2discrete():
 
 
 def test_discrete_designs_are_stable_and_solve_their_riccati_equations():
-    d = LinearDesign(NOMINAL, 0.005)
+    d, k = LqrDesign(NOMINAL, 0.005), KalmanDesign(NOMINAL, 0.005)
     assert np.max(np.abs(np.linalg.eigvals(d.Ad_c - d.Bd_c @ d.K))) < 1.0
-    assert np.max(np.abs(np.linalg.eigvals(d.Ad_o - d.L @ d.C_o))) < 1.0
-    assert dare_residual(d.Ad_o, d.C_o, d.Qw, d.Rv, d.P) < 1e-9  # (7-27)
-    S = d.C_o @ d.P @ d.C_o.T + d.Rv
-    np.testing.assert_allclose(d.L, d.Ad_o @ d.P @ d.C_o.T @ np.linalg.inv(S), atol=1e-10)  # (7-28)
+    assert np.max(np.abs(np.linalg.eigvals(k.Ad_o - k.L @ k.C_o))) < 1.0
+    assert dare_residual(k.Ad_o, k.C_o, k.Qw, k.Rv, k.P) < 1e-9  # (7-27)
+    S = k.C_o @ k.P @ k.C_o.T + k.Rv
+    np.testing.assert_allclose(k.L, k.Ad_o @ k.P @ k.C_o.T @ np.linalg.inv(S), atol=1e-10)  # (7-28)
     Q, R = LqrWeights().matrices()
     P = d.P_lqr
     K = np.linalg.solve(R + d.Bd_c.T @ P @ d.Bd_c, d.Bd_c.T @ P @ d.Ad_c)
@@ -123,7 +116,7 @@ def test_non_stabilisable_design_is_rejected():
     with pytest.raises(ValueError, match="'R_kalman'"):
         kalman_gain(np.eye(12), np.eye(9, 12), np.eye(12), -np.eye(9))
     with pytest.raises(ValueError, match="'theta_max'"):
-        LinearDesign(NOMINAL, 0.005, LqrWeights(theta_max=0.0))
+        LqrDesign(NOMINAL, 0.005, LqrWeights(theta_max=0.0))
 
 
 def test_euler_angles_with_atan2_in_every_quadrant():
@@ -177,13 +170,9 @@ def test_lqr_fmu_checks_its_period(fmu_dir):
 
 
 def test_non_finite_inputs_of_the_linear_pipeline_are_errors():
-    from controller.linear import LqrController
-    from observer.kalman import KalmanObserver
-
-    d = LinearDesign(NOMINAL, 0.005)
     with pytest.raises(ValueError, match="'omega_b'"):
-        LqrController(d).update(np.eye(3), [np.nan, 0, 0], np.zeros(3), [0, 0], [0, 0])
-    kf = KalmanObserver(d)
+        LqrController(LqrDesign(NOMINAL, 0.005)).update(np.eye(3), [np.nan, 0, 0], np.zeros(3), [0, 0], [0, 0])
+    kf = KalmanObserver(KalmanDesign(NOMINAL, 0.005))
     with pytest.raises(ValueError, match="'gyro'"):
         kf.update([np.nan, 0, 0], [0, 0, 1], [0.39, 0, -0.92], [0, 0, 0], [0, 0, 0], 0.005)
     with pytest.raises(ValueError, match="'tau'"):
@@ -193,16 +182,13 @@ def test_non_finite_inputs_of_the_linear_pipeline_are_errors():
 
 def test_kalman_heading_does_not_jump_at_pi():
     """A heading crossing +-pi (atan2 jumps by 2 pi) must not make the estimate jump."""
-    from observer.kalman import KalmanObserver
-
-    d = LinearDesign(NOMINAL, 0.005)
-    kf = KalmanObserver(d)
+    kf = KalmanObserver(KalmanDesign(NOMINAL, 0.005))
     m0 = np.array([0.39, 0, -0.92]) / np.linalg.norm([0.39, 0, -0.92])
     headings = np.concatenate((np.full(3000, 3.0), np.linspace(3.0, 3.4, 400), np.full(2000, 3.4)))
     estimates = []
     for psi in headings:
         R = rot_from_theta(np.array([0.0, 0.0, psi]))
         kf.update([0, 0, 0], R.T @ [0, 0, 1], R.T @ m0, [0, 0, 0], [0, 0, 0], 0.005)
-        estimates.append(kf.x[8])
+        estimates.append(OBSERVER_LINEAR_STATE.split(kf.x)["theta"][2])
     assert np.max(np.abs(np.diff(estimates))) < 0.05  # no 2 pi jump
     assert abs(math.remainder(estimates[-1] - 3.4, 2 * math.pi)) < 0.02

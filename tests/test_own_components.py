@@ -54,10 +54,10 @@ def own_fmu(tmp_path_factory):
 
 def _gain():
     """The LQR gain of the linear pipeline's design at the loop's 1 ms (controller.linear)."""
-    from controller.linear import KalmanNoise, LinearDesign, LqrWeights
+    from controller.linear import LqrDesign, LqrWeights
     from plant import BallbotParams
 
-    return LinearDesign(BallbotParams(), 0.001, LqrWeights(), KalmanNoise()).K.tolist()
+    return LqrDesign(BallbotParams(), 0.001, LqrWeights()).K.tolist()
 
 
 def test_the_example_is_a_valid_fmu(own_fmu):

@@ -11,7 +11,7 @@ from fmpy.validation import validate_fmu
 from plant import OUTPUTS, BallbotPlant
 from scenarios.fmu import FMICallException, FmuInstance
 
-REAL_OUTPUTS = [n for n, _, _ in OUTPUTS]
+REAL_OUTPUTS = [n for n, _, _ in OUTPUTS.scalars()]
 
 
 def initial_parameters(ini):

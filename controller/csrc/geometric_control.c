@@ -7,50 +7,6 @@
 
 #include "vec3.h"
 
-static void error_rotation(const double R[9], const double Rd[9], double Re[9])
-{
-    for (int i = 0; i < 3; i++)                                   /* R_e = R_d^T R (3-34) */
-        for (int j = 0; j < 3; j++) Re[3 * i + j] = Rd[i] * R[j] + Rd[3 + i] * R[3 + j] + Rd[6 + i] * R[6 + j];
-}
-
-void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3])
-{
-    double Re[9];
-    error_rotation(R, Rd, Re);
-    *phi = 0.5 * (3.0 - (Re[0] + Re[4] + Re[8]));                  /* (3-35) */
-    e_R[0] = 0.5 * (Re[7] - Re[5]);                                /* e_R = 1/2 (R_e - R_e^T)^vee (3-36) */
-    e_R[1] = 0.5 * (Re[2] - Re[6]);
-    e_R[2] = 0.5 * (Re[3] - Re[1]);
-}
-
-void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3])
-{
-    /* e_R' = 1/2 (tr(R_e) I - R_e^T) R^T e_w (errata to 5-3-3) */
-    double Re[9], ew_b[3], t[3];
-    error_rotation(R, Rd, Re);
-    mat_t_vec(R, e_w, ew_b);
-    mat_t_vec(Re, ew_b, t);
-    double tr = Re[0] + Re[4] + Re[8];
-    for (int i = 0; i < 3; i++) out[i] = 0.5 * (tr * ew_b[i] - t[i]);
-}
-
-void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3])
-{
-    *phi = 1.0 - dot(bd, b3);                                      /* (5-2) */
-    cross(bd, b3, e_b3);                                           /* e_b3 = b_d x b3 (5-5, errata) */
-}
-
-void bb_s2_error_rate(const double b3[3], const double bd[3], const double w[3], const double wd[3], double out[3])
-{
-    /* e_b3' = b3~ b_d~ w_d - b_d~ b3~ w (5-3-3, errata) */
-    double a[3], b[3], c[3], d[3];
-    cross(bd, wd, a);
-    cross(b3, a, b);
-    cross(b3, w, c);
-    cross(bd, c, d);
-    for (int i = 0; i < 3; i++) out[i] = b[i] - d[i];
-}
-
 void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9])
 {
     /* R_d = [b1', b2', b3_d], b2' = b3_d x b1_d / |.|, b1' = b2' x b3_d / |.| (section 5-4, errata) */

@@ -28,11 +28,6 @@ typedef struct {
 
 BB_API double bb_sgn(double s);                 /* standard sign: +1 for s > 0, 0 at 0 */
 BB_API double bb_sat(double s, double delta);   /* s / delta inside |s| <= delta, sgn(s) outside */
-BB_API void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3]);
-BB_API void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3]);
-BB_API void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3]);
-BB_API void bb_s2_error_rate(const double b3[3], const double bd[3], const double w[3], const double wd[3],
-                             double out[3]);
 BB_API void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9]);
 BB_API void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, const double Rb[9], const double ws[3],
                             const double wb[3], const double Rd[9], const double bd[3], const double wd[3],

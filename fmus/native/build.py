@@ -234,9 +234,13 @@ def variables(pendulum):
                 for j in range(3)
                 for i in range(3)
             ]
-    out += [Var(n, "Real", "input", u, d, 0.0) for n, u, d in INPUTS if not pendulum or n.startswith("tau_dist")]
+    out += [
+        Var(n, "Real", "input", u, d, 0.0) for n, u, d in INPUTS.scalars() if not pendulum or n.startswith("tau_dist")
+    ]
     keep = ("R_b", "omega_b", "b3", "gyro", "acc", "mag", "energy")
-    out += [Var(n, "Real", "output", u, d, 0.0) for n, u, d in OUTPUTS if not pendulum or n.split("[")[0] in keep]
+    out += [
+        Var(n, "Real", "output", u, d, 0.0) for n, u, d in OUTPUTS.scalars() if not pendulum or n.split("[")[0] in keep
+    ]
     if not pendulum:
         out.append(Var("fallen", "Boolean", "output", None, "body below horizontal (b3z < 0)", False))
     n_str = 0
@@ -305,7 +309,7 @@ def config_h(model, tokens):
     numeric = [v for v in vs if v.type != "String"]
     strings = [v for v in vs if v.type == "String"]
     outputs = [v for v in vs if v.causality == "output" and v.type == "Real"]
-    y_index = {n: i for i, (n, _, _) in enumerate(OUTPUTS)}
+    y_index = {n: OUTPUTS.index(n) for n, _, _ in OUTPUTS.scalars()}
     assert [v.offset for v in outputs] == list(range(outputs[0].offset, outputs[0].offset + len(outputs)))
     lines = [
         f"/* {model.name}: variables of the native FMU, written by fmus/native/build.py from the Python",

@@ -54,13 +54,8 @@ void bb_observer_correct(const bb_observer_params *g, double *x, const double R_
     double *Rb = x + BB_X_RB, *wb = x + BB_X_WB, *ws = x + BB_X_WS, *phi = x + BB_X_PHI, a = g->alpha;
     memcpy(R, Rb, sizeof R);
     mat_vec(R_y, gyro, w_y);                                           /* (6-17) */
-    double Re[9];
-    for (int i = 0; i < 3; i++)                                        /* R_e = R_y^T R^ */
-        for (int j = 0; j < 3; j++) Re[3 * i + j] = R_y[i] * R[j] + R_y[3 + i] * R[3 + j] + R_y[6 + i] * R[6 + j];
-    double phi_R = 0.5 * (3.0 - (Re[0] + Re[4] + Re[8]));               /* (3-35) */
-    e_R[0] = 0.5 * (Re[7] - Re[5]);                                    /* (3-36) */
-    e_R[1] = 0.5 * (Re[2] - Re[6]);
-    e_R[2] = 0.5 * (Re[3] - Re[1]);
+    double phi_R;
+    bb_so3_errors(R, R_y, &phi_R, e_R);                                /* R_e = R_y^T R^ (3-34)-(3-36) */
     for (int i = 0; i < 3; i++) {
         e_w[i] = wb[i] - w_y[i];
         if (ballbot) e_phi[i] = phi[i] - enc[i];

@@ -82,6 +82,11 @@ BB_API void bb_exp_so3(const double w[3], double R[9]);
 BB_API void bb_dexpinv_so3(const double w[3], const double v[3], double out[3]);
 BB_API void bb_rot_from_theta(const double theta[3], double R[9]);
 BB_API int bb_solve3(const double A[9], const double b[3], double x[3]);
+BB_API void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3]);
+BB_API void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3]);
+BB_API void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3]);
+BB_API void bb_s2_error_rate(const double b3[3], const double bd[3], const double w[3], const double wd[3],
+                             double out[3]);
 
 BB_API void bb_mass_blocks(const bb_model *m, const double Rb[9], double m11[3], double M12[9],
                            double M21[9], double M22[9]);
@@ -90,6 +95,7 @@ BB_API void bb_bias(const bb_model *m, const double Rb[9], const double ws[3], c
 BB_API void bb_gravity_body(const bb_model *m, const double b3[3], double G2[3]);
 BB_API void bb_friction(const bb_model *m, const double ws[3], const double wb[3], double Ds[3], double Db[3]);
 BB_API void bb_input_matrix(const bb_model *m, const double Rb[9], double *B);
+BB_API void bb_ball_velocity(const bb_model *m, const double ws[3], double v[2]);
 BB_API void bb_static_acceleration(const bb_model *m, const double b3[3], double out[3]);
 BB_API void bb_invert_static_relation(const bb_model *m, const double wd[2], int n_iter, double b3[3]);
 BB_API void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],

@@ -153,6 +153,51 @@ void bb_rot_from_theta(const double theta[3], double R[9])
 }
 
 /* --- parameters ------------------------------------------------------------------------- */
+/* --- errors on SO(3) (3-34)-(3-36) and S^2 (5-2), (5-5), all rates inertial ----------------- */
+static void error_rotation(const double R[9], const double Rd[9], double Re[9])
+{
+    for (int i = 0; i < 3; i++)                                   /* R_e = R_d^T R (3-34) */
+        for (int j = 0; j < 3; j++) Re[3 * i + j] = Rd[i] * R[j] + Rd[3 + i] * R[3 + j] + Rd[6 + i] * R[6 + j];
+}
+
+void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3])
+{
+    double Re[9];
+    error_rotation(R, Rd, Re);
+    *phi = 0.5 * (3.0 - (Re[0] + Re[4] + Re[8]));                  /* (3-35) */
+    e_R[0] = 0.5 * (Re[7] - Re[5]);                                /* e_R = 1/2 (R_e - R_e^T)^vee (3-36) */
+    e_R[1] = 0.5 * (Re[2] - Re[6]);
+    e_R[2] = 0.5 * (Re[3] - Re[1]);
+}
+
+void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3])
+{
+    /* e_R' = 1/2 (tr(R_e) I - R_e^T) R^T e_w (errata to 5-3-3) */
+    double Re[9], ew_b[3], t[3];
+    error_rotation(R, Rd, Re);
+    mat_t_vec(R, e_w, ew_b);
+    mat_t_vec(Re, ew_b, t);
+    double tr = Re[0] + Re[4] + Re[8];
+    for (int i = 0; i < 3; i++) out[i] = 0.5 * (tr * ew_b[i] - t[i]);
+}
+
+void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3])
+{
+    *phi = 1.0 - (bd[0] * b3[0] + bd[1] * b3[1] + bd[2] * b3[2]);  /* (5-2) */
+    cross(bd, b3, e_b3);                                           /* e_b3 = b_d x b3 (5-5, errata) */
+}
+
+void bb_s2_error_rate(const double b3[3], const double bd[3], const double w[3], const double wd[3], double out[3])
+{
+    /* e_b3' = b3~ b_d~ w_d - b_d~ b3~ w (5-3-3, errata) */
+    double a[3], b[3], c[3], d[3];
+    cross(bd, wd, a);
+    cross(b3, a, b);
+    cross(b3, w, c);
+    cross(bd, c, d);
+    for (int i = 0; i < 3; i++) out[i] = b[i] - d[i];
+}
+
 static int fail(char *msg, size_t len, const char *text)
 {
     if (msg && len) snprintf(msg, len, "%s", text);
@@ -414,6 +459,12 @@ void bb_encoder_rates(const bb_model *m, const double Rb[9], const double ws[3],
     for (int i = 0; i < m->n_wheels; i++) phi_dot[i] = k * phi_dot[i];
 }
 
+void bb_ball_velocity(const bb_model *m, const double ws[3], double v[2])
+{
+    v[0] = m->r_s * ws[1];                                         /* v_k = r~ omega_s, r = -r_s e3 (4-32, errata) */
+    v[1] = -m->r_s * ws[0];
+}
+
 void bb_static_acceleration(const bb_model *m, const double b3[3], double out[3])
 {
     /* f(b3) = -(M11 + M21)^-1 (G1 + G2) (5-70): the dynamic constraint (5-68) at rest */
@@ -571,8 +622,7 @@ static void stage_rates(const bb_model *m, const double Rb0[9], const double thb
     } else {
         bb_accelerations(m, Rb, ws, wb, phi, tau, tau_dist, k->ws, k->wb);
     }
-    k->p[0] = m->r_s * ws[1];                                            /* v_k = r~ omega_s (errata) */
-    k->p[1] = -m->r_s * ws[0];
+    bb_ball_velocity(m, ws, k->p);
     bb_dexpinv_so3(ths, ws, k->ths);
     bb_dexpinv_so3(thb, wb, k->thb);
     bb_encoder_rates(m, Rb, ws, wb, k->phi);

@@ -142,8 +142,7 @@ void bb_fill_outputs(const bb_model *m, const bb_sensors *s, bb_rng *rng, const 
     memcpy(y + 18, wb, 3 * sizeof(double));
     memcpy(y + 21, ws, 3 * sizeof(double));
     memcpy(y + 24, x + BB_X_P, 2 * sizeof(double));
-    y[26] = m->r_s * ws[1];                                   /* v = r~ omega_s (4-32) */
-    y[27] = -m->r_s * ws[0];
+    bb_ball_velocity(m, ws, y + 26);
     y[28] = Rb[2];
     y[29] = Rb[5];
     y[30] = Rb[8];
