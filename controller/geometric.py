@@ -34,7 +34,7 @@ import numpy as np
 from plant import BallbotModel, BallbotParams
 from plant.params import check_finite, check_one_of, check_positive, param
 from plant.signals import Layout, Signal
-from plant.system import CONTROLLER_STATE, INPUTS
+from plant.system import CONTROLLER_STATE, plant_inputs
 from plant.warn import WarnsOnce
 
 from ._core import CGeometricParams, lib
@@ -49,6 +49,7 @@ __all__ = [
     "SWITCHINGS",
     "CONTROLLER_OUTPUTS",
     "KERNEL_INPUTS",
+    "controller_outputs",
 ]
 
 LAWS = ("computed-torque", "sliding-mode")
@@ -74,7 +75,8 @@ class AttitudeGains:
     Delta: float = param(0.05, "rad/s", "sliding mode: boundary layer width Delta of sat (5-58)")
     tau_sat: float = param(100.0, "N.m", "torque limit of the controller output (warned when hit)")
 
-    def validate(self):
+    def validate(self) -> AttitudeGains:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         for name, allowed in (("law", LAWS), ("manifold", MANIFOLDS), ("switching", SWITCHINGS)):
             check_one_of(self, name, allowed)
         check_finite(self)
@@ -96,7 +98,8 @@ class PlannerParams:
     n_iter: int = param(10, "1", "maximum Taylor-inversion iterations of (5-74); stops earlier at a step below 1e-12")
     heading: tuple = param((1.0, 0.0, 0.0), "1", "desired heading b1_d for SO(3) tracking (inertial)")
 
-    def validate(self):
+    def validate(self) -> PlannerParams:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_finite(self)
         check_positive(self, "C_p", "C_d")
         if self.C_i < 0:
@@ -117,18 +120,27 @@ KERNEL_INPUTS = Layout(
     *REFERENCE.signals,
     Signal("dt", (), "s", "time since the last sample"),
 )
-#: real outputs of the controller, in the order of GeometricController.y (``BB_GC_OUT``)
-CONTROLLER_OUTPUTS = Layout(
-    INPUTS.signal("tau"),  # the plant's input
-    Signal("b_d", (3,), "1", "desired body axis b_d"),
-    Signal("e_att", (3,), "1", "attitude error e_R (SO3) or e_b3 (S2)"),
-    Signal("e_omega", (3,), "rad/s", "rate error omega_b - omega_d (inertial)"),
-    Signal("S", (3,), "rad/s", "sliding variable S (0 for computed torque)"),
-    Signal("V1", (), "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
-    Signal("V2", (), "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)"),
-    Signal("omega_s_dot_d", (2,), "rad/s2", "planned sphere acceleration (5-77)"),
-)
-_TAU, _B_D = CONTROLLER_OUTPUTS.slice("tau"), CONTROLLER_OUTPUTS.slice("b_d")
+
+
+def controller_outputs(n_wheels: int = 3) -> Layout:
+    """Real outputs of the controller for ``n_wheels`` wheels, in the order of
+    :attr:`GeometricController.y` (``BB_GC_OUT`` of geometric_control.h)."""
+    return Layout(
+        plant_inputs(n_wheels).signal("tau"),  # the plant's input
+        Signal("b_d", (3,), "1", "desired body axis b_d"),
+        Signal("e_att", (3,), "1", "attitude error e_R (SO3) or e_b3 (S2)"),
+        Signal("e_omega", (3,), "rad/s", "rate error omega_b - omega_d (inertial)"),
+        Signal("S", (3,), "rad/s", "sliding variable S (0 for computed torque)"),
+        Signal("V1", (), "1", "error function phi(R_e) or phi(b3, b_d) (5-35, 5-49)"),
+        Signal("V2", (), "1/s2", "sliding mode: S'S/2 (5-45); computed torque: k_p phi + e_w'e_w/2 (5-16, 5-23)"),
+        Signal("omega_s_dot_d", (2,), "rad/s2", "planned sphere acceleration (5-77)"),
+    )
+
+
+#: the three-wheel controller's outputs (the GeometricController FMU's)
+CONTROLLER_OUTPUTS = controller_outputs()
+#: what GeometricController derives from its parameters again after a restore (not its state)
+_DERIVED = ("_c", "_args", "_R_b", "outputs", "_tau", "_b_d")
 _KERNEL_SIGNALS = tuple((n, KERNEL_INPUTS.slice(n)) for n in KERNEL_INPUTS.names if n != "dt")
 
 
@@ -149,14 +161,25 @@ class GeometricController(WarnsOnce):
         Include the model's friction in f2 (the thesis' "known friction").
     warn : callable, optional
         Receives one-time warnings (domain of Lemma 1, torque saturation).
+    wheels : tuple of (n, 3) arrays, optional
+        ``(r_hat, u_hat)`` of the robot's wheel layout (see :func:`plant.omni_wheel_layout`);
+        default: three omni-wheels at ``model.alpha``. With more than three wheels the torque is
+        the least-norm solution of :math:`g_2\tau = u - f_2`.
     """
 
     def __init__(
-        self, gains=AttitudeGains(), planner=PlannerParams(), model=BallbotParams(), use_friction=False, warn=None
+        self,
+        gains=AttitudeGains(),
+        planner=PlannerParams(),
+        model=BallbotParams(),
+        use_friction=False,
+        warn=None,
+        wheels=None,
     ):
         self.gains = gains.validate()
         self.planner = planner.validate()
-        self.model = BallbotModel(model)
+        r_hat, u_hat = wheels or (None, None)
+        self.model = BallbotModel(model, r_hat, u_hat)
         self.use_friction = bool(use_friction)
         self.init_warnings(warn, "ballbot.controller")
         tilt = self.planner.max_tilt
@@ -192,7 +215,7 @@ class GeometricController(WarnsOnce):
         )
 
     def __getstate__(self):
-        return {k: v for k, v in self.__dict__.items() if k not in ("_c", "_args", "_R_b")}
+        return {k: v for k, v in self.__dict__.items() if k not in _DERIVED}
 
     def __setstate__(self, state):
         self.__dict__.update(state)
@@ -201,16 +224,19 @@ class GeometricController(WarnsOnce):
     def reset(self) -> None:
         """Clear the integral state, the flags and the one-time warnings."""
         self.integral = np.zeros(2)
-        self.y = np.zeros(CONTROLLER_OUTPUTS.size)  # before the first sample: no torque,
-        self.y[_B_D] = (0.0, 0.0, 1.0)  # b_d = e3
+        self.y = np.zeros(controller_outputs(self.model.n_wheels).size)
         self.saturated = False
         self.out_of_domain = False
         self.warned = set()
         self._bind()
+        self.y[self._b_d] = (0.0, 0.0, 1.0)  # before the first sample: no torque, b_d = e3
 
     def _bind(self):
         """The C parameter struct and the addresses of the arrays the kernel reads and writes."""
         self._c = self._c_params()
+        #: layout of :attr:`y` for this robot's wheel count, and its torque and b_d slices
+        self.outputs = controller_outputs(self.model.n_wheels)
+        self._tau, self._b_d = self.outputs.slice("tau"), self.outputs.slice("b_d")
         self._R_b = KERNEL_INPUTS.split(self._in)["R_b"]  # (3, 3) view of the attitude input
         self._args = (
             self.model.ref,
@@ -220,7 +246,7 @@ class GeometricController(WarnsOnce):
             self.y.ctypes.data,
         )
 
-    def desired_attitude(self, b3d):
+    def desired_attitude(self, b3d) -> np.ndarray:
         """R_d = [b1', b2', b3_d] from the heading b1_d (section 5-4, errata)."""
         Rd = np.empty((3, 3))
         lib.bb_attitude_from_axis(
@@ -239,7 +265,7 @@ class GeometricController(WarnsOnce):
         v_ref=(0.0, 0.0),
         a_ref=(0.0, 0.0),
         dt=1e-3,
-    ):
+    ) -> np.ndarray:
         """One sample: returns the motor torques (N m) and fills :attr:`y` (diagnostics).
 
         The planner (5-63)-(5-77) gives b_d from the position reference (if ``position_control``),
@@ -253,7 +279,7 @@ class GeometricController(WarnsOnce):
             self._in, R_b=R_b, omega_s=omega_s, omega_b=omega_b, p=p, v=v, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, dt=dt
         )
         finite = lib.bb_geometric_update(*self._args)
-        tau = self.y[_TAU]
+        tau = self.y[self._tau]
         b3z = float(self._R_b[2, 2])
         if finite < 0:
             R = self._R_b.ravel()
@@ -266,9 +292,9 @@ class GeometricController(WarnsOnce):
                 f"{np.round(R, 6).tolist()}; torque 0 and out_of_domain raised",
             )
             self.y[:] = 0.0
-            self.y[_B_D] = (0.0, 0.0, 1.0)
+            self.y[self._b_d] = (0.0, 0.0, 1.0)
             self.out_of_domain, self.saturated = True, False
-            return self.y[_TAU].copy()
+            return self.y[self._tau].copy()
         if not finite:
             # cheap on the fast path: only a non-finite result looks at the inputs
             inputs = _KERNEL_SIGNALS
@@ -296,8 +322,7 @@ class GeometricController(WarnsOnce):
             self.y[~np.isfinite(self.y)] = 0.0
             self.out_of_domain = True
         lim = self.gains.tau_sat
-        t0, t1, t2 = tau.tolist()
-        self.saturated = max(abs(t0), abs(t1), abs(t2)) > lim
+        self.saturated = max(map(abs, tau.tolist())) > lim
         if self.saturated:
             self.warn_once(
                 "tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)"

@@ -19,7 +19,7 @@ from plant.warn import WarnsOnce
 __all__ = ["dlqr", "LqrDesign", "LqrWeights", "LqrOutput", "LqrController"]
 
 
-def dlqr(A, B, Q, R):
+def dlqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
     r"""Discrete LQR (MATLAB's dlqr): :math:`K = (R + B^TPB)^{-1}B^TPA` with P from the DARE."""
     Q, R = check_weights("Q", Q, "R", R)
     try:
@@ -43,13 +43,16 @@ class LqrWeights:
     heading_max: float = param(1.0, "rad", "acceptable heading error")
     tau_rms: float = param(2.0, "N.m", "acceptable motor torque")
 
-    def validate(self):
+    def validate(self) -> LqrWeights:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         names = ("v_max", "omega_max", "p_max", "theta_max", "heading_max", "tau_rms")
         check_positive(self, *names)
         check_squares_representable(self, names, "1/{}^2 of Bryson's rule")
         return self
 
-    def matrices(self):
+    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        r"""Bryson weights ``(Q, R)``: :math:`Q = \mathrm{diag}(1/x_{max}^2)` on x_c (10 x 10),
+        :math:`R = I/\tau_{rms}^2` (3 x 3)."""
         self.validate()
         q = (
             [1 / self.v_max**2] * 2
@@ -69,7 +72,8 @@ class LqrOutput:
     tau_sat: float = param(100.0, "N.m", "torque limit of the output (warned when hit)")
     delay: int = param(0, "1", "samples of computation delay: 0, or 1 as on the robot")
 
-    def validate(self):
+    def validate(self) -> LqrOutput:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_positive(self, "tau_sat")
         if self.delay not in (0, 1):
             raise ValueError(f"parameter 'delay' must be 0 or 1 sample, got {self.delay!r}")

@@ -43,7 +43,7 @@ class Reference:
     t_delta: float = param(3.0, "s", "time between two vertices")
 
     @classmethod
-    def from_parameters(cls, values):
+    def from_parameters(cls, values) -> Reference:
         """The reference of flat parameter values: the first ``n_vertices`` rows of the vertex
         table ``vertices[i,1..2]`` (m), every other field by name (the ReferenceGenerator FMU's
         variables)."""
@@ -55,7 +55,8 @@ class Reference:
         )
         return replace(dataclass_from_values(cls, values), vertices=vertices)
 
-    def validate(self):
+    def validate(self) -> Reference:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_one_of(self, "kind", KINDS)
         check_finite(self)
         if self.kind == "circle" and not self.radius > 0:
@@ -67,7 +68,7 @@ class Reference:
                 raise ValueError(f"parameter 't_delta' must be > 0, got {self.t_delta!r}")
         return self
 
-    def value(self, t):
+    def value(self, t) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
         """Return ``(p, v, a)``, each a 2-tuple, at time ``t`` (s)."""
         if self.kind == "setpoint":
             return tuple(self.p_d), (0.0, 0.0), (0.0, 0.0)

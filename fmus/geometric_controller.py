@@ -1,59 +1,18 @@
 """Controller FMU: geometric computed-torque / sliding-mode attitude control on SO(3) or S^2 with
-the shape-space position planner (adapter over controller.geometric.GeometricController)."""
+the shape-space position planner, for the three-wheel robot (fmus/_geometric_controller.py)."""
 
-from pythonfmu import Fmi2Causality
-
-from controller.geometric import CONTROLLER_OUTPUTS, AttitudeGains, PlannerParams
-from controller.geometric import GeometricController as Law
-from controller.reference import REFERENCE
+from fmus._geometric_controller import GeometricControllerAdapter
 from fmus._slave import Slave
-from plant import BallbotParams
-from plant.system import CONTROLLER_STATE
-
-IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
-#: plant parameters that are not part of the controller's model
-NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 
 
-class GeometricController(Slave):
-    """Sampled geometric controller (thesis ch. 5): state and reference in, motor torques out."""
+class GeometricController(GeometricControllerAdapter, Slave):
+    """Sampled geometric controller (thesis ch. 5) with three torque outputs."""
 
-    author = "ballbot-fmi"
     description = "Geometric attitude control (computed torque / sliding mode, SO(3) / S2) with position planner"
+    n_wheels = 3
 
     def __init__(self, **kwargs):
+        # defined in this script: pythonfmu 0.7 re-runs the script at every instantiation, and a
+        # script with no function of its own has its module dict freed under it (a segfault at the
+        # second instantiation, test_fmu_state.test_100_instantiate_free_cycles)
         super().__init__(**kwargs)
-        self.dataclass_parameters(AttitudeGains())
-        self.dataclass_parameters(PlannerParams())
-        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
-        self.boolean("use_friction", PAR, "include the model's friction in f2 (known friction)")
-        self._max = self.real(
-            "omega_s_dot_max",
-            Fmi2Causality.calculatedParameter,
-            "rad/s2",
-            "maximum sphere acceleration |f(b3_max)| at max_tilt (5-76)",
-        )
-        self._x = self.signals(CONTROLLER_STATE, IN)
-        self._r = self.signals(REFERENCE, IN)
-        self._y = self.signals(CONTROLLER_OUTPUTS, OUT)
-        self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
-        self._dom = self.boolean("out_of_domain", OUT, "b3z <= 0 or g2 singular this sample (Lemma 1)")
-
-    def initialize(self):
-        self.component = Law(
-            self.dataclass_value(AttitudeGains),
-            self.dataclass_value(PlannerParams),
-            self.dataclass_value(BallbotParams),
-            bool(self.value("use_friction")),
-            warn=self.warning,
-        )
-        self._vals[self._max] = self.component.omega_s_dot_max
-        self.set_outputs(self._y, self.component.y.tolist())
-
-    def step(self, current_time, step_size):
-        v = self._vals  # the law checks its inputs (ValueError)
-        x = CONTROLLER_STATE.split(v[self._x : self._x + CONTROLLER_STATE.size])
-        r = REFERENCE.split(v[self._r : self._r + REFERENCE.size])
-        self.component.update(**x, **r, dt=step_size)
-        self.set_outputs(self._y, self.component.y.tolist())
-        self._vals[self._sat], self._vals[self._dom] = self.component.saturated, self.component.out_of_domain

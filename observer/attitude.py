@@ -23,7 +23,7 @@ __all__ = ["triad", "measured_attitude", "PARALLEL_TOL"]
 PARALLEL_TOL = 1e-6
 
 
-def triad(v_a, v_m):
+def triad(v_a, v_m) -> tuple[np.ndarray, bool]:
     """``(M, ok)``: the frame [a1 a2 a3] of (6-12)-(6-15) (observer/csrc); ``ok`` is False for a
     zero, non-finite or parallel pair of readings (then M is the identity and must not be used)."""
     M = np.empty((3, 3))
@@ -31,7 +31,7 @@ def triad(v_a, v_m):
     return M, bool(ok)
 
 
-def measured_attitude(M0, acc, mag):
+def measured_attitude(M0, acc, mag) -> tuple[np.ndarray, bool]:
     """``(R_y, ok)`` with R_y = M(0) M(t)^T (errata to (6-16)); ``M0`` is the calibration triad."""
     R = np.empty((3, 3))
     ok = lib.bb_measured_attitude(as_c(M0).ctypes, as_c(acc).ctypes, as_c(mag).ctypes, R.ctypes)

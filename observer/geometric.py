@@ -76,7 +76,8 @@ class ObserverGains:
         False, "-", "start from the first sample: R_hat = R_y, omega_hat_b = omega_y, phi_hat = phi_y"
     )
 
-    def validate(self):
+    def validate(self) -> ObserverGains:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_one_of(self, "kind", KINDS)
         check_one_of(self, "form", FORMS)
         check_finite(self)

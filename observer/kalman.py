@@ -30,7 +30,7 @@ from .attitude import measured_attitude, triad
 __all__ = ["KalmanNoise", "KalmanDesign", "KalmanObserver", "kalman_gain", "dare_residual"]
 
 
-def kalman_gain(A, C, Qw, Rv):
+def kalman_gain(A, C, Qw, Rv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""Steady-state Kalman filter: P of (7-27), predictor gain L of (7-28), filter gain M.
 
     .. math:: P = APA^T + Q - APC^T(CPC^T + R)^{-1}CPA^T, \quad L = APC^T(CPC^T + R)^{-1},
@@ -63,13 +63,16 @@ class KalmanNoise:
     enc_std: float = param(0.0009, "rad", "encoder: quantum / sqrt(12) for 2048 counts/rev")
     accel_std: float = param(2.0, "rad/s2", "process noise: unmodelled angular acceleration")
 
-    def validate(self):
+    def validate(self) -> KalmanNoise:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         names = ("gyro_std", "theta_std", "enc_std", "accel_std")
         check_positive(self, *names)
         check_squares_representable(self, names, "variance {}^2")
         return self
 
-    def matrices(self, r_s, h):
+    def matrices(self, r_s, h) -> tuple[np.ndarray, np.ndarray]:
+        """Process and measurement covariances ``(Qw, Rv)`` (12 x 12, 9 x 9) at period ``h`` (s)
+        for the ball radius ``r_s`` (m)."""
         self.validate()
         Rv = np.diag([self.gyro_std**2] * 3 + [self.theta_std**2] * 3 + [self.enc_std**2] * 3)
         G = np.zeros((12, 6))

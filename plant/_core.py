@@ -116,7 +116,7 @@ def _load():
         "bb_version": (c_int, []),
         "bb_model_size": (c_size_t, []),
         "bb_model_check": (c_int, [P, c_char_p, c_size_t]),
-        "bb_omni_layout": (c_int, [c_double, P, P, c_char_p, c_size_t]),
+        "bb_omni_layout": (c_int, [c_double, c_int, P, P, c_char_p, c_size_t]),
         "bb_wheel_matrix": (c_int, [P, P, c_int, P, c_char_p, c_size_t]),
         "bb_exp_so3": (None, [P, P]),
         "bb_dexpinv_so3": (None, [P, P, P]),

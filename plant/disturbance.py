@@ -24,7 +24,8 @@ class DisturbanceSchedule:
     duration: float = param(0.2, "s", "length of a pulse")
     amplitude: tuple = param(ZERO3, "N.m", "torque on the body, inertial frame")
 
-    def validate(self):
+    def validate(self) -> DisturbanceSchedule:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_one_of(self, "shape", SHAPES)
         check_finite(self)
         check_length(self, "amplitude", 3)
@@ -32,7 +33,7 @@ class DisturbanceSchedule:
             raise ValueError(f"parameter 'duration' must be > 0 for a pulse, got {self.duration!r}")
         return self
 
-    def value(self, t):
+    def value(self, t) -> tuple[float, float, float]:
         """The torque (N m, inertial) at time ``t`` (s).
 
         Switching times are compared with a tolerance of 1e-9 s (relative above 1 s), so that a

@@ -60,7 +60,9 @@ OBSERVER_MEASUREMENTS = Layout(
 )
 
 
-def linear_models(params: BallbotParams = BallbotParams()):
+def linear_models(
+    params: BallbotParams = BallbotParams(),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Continuous-time linear models about upright (module docstring).
 
     Returns
@@ -115,14 +117,14 @@ def sphere_rate_map(r_s) -> np.ndarray:
     return np.array([[0.0, -1.0 / r_s, 0.0], [1.0 / r_s, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
-def zoh(A, B, h):
+def zoh(A, B, h) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation (MATLAB's c2d) through the matrix exponential: ``(A_d, B_d)``."""
     n, m = B.shape
     E = scipy.linalg.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * h)
     return E[:n, :n], E[:n, n:]
 
 
-def check_weights(q_name, Q, r_name, R):
+def check_weights(q_name, Q, r_name, R) -> list[np.ndarray]:
     """Validate a (positive semidefinite, positive definite) weight pair of an LQ design (LQR or
     Kalman); errors name the matrix. Returns the pair as float arrays."""
     out = []

@@ -20,7 +20,7 @@ from .params import BallbotParams
 __all__ = ["BallbotModel", "wheel_matrix", "static_tilt_acceleration", "solve3"]
 
 
-def solve3(A, b):
+def solve3(A, b) -> np.ndarray:
     """Solve the 3x3 system ``A x = b`` by cofactors (the C core's); a singular ``A`` gives
     inf/nan, never an exception (a controller's g2 can be singular, Lemma 1)."""
     x = np.empty(3)
@@ -28,7 +28,7 @@ def solve3(A, b):
     return x
 
 
-def wheel_matrix(r_hat, u_hat):
+def wheel_matrix(r_hat, u_hat) -> np.ndarray:
     r"""Wheel matrix :math:`W = [\hat r_1\times\hat u_1, \dots, \hat r_n\times\hat u_n]` (4-43), shape (3, n).
 
     Parameters
@@ -52,7 +52,7 @@ def wheel_matrix(r_hat, u_hat):
     return W
 
 
-def static_tilt_acceleration(p: BallbotParams, tilt):
+def static_tilt_acceleration(p: BallbotParams, tilt) -> float:
     r"""Sphere acceleration that holds the body still at a tilt, closed form of (5-70).
 
     .. math:: |f(b_3)| = \frac{m_b g l \sin\theta}{a + m_b r_s l\cos\theta},
@@ -126,7 +126,7 @@ class BallbotModel:
         self.ref = ctypes.addressof(self.c)
 
     # --- blocks of the equations of motion -------------------------------------------------
-    def mass_blocks(self, R_b):
+    def mass_blocks(self, R_b) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Return ``M11, M12, M21, M22`` (each 3x3) of :math:`\\bar M`."""
         m11, M12, M21, M22 = np.empty(3), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
         lib.bb_mass_blocks(
@@ -134,12 +134,12 @@ class BallbotModel:
         )
         return np.diag(m11), M12, M21, M22
 
-    def mass_matrix(self, R_b):
+    def mass_matrix(self, R_b) -> np.ndarray:
         r"""The full 6x6 :math:`\bar M` (for analysis; the integrator never forms it)."""
         M11, M12, M21, M22 = self.mass_blocks(R_b)
         return np.block([[M11, M12], [M21, M22]])
 
-    def bias(self, R_b, omega_s, omega_b):
+    def bias(self, R_b, omega_s, omega_b) -> np.ndarray:
         r"""Coriolis/centrifugal vector :math:`\bar C\dot q_r`, shape (6,)."""
         h = np.empty(6)
         lib.bb_bias(
@@ -147,19 +147,21 @@ class BallbotModel:
         )
         return h
 
-    def friction(self, omega_s, omega_b):
+    def friction(self, omega_s, omega_b) -> np.ndarray:
         """Friction vector :math:`D = [D^{0,s}; D^{0,b}]`, shape (6,)."""
         D = np.empty(6)
         lib.bb_friction(self.ref, as_c(omega_s).ctypes, as_c(omega_b).ctypes, D.ctypes.data, D[3:].ctypes.data)
         return D
 
-    def input_matrix(self, R_b):
+    def input_matrix(self, R_b) -> np.ndarray:
         r""":math:`B = (r_s/r_w)[I; -I] R_b W`, shape (6, n)."""
         B = np.empty((6, self.n_wheels))
         lib.bb_input_matrix(self.ref, as_c(R_b).ctypes, B.ctypes.data)
         return B
 
-    def partition(self, R_b, omega_s, omega_b, with_friction=False):
+    def partition(
+        self, R_b, omega_s, omega_b, with_friction=False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         r"""The split (5-6) of the dynamics: ``f1, f2, g1, g2``.
 
         .. math:: \begin{bmatrix} f_1 \\ f_2 \end{bmatrix} = -\bar M^{-1}(\bar C\dot q_r + \bar G [+ D]),
@@ -183,13 +185,13 @@ class BallbotModel:
         )
         return f[:3], f[3:], g[0], g[1]
 
-    def static_acceleration(self, b3):
+    def static_acceleration(self, b3) -> np.ndarray:
         r"""Sphere acceleration holding the body still at axis ``b3``, :math:`f(b_3)` of (5-70)."""
         out = np.empty(3)
         lib.bb_static_acceleration(self.ref, as_c(b3).ctypes, out.ctypes.data)
         return out
 
-    def invert_static_relation(self, omega_s_dot_d, n_iter):
+    def invert_static_relation(self, omega_s_dot_d, n_iter) -> np.ndarray:
         r"""The upper-half-sphere :math:`b_3` with :math:`f(b_3)_{xy} = \dot\omega_{s,d}`, (5-73)-(5-75).
 
         Repeated first-order Taylor steps from upright, re-linearised at each estimate (Jacobian
@@ -199,7 +201,9 @@ class BallbotModel:
         lib.bb_invert_static_relation(self.ref, as_c(omega_s_dot_d).ctypes, int(n_iter), b3.ctypes.data)
         return b3
 
-    def accelerations(self, R_b, omega_s, omega_b, tau, tau_dist=(0.0, 0.0, 0.0), phi=None):
+    def accelerations(
+        self, R_b, omega_s, omega_b, tau, tau_dist=(0.0, 0.0, 0.0), phi=None
+    ) -> tuple[np.ndarray, np.ndarray]:
         r"""Angular accelerations :math:`(\dot\omega_s, \dot\omega_b)` including friction and ripple."""
         phi = np.zeros(self.n_wheels) if phi is None else as_c(phi)
         out = np.empty(6)
@@ -216,7 +220,7 @@ class BallbotModel:
         )
         return out[:3], out[3:]
 
-    def pendulum_acceleration(self, R_b, omega_b, tau_dist):
+    def pendulum_acceleration(self, R_b, omega_b, tau_dist) -> np.ndarray:
         r"""The body on the held ball, the 3D pendulum of (6-31)/(6-32):
         :math:`M_{22}\dot\omega_b + h_2 + G_2 = \tau_{dist}`; returns :math:`\dot\omega_b`."""
         out = np.empty(3)
@@ -225,11 +229,11 @@ class BallbotModel:
         )
         return out
 
-    def energy(self, R_b, omega_s, omega_b):
+    def energy(self, R_b, omega_s, omega_b) -> float:
         """Total energy (J): kinetic energy of both bodies plus :math:`m_b g l b_{3,z}`."""
         return lib.bb_energy(self.ref, as_c(R_b).ctypes, as_c(omega_s).ctypes, as_c(omega_b).ctypes)
 
-    def power(self, R_b, omega_s, omega_b, tau, tau_dist=(0.0, 0.0, 0.0)):
+    def power(self, R_b, omega_s, omega_b, tau, tau_dist=(0.0, 0.0, 0.0)) -> float:
         r"""Power of inputs and friction, :math:`\dot q_r^T(B\tau - D) + \tau_{dist}\cdot\omega_b` (W)."""
         q = np.concatenate((as_c(omega_s), as_c(omega_b)))
         return float(
@@ -237,7 +241,7 @@ class BallbotModel:
         )
 
     # --- state and integration -------------------------------------------------------------
-    def initial_state(self, theta0, omega_b0, omega_s0, p0):
+    def initial_state(self, theta0, omega_b0, omega_s0, p0) -> np.ndarray:
         """State array ``[R_s, R_b, p, omega_s, omega_b, phi]`` with R_s = I, R_b = Rz Ry Rx (theta0)."""
         x = np.empty(_core.state_layout(self.n_wheels).size)
         lib.bb_initial_state(
@@ -245,7 +249,7 @@ class BallbotModel:
         )
         return x
 
-    def advance(self, x, tau, tau_dist, T, h_max, max_substeps):
+    def advance(self, x, tau, tau_dist, T, h_max, max_substeps) -> int:
         """Advance the state array ``x`` in place by ``T`` s in equal RKMK4 steps <= ``h_max``.
 
         Motor torques beyond ``tau_max`` (> 0) are saturated. Returns the C core's status bits

@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import math
 from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -35,32 +36,40 @@ __all__ = [
 ZERO3 = (0.0, 0.0, 0.0)
 
 
-def param(default, unit, doc):
+def param(default, unit, doc) -> Any:
     """A parameter-dataclass field with its default, unit and meaning: the one place units are
     written (the FMU adapters, validation and docs read them from ``field.metadata``)."""
     return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
-def omni_wheel_layout(alpha):
-    r"""Contact and drive directions of the three omni-wheels (section 4-4-1, Figure 4-3).
+def omni_wheel_layout(alpha, n=3) -> tuple[np.ndarray, np.ndarray]:
+    r"""Contact and drive directions of ``n`` omni-wheels evenly spaced in azimuth (section 4-4-1,
+    Figure 4-3 for the thesis' three).
+
+    .. math:: \hat r_j = [\sin\alpha\cos\psi_j,\ \sin\alpha\sin\psi_j,\ \cos\alpha], \quad
+              \hat u_j = [-\sin\psi_j,\ \cos\psi_j,\ 0], \quad \psi_j = 2\pi j / n
 
     Parameters
     ----------
     alpha : float
         Zenith angle of the contact points (rad), in (0, pi/2); the thesis uses :math:`\pi/4`.
+    n : int
+        Number of wheels, 3 to 8.
 
     Returns
     -------
-    r_hat, u_hat : (3, 3) ndarray
+    r_hat, u_hat : (n, 3) ndarray
         Row ``j`` is :math:`\hat r_j^r` (ball centre to contact point) and :math:`\hat u_j^r`
         (direction of the wheel's force on the ball), in the body frame (from the C core).
     """
-    r_hat, u_hat, msg = np.empty((3, 3)), np.empty((3, 3)), ctypes.create_string_buffer(128)
-    _core.check(_core.lib.bb_omni_layout(float(alpha), r_hat.ctypes.data, u_hat.ctypes.data, msg, 128), msg)
+    n = int(n)
+    r_hat, u_hat, msg = np.empty((max(n, 0), 3)), np.empty((max(n, 0), 3)), ctypes.create_string_buffer(128)
+    ok = _core.lib.bb_omni_layout(float(alpha), n, r_hat.ctypes.data, u_hat.ctypes.data, msg, 128)
+    _core.check(ok, msg)
     return r_hat, u_hat
 
 
-def dataclass_from_values(cls, values):
+def dataclass_from_values(cls, values) -> Any:
     """A ``cls`` parameter dataclass from flat values by variable name.
 
     A field ``x`` takes ``values["x"]``, a vector field ``values["x[1]"], values["x[2]"], ...``;
@@ -78,7 +87,7 @@ def dataclass_from_values(cls, values):
     return cls(**kw)
 
 
-def parameters_from_values(cls, values):
+def parameters_from_values(cls, values) -> Any:
     """The validated ``cls`` of an FMU's parameter values (``{variable name: value}``).
 
     A class that an FMU declares through other variables than its fields assembles itself with
@@ -160,7 +169,7 @@ class BallbotParams:
     ripple_amplitude: float = param(0.0, "N.m", "amplitude of the double-row omni-wheel torque ripple; 0 = off")
     ripple_switches: float = param(10.0, "1", "contact-row switches per wheel revolution (2 x rollers per row)")
 
-    def validate(self):
+    def validate(self) -> BallbotParams:
         """Raise ``ValueError`` naming the first non-physical parameter; return ``self``.
 
         Shapes and finiteness are checked here, the physical rules (positive masses and
@@ -174,11 +183,11 @@ class BallbotParams:
         omni_wheel_layout(self.alpha)
         return self
 
-    def wheels(self):
+    def wheels(self) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(r_hat, u_hat)`` of the three-omni-wheel layout at ``alpha``."""
         return omni_wheel_layout(self.alpha)
 
-    def with_(self, **changes):
+    def with_(self, **changes) -> BallbotParams:
         """Copy with changes, validated (``params.with_(m_b=20.0)``)."""
         return replace(self, **changes).validate()
 
@@ -205,18 +214,22 @@ class SensorParams:
     )
     seed: int = param(0, "1", "seed of the sensor-noise generator")
 
-    def validate(self):
+    def validate(self) -> SensorParams:
         """Raise ``ValueError`` naming the first invalid sensor parameter; return ``self``
         (shapes and the seed here, the value rules in the C core)."""
         check_finite(self)
-        for n in ("gyro_bias", "acc_bias", "mag_bias", "enc_bias", "mag_field"):
+        for n in ("gyro_bias", "acc_bias", "mag_bias", "mag_field"):
             check_length(self, n, 3)
+        if np.ndim(self.enc_bias) != 1 or not 3 <= len(self.enc_bias) <= _core.MAX_WHEELS:
+            raise ValueError(
+                f"parameter 'enc_bias' must have one entry per wheel (3 to {_core.MAX_WHEELS}), got {self.enc_bias!r}"
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**63:
             raise ValueError(f"parameter 'seed' must be an integer in [0, 2**63), got {self.seed!r}")
         msg = ctypes.create_string_buffer(160)
         _core.check(
             _core.lib.bb_sensors_check(
-                3,
+                self.n_wheels,
                 self.bias().ctypes,
                 self.sigma().ctypes,
                 float(self.enc_quantum),
@@ -228,16 +241,30 @@ class SensorParams:
         )
         return self
 
-    def bias(self):
+    @property
+    def n_wheels(self) -> int:
+        """Number of encoders (one bias per wheel)."""
+        return len(self.enc_bias)
+
+    def for_wheels(self, n: int) -> SensorParams:
+        """These sensors on a robot with ``n`` wheels: the default encoder offsets (zero) sized to
+        ``n``; ``ValueError`` if offsets were set for another number of wheels."""
+        if self.n_wheels == n:
+            return self
+        if any(self.enc_bias):
+            raise ValueError(f"parameter 'enc_bias' has {self.n_wheels} entries but the robot has {n} wheels")
+        return replace(self, enc_bias=(0.0,) * n)
+
+    def bias(self) -> np.ndarray:
         """Biases as the C core lays them out: gyro (3), acc (3), mag (3), enc (one per wheel)."""
         return np.concatenate([self.gyro_bias, self.acc_bias, self.mag_bias, self.enc_bias]).astype(float)
 
-    def sigma(self):
+    def sigma(self) -> np.ndarray:
         """Noise standard deviations of gyro, acc, mag, enc."""
         return np.array([self.gyro_noise, self.acc_noise, self.mag_noise, self.enc_noise], dtype=float)
 
     @property
-    def noisy(self):
+    def noisy(self) -> bool:
         """True if any noise source is on."""
         return max(self.gyro_noise, self.acc_noise, self.mag_noise, self.enc_noise) > 0.0
 
@@ -251,7 +278,8 @@ class InitialState:
     omega_s0: tuple = param(ZERO3, "rad/s", "initial sphere angular velocity (inertial)")
     p0: tuple = param((0.0, 0.0), "m", "initial ball-centre position (x, y)")
 
-    def validate(self):
+    def validate(self) -> InitialState:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_finite(self)
         for n in ("theta0", "omega_b0", "omega_s0"):
             check_length(self, n, 3)

@@ -19,7 +19,9 @@ from . import _core
 __all__ = ["sensor_readings"]
 
 
-def sensor_readings(Rb, wb, phi, m_hat, bias, sigma, quantum, z):
+def sensor_readings(
+    Rb, wb, phi, m_hat, bias, sigma, quantum, z
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Readings ``(gyro, acc, mag, enc)`` for given standard-normal draws ``z``.
 
     Parameters

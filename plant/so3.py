@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 
-def hat(a):
+def hat(a) -> np.ndarray:
     r"""Skew-symmetric (tilde) matrix of a 3-vector, thesis (3-1).
 
     .. math:: \tilde a b = a \times b
@@ -59,7 +59,7 @@ def hat(a):
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]], dtype=float)
 
 
-def vee(A):
+def vee(A) -> np.ndarray:
     r"""Inverse of :func:`hat`, thesis (3-3): :math:`\tilde a^\vee = a`.
 
     Uses the antisymmetric part, so ``vee(A)`` of a non-skew ``A`` equals ``vee((A - A.T) / 2)``.
@@ -67,7 +67,7 @@ def vee(A):
     return np.array([0.5 * (A[2, 1] - A[1, 2]), 0.5 * (A[0, 2] - A[2, 0]), 0.5 * (A[1, 0] - A[0, 1])], dtype=float)
 
 
-def exp_so3(w):
+def exp_so3(w) -> np.ndarray:
     r"""Exponential map so(3) -> SO(3) (Rodrigues' formula), shape (3, 3).
 
     .. math:: \exp(\tilde w) = I + \frac{\sin\theta}{\theta}\tilde w
@@ -83,7 +83,7 @@ def exp_so3(w):
     return R
 
 
-def dexpinv_so3(w, v):
+def dexpinv_so3(w, v) -> np.ndarray:
     r"""Inverse of the (right-trivialised) derivative of :func:`exp_so3`, applied to ``v``.
 
     If :math:`R(t) = \exp(\tilde\Theta(t)) R_0` and :math:`\dot R R^T = \tilde\omega` (inertial
@@ -99,25 +99,25 @@ def dexpinv_so3(w, v):
     return out
 
 
-def rot_x(t):
+def rot_x(t) -> np.ndarray:
     """Elementary rotation about x by ``t`` rad (section 5-5-1)."""
     c, s = math.cos(t), math.sin(t)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def rot_y(t):
+def rot_y(t) -> np.ndarray:
     """Elementary rotation about y by ``t`` rad (section 5-5-1)."""
     c, s = math.cos(t), math.sin(t)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def rot_z(t):
+def rot_z(t) -> np.ndarray:
     """Elementary rotation about z by ``t`` rad (section 5-5-1)."""
     c, s = math.cos(t), math.sin(t)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def rot_from_theta(theta):
+def rot_from_theta(theta) -> np.ndarray:
     r"""Initial attitude of sections 5-5-1, 6-2-3, 6-3-1 and (7-9), as the product written there.
 
     .. math:: R = R_z(\theta_3)\, R_y(\theta_2)\, R_x(\theta_1)
@@ -129,7 +129,7 @@ def rot_from_theta(theta):
     return R
 
 
-def rotation_angle(R):
+def rotation_angle(R) -> float | np.ndarray:
     r"""Rotation angle of ``R`` in [0, pi], robust near 0 and pi; ``R`` of shape (3, 3) gives a
     float, a stack (..., 3, 3) an array of angles.
 
@@ -141,13 +141,13 @@ def rotation_angle(R):
     return float(angle) if angle.ndim == 0 else angle
 
 
-def orthogonality_error(R):
+def orthogonality_error(R) -> float:
     r"""Frobenius norm of :math:`R^T R - I` (zero for an exact rotation)."""
     R = np.asarray(R, dtype=float)
     return float(np.linalg.norm(R.T @ R - np.eye(3)))
 
 
-def euler_from_rotation(R):
+def euler_from_rotation(R) -> np.ndarray:
     r"""Angles of :math:`R = R_z(\theta_3)R_y(\theta_2)R_x(\theta_1)` with atan2 (errata to 7-2-3),
     the inverse of :func:`rot_from_theta` for :math:`|\theta_2| < \pi/2`.
 
@@ -170,14 +170,14 @@ def euler_from_rotation(R):
     )
 
 
-def so3_errors(R, Rd):
+def so3_errors(R, Rd) -> tuple[float, np.ndarray]:
     """Return ``(phi, e_R)`` of (3-35), (3-36) for (3, 3) rotations ``R`` and ``Rd`` (C kernel)."""
     phi, e_R = ctypes.c_double(), np.empty(3)
     lib.bb_so3_errors(as_c(R).ctypes, as_c(Rd).ctypes, ctypes.byref(phi), e_R.ctypes)
     return phi.value, e_R
 
 
-def so3_error_rate(R, Rd, e_w):
+def so3_error_rate(R, Rd, e_w) -> np.ndarray:
     r"""Time derivative of e_R for the inertial rate error ``e_w`` (errata to 5-3-3):
     :math:`\dot e_R = \tfrac12(\operatorname{tr}(R_e) I - R_e^T) R^T e_\omega`, shape (3,)."""
     out = np.empty(3)
@@ -185,14 +185,14 @@ def so3_error_rate(R, Rd, e_w):
     return out
 
 
-def s2_errors(b3, bd):
+def s2_errors(b3, bd) -> tuple[float, np.ndarray]:
     """Return ``(phi, e_b3)`` of (5-2) and (5-5) (errata: e_b3 = b_d x b3) for unit (3,) axes."""
     phi, e = ctypes.c_double(), np.empty(3)
     lib.bb_s2_errors(as_c(b3).ctypes, as_c(bd).ctypes, ctypes.byref(phi), e.ctypes)
     return phi.value, e
 
 
-def s2_error_rate(b3, bd, w, wd):
+def s2_error_rate(b3, bd, w, wd) -> np.ndarray:
     """Time derivative of e_b3, shape (3,), for body rate ``w`` and desired rate ``wd`` (both
     inertial)."""
     out = np.empty(3)

@@ -109,14 +109,14 @@ class BallbotPlant(WarnsOnce):
             raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
         r_hat, u_hat = wheels or (None, None)
         self.model = BallbotModel(params, r_hat, u_hat, fixed_ball=fixed_ball)
-        self.sensors = sensors.validate()
+        self.sensors = sensors.for_wheels(self.model.n_wheels).validate()
         self.initial = initial.validate()
         self.h_int = float(h_int)
         self.init_warnings(warn, "ballbot.plant")
         n = self.model.n_wheels
         self._c_sensors = _core.CSensors()
         s = self.sensors
-        bias = np.concatenate([s.bias(), np.zeros(max(0, n - 3))])
+        bias = s.bias()
         lib.bb_sensors_init(
             ctypes.byref(self._c_sensors),
             n,
@@ -131,7 +131,7 @@ class BallbotPlant(WarnsOnce):
         self.reset()
 
     # --- state ---------------------------------------------------------------------------
-    def reset(self):
+    def reset(self) -> None:
         """Return to the initial state and reseed the noise generator."""
         ini = self.initial
         self.x = self.model.initial_state(ini.theta0, ini.omega_b0, ini.omega_s0, ini.p0)
@@ -211,7 +211,7 @@ class BallbotPlant(WarnsOnce):
         return self.fallen if name == "fallen" else float(self.y[self.output_layout.index(name)])
 
     # --- simulation ------------------------------------------------------------------------
-    def advance(self, h, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0)):
+    def advance(self, h, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0)) -> None:
         """Integrate over ``h`` seconds with ``tau`` (N m, per wheel) and ``tau_dist`` (N m,
         inertial) held constant, in RKMK4 steps no longer than ``h_int``.
 

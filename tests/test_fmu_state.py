@@ -14,15 +14,19 @@ NOISY = {"gyro_noise": 0.01, "acc_noise": 0.01, "mag_noise": 0.01, "enc_noise": 
 PARAMETERS = {
     "BallbotPlant": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
     "Pendulum3D": {**NOISY, "theta0[1]": 1.0},
+    "BallbotPlant4": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
     "DisturbanceSchedule": {"shape": "pulse", "start": 0.003, "duration": 0.004, "amplitude[1]": 1.0},
     "ReferenceGenerator": {"kind": "circle"},
     "GeometricController": {"position_control": True, "C_i": 1.0},
+    "GeometricController4": {"position_control": True, "C_i": 1.0},
     "GeometricObserver": {"init_from_measurement": True},
 }
 PERIOD = {"LqrController": 0.005, "KalmanObserver": 0.005}
 #: the model identifiers of the FMUs built from fmus/build.py's FMUS (checked below)
 NAMES = [
     "BallbotPlant",
+    "BallbotPlant4",
+    "GeometricController4",
     "DisturbanceSchedule",
     "ReferenceGenerator",
     "GeometricController",
@@ -94,7 +98,7 @@ def test_get_step_set_step_is_bit_identical(fmu_dir, name):
     assert _steps(f, 7, 9, h) == first
     f.slave.freeFMUstate(state)
     f.slave.freeFMUstate(restored)
-    if name in ("BallbotPlant", "Pendulum3D"):
+    if name in MODELS:
         assert len({tuple(o) for o in first}) == len(first)  # the outputs (and the noise) really move
     f.free()
 

@@ -37,9 +37,28 @@ static double switch_fn(const bb_geometric_params *g, double s)
     return g->switching == 0 ? bb_sgn(s) : bb_sat(s, g->Delta);
 }
 
+/* wheel torques tau (n) for the body acceleration term t: g2 tau = t. Three wheels: tau = g2^-1 t
+ * (5-11); more: the least-norm solution tau = g2^T (g2 g2^T)^-1 t (g2 is 3 x n, row-major) */
+static void allocate(const double *g2, int n, const double t[3], double *tau)
+{
+    if (n == 3) {
+        bb_solve3(g2, t, tau);
+        return;
+    }
+    double A[9], y[3];
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++) s += g2[i * n + j] * g2[k * n + j];
+            A[3 * i + k] = s;
+        }
+    bb_solve3(A, t, y);
+    for (int j = 0; j < n; j++) tau[j] = g2[j] * y[0] + g2[n + j] * y[1] + g2[2 * n + j] * y[2];
+}
+
 void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, const double Rb[9], const double ws[3],
                      const double wb[3], const double Rd[9], const double bd[3], const double wd[3],
-                     const double wd_dot[3], double out[14])
+                     const double wd_dot[3], double *out)
 {
     /* out: tau (3), e_att (3), e_w (3), S (3), V1, V2 */
     double f1[3], f2[3], g1[3 * BB_MAX_WHEELS], g2[3 * BB_MAX_WHEELS];
@@ -77,12 +96,13 @@ void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, const doub
     double V2 = g->law == 0 ? g->k_p * V1 + 0.5 * dot(e_w, e_w)                   /* (5-16), (5-23) */
                             : 0.5 * dot(S, S);                                    /* (5-45), (5-57) */
     for (int i = 0; i < 3; i++) t[i] = u[i] - f2[i];
-    bb_solve3(g2, t, out);                                                        /* tau = g2^-1 (u - f2) (5-11) */
-    memcpy(out + 3, e_att, sizeof e_att);
-    memcpy(out + 6, e_w, sizeof e_w);
-    memcpy(out + 9, S, sizeof S);
-    out[12] = V1;
-    out[13] = V2;
+    int n = m->n_wheels;
+    allocate(g2, n, t, out);                                                      /* tau = g2^+ (u - f2) (5-11) */
+    memcpy(out + n, e_att, sizeof e_att);
+    memcpy(out + n + 3, e_w, sizeof e_w);
+    memcpy(out + n + 6, S, sizeof S);
+    out[n + 9] = V1;
+    out[n + 10] = V2;
 }
 
 void bb_plan(const bb_model *m, const bb_geometric_params *g, const double p[2], const double v[2],
@@ -118,24 +138,25 @@ static int is_rotation(const double R[9])
 }
 
 int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],
-                        double integral[2], double y[BB_GC_OUT])
+                        double integral[2], double *y)
 {
     if (!is_rotation(in)) return -1;
     const double *Rb = in, *ws = in + 9, *wb = in + 12, *p = in + 15, *v = in + 17, *p_ref = in + 19,
                  *v_ref = in + 21, *a_ref = in + 23;
     double bd[3] = {0.0, 0.0, 1.0}, wd_s[2] = {0.0, 0.0}, Rd[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-    double zero[3] = {0.0, 0.0, 0.0}, law[14];
+    double zero[3] = {0.0, 0.0, 0.0}, law[11 + BB_MAX_WHEELS];
+    int n = m->n_wheels;
     if (g->position_control) {
         bb_plan(m, g, p, v, p_ref, v_ref, a_ref, in[25], integral, bd, wd_s);
         bb_attitude_from_axis(bd, g->heading, Rd);
     }
     bb_attitude_law(m, g, Rb, ws, wb, Rd, bd, zero, zero, law);   /* the planner gives omega_d = omega_d' = 0 */
-    memcpy(y, law, 3 * sizeof(double));                           /* tau */
-    memcpy(y + 3, bd, sizeof bd);
-    memcpy(y + 6, law + 3, 11 * sizeof(double));                  /* e_att, e_omega, S, V1, V2 */
-    y[17] = wd_s[0];
-    y[18] = wd_s[1];
-    for (int i = 0; i < BB_GC_OUT; i++)
+    memcpy(y, law, n * sizeof(double));                           /* tau */
+    memcpy(y + n, bd, sizeof bd);
+    memcpy(y + n + 3, law + n, 11 * sizeof(double));              /* e_att, e_omega, S, V1, V2 */
+    y[n + 14] = wd_s[0];
+    y[n + 15] = wd_s[1];
+    for (int i = 0; i < BB_GC_OUT(n); i++)
         if (!isfinite(y[i])) return 0;
     return 1;
 }

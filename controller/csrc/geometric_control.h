@@ -23,21 +23,21 @@ typedef struct {
 
 /* inputs of one sample (bb_geometric_update), in this order */
 #define BB_GC_IN 26           /* R_b (9), omega_s, omega_b, p (2), v (2), p_ref (2), v_ref (2), a_ref (2), dt */
-/* outputs: tau (3), b_d (3), e_att (3), e_omega (3), S (3), V1, V2, omega_s_dot_d (2) */
-#define BB_GC_OUT 19
+/* outputs for n wheels: tau (n), b_d (3), e_att (3), e_omega (3), S (3), V1, V2, omega_s_dot_d (2) */
+#define BB_GC_OUT(n) (16 + (n))
 
 BB_API double bb_sgn(double s);                 /* standard sign: +1 for s > 0, 0 at 0 */
 BB_API double bb_sat(double s, double delta);   /* s / delta inside |s| <= delta, sgn(s) outside */
 BB_API void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9]);
 BB_API void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, const double Rb[9], const double ws[3],
                             const double wb[3], const double Rd[9], const double bd[3], const double wd[3],
-                            const double wd_dot[3], double out[14]);
+                            const double wd_dot[3], double *out);
 BB_API void bb_plan(const bb_model *m, const bb_geometric_params *g, const double p[2], const double v[2],
                     const double p_ref[2], const double v_ref[2], const double a_ref[2], double dt,
                     double integral[2], double b3d[3], double wd[2]);
 /* one sample: planner (if position_control) and law; returns 1, 0 if any output is not finite,
  * -1 (nothing computed) if R_b is not a rotation (R^T R = I to 1e-6, det > 0) */
 BB_API int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],
-                               double integral[2], double y[BB_GC_OUT]);
+                               double integral[2], double *y);
 
 #endif

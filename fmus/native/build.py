@@ -30,7 +30,7 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 from plant import PARAMETER_SETS, BallbotParams, InitialState, SensorParams
-from plant.system import DEFAULT_H_INT, INPUTS, MAX_SUBSTEPS, OUTPUTS
+from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS, plant_inputs, plant_outputs
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
@@ -164,6 +164,7 @@ class Model:
     description: str
     fixed_ball: bool
     variables: list
+    n_wheels: int = 3
 
 
 def _dataclass_vars(instance, exclude=()):
@@ -184,9 +185,10 @@ def _dataclass_vars(instance, exclude=()):
     return out
 
 
-def variables(pendulum):
-    """The variables of BallbotPlant (``pendulum`` False) or Pendulum3D, in value-reference order:
-    the same names, units, causality and order as the earlier pythonfmu FMUs."""
+def variables(pendulum, n_wheels=3):
+    """The variables of BallbotPlant (``pendulum`` False; ``n_wheels`` omni-wheels) or Pendulum3D,
+    in value-reference order: the same names, units, causality and order as the earlier pythonfmu
+    FMUs."""
     out = [
         Var(
             "fmu_error",
@@ -200,7 +202,7 @@ def variables(pendulum):
     out += _dataclass_vars(
         BallbotParams(), ("tau_max", "ripple_amplitude", "ripple_switches", "alpha") if pendulum else ()
     )
-    out += _dataclass_vars(SensorParams())
+    out += _dataclass_vars(SensorParams().for_wheels(n_wheels))
     out += _dataclass_vars(InitialState(), ("omega_s0", "p0") if pendulum else ())
     out.append(Var("h_int", "Real", "parameter", "s", "maximum internal integration step (RKMK4)", DEFAULT_H_INT))
     if not pendulum:
@@ -212,13 +214,13 @@ def variables(pendulum):
                 "String",
                 "parameter",
                 None,
-                "omni3: three omni-wheels at alpha; custom: the vectors r_hat, u_hat",
-                "omni3",
+                f"omni{n_wheels}: {n_wheels} omni-wheels evenly spaced at alpha; custom: the vectors r_hat, u_hat",
+                f"omni{n_wheels}",
             )
         )
         for name, vectors, doc in zip(
             ("r_hat", "u_hat"),
-            omni_wheel_layout(BallbotParams().alpha),
+            omni_wheel_layout(BallbotParams().alpha, n_wheels),
             ("ball centre to contact point", "force direction on the ball"),
             strict=False,
         ):
@@ -231,16 +233,13 @@ def variables(pendulum):
                     f"custom layout: wheel {j + 1} unit vector, {doc} (body frame), component {i + 1}",
                     float(vectors[j][i]),
                 )
-                for j in range(3)
+                for j in range(n_wheels)
                 for i in range(3)
             ]
-    out += [
-        Var(n, "Real", "input", u, d, 0.0) for n, u, d in INPUTS.scalars() if not pendulum or n.startswith("tau_dist")
-    ]
+    inputs, outputs = plant_inputs(n_wheels).scalars(), plant_outputs(n_wheels).scalars()
+    out += [Var(n, "Real", "input", u, d, 0.0) for n, u, d in inputs if not pendulum or n.startswith("tau_dist")]
     keep = ("R_b", "omega_b", "b3", "gyro", "acc", "mag", "energy")
-    out += [
-        Var(n, "Real", "output", u, d, 0.0) for n, u, d in OUTPUTS.scalars() if not pendulum or n.split("[")[0] in keep
-    ]
+    out += [Var(n, "Real", "output", u, d, 0.0) for n, u, d in outputs if not pendulum or n.split("[")[0] in keep]
     if not pendulum:
         out.append(Var("fallen", "Boolean", "output", None, "body below horizontal (b3z < 0)", False))
     n_str = 0
@@ -260,6 +259,14 @@ MODELS = {
         "accelerometer, magnetometer and encoders (sec. 6-1); native C, no Python",
         False,
         variables(False),
+    ),
+    "BallbotPlant4": Model(
+        "BallbotPlant4",
+        "The ballbot plant of BallbotPlant on four omni-wheels (90 degrees apart at alpha): tau and enc "
+        "have four entries; native C, no Python",
+        False,
+        variables(False, 4),
+        4,
     ),
     "Pendulum3D": Model(
         "Pendulum3D",
@@ -309,7 +316,8 @@ def config_h(model, tokens):
     numeric = [v for v in vs if v.type != "String"]
     strings = [v for v in vs if v.type == "String"]
     outputs = [v for v in vs if v.causality == "output" and v.type == "Real"]
-    y_index = {n: OUTPUTS.index(n) for n, _, _ in OUTPUTS.scalars()}
+    layout = plant_outputs(model.n_wheels)
+    y_index = {n: layout.index(n) for n, _, _ in layout.scalars()}
     assert [v.offset for v in outputs] == list(range(outputs[0].offset, outputs[0].offset + len(outputs)))
     lines = [
         f"/* {model.name}: variables of the native FMU, written by fmus/native/build.py from the Python",
@@ -319,6 +327,8 @@ def config_h(model, tokens):
         "",
         f'#define MODEL_IDENTIFIER "{model.name}"',
         f"#define FIXED_BALL {int(model.fixed_ball)}",
+        f"#define N_WHEELS {model.n_wheels}",
+        f'#define OMNI_LAYOUT "omni{model.n_wheels}"',
         f"#define MAX_SUBSTEPS {MAX_SUBSTEPS}L",
         f"#define N_STORE {len(numeric)}",
         f"#define N_STRINGS {len(strings)}",

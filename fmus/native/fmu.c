@@ -438,7 +438,7 @@ static const char *check_data(fmu_instance *inst, const fmu_data *d)
             if (v->type == T_INT && (x != floor(x) || fabs(x) > 2147483647.0)) return "an Integer out of range";
         }
     }
-    for (int i = 0; i < BB_NX(3); i++)
+    for (int i = 0; i < BB_NX(N_WHEELS); i++)
         if (!isfinite(d->x[i])) return "a non-finite model state";
     if (d->phase & (PH_STEP | PH_TERMINATED)) {
         const char *why = model_state_problem(d->x);

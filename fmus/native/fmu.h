@@ -35,7 +35,7 @@ enum { PH_INSTANTIATED = 1, PH_CONFIGURATION = 2, PH_INIT = 4, PH_STEP = 8, PH_T
 typedef struct {
     double v[N_STORE];                    /* variable values by storage offset */
     char str[FMU_NSTR][FMU_STRLEN];       /* String parameters */
-    double x[BB_NX(3)];                   /* model state, layout of ballbot.h */
+    double x[BB_NX(N_WHEELS)];                   /* model state, layout of ballbot.h */
     bb_rng rng;                           /* sensor-noise generator */
     double time, start_time, stop_time;
     int32_t stop_defined, phase, warned, dirty;
@@ -62,7 +62,7 @@ typedef struct fmu_instance {
     fmu_data d;
     bb_model model;                       /* built from the parameters at initialisation */
     bb_sensors sensors;
-    double y[BB_N_OUTPUTS(3)];            /* the core's outputs, before mapping to variables */
+    double y[BB_N_OUTPUTS(N_WHEELS)];            /* the core's outputs, before mapping to variables */
 } fmu_instance;
 
 #define FMU_MAGIC 0x42424650u             /* "BBFP" */

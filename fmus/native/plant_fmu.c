@@ -21,10 +21,12 @@ void model_start_values(fmu_data *d)
 #endif
 }
 
-static void vec3(const fmu_instance *inst, int offset, double out[3])
+static void vecn(const fmu_instance *inst, int offset, int n, double *out)
 {
-    for (int i = 0; i < 3; i++) out[i] = offset >= 0 ? inst->d.v[offset + i] : 0.0;
+    for (int i = 0; i < n; i++) out[i] = offset >= 0 ? inst->d.v[offset + i] : 0.0;
 }
+
+static void vec3(const fmu_instance *inst, int offset, double out[3]) { vecn(inst, offset, 3, out); }
 
 int model_build(fmu_instance *inst)
 {
@@ -48,33 +50,33 @@ int model_build(fmu_instance *inst)
     m->ripple_switches = PV(ripple_switches, 10.0);
     m->tau_max = PV(tau_max, 0.0);
     m->fixed_ball = FIXED_BALL;
-    m->n_wheels = 3;
+    m->n_wheels = N_WHEELS;
     if (!bb_model_check(m, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
-    double r_hat[9], u_hat[9];
+    double r_hat[3 * N_WHEELS], u_hat[3 * N_WHEELS];
 #if V_wheel_layout >= 0
     const char *layout = inst->d.str[V_wheel_layout];
     if (strcmp(layout, "custom") == 0) {
         memcpy(r_hat, &inst->d.v[V_r_hat], sizeof r_hat);
         memcpy(u_hat, &inst->d.v[V_u_hat], sizeof u_hat);
-    } else if (strcmp(layout, "omni3") != 0) {
-        return fmu_error(inst, "parameter 'wheel_layout' must be omni3 or custom, got '%s'", layout), 0;
+    } else if (strcmp(layout, OMNI_LAYOUT) != 0) {
+        return fmu_error(inst, "parameter 'wheel_layout' must be " OMNI_LAYOUT " or custom, got '%s'", layout), 0;
     } else
 #endif
-    if (!bb_omni_layout(PV(alpha, 0.7853981633974483), r_hat, u_hat, msg, sizeof msg))
+    if (!bb_omni_layout(PV(alpha, 0.7853981633974483), N_WHEELS, r_hat, u_hat, msg, sizeof msg))
         return fmu_error(inst, "%s", msg), 0;
-    if (!bb_wheel_matrix(r_hat, u_hat, 3, m->W, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
-    double bias[12], sigma[4] = {V(gyro_noise), V(acc_noise), V(mag_noise), V(enc_noise)}, field[3];
+    if (!bb_wheel_matrix(r_hat, u_hat, N_WHEELS, m->W, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
+    double bias[9 + N_WHEELS], sigma[4] = {V(gyro_noise), V(acc_noise), V(mag_noise), V(enc_noise)}, field[3];
     vec3(inst, V_gyro_bias, bias);
     vec3(inst, V_acc_bias, bias + 3);
     vec3(inst, V_mag_bias, bias + 6);
-    vec3(inst, V_enc_bias, bias + 9);
+    vecn(inst, V_enc_bias, N_WHEELS, bias + 9);
     vec3(inst, V_mag_field, field);
-    if (!bb_sensors_check(3, bias, sigma, V(enc_quantum), field, msg, sizeof msg))
+    if (!bb_sensors_check(N_WHEELS, bias, sigma, V(enc_quantum), field, msg, sizeof msg))
         return fmu_error(inst, "%s", msg), 0;
     if (!(V(seed) >= 0.0)) return fmu_error(inst, "parameter 'seed' must be >= 0, got %.0f", V(seed)), 0;
     double h_int = V(h_int);
     if (!(h_int > 0.0)) return fmu_error(inst, "parameter 'h_int' must be > 0 and finite, got %g", h_int), 0;
-    bb_sensors_init(&inst->sensors, 3, bias, sigma, V(enc_quantum), field);
+    bb_sensors_init(&inst->sensors, N_WHEELS, bias, sigma, V(enc_quantum), field);
     return 1;
 }
 
@@ -111,8 +113,8 @@ int model_initialise(fmu_instance *inst)
 
 int model_step(fmu_instance *inst, double h)
 {
-    double tau[3] = {0.0, 0.0, 0.0}, tau_dist[3];
-    vec3(inst, V_tau, tau);
+    double tau[N_WHEELS] = {0.0}, tau_dist[3];
+    vecn(inst, V_tau, N_WHEELS, tau);
     vec3(inst, V_tau_dist, tau_dist);
     int st = bb_advance(&inst->model, inst->d.x, tau, tau_dist, h, V(h_int), MAX_SUBSTEPS);
     double t = inst->d.time;

@@ -75,7 +75,7 @@ typedef struct { uint64_t s[4]; } bb_rng;
 BB_API int bb_version(void);
 BB_API size_t bb_model_size(void);
 BB_API int bb_model_check(const bb_model *m, char *msg, size_t len);
-BB_API int bb_omni_layout(double alpha, double r_hat[9], double u_hat[9], char *msg, size_t len);
+BB_API int bb_omni_layout(double alpha, int n, double *r_hat, double *u_hat, char *msg, size_t len);
 BB_API int bb_wheel_matrix(const double *r_hat, const double *u_hat, int n, double *W, char *msg, size_t len);
 
 BB_API void bb_exp_so3(const double w[3], double R[9]);

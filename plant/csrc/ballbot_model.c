@@ -249,19 +249,48 @@ int bb_model_check(const bb_model *m, char *msg, size_t len)
     return 1;
 }
 
-int bb_omni_layout(double alpha, double r_hat[9], double u_hat[9], char *msg, size_t len)
+/* cos and sin of 2 pi j / n, exact at the multiples of 90 and 60 degrees (so that the three- and
+ * four-wheel layouts are the closed forms of Figure 4-3) */
+static void unit_circle(int j, int n, double *c, double *s)
 {
-    /* contact and drive directions of the three omni-wheels, section 4-4-1 (Figure 4-3) */
+    static const double h = 0.8660254037844386;                  /* sqrt(3) / 2 */
+    if ((4 * j) % n == 0) {
+        int q = (4 * j / n) % 4;
+        *c = q == 0 ? 1.0 : (q == 2 ? -1.0 : 0.0);
+        *s = q == 1 ? 1.0 : (q == 3 ? -1.0 : 0.0);
+    } else if ((6 * j) % n == 0) {
+        static const double cs[6][2] = {{1.0, 0.0}, {0.5, 0.0}, {-0.5, 0.0}, {-1.0, 0.0}, {-0.5, 0.0}, {0.5, 0.0}};
+        int k = (6 * j / n) % 6;
+        *c = cs[k][0];
+        *s = (k == 1 || k == 2) ? h : -h;
+    } else {
+        *c = cos(2.0 * 3.14159265358979323846 * j / n);
+        *s = sin(2.0 * 3.14159265358979323846 * j / n);
+    }
+}
+
+int bb_omni_layout(double alpha, int n, double *r_hat, double *u_hat, char *msg, size_t len)
+{
+    /* n omni-wheels evenly spaced in azimuth psi_j = 2 pi j / n at zenith angle alpha, section 4-4-1
+     * (Figure 4-3 for n = 3): r^_j = [sin(alpha) cos(psi_j), sin(alpha) sin(psi_j), cos(alpha)],
+     * u^_j = [-sin(psi_j), cos(psi_j), 0] (n x 3, row j: wheel j) */
+    char buf[128];
     if (!(alpha > 0.0 && alpha < 0.5 * 3.14159265358979323846)) {
-        char buf[128];
         snprintf(buf, sizeof buf, "parameter 'alpha' must lie in (0, pi/2) rad, got %.17g", alpha);
         return fail(msg, len, buf);
     }
-    double s = sin(alpha), c = cos(alpha), h = sqrt(3.0) / 2.0;
-    double r[9] = {s, 0.0, c, -0.5 * s, h * s, c, -0.5 * s, -h * s, c};
-    double u[9] = {0.0, 1.0, 0.0, -h, -0.5, 0.0, h, -0.5, 0.0};
-    memcpy(r_hat, r, sizeof r);
-    memcpy(u_hat, u, sizeof u);
+    if (n < 3 || n > BB_MAX_WHEELS) {
+        snprintf(buf, sizeof buf, "the number of wheels must lie in [3, %d], got %d", BB_MAX_WHEELS, n);
+        return fail(msg, len, buf);
+    }
+    double s = sin(alpha), c = cos(alpha);
+    for (int j = 0; j < n; j++) {
+        double cp, sp;
+        unit_circle(j, n, &cp, &sp);
+        double r[3] = {s * cp, s * sp, c}, u[3] = {sp == 0.0 ? 0.0 : -sp, cp, 0.0};
+        memcpy(r_hat + 3 * j, r, sizeof r);
+        memcpy(u_hat + 3 * j, u, sizeof u);
+    }
     return 1;
 }
 
