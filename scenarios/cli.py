@@ -248,6 +248,23 @@ def cmd_report(args):
     return 0
 
 
+def cmd_animate(args):
+    """The animation page of a recorded run (and its video with --video)."""
+    from .animate import AnimationError, load_animation, video_suffix, write_page, write_video
+
+    try:
+        if args.video:
+            video_suffix(args.video)  # a bad name is an error before anything is written
+        anim = load_animation(args.out, args.name, args.overlay, args.fps)
+        print(write_page(anim, args.output or Path(args.out) / f"{args.name}.html"))
+        if args.video:
+            print(write_video(anim, args.video, args.fps))
+    except AnimationError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def cmd_docs(args):
     from .doctables import TABLES, update
 
@@ -330,7 +347,7 @@ def main(argv=None):
     )
     r.add_argument("--stop", type=float, help="replace the scenario's stop time (s)")
     r.set_defaults(fn=cmd_run)
-    sub.add_parser("report", help="write results/report.md", parents=[common]).set_defaults(fn=cmd_report)
+    sub.add_parser("report", help="write results/report.md and .html", parents=[common]).set_defaults(fn=cmd_report)
     w = sub.add_parser("sweep", help="run a sweep spec (scenarios/sweeps/NAME.toml or a file)", parents=[common])
     w.add_argument("spec")
     w.add_argument("--workers", type=_positive_int, help="local worker processes (default one per core; 1 = serial)")
@@ -343,6 +360,15 @@ def main(argv=None):
     d = sub.add_parser("docs", help="write the tables of numbers in docs/ from fresh runs", parents=[common])
     d.add_argument("--check", action="store_true", help="only compare: exit 1 naming the tables that differ")
     d.set_defaults(fn=cmd_docs)
+    a = sub.add_parser("animate", help="a run in 3D: an offline HTML page, optionally a video", parents=[common])
+    a.add_argument("name", help="the run: results/NAME.csv and NAME.json (from 'ballbot run NAME')")
+    a.add_argument("-o", "--output", help="the HTML page (default results/NAME.html)")
+    a.add_argument(
+        "--overlay", action="append", default=[], metavar="NAME2", help="a second run shown with the first (repeatable)"
+    )
+    a.add_argument("--video", metavar="FILE", help="also write the animation as a video (.mp4 or .gif)")
+    a.add_argument("--fps", type=_positive_float, default=30.0, help="frames per second of simulated time (default 30)")
+    a.set_defaults(fn=cmd_animate)
     e = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package", parents=[common])
     e.add_argument("name", help="scenario name or .toml file")
     e.add_argument("-o", "--output", help="the .ssp file (default results/NAME.ssp)")

@@ -5,13 +5,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .metrics import check_expectations, compute_metrics, metric_unit, rotation_angles
 
-__all__ = ["write_results", "write_report", "evaluate"]
+__all__ = ["write_results", "write_report", "evaluate", "read_results", "figure_panels", "robots"]
 
 
 #: run statuses whose expectations are not evaluated (the run did not reach its end)
@@ -69,10 +70,49 @@ def write_results(result, out_dir, figures=True):
         "expectations": {k: {kk: _json_number(vv) for kk, vv in c.items()} for k, c in checks.items()},
         "units": {"time": "s", **result.units},
         "figures": [p.name for p in pngs],
+        "figure_specs": figure_specs(result),
+        "robots": robots(sc),
         "warnings": sorted({f"{c}: {m}" for c, log in result.logs.items() for s, m in log if s == "WARNING"}),
     }
     (out / f"{sc.name}.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def robots(sc):
+    """``{component: {"r_s": m, "l": m, "held": bool}}``: the scenario's ballbot plants (the
+    components with the outputs ``R_b`` and ``gyro``, a body attitude and its sensor, so not an
+    observer's estimate, and the parameters ``r_s``, ``l``), with their sphere radius and body CoM
+    height, for the animation (scenarios.animate). ``held``: the plant has no sphere attitude
+    output ``R_s``, its ball is held at the origin (the 3D pendulum, (6-31))."""
+    found = {}
+    for name, comp in sc.components.items():
+        var = comp.variables
+        if _output(var, "R_b[1,1]") and _output(var, "gyro[1]") and {"r_s", "l"} <= set(var):
+            found[name] = {k: float(comp.parameters.get(k, var[k].start)) for k in ("r_s", "l")}
+            found[name]["held"] = not _output(var, "R_s[1,1]")
+    return found
+
+
+def _output(variables, name):
+    return name in variables and variables[name].causality == "output"
+
+
+def read_results(out_dir, name):
+    """A run read back from ``NAME.csv`` and ``NAME.json`` in ``out_dir``: ``(RunResult, summary)``;
+    a missing file is a ``FileNotFoundError`` naming it and the command that writes it."""
+    from .master import RunResult
+
+    out = Path(out_dir)
+    for path in (out / f"{name}.csv", out / f"{name}.json"):
+        if not path.is_file():
+            raise FileNotFoundError(f"no {path}: run 'ballbot run {name}' first (with the same --out)")
+    summary = json.loads((out / f"{name}.json").read_text())
+    with open(out / f"{name}.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    table = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
+    data = {n: table[:, j] for j, n in enumerate(rows[0][1:], start=1)}
+    result = RunResult(None, table[:, 0], data, summary["units"], summary["status"], summary["message"])
+    return result, summary
 
 
 def _groups(result):
@@ -83,27 +123,61 @@ def _groups(result):
     return groups
 
 
+def figure_specs(result):
+    """The figures of a run: the scenario's ``[[figures]]``, or one of its recorded vectors."""
+    sc = result.scenario
+    return sc.figures or [
+        {
+            "title": sc.description or sc.name,
+            "signals": [g for g in _groups(result) if not g.endswith(("R_b", "R_s"))][:8],
+        }
+    ]
+
+
+@dataclass
+class Curve:
+    """One line of a figure: ``y`` against ``x``, dashed per ``dash``, coloured by index (None: cycle)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    label: str
+    dash: str = "-"  # "-", "--" or ":"
+    color: int | None = None
+
+
+@dataclass
+class Panel:
+    """One axes of a figure: its curves and labels (units in brackets)."""
+
+    xlabel: str
+    ylabel: str
+    curves: list
+    equal: bool = False  # equal scales (a path in the plane)
+    logy: bool = False
+    ncol: int = 1  # legend columns
+
+
+def figure_panels(result, spec):
+    """The panels of one figure spec (``xy``, ``difference``, ``rotation_error``, ``overlay`` or
+    ``signals``) from a run's recorded signals, for any renderer (PNG here, the HTML report)."""
+    kind = next((k for k in ("xy", "difference", "rotation_error") if k in spec), None)
+    if kind is None:
+        kind = "overlay" if spec.get("overlay") else "signals"
+    return _FIGURE_KINDS[kind](result, spec)
+
+
 def _figures(result, out):
-    """The PNG figures of a run: the scenario's ``[[figures]]``, or one of its recorded vectors."""
+    """The PNG figures of a run, one file per figure spec."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     sc = result.scenario
-    specs = sc.figures or [
-        {
-            "title": sc.description or sc.name,
-            "signals": [g for g in _groups(result) if not g.endswith(("R_b", "R_s"))][:8],
-        }
-    ]
     paths = []
-    for number, spec in enumerate(specs):
+    for number, spec in enumerate(figure_specs(result)):
         fig = plt.figure(figsize=(8, 6))
-        kind = next((k for k in ("xy", "difference", "rotation_error") if k in spec), None)
-        if kind is None:
-            kind = "overlay" if spec.get("overlay") else "signals"
-        _FIGURE_KINDS[kind](fig, result, spec)
+        _draw(fig, figure_panels(result, spec))
         fig.suptitle(spec.get("title", sc.name), fontsize=10)
         fig.tight_layout()
         path = out / f"{sc.name}{'' if number == 0 else f'-{number + 1}'}.png"
@@ -113,72 +187,75 @@ def _figures(result, out):
     return paths
 
 
+def _draw(fig, panels):
+    """Matplotlib axes of ``panels``, one above the other, sharing the x axis."""
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, panel in zip(axes, panels, strict=True):
+        for c in panel.curves:
+            plot = ax.semilogy if panel.logy else ax.plot
+            plot(c.x, c.y, ls=c.dash, color=None if c.color is None else f"C{c.color}", label=c.label)
+        ax.set_ylabel(panel.ylabel, fontsize=8)
+        if panel.equal:
+            ax.axis("equal")
+        ax.legend(fontsize=7, ncol=panel.ncol, loc="best")
+        ax.grid(True)
+    axes[-1].set_xlabel(panels[-1].xlabel)
+
+
 def _unit(result, ref):
     return result.units[result.expand(ref)[0]]
 
 
-def _xy_figure(fig, result, spec):
+def _xy_figure(result, spec):
     """Pairs of signals against each other (a path in the plane)."""
-    ax = fig.add_subplot(111)
     xs = spec["xy"]
+    curves = []
     for j in range(0, len(xs), 2):
         x, y = result.expand(xs[j])[0], result.expand(xs[j + 1])[0]
-        ax.plot(result.data[x], result.data[y], label=f"{xs[j]} vs {xs[j + 1]}", ls="-" if j == 0 else "--")
-    ax.set_xlabel(f"{xs[0]} [{_unit(result, xs[0])}]")
-    ax.set_ylabel(f"{xs[1]} [{_unit(result, xs[1])}]")
-    ax.axis("equal")
-    _finish(ax)
+        curves.append(Curve(result.data[x], result.data[y], f"{xs[j]} vs {xs[j + 1]}", "-" if j == 0 else "--"))
+    xlabel, ylabel = (f"{ref} [{_unit(result, ref)}]" for ref in xs[:2])
+    return [Panel(xlabel, ylabel, curves, equal=True)]
 
 
-def _difference_figure(fig, result, spec):
+def _difference_figure(result, spec):
     """An estimation error a - b, element by element."""
-    ax = fig.add_subplot(111)
     a, b = spec["difference"]
-    for e, (n, m) in enumerate(zip(result.expand(a), result.expand(b), strict=True)):
-        ax.plot(result.t, result.data[n] - result.data[m], color=f"C{e}", label=f"{n} - {m}")
-    ax.set_ylabel(f"{a} - {b} [{_unit(result, a)}]")
-    ax.set_xlabel("time [s]")
-    _finish(ax)
+    curves = [
+        Curve(result.t, result.data[n] - result.data[m], f"{n} - {m}", color=e)
+        for e, (n, m) in enumerate(zip(result.expand(a), result.expand(b), strict=True))
+    ]
+    return [Panel("time [s]", f"{a} - {b} [{_unit(result, a)}]", curves)]
 
 
-def _rotation_error_figure(fig, result, spec):
+def _rotation_error_figure(result, spec):
     """The rotation angle between two recorded rotation matrices (log scale)."""
-    ax = fig.add_subplot(111)
     a, b = spec["rotation_error"]
     angle = rotation_angles(result.data, result.expand(a), result.expand(b))
-    ax.semilogy(result.t, np.maximum(angle, 1e-16), label=f"angle between {a} and {b}")
-    ax.set_ylabel("rotation angle [rad]")
-    ax.set_xlabel("time [s]")
-    _finish(ax)
+    curve = Curve(result.t, np.maximum(angle, 1e-16), f"angle between {a} and {b}")
+    return [Panel("time [s]", "rotation angle [rad]", [curve], logy=True)]
 
 
-def _overlay_figure(fig, result, spec):
+def _overlay_figure(result, spec):
     """One axes: the first signal solid, the next ones dashed, colour by element index."""
-    ax = fig.add_subplot(111)
-    for j, ref in enumerate(spec["signals"]):
-        for e, n in enumerate(result.expand(ref)):
-            ax.plot(result.t, result.data[n], color=f"C{e}", ls=["-", "--", ":"][min(j, 2)], label=n)
+    curves = [
+        Curve(result.t, result.data[n], n, ["-", "--", ":"][min(j, 2)], e)
+        for j, ref in enumerate(spec["signals"])
+        for e, n in enumerate(result.expand(ref))
+    ]
     units = dict.fromkeys(_unit(result, ref) for ref in spec["signals"])
-    ax.set_ylabel(f"{', '.join(spec['signals'])} [{', '.join(units)}]", fontsize=8)
-    ax.set_xlabel("time [s]")
-    _finish(ax, ncol=2)
+    return [Panel("time [s]", f"{', '.join(spec['signals'])} [{', '.join(units)}]", curves, ncol=2)]
 
 
-def _signals_figure(fig, result, spec):
-    """One subplot per signal, sharing the time axis."""
-    sigs = spec["signals"]
-    axes = fig.subplots(len(sigs), 1, sharex=True, squeeze=False)[:, 0]
-    for ax, ref in zip(axes, sigs, strict=True):
-        for n in result.expand(ref):
-            ax.plot(result.t, result.data[n], label=n.split(".", 1)[1])
-        ax.set_ylabel(f"{ref}\n[{_unit(result, ref)}]", fontsize=8)
-        _finish(ax)
-    axes[-1].set_xlabel("time [s]")
-
-
-def _finish(ax, ncol=1):
-    ax.legend(fontsize=7, ncol=ncol, loc="best")
-    ax.grid(True)
+def _signals_figure(result, spec):
+    """One panel per signal, sharing the time axis."""
+    return [
+        Panel(
+            "time [s]",
+            f"{ref}\n[{_unit(result, ref)}]",
+            [Curve(result.t, result.data[n], n.split(".", 1)[1]) for n in result.expand(ref)],
+        )
+        for ref in spec["signals"]
+    ]
 
 
 _FIGURE_KINDS = {
