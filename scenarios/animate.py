@@ -481,6 +481,7 @@ body { font-family: sans-serif; margin: 0.5em 1em; color: #212529; }
 .ballbot-anim .clock { font-family: monospace; white-space: pre; }
 table { border-collapse: collapse; margin: 0.5em 0; } td, th { border: 1px solid #ced4da; padding: 2px 6px; }
 .fail { color: #c92a2a; font-weight: bold; } .pass { color: #2b8a3e; }
+.plot { min-height: 300px; } section { border-top: 1px solid #dee2e6; margin-top: 1.5em; }
 """
 
 

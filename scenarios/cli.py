@@ -242,9 +242,11 @@ def cmd_sweep(args):
 
 
 def cmd_report(args):
+    from .report_html import write_report_html
     from .results import write_report
 
     print(write_report(args.out))
+    print(write_report_html(args.out))
     return 0
 
 

@@ -142,7 +142,29 @@ const BallbotViewer = (() => {
     }
   }
 
-  return { mount, mountAll, place };
+  // a report's plots are drawn when they come near the view (a page of a hundred stays quick)
+  function drawPlots() {
+    window.ballbotPlotsDrawn = 0;
+    const draw = (el) => {
+      const fig = JSON.parse(el.textContent);
+      Plotly.newPlot(document.getElementById(el.dataset.for), fig.data, fig.layout, CONFIG).then(() => {
+        window.ballbotPlotsDrawn += 1;
+      });
+    };
+    const data = new Map();
+    for (const el of document.querySelectorAll("script.ballbot-plot")) data.set(document.getElementById(el.dataset.for), el);
+    const io = new IntersectionObserver((entries) => {
+      for (const e of entries) {
+        if (!e.isIntersecting) continue;
+        io.unobserve(e.target);
+        draw(data.get(e.target));
+      }
+    }, { rootMargin: "600px" });
+    for (const div of data.keys()) io.observe(div);
+  }
+
+  return { mount, mountAll, drawPlots, place };
 })();
 
 BallbotViewer.mountAll();
+BallbotViewer.drawPlots();
