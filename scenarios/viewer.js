@@ -85,6 +85,13 @@ const BallbotViewer = (() => {
       return k;
     }
 
+    // show frame k and play on from its time (the slider, the play button, a caller)
+    function seek(k) {
+      k = show(k);
+      state.simT = d.t[k];
+      return k;
+    }
+
     function setPlaying(on) {
       state.playing = on;
       state.last = null;
@@ -104,10 +111,10 @@ const BallbotViewer = (() => {
     }
 
     play.addEventListener("click", () => {
-      if (!state.playing && state.k === n - 1) { state.simT = d.t[0]; show(0); }
+      if (!state.playing && state.k === n - 1) seek(0);
       setPlaying(!state.playing);
     });
-    slider.addEventListener("input", () => { state.simT = d.t[show(Number(slider.value))]; });
+    slider.addEventListener("input", () => seek(Number(slider.value)));
     follow.addEventListener("change", () => {
       Plotly.relayout(view, follow.checked ? followRanges(d, state.k, scene) : homeRanges(scene));
     });
@@ -115,8 +122,8 @@ const BallbotViewer = (() => {
     const ready = Promise.all([
       Plotly.newPlot(view, d.scene.data, d.scene.layout, CONFIG),
       Plotly.newPlot(signals, d.signals.data, d.signals.layout, CONFIG),
-    ]).then(() => show(0));
-    const viewer = { n, times: d.t, show, ready, frame: () => state.k, play: setPlaying,
+    ]).then(() => seek(0));
+    const viewer = { n, times: d.t, show: seek, ready, frame: () => state.k, play: setPlaying,
                      unmount: () => { setPlaying(false); Plotly.purge(view); Plotly.purge(signals); } };
     window.ballbotViewers[root.id] = viewer;
     return viewer;
