@@ -36,6 +36,7 @@ __all__ = ["AnimationError", "Animation", "load_animation", "page_html", "write_
 
 FPS = 30.0  # display rate (frames per second of simulated time at speed 1)
 POSE = ("R_b", "R_s", "p")  # what a robot needs recorded
+FOLLOW_SPAN = 5.0  # m: a floor wider than this starts with the follow camera
 DIGITS = 6  # decimals of the poses in the page (1 um, 1e-6 of a rotation matrix element)
 COLOURS = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd"]  # robot k (ball pattern, nose, trace)
 VIEWER_JS = Path(__file__).with_name("viewer.js")
@@ -250,12 +251,12 @@ def _round(a, digits=DIGITS):
 
 def _mesh_trace(go, v, faces, colour, colours, name, opacity=1.0):
     return go.Mesh3d(
-        x=v[:, 0],
-        y=v[:, 1],
-        z=v[:, 2],
-        i=faces[:, 0],
-        j=faces[:, 1],
-        k=faces[:, 2],
+        x=compact(v[:, 0]),
+        y=compact(v[:, 1]),
+        z=compact(v[:, 2]),
+        i=faces[:, 0].astype(np.int16),
+        j=faces[:, 1].astype(np.int16),
+        k=faces[:, 2].astype(np.int16),
         facecolor=[colours[c] for c in colour],
         flatshading=True,
         opacity=opacity,
@@ -381,6 +382,11 @@ def scene_figure(anim):
     return go.Figure(traces, layout), moving, ref_marker
 
 
+def compact(a):
+    """A plotted array as float32 (7 digits, half the size of float64 in plotly's base64 JSON)."""
+    return np.asarray(a, dtype=np.float32)
+
+
 def signals_figure(anim):
     """Key signals at the frame times: tilt (deg), ball position (m), recorded torques (N.m)."""
     import plotly.graph_objects as go
@@ -388,13 +394,15 @@ def signals_figure(anim):
 
     rows = 3 if anim.torques else 2
     fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.06)
-    t = anim.t
+    t = compact(anim.t)
     for number, r in enumerate(anim.robots):
         col = COLOURS[number % len(COLOURS)]
-        fig.add_trace(go.Scatter(x=t, y=tilt_deg(r), name=f"{r.label} tilt", line={"color": col}), 1, 1)
+        fig.add_trace(go.Scatter(x=t, y=compact(tilt_deg(r)), name=f"{r.label} tilt", line={"color": col}), 1, 1)
         for e, dash in ((0, "solid"), (1, "dot")):
             fig.add_trace(
-                go.Scatter(x=t, y=r.p[:, e], name=f"{r.label} p[{e + 1}]", line={"color": col, "dash": dash}), 2, 1
+                go.Scatter(x=t, y=compact(r.p[:, e]), name=f"{r.label} p[{e + 1}]", line={"color": col, "dash": dash}),
+                2,
+                1,
             )
     if anim.ref is not None:
         for e in (0, 1):
@@ -407,7 +415,7 @@ def signals_figure(anim):
             )
     for label, tau in anim.torques.items():
         for e in range(tau.shape[1]):
-            fig.add_trace(go.Scatter(x=t, y=tau[:, e], name=f"{label}[{e + 1}]", line={"width": 1}), 3, 1)
+            fig.add_trace(go.Scatter(x=t, y=compact(tau[:, e]), name=f"{label}[{e + 1}]", line={"width": 1}), 3, 1)
     for row, title in enumerate(["tilt [deg]", "p [m]", "tau [N.m]"][:rows], start=1):
         fig.update_yaxes(title_text=title, row=row, col=1)
     fig.update_xaxes(title_text="time [s]", row=rows, col=1)
@@ -450,8 +458,10 @@ def animation_data(anim):
         }
         for r, m in zip(anim.robots, moving, strict=True)
     ]
+    x0, x1, y0, y1 = floor_extent(anim)
     return {
         "title": anim.title,
+        "follow": bool(max(x1 - x0, y1 - y0) > FOLLOW_SPAN),  # the camera follows on a large floor
         "t": _round(anim.t),
         "robots": robots,
         "ref": None if anim.ref is None else {"trace": ref_marker, "p": _round(anim.ref)},
@@ -494,7 +504,7 @@ def viewer_html(data, element_id, lazy=False):
 <div class="controls"><button class="play">play</button>
 <input class="slider" type="range" min="0" max="{len(data["t"]) - 1}" value="0" step="1" aria-label="time">
 <label>speed <select class="speed">{"".join(f'<option value="{s}"{" selected" if s == 1 else ""}>{s}x</option>' for s in (0.1, 0.25, 0.5, 1, 2, 4))}</select></label>
-<label><input class="follow" type="checkbox"> follow</label><span class="clock"></span></div>
+<label><input class="follow" type="checkbox"{" checked" if data["follow"] else ""}> follow</label><span class="clock"></span></div>
 </div>
 <script type="application/json" class="ballbot-data" data-for="{element_id}">{script_json(data)}</script>"""  # noqa: E501
 

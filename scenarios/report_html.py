@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .animate import AnimationError, animation_data, load_animation, page_html, script_json, viewer_html
+from .animate import AnimationError, animation_data, compact, load_animation, page_html, script_json, viewer_html
 from .results import _fmt, figure_panels, read_results
 
 __all__ = ["write_report_html", "decimate"]
@@ -49,7 +49,7 @@ def panels_figure(panels, title):
             x, y = decimate(c.x, c.y)
             colour = None if c.color is None else PALETTE[c.color % len(PALETTE)]
             line = {"dash": DASH[c.dash], "width": 1.5, "color": colour}
-            fig.add_trace(go.Scatter(x=x, y=y, name=c.label, mode="lines", line=line), row, 1)
+            fig.add_trace(go.Scatter(x=compact(x), y=compact(y), name=c.label, mode="lines", line=line), row, 1)
         fig.update_yaxes(title_text=panel.ylabel.replace("\n", " "), row=row, col=1)
         if panel.logy:
             fig.update_yaxes(type="log", row=row, col=1)

@@ -310,3 +310,24 @@ def test_report_page_in_chromium(browser, results):
     _two_frames_differ(visit, selector)
     assert math.isclose(visit.viewer("return v.times[v.n - 1];"), read_results(results, STATION)[0].t[-1])
     visit.check_clean()
+
+
+def test_the_command_names_a_missing_run_and_a_bad_video_name(tmp_path, capsys):
+    from scenarios.cli import main
+
+    assert main(["--out", str(tmp_path), "animate", "nothing"]) == 2
+    assert f"no {tmp_path / 'nothing.csv'}: run 'ballbot run nothing' first" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path), "animate", "nothing", "--video", "a.avi"]) == 2
+    assert "video a.avi: the format is given by the extension, .mp4 or .gif" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_command_writes_the_page_and_the_video(results, tmp_path, capsys):
+    from scenarios.cli import main
+
+    page, video = tmp_path / "p.html", tmp_path / "v.gif"
+    args = ["--out", str(results), "animate", STATION, "--overlay", "station-short", "-o", str(page)]
+    assert main([*args, "--video", str(video), "--fps", "2"]) == 0
+    assert capsys.readouterr().out.split() == [str(page), str(video)]
+    labels = [r["label"] for r in _embedded(page.read_text())["robots"]]
+    assert labels == [f"{STATION}: plant", "station-short: plant"]

@@ -1,6 +1,7 @@
 """The ``ballbot`` command as installed: version, --set/--stop, options after the subcommand,
 use from any folder, "did you mean", aligned tables (issue: outside use, must-show 1)."""
 
+import csv
 import json
 import os
 import subprocess
@@ -42,8 +43,8 @@ def test_set_and_stop_change_the_run_and_are_recorded(tmp_path, fmu_dir):
     summary = json.loads((tmp_path / "r" / "fall-open-loop.json").read_text())
     assert summary["overrides"] == {"stop": 0.2, "plant.theta0": [0.3, 0.0, 0.0], "plant.m_b": 10.0}
     assert summary["stop"] == 0.2 and 0.15 < summary["end_time"] <= 0.2
-    header = (tmp_path / "r" / "fall-open-loop.csv").read_text().splitlines()[0].split(",")
-    row = (tmp_path / "r" / "fall-open-loop.csv").read_text().splitlines()[1].split(",")
+    with open(tmp_path / "r" / "fall-open-loop.csv", newline="") as f:
+        header, row = list(csv.reader(f))[:2]  # matrix elements such as "plant.R_b[1,1]" are quoted
     first = dict(zip(header, row, strict=True))
     b3x = float(first["plant.b3[1]"]) ** 2 + float(first["plant.b3[2]"]) ** 2
     assert abs(b3x - __import__("math").sin(0.3) ** 2) < 1e-12  # the tilt of --set, not the file's
