@@ -32,7 +32,16 @@ import numpy as np
 
 from .results import read_results
 
-__all__ = ["AnimationError", "Animation", "load_animation", "page_html", "write_page", "video_suffix", "write_video"]
+__all__ = [
+    "AnimationError",
+    "Animation",
+    "load_animation",
+    "animation",
+    "page_html",
+    "write_page",
+    "video_suffix",
+    "write_video",
+]
 
 FPS = 30.0  # display rate (frames per second of simulated time at speed 1)
 POSE = ("R_b", "R_s", "p")  # what a robot needs recorded
@@ -73,11 +82,10 @@ class Animation:
 
 
 def nearest_rows(t, times):
-    """Index of the recorded time nearest to each of ``times`` (clipped to the record's ends)."""
-    right = np.clip(np.searchsorted(t, times), 1, max(len(t) - 1, 1))
+    """Index of the recorded time nearest to each of ``times`` (clipped to the record's ends;
+    ``t`` increasing, at least two samples)."""
+    right = np.clip(np.searchsorted(t, times), 1, len(t) - 1)
     left = right - 1
-    if len(t) == 1:
-        return np.zeros(len(times), dtype=int)
     return np.where(np.abs(times - t[left]) <= np.abs(t[right] - times), left, right)
 
 
@@ -124,7 +132,7 @@ def _read(out_dir, name):
         result, summary = read_results(out_dir, name)
     except FileNotFoundError as e:
         raise AnimationError(str(e)) from None
-    if len(result.t) < 2:
+    if len(result.t) < 2:  # an overlay too
         raise AnimationError(f"{name}: the run recorded {len(result.t)} row(s); an animation needs two")
     return result, summary
 
@@ -138,20 +146,27 @@ def _torques(result, rows, prefix=""):
 def load_animation(out_dir, name, overlays=(), fps=FPS):
     """The animation of run ``name`` in ``out_dir`` with the robots of the runs ``overlays`` at the
     same times (their rows nearest to each frame time, the last one held after their end)."""
+    result, summary = _read(out_dir, name)
+    return animation(name, result, summary, [(o, *_read(out_dir, o)) for o in overlays], fps)
+
+
+def animation(name, result, summary, overlays=(), fps=FPS):
+    """The animation of the run ``(name, result, summary)`` (scenarios.results.read_results) with
+    the runs ``overlays``, each ``(name, result, summary)``."""
     if not (fps > 0 and math.isfinite(fps)):
         raise AnimationError(f"fps must be a positive number, got {fps}")
-    result, summary = _read(out_dir, name)
+    if len(result.t) < 2:
+        raise AnimationError(f"{name}: the run recorded {len(result.t)} row(s); an animation needs two")
     rows = frame_rows(result.t, fps)
-    robots = _robots(name, result, summary, rows, f"{name}: " if overlays else "")
-    torques = _torques(result, rows, f"{name}: " if overlays else "")
-    for other in overlays:
-        res2, sum2 = _read(out_dir, other)
+    prefix = f"{name}: " if overlays else ""
+    robots, torques = _robots(name, result, summary, rows, prefix), _torques(result, rows, prefix)
+    for other, res2, sum2 in overlays:
         rows2 = nearest_rows(res2.t, result.t[rows])
         robots += _robots(other, res2, sum2, rows2, f"{other}: ")
         torques |= _torques(res2, rows2, f"{other}: ")
     refs = [n.split("[")[0] for n in result.data if n.split("[")[0].endswith(".p_ref")]
     ref = _matrix(result, refs[0])[rows] if refs else None
-    title = f"{name}{''.join(f' + {o}' for o in overlays)}: {summary['description']}"
+    title = f"{name}{''.join(f' + {o[0]}' for o in overlays)}: {summary['description']}"
     return Animation(title, result.t[rows], robots, ref, torques)
 
 
@@ -169,8 +184,8 @@ def sphere_mesh(r, n_lat=12, n_lon=24):
     a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
     c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
     faces = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
-    centre = v[faces].mean(axis=1)
-    colour = (np.sum(centre < 0, axis=1) % 2).astype(int)
+    mid = v[faces].mean(axis=1)
+    colour = (np.sum(mid < 0, axis=1) % 2).astype(int)
     return v, faces, colour
 
 
@@ -251,9 +266,9 @@ def _round(a, digits=DIGITS):
 
 def _mesh_trace(go, v, faces, colour, colours, name, opacity=1.0):
     return go.Mesh3d(
-        x=compact(v[:, 0]),
-        y=compact(v[:, 1]),
-        z=compact(v[:, 2]),
+        x=v[:, 0].astype(np.float32),
+        y=v[:, 1].astype(np.float32),
+        z=v[:, 2].astype(np.float32),
         i=faces[:, 0].astype(np.int16),
         j=faces[:, 1].astype(np.int16),
         k=faces[:, 2].astype(np.int16),
@@ -382,61 +397,62 @@ def scene_figure(anim):
     return go.Figure(traces, layout), moving, ref_marker
 
 
-def compact(a):
-    """A plotted array as float32 (7 digits, half the size of float64 in plotly's base64 JSON)."""
-    return np.asarray(a, dtype=np.float32)
+def typed(a):
+    """A plotted array in plotly.js's typed-array form: float32 (7 digits), base64."""
+    import base64
+
+    return {"dtype": "f4", "bdata": base64.b64encode(np.asarray(a, dtype="<f4").tobytes()).decode()}
+
+
+def line(x, y, name, row, **style):
+    """A plotly.js line trace of ``y`` against ``x`` in the panel ``row`` (1 = top) of
+    :func:`stacked_layout`."""
+    axes = {} if row == 1 else {"xaxis": f"x{row}", "yaxis": f"y{row}"}
+    return {"type": "scatter", "mode": "lines", "x": typed(x), "y": typed(y), "name": name, "line": style, **axes}
+
+
+def stacked_layout(ylabels, xlabel, gap=0.06, **layout):
+    """A plotly.js layout of panels one above the other (top first) sharing their x axis."""
+    n = len(ylabels)
+    height = (1.0 - gap * (n - 1)) / n
+    axes = {}
+    for row, ylabel in enumerate(ylabels, start=1):
+        top = 1.0 - (row - 1) * (height + gap)
+        suffix = "" if row == 1 else str(row)
+        shared = {"matches": "x"} if row > 1 else {}
+        axes[f"xaxis{suffix}"] = {"anchor": f"y{suffix}", "showticklabels": row == n, **shared}
+        axes[f"yaxis{suffix}"] = {"anchor": f"x{suffix}", "domain": [top - height, top], "title": {"text": ylabel}}
+    axes[f"xaxis{'' if n == 1 else n}"]["title"] = {"text": xlabel}
+    return {**axes, **layout}
 
 
 def signals_figure(anim):
-    """Key signals at the frame times: tilt (deg), ball position (m), recorded torques (N.m)."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
-    rows = 3 if anim.torques else 2
-    fig = make_subplots(rows=rows, cols=1, shared_xaxes=True, vertical_spacing=0.06)
-    t = compact(anim.t)
+    """Key signals at the frame times: tilt (deg), ball position (m), recorded torques (N.m), as a
+    plotly.js figure with a time cursor (its first shape)."""
+    t = anim.t
+    data = []
     for number, r in enumerate(anim.robots):
         col = COLOURS[number % len(COLOURS)]
-        fig.add_trace(go.Scatter(x=t, y=compact(tilt_deg(r)), name=f"{r.label} tilt", line={"color": col}), 1, 1)
-        for e, dash in ((0, "solid"), (1, "dot")):
-            fig.add_trace(
-                go.Scatter(x=t, y=compact(r.p[:, e]), name=f"{r.label} p[{e + 1}]", line={"color": col, "dash": dash}),
-                2,
-                1,
-            )
+        data.append(line(t, tilt_deg(r), f"{r.label} tilt", 1, color=col))
+        data += [
+            line(t, r.p[:, e], f"{r.label} p[{e + 1}]", 2, color=col, dash=dash)
+            for e, dash in ((0, "solid"), (1, "dot"))
+        ]
     if anim.ref is not None:
-        for e in (0, 1):
-            fig.add_trace(
-                go.Scatter(
-                    x=t, y=anim.ref[:, e], name=f"p_ref[{e + 1}]", line={"color": "#495057", "dash": "dash", "width": 1}
-                ),
-                2,
-                1,
-            )
+        data += [line(t, anim.ref[:, e], f"p_ref[{e + 1}]", 2, color="#495057", dash="dash", width=1) for e in (0, 1)]
     for label, tau in anim.torques.items():
-        for e in range(tau.shape[1]):
-            fig.add_trace(go.Scatter(x=t, y=compact(tau[:, e]), name=f"{label}[{e + 1}]", line={"width": 1}), 3, 1)
-    for row, title in enumerate(["tilt [deg]", "p [m]", "tau [N.m]"][:rows], start=1):
-        fig.update_yaxes(title_text=title, row=row, col=1)
-    fig.update_xaxes(title_text="time [s]", row=rows, col=1)
-    fig.update_layout(
+        data += [line(t, tau[:, e], f"{label}[{e + 1}]", 3, width=1) for e in range(tau.shape[1])]
+    cursor = {"type": "line", "xref": "x", "yref": "paper", "x0": t[0], "x1": t[0], "y0": 0, "y1": 1,
+              "line": {"color": "#212529", "width": 1}}  # fmt: skip
+    layout = stacked_layout(
+        ["tilt [deg]", "p [m]", "tau [N.m]"][: 3 if anim.torques else 2],
+        "time [s]",
         margin={"l": 50, "r": 10, "t": 10, "b": 40},
         legend={"font": {"size": 9}},
-        shapes=[
-            {
-                "type": "line",
-                "xref": "x",
-                "yref": "paper",
-                "x0": t[0],
-                "x1": t[0],
-                "y0": 0,
-                "y1": 1,
-                "line": {"color": "#212529", "width": 1},
-            }
-        ],
+        shapes=[cursor],
         hovermode="x unified",
     )
-    return fig
+    return {"data": data, "layout": layout}
 
 
 def _figure_json(fig):
@@ -466,7 +482,7 @@ def animation_data(anim):
         "robots": robots,
         "ref": None if anim.ref is None else {"trace": ref_marker, "p": _round(anim.ref)},
         "scene": _figure_json(scene),
-        "signals": _figure_json(signals_figure(anim)),
+        "signals": signals_figure(anim),
     }
 
 

@@ -12,66 +12,77 @@ from pathlib import Path
 
 import numpy as np
 
-from .animate import AnimationError, animation_data, compact, load_animation, page_html, script_json, viewer_html
+from .animate import (
+    AnimationError,
+    animation,
+    animation_data,
+    line,
+    page_html,
+    script_json,
+    stacked_layout,
+    viewer_html,
+)
 from .results import _fmt, figure_panels, read_results
 
 __all__ = ["write_report_html", "decimate"]
 
-REPORT_FPS = 15.0  # display rate of the report's animations (frames per second of simulated time)
-POINTS = 400  # buckets per curve of a figure (two points each)
+REPORT_FPS = 10.0  # display rate of the report's animations (frames per second of simulated time)
+POINTS = 300  # buckets per curve of a figure (two points each)
 PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22"]
 DASH = {"-": "solid", "--": "dash", ":": "dot"}
 
 
 def decimate(x, y, buckets=POINTS):
     """At most ``2 buckets`` points of the curve (x, y): in each of ``buckets`` runs of consecutive
-    samples the first minimum and maximum of y, in their order (a curve's envelope is kept)."""
+    samples (the last one shorter) its minimum and maximum of y, in their order (a curve's envelope
+    is kept; NaN samples are never chosen over a number)."""
+    x, y = np.asarray(x), np.asarray(y, dtype=float)
     n = len(y)
     if n <= 2 * buckets:
-        return np.asarray(x), np.asarray(y)
-    edges = np.linspace(0, n, buckets + 1).astype(int)
-    keep = set()
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        seg = np.nan_to_num(y[a:b], nan=0.0)
-        keep.update((a + int(np.argmin(seg)), a + int(np.argmax(seg))))
-    idx = np.array(sorted(keep))
-    return np.asarray(x)[idx], np.asarray(y)[idx]
+        return x, y
+    size = -(-n // buckets)  # ceil
+    padded = np.full(size * buckets, np.nan)
+    padded[:n] = y
+    runs = padded.reshape(buckets, size)
+    valid = ~np.all(np.isnan(runs), axis=1)
+    low = np.where(np.isnan(runs), np.inf, runs).argmin(axis=1)
+    high = np.where(np.isnan(runs), -np.inf, runs).argmax(axis=1)
+    start = np.arange(buckets) * size
+    idx = np.unique(np.concatenate([(start + low)[valid], (start + high)[valid]]))
+    return x[idx], y[idx]
 
 
 def panels_figure(panels, title):
-    """An interactive plotly figure of scenarios.results panels (SVG traces: no WebGL context)."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
-    fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.08)
+    """A plotly.js figure of scenarios.results panels (SVG line traces: no WebGL context)."""
+    data = []
     for row, panel in enumerate(panels, start=1):
         for c in panel.curves:
-            x, y = decimate(c.x, c.y)
-            colour = None if c.color is None else PALETTE[c.color % len(PALETTE)]
-            line = {"dash": DASH[c.dash], "width": 1.5, "color": colour}
-            fig.add_trace(go.Scatter(x=compact(x), y=compact(y), name=c.label, mode="lines", line=line), row, 1)
-        fig.update_yaxes(title_text=panel.ylabel.replace("\n", " "), row=row, col=1)
-        if panel.logy:
-            fig.update_yaxes(type="log", row=row, col=1)
-        if panel.equal:
-            fig.update_yaxes(scaleanchor="x", scaleratio=1, row=row, col=1)
-    fig.update_xaxes(title_text=panels[-1].xlabel, row=len(panels), col=1)
-    fig.update_layout(
+            colour = {} if c.color is None else {"color": PALETTE[c.color % len(PALETTE)]}
+            data.append(line(*decimate(c.x, c.y), c.label, row, dash=DASH[c.dash], width=1.5, **colour))
+    layout = stacked_layout(
+        [p.ylabel.replace("\n", " ") for p in panels],
+        panels[-1].xlabel,
+        gap=0.08,
         title={"text": escape(title), "font": {"size": 13}},
         height=260 + 170 * len(panels),
         margin={"l": 60, "r": 10, "t": 40, "b": 40},
         legend={"font": {"size": 9}},
         hovermode="closest",
     )
-    return fig
+    for row, panel in enumerate(panels, start=1):
+        axis = layout[f"yaxis{'' if row == 1 else row}"]
+        if panel.logy:
+            axis["type"] = "log"
+        if panel.equal:
+            axis |= {"scaleanchor": "x", "scaleratio": 1}
+    return {"data": data, "layout": layout}
 
 
 def _plot_html(fig, element_id):
-    """A plot drawn when it scrolls into view (viewer.js), its figure as embedded JSON."""
-    data = json.loads(fig.to_json())
+    """A plot drawn when it scrolls into view (viewer.js), its plotly.js figure as embedded JSON."""
     return (
         f'<div class="plot" id="{element_id}"></div>'
-        f'<script type="application/json" class="ballbot-plot" data-for="{element_id}">{script_json(data)}</script>'
+        f'<script type="application/json" class="ballbot-plot" data-for="{element_id}">{script_json(fig)}</script>'
     )
 
 
@@ -99,23 +110,28 @@ def _metrics_table(s):
     return f"<table>{head}{''.join(rows)}</table>"
 
 
-def _figures_html(out, s, number):
-    try:
-        result, _ = read_results(out, s["scenario"])
-    except FileNotFoundError as e:
-        return f"<p>{escape(str(e))}</p>"
+def _figures_html(result, s, number):
     return "".join(
         _plot_html(panels_figure(figure_panels(result, spec), spec.get("title", s["scenario"])), f"plot-{number}-{j}")
         for j, spec in enumerate(s.get("figure_specs", []))
     )
 
 
-def _animation_html(out, s, number):
+def _animation_html(result, s, number):
     try:
-        anim = load_animation(out, s["scenario"], fps=REPORT_FPS)
+        anim = animation(s["scenario"], result, s, fps=REPORT_FPS)
     except AnimationError as e:
         return f"<p>No animation: {escape(str(e))}</p>"
     return viewer_html(animation_data(anim), f"animation-{number}", lazy=True)
+
+
+def _recorded_html(out, s, number):
+    """The figures and the animation of a result, from its CSV (read once)."""
+    try:
+        result, _ = read_results(out, s["scenario"])
+    except FileNotFoundError as e:
+        return f"<p>{escape(str(e))}</p>"
+    return f"{_figures_html(result, s, number)}\n{_animation_html(result, s, number)}"
 
 
 def _scenario_section(out, s, number):
@@ -128,8 +144,7 @@ def _scenario_section(out, s, number):
 <p>Thesis section {escape(str(s["thesis"]))}; status {escape(s["status"])}, end time {s["end_time"]:.3f} s,
 step {s["step"]:g} s; expectations {passed}.</p>{message}{f"<ul>{warnings}</ul>" if warnings else ""}
 {_metrics_table(s)}
-{_figures_html(out, s, number)}
-{_animation_html(out, s, number)}
+{_recorded_html(out, s, number)}
 </section>"""
 
 
@@ -137,32 +152,26 @@ def roa_figure(summary):
     """The region of attraction of a sweep as a polar plot: largest recovered tilt (deg) by
     tilt direction (deg), one closed curve per pipeline (and value of the other varied
     parameters); a cross where a run without outcome cut the walk (a lower bound there)."""
-    import plotly.graph_objects as go
-
-    fig = go.Figure()
+    data = []
     cut = summary.get("region_of_attraction_cut_by_runs_without_outcome", {})
     for e, (key, by_dir) in enumerate(summary["region_of_attraction"].items()):
         theta = [float(d) for d in by_dir] + [float(next(iter(by_dir)))]
         r = list(by_dir.values()) + [next(iter(by_dir.values()))]
         colour = PALETTE[e % len(PALETTE)]
-        fig.add_trace(go.Scatterpolar(theta=theta, r=r, name=key, mode="lines+markers", line={"color": colour}))
+        data.append({"type": "scatterpolar", "theta": theta, "r": r, "name": key, "mode": "lines+markers",
+                     "line": {"color": colour}})  # fmt: skip
         if key in cut:
-            fig.add_trace(
-                go.Scatterpolar(
-                    theta=[float(d) for d in cut[key]],
-                    r=[by_dir[d] for d in cut[key]],
-                    mode="markers",
-                    marker={"symbol": "x", "size": 10, "color": colour},
-                    name=f"{key}: cut by a run without outcome",
-                )
-            )
-    fig.update_layout(
-        title={"text": f"{summary['sweep']}: largest recoverable tilt [deg] by tilt direction [deg]"},
-        polar={"radialaxis": {"title": {"text": "tilt [deg]"}}, "angularaxis": {"direction": "counterclockwise"}},
-        height=560,
-        legend={"font": {"size": 9}},
-    )
-    return fig
+            data.append({"type": "scatterpolar", "theta": [float(d) for d in cut[key]],
+                         "r": [by_dir[d] for d in cut[key]], "mode": "markers",
+                         "marker": {"symbol": "x", "size": 10, "color": colour},
+                         "name": f"{key}: cut by a run without outcome"})  # fmt: skip
+    layout = {
+        "title": {"text": f"{escape(summary['sweep'])}: largest recoverable tilt [deg] by tilt direction [deg]"},
+        "polar": {"radialaxis": {"title": {"text": "tilt [deg]"}}, "angularaxis": {"direction": "counterclockwise"}},
+        "height": 560,
+        "legend": {"font": {"size": 9}},
+    }
+    return {"data": data, "layout": layout}
 
 
 def _stats_table(summary):

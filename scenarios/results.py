@@ -108,9 +108,9 @@ def read_results(out_dir, name):
             raise FileNotFoundError(f"no {path}: run 'ballbot run {name}' first (with the same --out)")
     summary = json.loads((out / f"{name}.json").read_text())
     with open(out / f"{name}.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    table = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
-    data = {n: table[:, j] for j, n in enumerate(rows[0][1:], start=1)}
+        header = next(csv.reader(f))
+        table = np.loadtxt(f, delimiter=",", ndmin=2).reshape(-1, len(header))
+    data = {n: table[:, j] for j, n in enumerate(header[1:], start=1)}
     result = RunResult(None, table[:, 0], data, summary["units"], summary["status"], summary["message"])
     return result, summary
 

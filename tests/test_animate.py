@@ -107,7 +107,23 @@ def results(tmp_path_factory, scenario_result, fmu_dir):
     short = load_scenario(SCENARIO_DIR / f"{STATION}.toml", fmu_dir, stop_time=5.0)
     short.name = "station-short"
     write_results(run(short), out, figures=False)
+    _roa_sweep(out / "sweeps", fmu_dir)
     return out
+
+
+def _roa_sweep(out, fmu_dir):
+    """A region-of-attraction sweep summary (roa-attitude's spec, made-up outcomes: recovered up to
+    30 deg towards 0 and 180 deg, up to 10 deg towards 90 and 270 deg)."""
+    from scenarios.sweep import SWEEP_DIR, load_sweep, write_sweep
+
+    roa = load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir)
+    tilts, directions = (10.0, 30.0, 50.0), (0.0, 90.0, 180.0, 270.0)
+    rows = [
+        {"pipeline": p, "run": k, "tilt": t, "direction": d, "status": "ok", "message": "",
+         "success": t <= (30.0 if d in (0.0, 180.0) else 10.0), "min_b3z": 0.5, "final_b3z": 0.99}
+        for k, (p, t, d) in enumerate((p, t, d) for p in roa.pipelines for t in tilts for d in directions)
+    ]  # fmt: skip
+    write_sweep(roa, rows, 1.0, out, "test")
 
 
 def _embedded(page):
@@ -309,6 +325,12 @@ def test_report_page_in_chromium(browser, results):
     selector = f"section#{STATION} .ballbot-anim .view"
     _two_frames_differ(visit, selector)
     assert math.isclose(visit.viewer("return v.times[v.n - 1];"), read_results(results, STATION)[0].t[-1])
+    sweep = visit.page.locator("section#sweep-roa-attitude .plot")
+    sweep.scroll_into_view_if_needed()
+    visit.page.wait_for_function("document.querySelector('section#sweep-roa-attitude .plot').data !== undefined")
+    drawn = visit.page.evaluate("document.querySelector('section#sweep-roa-attitude .plot').data[0]")
+    assert (drawn["theta"], drawn["r"]) == ([0, 90, 180, 270, 0], [30, 10, 30, 10, 30])  # a closed curve
+    assert visit.page.locator("section#sweep-roa-attitude .main-svg").count() > 0
     visit.check_clean()
 
 
