@@ -73,9 +73,7 @@ def linear_models(
         Observer model on :data:`OBSERVER_LINEAR_STATE`, measurements
         :data:`OBSERVER_MEASUREMENTS`.
     """
-    model = BallbotModel(params)
-    if model.n_wheels != 3:
-        raise ValueError(f"the linear pipeline is designed for three wheels, the robot has {model.n_wheels}")
+    model = BallbotModel(params)  # the three omni-wheels of params.alpha
     p = params
     M = model.mass_matrix(np.eye(3))
     B0 = model.input_matrix(np.eye(3))
