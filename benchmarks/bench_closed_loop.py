@@ -35,10 +35,11 @@ def in_process(seconds):
     )
     ref = Reference().validate()
     n = int(round(seconds / 1e-3))
+    y = plant.output_layout.split(plant.y)  # named views of the outputs the core writes in place
     t = time.perf_counter()
     for k in range(n):
         p, v, a = ref.value(k * 1e-3)
-        tau = ctrl.update(plant.R_b, plant.omega_b, plant.omega_s, plant.y[24:26], plant.y[26:28], p, v, a)
+        tau = ctrl.update(plant.R_b, plant.omega_b, plant.omega_s, y["p"], y["v"], p, v, a)
         plant.advance(1e-3, tau)
     return (time.perf_counter() - t) / n
 

@@ -75,10 +75,11 @@ def bench_library(seconds):
     plant = BallbotPlant(initial=InitialState(theta0=(2.9, 0.2, 0.1)), warn=lambda m: None)
     push = DisturbanceSchedule(shape="pulse", start=1.0, duration=0.2, amplitude=(-2.0, 0.0, 0.0)).validate()
     n = int(round(seconds / H))
+    y = plant.output_layout.split(plant.y)  # named views of the outputs the core writes in place
     t = time.perf_counter()
     for k in range(n):
         plant.advance(H, tau_dist=push.value(k * H))
-        _ = plant.y[28:31], plant.y[18:21], plant.y[24:26]
+        _ = y["b3"].copy(), y["omega_b"].copy(), y["p"].copy()
     return (time.perf_counter() - t) / n
 
 

@@ -14,6 +14,11 @@ from plant.so3 import exp_so3, hat, s2_error_rate, s2_errors, so3_error_rate, so
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
 
 
+def out(ctrl, name):
+    """One named output block of a controller's diagnostics array (a view)."""
+    return ctrl.outputs.split(ctrl.y)[name]
+
+
 def test_so3_error_function_and_its_rate_by_finite_differences():
     rng = np.random.default_rng(10)
     for _ in range(20):
@@ -67,7 +72,7 @@ def test_computed_torque_imposes_the_error_dynamics(manifold):
         R, ws, wb = _state(rng)
         tau = ctrl.update(R, wb, ws)
         _, wb_dot = model.accelerations(R, ws, wb, tau)
-        e_att, e_w = ctrl.y[6:9], ctrl.y[9:12]
+        e_att, e_w = out(ctrl, "e_att"), out(ctrl, "e_omega")
         kp, Kd = 20.0, 10.0
         lhs = wb_dot + (kp * R @ e_att if manifold == "SO3" else kp * e_att) + Kd * e_w
         np.testing.assert_allclose(lhs, 0.0, atol=1e-9)
@@ -83,14 +88,14 @@ def test_sliding_mode_imposes_the_reaching_law(manifold):
     for _ in range(10):
         R, ws, wb = _state(rng)
         tau = ctrl.update(R, wb, ws)
-        S0 = ctrl.y[12:15].copy()
+        S0 = out(ctrl, "S").copy()
         ws_dot, wb_dot = model.accelerations(R, ws, wb, tau)
         h = 1e-6
 
         def S_at(t):
             c = GeometricController(g)
             c.update(exp_so3(t * wb) @ R, wb + t * wb_dot, ws + t * ws_dot)
-            return c.y[12:15].copy()
+            return out(c, "S").copy()
 
         S_dot = (S_at(h) - S_at(-h)) / (2 * h)
         np.testing.assert_allclose(S_dot, -g.eta * sat(S0, g.Delta) - g.k * S0, atol=1e-6)
@@ -111,10 +116,10 @@ def test_planner_inversion_and_maximum_acceleration():
 def test_planner_saturates_at_the_maximum_tilt_and_points_the_right_way():
     ctrl = GeometricController(planner=PlannerParams(position_control=True))
     ctrl.update(np.eye(3), np.zeros(3), np.zeros(3), p=(0.0, 0.0), p_ref=(100.0, 0.0))
-    bd = ctrl.y[3:6]
+    bd = out(ctrl, "b_d")
     assert math.degrees(math.acos(bd[2])) == pytest.approx(45.0, abs=1e-6)  # saturated (5-77)
     assert bd[0] > 0 and abs(bd[1]) < 1e-12  # lean towards +x to go +x
-    assert np.hypot(*ctrl.y[17:19]) == pytest.approx(ctrl.omega_s_dot_max)
+    assert np.hypot(*out(ctrl, "omega_s_dot_d")) == pytest.approx(ctrl.omega_s_dot_max)
 
 
 def test_integral_action_accumulates_and_freezes_under_saturation():

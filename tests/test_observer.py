@@ -8,10 +8,12 @@ from conftest import random_rotation
 
 from controller.geometric import AttitudeGains, GeometricController
 from observer.attitude import measured_attitude, triad
+from observer.geometric import STATE as OBSERVER_STATE
 from observer.geometric import GeometricObserver, ObserverGains
 from plant import BallbotPlant, InitialState, SensorParams
 from plant.sensors import sensor_readings
 from plant.so3 import rotation_angle
+from plant.system import STATE_SIGNALS
 from scenarios.fmu import FMICallException, FmuInstance
 
 TH63 = tuple(math.radians(a) for a in (-40.0, 60.0, -110.0))
@@ -38,9 +40,9 @@ def _errors(obs, plant):
     return np.array(
         [
             rotation_angle(obs.R_hat.T @ plant.R_b),
-            np.linalg.norm(s[9:12] - plant.omega_b),
-            np.linalg.norm(s[12:15] - plant.omega_s),
-            np.linalg.norm(obs.x[26:29] - plant.phi),
+            np.linalg.norm(STATE_SIGNALS.split(s)["omega_b"] - plant.omega_b),
+            np.linalg.norm(STATE_SIGNALS.split(s)["omega_s"] - plant.omega_s),
+            np.linalg.norm(OBSERVER_STATE.split(obs.x)["phi"] - plant.phi),
         ]
     )
 

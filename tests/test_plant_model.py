@@ -372,4 +372,4 @@ def test_fixed_ball_is_the_3d_pendulum_of_6_31():
     for _ in range(3000):
         pend.advance(1e-3)
     assert abs(pend.output("energy") - E0) < 1e-9 * abs(E0)
-    assert np.all(pend.omega_s == 0.0) and np.all(pend.x[18:20] == 0.0)
+    assert np.all(pend.omega_s == 0.0) and np.all(pend.state()["p"] == 0.0)
