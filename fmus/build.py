@@ -27,6 +27,7 @@ FMUS = {
     "reference_generator.py": (("plant", "controller", "fmus"), True),
     "geometric_controller.py": (("plant", "controller", "fmus"), True),
     "geometric_controller_4.py": (("plant", "controller", "fmus"), True),
+    "adaptive_controller.py": (("plant", "controller", "fmus"), True),
     "perfect_observer.py": (("plant", "fmus"), True),
     "geometric_observer.py": (("plant", "controller", "observer", "fmus"), True),
     "lqr_controller.py": (("plant", "controller", "observer", "fmus"), False),

@@ -19,6 +19,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from plant import PARAMETER_SETS
+
 from .master import run
 from .metrics import metric_unit
 from .results import evaluate
@@ -70,6 +72,21 @@ ROBOT = {
 }
 
 
+def _or_dash(metric, fmt):
+    """A column of ``metric`` that shows a dash for a run without it (a scenario that falls
+    states no settling metrics)."""
+    return lambda status, values: format(values[metric], fmt) if metric in values else "—"
+
+
+#: the plant of uncertain-adaptive-* set back to the Table 5-1 nominal robot
+NOMINAL_PLANT = {
+    f"plant.{name}": list(getattr(PARAMETER_SETS["table5-1-nominal"], name))
+    if name == "j_b"
+    else getattr(PARAMETER_SETS["table5-1-nominal"], name)
+    for name in ("m_s", "m_b", "j_s", "j_b", "l")
+}
+
+
 def _robot(label, changes):
     return label, "linear-robot-like", {**CLEAN, **changes}
 
@@ -103,6 +120,30 @@ TABLES = {
             ("Kalman + sliding mode S² at 200 Hz (combo-kalman-geometric)", "combo-kalman-geometric", {}),
         ),
         (("max tilt", "max_tilt", ".2f"), ("torque chatter", "chatter", ".3f"), ("effort", "effort", ".3g")),
+    ),
+    "adaptive": Table(
+        "adaptive.md",
+        "controller, robot (scenario)",
+        (
+            ("computed torque SO(3), nominal (attitude-ct-so3)", "attitude-ct-so3", {}),
+            ("adaptive SO(3), nominal (uncertain-adaptive-so3, plant reset)", "uncertain-adaptive-so3", NOMINAL_PLANT),
+            ("computed torque S², nominal (attitude-ct-s2)", "attitude-ct-s2", {}),
+            ("adaptive S², nominal (uncertain-adaptive-s2, plant reset)", "uncertain-adaptive-s2", NOMINAL_PLANT),
+            ("computed torque SO(3), alternative (uncertain-ct-so3)", "uncertain-ct-so3", {}),
+            ("adaptive SO(3), alternative (uncertain-adaptive-so3)", "uncertain-adaptive-so3", {}),
+            ("adaptive S², alternative (uncertain-adaptive-s2)", "uncertain-adaptive-s2", {}),
+        ),
+        (
+            ("balances", _balances, ""),
+            ("min b3z", "min_b3z", ".3f"),
+            ("φ < 1e-4 from [s]", _or_dash("t_converged", ".2f"), ""),
+            ("φ < 1e-3 from [s]", _or_dash("t_phi_1e-3", ".2f"), ""),
+            ("final φ", _or_dash("final_V1", ".1e"), ""),
+            ("max torque [N.m]", _or_dash("max_torque", ".1f"), ""),
+            ("effort [N2.m2.s]", _or_dash("effort", ".0f"), ""),
+            ("final m_b estimate [kg]", _or_dash("final_m_b_hat", ".2f"), ""),
+            ("final l estimate [m]", _or_dash("final_l_hat", ".3f"), ""),
+        ),
     ),
     "robot-like": Table(
         "linear.md",

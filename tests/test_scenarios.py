@@ -34,7 +34,9 @@ def _noisy(path):
     return any(k.endswith("_noise") and v for c in comps for k, v in c.get("parameters", {}).items())
 
 
-@pytest.mark.parametrize("path", [p for p in scenario_files() if not _noisy(p)], ids=lambda p: p.stem)
+@pytest.mark.parametrize(  # scenarios added after the C core have no record
+    "path", [p for p in scenario_files() if not _noisy(p) and p.stem in RECORD], ids=lambda p: p.stem
+)
 def test_metrics_equal_the_record_from_before_the_c_core(path, scenario_result):
     """The C model core changed no physics: every metric of every noise-free scenario equals the
     one recorded with the earlier numba kernels to 1e-9 relative, or 1e-10 absolute for metrics at
