@@ -3,6 +3,7 @@ model, the projection onto physical parameters, the Lyapunov argument of docs/ad
 gains' validation, and the scenarios' must-shows."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -239,3 +240,21 @@ def test_adaptive_stays_up_where_computed_torque_falls(manifold, scenario_result
     for name in ("m_b_hat", "l_hat", "m_s_hat"):
         x = ad.data[f"ctrl.{name}"]
         assert np.all(np.isfinite(x)) and x.min() > 0
+
+
+# --- mc-uncertainty (issue 16 must-show 2) ---------------------------------------------------
+@pytest.mark.slow
+def test_the_adaptive_pipeline_leaves_the_other_pipelines_draws_unchanged(tmp_path, fmu_dir):
+    """The shipped sweep against the same spec without the adaptive pipeline: identical draws."""
+    import re
+
+    from scenarios.sweep import load_sweep
+
+    shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
+    text = shipped.read_text()
+    without = re.sub(r', adaptive-so3 = "uncertain-adaptive-so3"', "", text)
+    assert without != text
+    (tmp_path / "mc-uncertainty.toml").write_text(without)
+    a, b = load_sweep(shipped, fmu_dir), load_sweep(tmp_path / "mc-uncertainty.toml", fmu_dir)
+    assert "adaptive-so3" in a.pipelines and "adaptive-so3" not in b.pipelines
+    assert a.samples == b.samples

@@ -19,6 +19,7 @@ PARAMETERS = {
     "ReferenceGenerator": {"kind": "circle"},
     "GeometricController": {"position_control": True, "C_i": 1.0},
     "GeometricController4": {"position_control": True, "C_i": 1.0},
+    "AdaptiveController": {"manifold": "SO3"},
     "GeometricObserver": {"init_from_measurement": True},
 }
 PERIOD = {"LqrController": 0.005, "KalmanObserver": 0.005}
@@ -30,6 +31,7 @@ NAMES = [
     "DisturbanceSchedule",
     "ReferenceGenerator",
     "GeometricController",
+    "AdaptiveController",
     "PerfectObserver",
     "GeometricObserver",
     "Pendulum3D",
