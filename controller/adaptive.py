@@ -12,7 +12,8 @@ thesis' computed torque (5-11) with the model :class:`plant.BallbotModel` of the
 estimate :math:`\hat\theta`; the estimate follows the gradient law (docs/adaptive.md)
 
 .. math::
-    \dot{\hat\theta} = \operatorname{Proj}_\Theta\big(-\Gamma\,\hat\Phi^T e_\omega\big),\qquad
+    \dot{\hat\theta} = \operatorname{Proj}_\Theta\big(-\Gamma\,\hat\Phi^T s\big),\quad
+    s = e_\omega + c\,R_b e_R \;(\text{or } e_\omega + c\,e_{b_3}),\qquad
     \hat\Phi = \big[\bar M(\hat\theta)^{-1} Y(R_b, \omega_s, \omega_b, \hat\alpha_s, u)\big]_{4:6}
 
 where :math:`(\hat\alpha_s, u)` are the accelerations the estimated model predicts for the
@@ -273,6 +274,7 @@ class AdaptiveComputedTorque:
         self.inner.reset()
         self.y = self.inner.y
         self._use(self.theta)
+        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s)
 
     def _use(self, theta):
         """The inner controller's model becomes that of ``theta``: its C struct is rewritten in
@@ -281,6 +283,16 @@ class AdaptiveComputedTorque:
         m.params = params_of(theta, self.base)
         new = _core.model_struct(m.params, m.W)
         ctypes.memmove(m.ref, ctypes.addressof(new), ctypes.sizeof(new))
+
+    @property
+    def _warn(self):
+        """The inner controller's warning callback (the FMU detaches and re-attaches it around a
+        copy of its state)."""
+        return self.inner._warn
+
+    @_warn.setter
+    def _warn(self, warn):
+        self.inner._warn = warn
 
     @property
     def saturated(self):
