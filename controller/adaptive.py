@@ -262,8 +262,6 @@ class AdaptiveComputedTorque:
         self.lo, self.hi = self.theta0 / adaptation.theta_spread, self.theta0 * adaptation.theta_spread
         self.gamma = np.asarray(adaptation.Gamma, dtype=float)
         self.inner = GeometricController(gains, planner, model, warn=warn)
-        #: the geometric controller's outputs (CONTROLLER_OUTPUTS), the inner controller's array
-        self.y = self.inner.y
         #: the estimates (ESTIMATE_OUTPUTS)
         self.estimates = np.zeros(len(ESTIMATE_OUTPUTS))
         self.reset()
@@ -272,7 +270,6 @@ class AdaptiveComputedTorque:
         """Back to the initial estimate; clears the inner controller."""
         self.theta = self.theta0.copy()
         self.inner.reset()
-        self.y = self.inner.y
         self._use(self.theta)
         self.estimates[:] = estimate_outputs(self.theta, self.base.r_s)
 
@@ -283,6 +280,11 @@ class AdaptiveComputedTorque:
         m.params = params_of(theta, self.base)
         new = _core.model_struct(m.params, m.W)
         ctypes.memmove(m.ref, ctypes.addressof(new), ctypes.sizeof(new))
+
+    @property
+    def y(self):
+        """The geometric controller's outputs (CONTROLLER_OUTPUTS): the inner controller's array."""
+        return self.inner.y
 
     @property
     def _warn(self):
