@@ -31,10 +31,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from plant import BallbotParams, _core
-from plant.params import _check_finite, _f, _length, _positive
+from plant.model import OMEGA_B_DOT
+from plant.params import check_finite, check_length, check_positive, param
+from plant.signals import Layout, Signal
 from plant.so3 import hat
 
-from .geometric import CONTROLLER_OUTPUTS, AttitudeGains, GeometricController, PlannerParams
+from .geometric import AttitudeGains, GeometricController, PlannerParams
 
 __all__ = [
     "AdaptationGains",
@@ -58,13 +60,16 @@ THETA = (
     ("theta_jz", "kg.m2", "j_b,z, body inertia about its CoM"),
 )
 THETA_NAMES = tuple(n for n, _, _ in THETA)
+#: where the body inertia j_b (theta_jx, theta_jy, theta_jz) lies in theta
+J_B = slice(THETA_NAMES.index("theta_jx"), THETA_NAMES.index("theta_jz") + 1)
 
 #: outputs after the geometric controller's: the linear estimates and the physical ones
-ESTIMATE_OUTPUTS = [(f"{n}_hat", u, f"estimate of {d}") for n, u, d in THETA] + [
-    ("m_s_hat", "kg", "estimated sphere mass"),
-    ("m_b_hat", "kg", "estimated body mass"),
-    ("l_hat", "m", "estimated CoM height above the ball centre"),
-]
+ESTIMATE_OUTPUTS = Layout(
+    *(Signal(f"{n}_hat", (), u, f"estimate of {d}") for n, u, d in THETA),
+    Signal("m_s_hat", (), "kg", "estimated sphere mass"),
+    Signal("m_b_hat", (), "kg", "estimated body mass"),
+    Signal("l_hat", (), "m", "estimated CoM height above the ball centre"),
+)
 
 
 @dataclass(frozen=True)
@@ -74,32 +79,33 @@ class AdaptationGains:
     The box is ``[theta_0 / theta_spread, theta_0 * theta_spread]`` about the initial (model) estimate
     theta_0; ``m_s_min`` keeps the estimated sphere mass positive (the rotated cone)."""
 
-    Gamma: tuple = _f(
+    Gamma: tuple = param(
         (1.0, 1.0, 50.0, 50.0, 10.0, 10.0, 10.0),
         "1",
         "adaptation gain per parameter, in the order of THETA (units: theta's squared per rad2.s)",
     )
-    theta_spread: float = _f(30.0, "1", "box bound factor about the initial estimate (> 1)")
-    m_s_min: float = _f(0.1, "kg", "smallest sphere mass in Theta")
-    c_adapt: float = _f(
+    theta_spread: float = param(30.0, "1", "box bound factor about the initial estimate (> 1)")
+    m_s_min: float = param(0.1, "kg", "smallest sphere mass in Theta")
+    c_adapt: float = param(
         3.0, "1/s", "weight c of the attitude error in the adaptation signal e_w + c R e_R (e_w + c e_b3)"
     )
 
-    def validate(self):
-        _check_finite(self)
-        _length(self, "Gamma", 7)
-        _positive(self, "Gamma", "m_s_min", "c_adapt")
+    def validate(self) -> AdaptationGains:
+        """Raise ``ValueError`` naming the first invalid adaptation gain; return ``self``."""
+        check_finite(self)
+        check_length(self, "Gamma", 7)
+        check_positive(self, "Gamma", "m_s_min", "c_adapt")
         if not self.theta_spread > 1.0:
             raise ValueError(f"parameter 'theta_spread' must be > 1, got {self.theta_spread!r}")
         return self
 
 
-def theta_of(p: BallbotParams):
+def theta_of(p: BallbotParams) -> np.ndarray:
     """The linear parameters theta (THETA order) of a parameter set."""
     return np.array([(p.m_s + p.m_b) * p.r_s**2, p.j_s, p.m_b * p.l, p.m_b * p.l**2, *p.j_b])
 
 
-def params_of(theta, base: BallbotParams):
+def params_of(theta, base: BallbotParams) -> BallbotParams:
     """The parameter set of ``theta``: ``base`` with its masses, inertias and l replaced
     (m_b = theta_ml^2 / theta_ml2, l = theta_ml2 / theta_ml, m_s = theta_ms / r_s^2 - m_b)."""
     m_b = theta[2] ** 2 / theta[3]
@@ -109,7 +115,7 @@ def params_of(theta, base: BallbotParams):
         l=float(theta[3] / theta[2]),
         m_s=float(theta[0] / base.r_s**2 - m_b),
         j_s=float(theta[1]),
-        j_b=tuple(float(v) for v in theta[4:7]),
+        j_b=tuple(float(v) for v in theta[J_B]),
     )
 
 
@@ -119,7 +125,7 @@ def estimate_outputs(theta, r_s):
     return np.concatenate((theta, (theta[0] / r_s**2 - m_b, m_b, theta[3] / theta[2])))
 
 
-def regressor(R_b, omega_s, omega_b, omega_s_dot, omega_b_dot, r_s, g):
+def regressor(R_b, omega_s, omega_b, omega_s_dot, omega_b_dot, r_s, g) -> np.ndarray:
     r"""The 6 x 7 regressor Y of (4-55): rows sphere (3), body (3); columns THETA.
 
     .. math::
@@ -197,7 +203,7 @@ def _project_triangle(theta, gamma):
 
 
 def _feasible(theta, lo, hi, c0, r2, tol=1e-12):
-    j = theta[4:7]
+    j = theta[J_B]
     return (
         np.all(theta >= lo * (1 - tol))
         and np.all(theta <= hi * (1 + tol))
@@ -206,7 +212,7 @@ def _feasible(theta, lo, hi, c0, r2, tol=1e-12):
     )
 
 
-def project(theta, gamma, lo, hi, m_s_min, r_s):
+def project(theta, gamma, lo, hi, m_s_min, r_s) -> np.ndarray:
     r"""A point of Theta (box, cone m_s >= m_s_min, inertia triangle) from ``theta``.
 
     Alternating projections (each in the :math:`\Gamma^{-1}` metric, onto a convex set that
@@ -244,8 +250,6 @@ class AdaptiveComputedTorque:
     warn : callable, optional
     """
 
-    output_names = tuple(n for n, _, _ in CONTROLLER_OUTPUTS)
-
     def __init__(
         self,
         gains=CT_GAINS,
@@ -263,10 +267,10 @@ class AdaptiveComputedTorque:
         self.gamma = np.asarray(adaptation.Gamma, dtype=float)
         self.inner = GeometricController(gains, planner, model, warn=warn)
         #: the estimates (ESTIMATE_OUTPUTS)
-        self.estimates = np.zeros(len(ESTIMATE_OUTPUTS))
+        self.estimates = np.zeros(ESTIMATE_OUTPUTS.size)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Back to the initial estimate; clears the inner controller."""
         self.theta = self.theta0.copy()
         self.inner.reset()
@@ -282,7 +286,7 @@ class AdaptiveComputedTorque:
         ctypes.memmove(m.ref, ctypes.addressof(new), ctypes.sizeof(new))
 
     @property
-    def y(self):
+    def y(self) -> np.ndarray:
         """The geometric controller's outputs (CONTROLLER_OUTPUTS): the inner controller's array."""
         return self.inner.y
 
@@ -297,26 +301,28 @@ class AdaptiveComputedTorque:
         self.inner._warn = warn
 
     @property
-    def saturated(self):
+    def saturated(self) -> bool:
+        """The inner controller's torque was clipped at tau_sat this sample."""
         return self.inner.saturated
 
     @property
-    def out_of_domain(self):
+    def out_of_domain(self) -> bool:
+        """The inner controller is outside the domain of Lemma 1 this sample."""
         return self.inner.out_of_domain
 
-    def signal(self, R_b, e_att, e_omega):
+    def signal(self, R_b, e_att, e_omega) -> np.ndarray:
         r"""The adaptation signal :math:`s = e_\omega + c R_b e_R` (SO(3)) or
         :math:`e_\omega + c e_{b_3}` (S^2)."""
         e = R_b @ e_att if self.inner.gains.manifold == "SO3" else e_att
         return e_omega + self.adaptation.c_adapt * e
 
-    def update_direction(self, R_b, omega_s, omega_b, tau, s):
+    def update_direction(self, R_b, omega_s, omega_b, tau, s) -> np.ndarray:
         r"""The unprojected :math:`\dot{\hat\theta} = -\Gamma\hat\Phi^T s` at one sample."""
         m = self.inner.model
         p = m.params
         a_s, u = m.accelerations(R_b, omega_s, omega_b, tau)
         Y = regressor(R_b, omega_s, omega_b, a_s, u, p.r_s, p.g)
-        Phi = np.linalg.solve(m.mass_matrix(R_b), Y)[3:6]
+        Phi = np.linalg.solve(m.mass_matrix(R_b), Y)[OMEGA_B_DOT]
         return -self.gamma * (Phi.T @ s)
 
     def update(
@@ -330,15 +336,16 @@ class AdaptiveComputedTorque:
         v_ref=(0.0, 0.0),
         a_ref=(0.0, 0.0),
         dt=1e-3,
-    ):
+    ) -> np.ndarray:
         """One sample: torque from the current estimate, then the estimate's step (explicit
         Euler over ``dt``, projected onto Theta). Arguments as :meth:`GeometricController.update`;
         outside the domain of Lemma 1 the estimate is frozen."""
         R_b = np.asarray(R_b, dtype=float)
         tau = self.inner.update(R_b, omega_b, omega_s, p, v, p_ref, v_ref, a_ref, dt)
-        y = self.inner.y
+        y = self.inner.outputs.split(self.inner.y)
         if not self.inner.out_of_domain:
-            step = self.update_direction(R_b, omega_s, omega_b, y[0:3], self.signal(R_b, y[6:9], y[9:12]))
+            s = self.signal(R_b, y["e_att"], y["e_omega"])
+            step = self.update_direction(R_b, omega_s, omega_b, y["tau"], s)
             self.theta = project(
                 self.theta + dt * step, self.gamma, self.lo, self.hi, self.adaptation.m_s_min, self.base.r_s
             )

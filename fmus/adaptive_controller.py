@@ -6,11 +6,12 @@ from pythonfmu import Fmi2Causality
 
 from controller.adaptive import ESTIMATE_OUTPUTS, AdaptationGains, AdaptiveComputedTorque
 from controller.geometric import AttitudeGains, PlannerParams
-from fmus.geometric_controller import GeometricController
+from fmus._geometric_controller import GeometricControllerAdapter
+from fmus._slave import Slave
 from plant import BallbotParams
 
 
-class AdaptiveController(GeometricController):
+class AdaptiveController(GeometricControllerAdapter, Slave):
     """Sampled adaptive computed torque (thesis section 8-1): state and reference in, motor
     torques and the estimates of the inertial parameters out."""
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from .model import BallbotModel
+from .model import OMEGA_B_DOT, OMEGA_S_DOT, BallbotModel
 from .params import BallbotParams
 from .signals import Layout, Signal
 
@@ -82,7 +82,7 @@ def linear_models(
     G = np.zeros((6, 3))
     G[3:, :] = -(-p.m_b * p.g * p.l * np.diag([1.0, 1.0, 0.0]))  # -G2 = m_b g l diag(1,1,0) theta
     Ft, Fu = Minv @ G, Minv @ B0
-    ws, wb = slice(0, 3), slice(3, 6)  # [omega_s_dot; omega_b_dot]
+    ws, wb = OMEGA_S_DOT, OMEGA_B_DOT
     rt = model.ball_velocity_map  # v_k = r~ omega_s (x, y rows)
     S = sphere_rate_map(p.r_s)  # omega_s(v, omega_sz) (7-15)
     c = CONTROLLER_LINEAR_STATE.slice

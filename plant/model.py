@@ -17,7 +17,11 @@ from . import _core
 from ._core import as_c, lib
 from .params import BallbotParams
 
-__all__ = ["BallbotModel", "wheel_matrix", "static_tilt_acceleration", "solve3"]
+__all__ = ["BallbotModel", "wheel_matrix", "static_tilt_acceleration", "solve3", "OMEGA_S_DOT", "OMEGA_B_DOT"]
+
+#: the blocks of the generalised acceleration [omega_s_dot; omega_b_dot] (and of the 6-row
+#: matrices acting on it: the mass matrix, B, the bias and friction vectors)
+OMEGA_S_DOT, OMEGA_B_DOT = slice(0, 3), slice(3, 6)
 
 
 def solve3(A, b) -> np.ndarray:

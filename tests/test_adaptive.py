@@ -16,10 +16,10 @@ from controller.adaptive import (
     regressor,
     theta_of,
 )
-from controller.errors import s2_error_rate, so3_error_rate
 from controller.geometric import AttitudeGains
 from plant import PARAMETER_SETS, BallbotModel, BallbotParams
-from plant.so3 import exp_so3, hat
+from plant.model import OMEGA_B_DOT
+from plant.so3 import exp_so3, hat, s2_error_rate, so3_error_rate
 
 NOMINAL, ALTERNATIVE = PARAMETER_SETS["table5-1-nominal"], PARAMETER_SETS["table5-1-alternative"]
 SETS = [NOMINAL, ALTERNATIVE, PARAMETER_SETS["table7-1"]]
@@ -148,7 +148,7 @@ def _oracle_case(rng, manifold):
     a_s, a_b = true.accelerations(R, ws, wb, tau)
     r_s, r_b = ctrl.inner.model.accelerations(R, ws, wb, tau)
     Y = _Y(NOMINAL, R, ws, wb, r_s, r_b)
-    Phi = np.linalg.solve(true.mass_matrix(R), Y)[3:6]
+    Phi = np.linalg.solve(true.mass_matrix(R), Y)[OMEGA_B_DOT]
     return ctrl, R, wb, a_b, r_b, Phi
 
 
@@ -173,8 +173,8 @@ def test_lyapunov_function_decreases_in_the_oracle_case(manifold):
     assert lam > 0
     for _ in range(20):
         ctrl, R, wb, a_b, u, Phi = _oracle_case(rng, manifold)
-        y = ctrl.inner.y
-        e_att, e_w = y[6:9], y[9:12]
+        y = ctrl.inner.outputs.split(ctrl.inner.y)
+        e_att, e_w = y["e_att"], y["e_omega"]
         s = ctrl.signal(R, e_att, e_w)
         theta_dot = -ctrl.gamma * (Phi.T @ s)
         d = ctrl.theta - theta_of(ALTERNATIVE)
