@@ -194,15 +194,27 @@ def test_an_fmu_without_its_binary_for_this_platform_is_refused_before_the_run(t
 def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path, fmu_dir):
     """SIGINT or SIGTERM at any moment of ``ballbot run``'s start (modules loading, the scenario
     validating) ends it with 130 or 143, no traceback and nothing run; never a lost signal (a run
-    to the end) or a death by the signal. The first ~30 ms are Python's own start-up, before any
-    code of the package: not tested."""
+    to the end) or a death by the signal. Python's own start-up, before any code of the package,
+    is not tested: each delay counts from the moment the package's handlers are installed (SIGTERM
+    caught, read from /proc/PID/status), so a slow start on a loaded machine does not move the
+    window."""
     import signal
     import time
     from pathlib import Path
 
+    def wait_for_handlers(pid):
+        bit, deadline = 1 << (signal.SIGTERM - 1), time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with open(f"/proc/{pid}/status") as f:
+                caught = int(next(line for line in f if line.startswith("SigCgt:")).split()[1], 16)
+            if caught & bit:
+                return
+            time.sleep(0.001)
+        raise AssertionError("ballbot did not install its signal handlers within 60 s")
+
     exe = Path(sys.executable).parent / "ballbot"  # the installed command
     for signum in (signal.SIGINT, signal.SIGTERM):
-        for delay in (0.06, 0.1, 0.15, 0.2, 0.3, 0.5):
+        for delay in (0.0, 0.03, 0.08, 0.13, 0.23, 0.43):
             p = subprocess.Popen(
                 [str(exe), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "position-drift"],
                 cwd=tmp_path,
@@ -210,6 +222,7 @@ def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path
                 stderr=subprocess.PIPE,
                 text=True,
             )
+            wait_for_handlers(p.pid)
             time.sleep(delay)
             p.send_signal(signum)
             stdout, stderr = p.communicate(timeout=120)

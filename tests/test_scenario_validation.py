@@ -134,7 +134,7 @@ CASES = {
     ),
     "unknown FMU": (
         'step = 0.001\nstop = 1.0\n[components.plant]\nfmu = "BallbotPlnat"\n',
-        r":4: \[components.plant.fmu\] unknown FMU 'BallbotPlnat'; did you mean 'BallbotPlant'\? \(in .*: BallbotPlant, ",
+        r":4: \[components.plant.fmu\] unknown FMU 'BallbotPlnat'; did you mean 'BallbotPlant'\? \(in .*: (.*, )?BallbotPlant, ",
     ),
     "model name with a folder": (
         'step = 0.001\nstop = 1.0\n[components.plant]\nfmu = "../x/BallbotPlant"\n',
