@@ -176,14 +176,19 @@ TABLES = {
 }
 
 
-def render(name, fmu_dir):
-    """The Markdown of table ``name`` from fresh runs of its rows."""
+def fresh_run(fmu_dir, scenario, overrides):
+    """A run of the shipped ``scenario`` with ``--set``-style ``overrides`` -> RunResult."""
+    return run(load_scenario(SCENARIO_DIR / f"{scenario}.toml", fmu_dir, overrides))
+
+
+def render(name, fmu_dir, runner=fresh_run):
+    """The Markdown of table ``name`` from runs of its rows, ``runner(fmu_dir, scenario,
+    overrides)`` (a fresh run each; the tests pass their session's runs of the same rows)."""
     table = TABLES[name]
     runs = []
     for label, scenario, overrides in table.rows:
-        sc = load_scenario(SCENARIO_DIR / f"{scenario}.toml", fmu_dir, overrides)
-        result = run(sc)
-        runs.append((label, sc, result.status, evaluate(result)[0]))
+        result = runner(fmu_dir, scenario, overrides)
+        runs.append((label, result.scenario, result.status, evaluate(result)[0]))
     sc0 = runs[0][1]
     header = [table.first] + [
         title if callable(metric) else f"{title} [{metric_unit(sc0.metrics[metric], sc0.unit)}]"
@@ -211,12 +216,12 @@ def current(name):
     return m.group(2) if m else None
 
 
-def update(fmu_dir, check=False, names=None):
-    """Render every table (or ``names``); write the stale ones into their docs unless ``check``.
-    Returns the names of the tables that were stale."""
+def update(fmu_dir, check=False, names=None, runner=fresh_run):
+    """Render every table (or ``names``) with ``runner`` (as :func:`render`); write the stale ones
+    into their docs unless ``check``. Returns the names of the tables that were stale."""
     stale = []
     for name in names or TABLES:
-        text = render(name, fmu_dir)
+        text = render(name, fmu_dir, runner)
         if current(name) == text:
             continue
         stale.append(name)

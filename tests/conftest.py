@@ -61,20 +61,38 @@ def write_scenario(tmp_path, text, name="case"):
     return p
 
 
+def pytest_collection_modifyitems(items):
+    """A test that runs whole shipped scenarios (through ``scenario_result``) is in the full tier
+    (``slow``), wherever it is written."""
+    for item in items:
+        if "scenario_result" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)
+
+
 @pytest.fixture(scope="session")
 def scenario_result(fmu_dir):
-    """Run a shipped scenario once per session: ``scenario_result("push")`` -> RunResult."""
-    from scenarios.master import run
-    from scenarios.scenario import SCENARIO_DIR, load_scenario
+    """Run a shipped scenario once per session and ``--set``-style overrides:
+    ``scenario_result("push")``, ``scenario_result("push", {"ctrl.delay": 1})`` -> RunResult."""
+    import json
+
+    from scenarios.doctables import fresh_run
 
     cache = {}
 
-    def get(name):
-        if name not in cache:
-            cache[name] = run(load_scenario(SCENARIO_DIR / f"{name}.toml", fmu_dir))
-        return cache[name]
+    def get(name, overrides=None):
+        key = (name, json.dumps(overrides or {}, sort_keys=True))
+        if key not in cache:
+            cache[key] = fresh_run(fmu_dir, name, overrides or {})
+        return cache[key]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def table_runner(scenario_result):
+    """A ``runner`` for scenarios.doctables.render: the session's run of each row (a fresh run the
+    first time any test asks for that scenario and those overrides)."""
+    return lambda fmu_dir, scenario, overrides: scenario_result(scenario, overrides)
 
 
 def expect_error(f, call, *args, says):

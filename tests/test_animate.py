@@ -211,10 +211,10 @@ def test_the_video_decodes_back_with_one_frame_per_animation_frame(results, tmp_
     import imageio.v3 as iio
 
     fps = 3.0
-    anim = load_animation(results, STATION, fps=fps)
+    anim = load_animation(results, "station-short", fps=fps)  # 5 s: 16 frames of ~0.4 s each to draw
     path = write_video(anim, tmp_path / f"a{suffix}", fps)
     frames = list(iio.imiter(path, plugin="pillow" if suffix == ".gif" else "FFMPEG"))
-    assert len(frames) == len(anim.t) == len(frame_rows(read_results(results, STATION)[0].t, fps))
+    assert len(frames) == len(anim.t) == len(frame_rows(read_results(results, "station-short")[0].t, fps)) == 16
     first, middle = (np.asarray(f, dtype=float)[..., :3] for f in (frames[0], frames[len(frames) // 4]))
     assert first.std() > 10  # drawn, not a blank frame
     assert np.abs(first - middle).mean() > 0.5  # the robot moved between them

@@ -12,18 +12,19 @@ pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pyte
 
 
 @pytest.mark.parametrize("name", list(TABLES))
-def test_the_doc_table_equals_a_fresh_run(name, fmu_dir):
+def test_the_doc_table_equals_a_fresh_run(name, fmu_dir, table_runner):
     assert current(name) is not None, f"docs/{TABLES[name].doc} lost the markers of table '{name}'"
-    assert current(name) == render(name, fmu_dir), f"docs/{TABLES[name].doc}: run 'ballbot docs'"
+    assert current(name) == render(name, fmu_dir, table_runner), f"docs/{TABLES[name].doc}: run 'ballbot docs'"
 
 
-def test_a_stale_table_is_named_and_rewritten(fmu_dir, tmp_path, monkeypatch):
+def test_a_stale_table_is_named_and_rewritten(fmu_dir, tmp_path, monkeypatch, table_runner):
     docs = tmp_path / "docs"
     shutil.copytree(doctables.DOCS, docs)
     monkeypatch.setattr(doctables, "DOCS", docs)
     doc = docs / TABLES["linear-results"].doc
     fresh = current("linear-results")
     doc.write_text(doc.read_text().replace(fresh, fresh.replace("| 5.", "| 6.", 1)))
-    assert update(fmu_dir, check=True, names=["linear-results"]) == ["linear-results"]
+    assert update(fmu_dir, check=True, names=["linear-results"], runner=table_runner) == ["linear-results"]
     assert current("linear-results") != fresh  # --check writes nothing
-    assert update(fmu_dir, names=["linear-results"]) == ["linear-results"] and current("linear-results") == fresh
+    assert update(fmu_dir, names=["linear-results"], runner=table_runner) == ["linear-results"]
+    assert current("linear-results") == fresh

@@ -58,10 +58,14 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 paths, errors = sorted(Path(sys.argv[1]).glob("*.fmu")), []
+# read (and schema-validate) every description first, in one thread: libxml2 initialises its
+# schema types lazily and not thread-safely (xmlSchemaInitTypes), so fmpy's first validations run
+# from 13 threads at once spun forever or crashed inside lxml (1 run in ~200): the host's, not the FMUs'
+descriptions = [read_model_description(str(path)) for path in paths]
 start = threading.Barrier(len(paths))
 def work(k, path):
     try:
-        md = read_model_description(str(path))
+        md = descriptions[k]
         s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), instanceName=path.stem,
                       modelIdentifier=md.coSimulation.modelIdentifier)
         start.wait(timeout=120)

@@ -72,10 +72,11 @@ def test_every_figure_of_every_scenario_labels_its_axes_with_units(fmu_dir, tmp_
     for f in scenario_files():
         sc = load_scenario(f, fmu_dir)
         sc = load_scenario(f, fmu_dir, stop_time=sc.start + 0.02)
-        write_results(run(sc), tmp_path, figures=True)
-        sc.figures = []  # the default figure too
+        result = run(sc)
+        write_results(result, tmp_path, figures=True)
+        sc.figures = []  # the default figure too, of the same run
         sc.name += "-default"
-        write_results(run(sc), tmp_path, figures=True)
+        write_results(result, tmp_path, figures=True)
     _check(seen)
     report = write_report(tmp_path).read_text()
     assert "max_tilt = " in report and re.search(r"max_tilt = [\d.e+-]+ deg", report)
