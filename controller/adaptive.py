@@ -63,12 +63,14 @@ THETA_NAMES = tuple(n for n, _, _ in THETA)
 #: where the body inertia j_b (theta_jx, theta_jy, theta_jz) lies in theta
 J_B = slice(THETA_NAMES.index("theta_jx"), THETA_NAMES.index("theta_jz") + 1)
 
-#: outputs after the geometric controller's: the linear estimates and the physical ones
+#: outputs after the geometric controller's: the linear estimates, the physical ones, and the
+#: residual that gates the update
 ESTIMATE_OUTPUTS = Layout(
     *(Signal(f"{n}_hat", (), u, f"estimate of {d}") for n, u, d in THETA),
     Signal("m_s_hat", (), "kg", "estimated sphere mass"),
     Signal("m_b_hat", (), "kg", "estimated body mass"),
     Signal("l_hat", (), "m", "estimated CoM height above the ball centre"),
+    Signal("residual", (), "rad/s2", "body-acceleration residual |r| over the last sample (0 at the first)"),
 )
 
 
@@ -89,6 +91,11 @@ class AdaptationGains:
     c_adapt: float = param(
         3.0, "1/s", "weight c of the attitude error in the adaptation signal e_w + c R e_R (e_w + c e_b3)"
     )
+    deadzone: float = param(
+        0.01,
+        "rad/s2",
+        "dead zone delta: the estimate moves only while the measured body-acceleration residual exceeds it (0: always)",
+    )
 
     def validate(self) -> AdaptationGains:
         """Raise ``ValueError`` naming the first invalid adaptation gain; return ``self``."""
@@ -97,6 +104,8 @@ class AdaptationGains:
         check_positive(self, "Gamma", "m_s_min", "c_adapt")
         if not self.theta_spread > 1.0:
             raise ValueError(f"parameter 'theta_spread' must be > 1, got {self.theta_spread!r}")
+        if not self.deadzone >= 0.0:
+            raise ValueError(f"parameter 'deadzone' must be >= 0, got {self.deadzone!r}")
         return self
 
 
@@ -119,10 +128,10 @@ def params_of(theta, base: BallbotParams) -> BallbotParams:
     )
 
 
-def estimate_outputs(theta, r_s):
-    """ESTIMATE_OUTPUTS of ``theta``: theta itself, then m_s, m_b, l."""
+def estimate_outputs(theta, r_s, residual):
+    """ESTIMATE_OUTPUTS of ``theta`` and the residual: theta itself, then m_s, m_b, l, |r|."""
     m_b = theta[2] ** 2 / theta[3]
-    return np.concatenate((theta, (theta[0] / r_s**2 - m_b, m_b, theta[3] / theta[2])))
+    return np.concatenate((theta, (theta[0] / r_s**2 - m_b, m_b, theta[3] / theta[2], residual)))
 
 
 def regressor(R_b, omega_s, omega_b, omega_s_dot, omega_b_dot, r_s, g) -> np.ndarray:
@@ -271,11 +280,12 @@ class AdaptiveComputedTorque:
         self.reset()
 
     def reset(self) -> None:
-        """Back to the initial estimate; clears the inner controller."""
+        """Back to the initial estimate; clears the inner controller and the last sample."""
         self.theta = self.theta0.copy()
         self.inner.reset()
         self._use(self.theta)
-        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s)
+        self._last: tuple | None = None  # (R_b, omega_s, omega_b, tau) of the previous sample
+        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s, 0.0)
 
     def _use(self, theta):
         """The inner controller's model becomes that of ``theta``: its C struct is rewritten in
@@ -316,6 +326,24 @@ class AdaptiveComputedTorque:
         e = R_b @ e_att if self.inner.gains.manifold == "SO3" else e_att
         return e_omega + self.adaptation.c_adapt * e
 
+    def residual(self, R_b, omega_s, omega_b, dt) -> float:
+        r"""The body-acceleration residual of the last sample under the current estimate,
+
+        .. math::
+            |r|,\quad r = \frac{\omega_b - \omega_b^-}{h}
+            - \tfrac12\big(\hat{\dot\omega}_b(x^-, \tau^-) + \hat{\dot\omega}_b(x, \tau^-)\big)
+
+        (rad/s2, inertial): the measured mean acceleration over the sample minus the estimated
+        model's for the held torque tau^- (trapezoid). It is :math:`\Phi\tilde\theta` of the error
+        equation up to O(h^2): zero for a correct model. 0 at the first sample after a reset.
+        """
+        if self._last is None:
+            return 0.0
+        R0, ws0, wb0, tau0 = self._last
+        m = self.inner.model
+        a0, a1 = (m.accelerations(R, ws, wb, tau0)[1] for R, ws, wb in ((R0, ws0, wb0), (R_b, omega_s, omega_b)))
+        return float(np.linalg.norm((np.asarray(omega_b, dtype=float) - wb0) / dt - 0.5 * (a0 + a1)))
+
     def update_direction(self, R_b, omega_s, omega_b, tau, s) -> np.ndarray:
         r"""The unprojected :math:`\dot{\hat\theta} = -\Gamma\hat\Phi^T s` at one sample."""
         m = self.inner.model
@@ -338,17 +366,20 @@ class AdaptiveComputedTorque:
         dt=1e-3,
     ) -> np.ndarray:
         """One sample: torque from the current estimate, then the estimate's step (explicit
-        Euler over ``dt``, projected onto Theta). Arguments as :meth:`GeometricController.update`;
-        outside the domain of Lemma 1 the estimate is frozen."""
+        Euler over ``dt``, projected onto Theta). Arguments as :meth:`GeometricController.update`.
+        The estimate is frozen outside the domain of Lemma 1 and while the :meth:`residual` is
+        within the dead zone (at the first sample too)."""
         R_b = np.asarray(R_b, dtype=float)
+        r = self.residual(R_b, omega_s, omega_b, dt)
         tau = self.inner.update(R_b, omega_b, omega_s, p, v, p_ref, v_ref, a_ref, dt)
         y = self.inner.outputs.split(self.inner.y)
-        if not self.inner.out_of_domain:
+        if not self.inner.out_of_domain and r > self.adaptation.deadzone:
             s = self.signal(R_b, y["e_att"], y["e_omega"])
             step = self.update_direction(R_b, omega_s, omega_b, y["tau"], s)
             self.theta = project(
                 self.theta + dt * step, self.gamma, self.lo, self.hi, self.adaptation.m_s_min, self.base.r_s
             )
             self._use(self.theta)
-        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s)
+        self._last = (R_b.copy(), np.array(omega_s, dtype=float), np.array(omega_b, dtype=float), y["tau"].copy())
+        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s, r)
         return tau

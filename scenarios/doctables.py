@@ -127,6 +127,11 @@ TABLES = {
         (
             ("computed torque SO(3), nominal (attitude-ct-so3)", "attitude-ct-so3", {}),
             ("adaptive SO(3), nominal (uncertain-adaptive-so3, plant reset)", "uncertain-adaptive-so3", NOMINAL_PLANT),
+            (
+                "adaptive SO(3), nominal, no dead zone (the same, ctrl.deadzone = 0)",
+                "uncertain-adaptive-so3",
+                {**NOMINAL_PLANT, "ctrl.deadzone": 0.0},
+            ),
             ("computed torque S², nominal (attitude-ct-s2)", "attitude-ct-s2", {}),
             ("adaptive S², nominal (uncertain-adaptive-s2, plant reset)", "uncertain-adaptive-s2", NOMINAL_PLANT),
             ("computed torque SO(3), alternative (uncertain-ct-so3)", "uncertain-ct-so3", {}),
@@ -143,6 +148,7 @@ TABLES = {
             ("effort [N2.m2.s]", _or_dash("effort", ".0f"), ""),
             ("final m_b estimate [kg]", _or_dash("final_m_b_hat", ".2f"), ""),
             ("final l estimate [m]", _or_dash("final_l_hat", ".3f"), ""),
+            ("max residual [rad/s2]", _or_dash("max_residual", ".1e"), ""),
         ),
     ),
     "robot-like": Table(

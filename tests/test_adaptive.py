@@ -16,13 +16,15 @@ from controller.adaptive import (
     regressor,
     theta_of,
 )
-from controller.geometric import AttitudeGains
-from plant import PARAMETER_SETS, BallbotModel, BallbotParams
+from controller.geometric import AttitudeGains, GeometricController
+from plant import PARAMETER_SETS, BallbotModel, BallbotParams, BallbotPlant, InitialState
 from plant.model import OMEGA_B_DOT
 from plant.so3 import exp_so3, hat, s2_error_rate, so3_error_rate
 
 NOMINAL, ALTERNATIVE = PARAMETER_SETS["table5-1-nominal"], PARAMETER_SETS["table5-1-alternative"]
 SETS = [NOMINAL, ALTERNATIVE, PARAMETER_SETS["table7-1"]]
+#: the initial state of uncertain-ct-so3 and uncertain-adaptive-* (section 5-5-2)
+START = InitialState(theta0=(math.pi / 6, 2 * math.pi / 9, 11 * math.pi / 18), omega_b0=(0.2, 0.1, 0.05))
 
 
 def _state(rng, upright=False):
@@ -187,9 +189,54 @@ def test_lyapunov_function_decreases_in_the_oracle_case(manifold):
         V_dot = k_p * e @ e_w + e_w @ a_b + c * (e_dot @ e_w + e @ a_b) + d @ (theta_dot / ctrl.gamma)
         z = np.array([np.linalg.norm(e), np.linalg.norm(e_w)])
         assert V_dot <= -lam * z @ z + 1e-9, (V_dot, z)
+        # frozen in the dead zone: s' Phi theta~ = s'(omega_b_dot - u) is left, bounded by |s| |r|
+        V_frozen = V_dot - d @ (theta_dot / ctrl.gamma)
+        assert V_frozen <= -lam * z @ z + np.linalg.norm(s) * np.linalg.norm(a_b - u) + 1e-9
         # without the cross term (c = 0) the derivative is exactly -e_w' K_d e_w
         V0_dot = k_p * e @ e_w + e_w @ a_b - d @ (Phi.T @ e_w)
         assert V0_dot == pytest.approx(-K_d * e_w @ e_w, rel=1e-9, abs=1e-9)
+
+
+def _first_two_samples(h):
+    """The adaptive controller (nominal estimate) on the alternative robot at START for one
+    sample of ``h``: its residual at the second sample, and the exact |omega_b_dot - u| at the first."""
+    ctrl = AdaptiveComputedTorque(warn=lambda m: None)
+    plant = BallbotPlant(ALTERNATIVE, initial=START, warn=lambda m: None)
+    x0 = (plant.R_b.copy(), plant.omega_s.copy(), plant.omega_b.copy())
+    tau = ctrl.update(x0[0], x0[2], x0[1], dt=h)
+    assert ctrl.estimates[-1] == 0.0 and np.array_equal(ctrl.theta, theta_of(NOMINAL))  # frozen at the first
+    true, estimated = BallbotModel(ALTERNATIVE), ctrl.inner.model
+    exact = np.linalg.norm(true.accelerations(*x0, tau)[1] - estimated.accelerations(*x0, tau)[1])
+    plant.advance(h, tau)
+    ctrl.update(plant.R_b, plant.omega_b, plant.omega_s, dt=h)
+    return ctrl.estimates[-1], exact
+
+
+def test_the_residual_converges_to_the_acceleration_error():
+    """The measured residual tends to |Phi theta~| = |omega_b_dot - u| (the error equation) as
+    the sample shrinks, first order (it is the mean over the sample, the exact value at its start)."""
+    (r1, exact), (r2, _) = _first_two_samples(1e-3), _first_two_samples(5e-4)
+    assert exact > 1.0  # the nominal model is far from the alternative robot
+    assert abs(r1 - exact) < 0.05 * exact
+    assert abs(r2 - exact) < 0.6 * abs(r1 - exact)
+
+
+@pytest.mark.parametrize("manifold", ["SO3", "S2"])
+def test_on_the_nominal_robot_the_adaptive_law_is_computed_torque(manifold):
+    """The correct model leaves a residual of O(h^2), far inside the dead zone: the estimate never
+    moves and the torques are computed torque's, sample for sample, through the whole transient."""
+    gains = AttitudeGains(law="computed-torque", manifold=manifold)
+    ad, ct = AdaptiveComputedTorque(gains, warn=lambda m: None), GeometricController(gains, warn=lambda m: None)
+    plant = BallbotPlant(NOMINAL, initial=START, warn=lambda m: None)
+    worst = 0.0
+    for _ in range(1500):
+        args = (plant.R_b.copy(), plant.omega_b.copy(), plant.omega_s.copy())
+        tau = ad.update(*args)
+        assert np.allclose(tau, ct.update(*args), rtol=0, atol=1e-9)
+        worst = max(worst, ad.estimates[-1])
+        plant.advance(1e-3, tau)
+    assert np.array_equal(ad.theta, theta_of(NOMINAL))
+    assert 0.0 < worst < AdaptationGains().deadzone / 100
 
 
 def test_the_estimate_stays_put_without_error():
@@ -210,6 +257,8 @@ def test_the_estimate_stays_put_without_error():
         ({"theta_spread": 1.0}, "theta_spread"),
         ({"m_s_min": 0.0}, "m_s_min"),
         ({"c_adapt": -1.0}, "c_adapt"),
+        ({"deadzone": -0.1}, "deadzone"),
+        ({"deadzone": math.inf}, "deadzone"),
     ],
 )
 def test_bad_adaptation_gains_are_refused_by_name(changes, name):
