@@ -284,7 +284,7 @@ class AdaptiveComputedTorque:
         self.theta = self.theta0.copy()
         self.inner.reset()
         self._use(self.theta)
-        self._last: tuple | None = None  # (R_b, omega_s, omega_b, tau) of the previous sample
+        self._last: tuple | None = None  # (R_b, omega_s, omega_b, tau, dt) of the previous sample
         self.estimates[:] = estimate_outputs(self.theta, self.base.r_s, 0.0)
 
     def _use(self, theta):
@@ -326,23 +326,24 @@ class AdaptiveComputedTorque:
         e = R_b @ e_att if self.inner.gains.manifold == "SO3" else e_att
         return e_omega + self.adaptation.c_adapt * e
 
-    def residual(self, R_b, omega_s, omega_b, dt) -> float:
+    def residual(self, R_b, omega_s, omega_b) -> float:
         r"""The body-acceleration residual of the last sample under the current estimate,
 
         .. math::
             |r|,\quad r = \frac{\omega_b - \omega_b^-}{h}
             - \tfrac12\big(\hat{\dot\omega}_b(x^-, \tau^-) + \hat{\dot\omega}_b(x, \tau^-)\big)
 
-        (rad/s2, inertial): the measured mean acceleration over the sample minus the estimated
-        model's for the held torque tau^- (trapezoid). It is :math:`\Phi\tilde\theta` of the error
-        equation up to O(h^2): zero for a correct model. 0 at the first sample after a reset.
+        (rad/s2, inertial): the measured mean acceleration over the last sample (h the step over
+        which tau^- was held) minus the estimated model's for tau^- (trapezoid). It is
+        :math:`\Phi\tilde\theta` of the error equation up to O(h): zero for a correct model, to
+        O(h^2). 0 at the first sample after a reset.
         """
         if self._last is None:
             return 0.0
-        R0, ws0, wb0, tau0 = self._last
+        R0, ws0, wb0, tau0, h = self._last
         m = self.inner.model
         a0, a1 = (m.accelerations(R, ws, wb, tau0)[1] for R, ws, wb in ((R0, ws0, wb0), (R_b, omega_s, omega_b)))
-        return float(np.linalg.norm((np.asarray(omega_b, dtype=float) - wb0) / dt - 0.5 * (a0 + a1)))
+        return float(np.linalg.norm((np.asarray(omega_b, dtype=float) - wb0) / h - 0.5 * (a0 + a1)))
 
     def update_direction(self, R_b, omega_s, omega_b, tau, s) -> np.ndarray:
         r"""The unprojected :math:`\dot{\hat\theta} = -\Gamma\hat\Phi^T s` at one sample."""
@@ -367,19 +368,20 @@ class AdaptiveComputedTorque:
     ) -> np.ndarray:
         """One sample: torque from the current estimate, then the estimate's step (explicit
         Euler over ``dt``, projected onto Theta). Arguments as :meth:`GeometricController.update`.
-        The estimate is frozen outside the domain of Lemma 1 and while the :meth:`residual` is
-        within the dead zone (at the first sample too)."""
+        The estimate is frozen outside the domain of Lemma 1 and, for a dead zone delta > 0, while
+        the :meth:`residual` is within it (at the first sample too)."""
         R_b = np.asarray(R_b, dtype=float)
-        r = self.residual(R_b, omega_s, omega_b, dt)
+        r = self.residual(R_b, omega_s, omega_b)
+        delta = self.adaptation.deadzone
         tau = self.inner.update(R_b, omega_b, omega_s, p, v, p_ref, v_ref, a_ref, dt)
         y = self.inner.outputs.split(self.inner.y)
-        if not self.inner.out_of_domain and r > self.adaptation.deadzone:
+        if not self.inner.out_of_domain and (delta == 0.0 or r > delta):
             s = self.signal(R_b, y["e_att"], y["e_omega"])
             step = self.update_direction(R_b, omega_s, omega_b, y["tau"], s)
             self.theta = project(
                 self.theta + dt * step, self.gamma, self.lo, self.hi, self.adaptation.m_s_min, self.base.r_s
             )
             self._use(self.theta)
-        self._last = (R_b.copy(), np.array(omega_s, dtype=float), np.array(omega_b, dtype=float), y["tau"].copy())
+        self._last = (R_b.copy(), np.array(omega_s, dtype=float), np.array(omega_b, dtype=float), y["tau"].copy(), dt)
         self.estimates[:] = estimate_outputs(self.theta, self.base.r_s, r)
         return tau

@@ -82,7 +82,10 @@ def scenario_result(fmu_dir):
     def get(name, overrides=None):
         key = (name, json.dumps(overrides or {}, sort_keys=True))
         if key not in cache:
-            cache[key] = fresh_run(fmu_dir, name, overrides or {})
+            result = fresh_run(fmu_dir, name, overrides or {})
+            for a in (result.t, *result.data.values()):  # shared by every test: read-only
+                a.setflags(write=False)
+            cache[key] = result
         return cache[key]
 
     return get

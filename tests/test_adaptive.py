@@ -189,9 +189,8 @@ def test_lyapunov_function_decreases_in_the_oracle_case(manifold):
         V_dot = k_p * e @ e_w + e_w @ a_b + c * (e_dot @ e_w + e @ a_b) + d @ (theta_dot / ctrl.gamma)
         z = np.array([np.linalg.norm(e), np.linalg.norm(e_w)])
         assert V_dot <= -lam * z @ z + 1e-9, (V_dot, z)
-        # frozen in the dead zone: s' Phi theta~ = s'(omega_b_dot - u) is left, bounded by |s| |r|
-        V_frozen = V_dot - d @ (theta_dot / ctrl.gamma)
-        assert V_frozen <= -lam * z @ z + np.linalg.norm(s) * np.linalg.norm(a_b - u) + 1e-9
+        # frozen in the dead zone, s' Phi theta~ = s' r is left: the bound uses |s| <= (1 + c)|z|
+        assert np.linalg.norm(s) <= (1 + c) * np.linalg.norm(z) + 1e-12
         # without the cross term (c = 0) the derivative is exactly -e_w' K_d e_w
         V0_dot = k_p * e @ e_w + e_w @ a_b - d @ (Phi.T @ e_w)
         assert V0_dot == pytest.approx(-K_d * e_w @ e_w, rel=1e-9, abs=1e-9)
@@ -237,6 +236,28 @@ def test_on_the_nominal_robot_the_adaptive_law_is_computed_torque(manifold):
         plant.advance(1e-3, tau)
     assert np.array_equal(ad.theta, theta_of(NOMINAL))
     assert 0.0 < worst < AdaptationGains().deadzone / 100
+
+
+def test_a_correct_model_stays_in_the_dead_zone_with_varying_steps():
+    """The residual divides by the step over which the torque was held, not the next one: steps
+    of 1 and 2 ms alternating leave a correct model's estimate alone, as constant steps do."""
+    ctrl = AdaptiveComputedTorque(warn=lambda m: None)
+    plant = BallbotPlant(NOMINAL, initial=START, warn=lambda m: None)
+    for k in range(600):
+        h = 1e-3 if k % 2 else 2e-3
+        tau = ctrl.update(plant.R_b, plant.omega_b, plant.omega_s, dt=h)
+        assert ctrl.estimates[-1] < AdaptationGains().deadzone / 10, k
+        plant.advance(h, tau)
+    assert np.array_equal(ctrl.theta, theta_of(NOMINAL))
+
+
+def test_without_a_dead_zone_the_estimate_moves_from_the_first_sample():
+    """deadzone = 0 is the plain gradient law: the estimate moves wherever the adaptation signal
+    is not zero, the first sample included."""
+    ctrl = AdaptiveComputedTorque(adaptation=AdaptationGains(deadzone=0.0), warn=lambda m: None)
+    plant = BallbotPlant(NOMINAL, initial=START, warn=lambda m: None)
+    ctrl.update(plant.R_b, plant.omega_b, plant.omega_s)
+    assert not np.array_equal(ctrl.theta, theta_of(NOMINAL))
 
 
 def test_the_estimate_stays_put_without_error():

@@ -60,7 +60,7 @@ from fmpy.fmi2 import FMU2Slave
 paths, errors = sorted(Path(sys.argv[1]).glob("*.fmu")), []
 # read (and schema-validate) every description first, in one thread: libxml2 initialises its
 # schema types lazily and not thread-safely (xmlSchemaInitTypes), so fmpy's first validations run
-# from 13 threads at once spun forever or crashed inside lxml (1 run in ~200): the host's, not the FMUs'
+# from 13 threads at once spun forever or crashed inside lxml (2 runs in 313; 0 in 678 serial): the host's
 descriptions = [read_model_description(str(path)) for path in paths]
 start = threading.Barrier(len(paths))
 def work(k, path):
