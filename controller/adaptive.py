@@ -128,10 +128,10 @@ def params_of(theta, base: BallbotParams) -> BallbotParams:
     )
 
 
-def estimate_outputs(theta, r_s, residual):
-    """ESTIMATE_OUTPUTS of ``theta`` and the residual: theta itself, then m_s, m_b, l, |r|."""
-    m_b = theta[2] ** 2 / theta[3]
-    return np.concatenate((theta, (theta[0] / r_s**2 - m_b, m_b, theta[3] / theta[2], residual)))
+def estimate_outputs(theta, params, residual):
+    """ESTIMATE_OUTPUTS: ``theta`` itself, then m_s, m_b, l of its parameter set ``params``
+    (:func:`params_of`), and the residual |r|."""
+    return np.concatenate((theta, (params.m_s, params.m_b, params.l, residual)))
 
 
 def regressor(R_b, omega_s, omega_b, omega_s_dot, omega_b_dot, r_s, g) -> np.ndarray:
@@ -285,7 +285,7 @@ class AdaptiveComputedTorque:
         self.inner.reset()
         self._use(self.theta)
         self._last: tuple | None = None  # (R_b, omega_s, omega_b, tau, dt) of the previous sample
-        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s, 0.0)
+        self.estimates[:] = estimate_outputs(self.theta, self.inner.model.params, 0.0)
 
     def _use(self, theta):
         """The inner controller's model becomes that of ``theta``: its C struct is rewritten in
@@ -383,5 +383,5 @@ class AdaptiveComputedTorque:
             )
             self._use(self.theta)
         self._last = (R_b.copy(), np.array(omega_s, dtype=float), np.array(omega_b, dtype=float), y["tau"].copy(), dt)
-        self.estimates[:] = estimate_outputs(self.theta, self.base.r_s, r)
+        self.estimates[:] = estimate_outputs(self.theta, self.inner.model.params, r)
         return tau
