@@ -30,6 +30,7 @@ FMUS = {
     "adaptive_controller.py": (("plant", "controller", "fmus"), True),
     "perfect_observer.py": (("plant", "fmus"), True),
     "geometric_observer.py": (("plant", "controller", "observer", "fmus"), True),
+    "ekf_observer.py": (("plant", "controller", "observer", "fmus"), True),
     "lqr_controller.py": (("plant", "controller", "observer", "fmus"), False),
     "kalman_observer.py": (("plant", "controller", "observer", "fmus"), False),
 }

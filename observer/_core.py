@@ -4,13 +4,16 @@ library of :mod:`plant._core` by ``pip install``; the maths and its thesis refer
 from __future__ import annotations
 
 import ctypes
-from ctypes import c_double, c_int, c_int32, c_void_p
+from ctypes import c_double, c_int, c_int32, c_long, c_void_p
 
 from plant._core import lib
 
-__all__ = ["lib", "CObserverParams", "OBS_DIAG"]
+__all__ = ["lib", "CObserverParams", "CEkfParams", "OBS_DIAG", "EKF_N", "EKF_NO_ACC", "EKF_NO_MAG", "EKF_NOT_PD"]
 
 OBS_DIAG = 11
+#: the EKF's error-state dimension and its status bits (``ekf.h``)
+EKF_N = 15
+EKF_NO_ACC, EKF_NO_MAG, EKF_NOT_PD = 32, 64, 128
 
 
 class CObserverParams(ctypes.Structure):
@@ -29,7 +32,28 @@ class CObserverParams(ctypes.Structure):
     ]
 
 
+class CEkfParams(ctypes.Structure):
+    """``bb_ekf_params`` of ``ekf.h``."""
+
+    _fields_ = [
+        ("var_gyro", c_double),
+        ("var_acc", c_double),
+        ("var_mag", c_double),
+        ("var_enc", c_double),
+        ("enc_quantum", c_double),
+        ("q_omega_b", c_double),
+        ("q_omega_s", c_double),
+        ("v_acc", c_double * 3),
+        ("v_mag", c_double * 3),
+        ("eps", c_double),
+    ]
+
+
 P = c_void_p
 lib.bb_triad.restype, lib.bb_triad.argtypes = c_int, [P, P, P]
 lib.bb_measured_attitude.restype, lib.bb_measured_attitude.argtypes = c_int, [P, P, P, P]
 lib.bb_observer_correct.restype, lib.bb_observer_correct.argtypes = None, [P, P, P, P, P, c_double, P]
+lib.bb_ekf_predict.restype = c_int
+lib.bb_ekf_predict.argtypes = [P, P, P, P, P, P, P, c_double, c_double, c_long]
+lib.bb_ekf_correct.restype, lib.bb_ekf_correct.argtypes = c_int, [P, P, P, P, P, P, P, P, P]
+lib.bb_ekf_error.restype, lib.bb_ekf_error.argtypes = None, [P, P, P, P, P]

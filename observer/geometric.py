@@ -35,21 +35,21 @@ from __future__ import annotations
 
 import ctypes
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from plant import BallbotModel, BallbotParams
-from plant import _core as dyn
+from plant import BallbotParams
 from plant._core import as_c, state_layout
 from plant.params import check_finite, check_one_of, check_positive, param
 from plant.signals import Layout, Signal
 from plant.so3 import rot_from_theta
-from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS, STATE_SIGNALS
+from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
 from plant.warn import WarnsOnce
 
 from ._core import CObserverParams, lib
 from .attitude import measured_attitude, triad
+from .prediction import check_prediction, prediction_model, state_signals
 
 __all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS", "FORMS"]
 
@@ -119,10 +119,7 @@ class GeometricObserver(WarnsOnce):
         self.gains = gains.validate()
         if not (math.isfinite(h_int) and h_int > 0):
             raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
-        if not use_friction:
-            z = (0.0, 0.0, 0.0)
-            model = replace(model, D_c1=z, D_v1=z, D_c2=z, D_v2=z)
-        self.model = BallbotModel(replace(model, ripple_amplitude=0.0, tau_max=0.0), fixed_ball=gains.kind == "so3")
+        self.model = prediction_model(model, use_friction, fixed_ball=gains.kind == "so3")
         self.h_int = float(h_int)
         self.init_warnings(warn, "ballbot.observer")
         self.C = self.model.encoder_map  # errata to (6-9)
@@ -159,11 +156,7 @@ class GeometricObserver(WarnsOnce):
 
     def state_outputs(self) -> np.ndarray:
         """The standard state signals (:data:`plant.system.STATE_SIGNALS`) of the estimate."""
-        x = STATE.split(self.x)
-        R, ws = x["R_b"], x["omega_s"]
-        return STATE_SIGNALS.pack(
-            R_b=R, omega_b=x["omega_b"], omega_s=ws, p=x["p"], v=self.model.ball_velocity(ws), b3=R[:, 2]
-        )
+        return state_signals(self.model, self.x)
 
     def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3) -> None:
         """One sample: predict over the last period with the held ``tau`` (N m, per wheel) and
@@ -172,17 +165,7 @@ class GeometricObserver(WarnsOnce):
         tau_dist = np.asarray(tau_dist, dtype=float)
         if self.started:  # prediction
             status = self.model.advance(self.x, tau, tau_dist, h, self.h_int, MAX_SUBSTEPS)
-            if status & (dyn.ST_TAU_NONFINITE | dyn.ST_DIST_NONFINITE):
-                raise ValueError(
-                    f"the observer's torque input is not finite: tau = {tau.tolist()}, tau_dist = {tau_dist.tolist()}"
-                )
-            if status & dyn.ST_TOO_MANY_SUBSTEPS:
-                raise ValueError(
-                    f"parameter 'h_int' = {self.h_int:g} s would take more than {MAX_SUBSTEPS} "
-                    f"internal steps for the period of {h:g} s"
-                )
-            if status & dyn.ST_STATE_NONFINITE:
-                raise FloatingPointError("the observer's prediction became non-finite")
+            check_prediction(status, tau.tolist(), tau_dist.tolist(), self.h_int, h)
         self.started = True
         R_y, ok = measured_attitude(self.M0, np.asarray(acc, float), np.asarray(mag, float))
         first = not self.started_correcting

@@ -87,6 +87,16 @@ NOMINAL_PLANT = {
 }
 
 
+#: station-ekf-noisy without sensor noise, the ball spinning at the start (the observers start from omega_s = 0)
+NOISE_FREE = {
+    "plant.gyro_noise": 0.0,
+    "plant.acc_noise": 0.0,
+    "plant.mag_noise": 0.0,
+    "plant.enc_quantum": 0.0,
+    "plant.omega_s0": [0.3, -0.2, 0.1],
+}
+
+
 def _robot(label, changes):
     return label, "linear-robot-like", {**CLEAN, **changes}
 
@@ -117,6 +127,8 @@ TABLES = {
             ("Kalman + LQR (linear-station)", "linear-station", {}),
             ("perfect state + LQR (combo-perfect-lqr)", "combo-perfect-lqr", {}),
             ("geometric observer + LQR (combo-geometric-lqr)", "combo-geometric-lqr", {}),
+            ("error-state EKF + LQR (combo-ekf-lqr)", "combo-ekf-lqr", {}),
+            ("error-state EKF + sliding mode S² (station-ekf-noisy, 30° start)", "station-ekf-noisy", {}),
             ("Kalman + sliding mode S² at 200 Hz (combo-kalman-geometric)", "combo-kalman-geometric", {}),
         ),
         (("max tilt", "max_tilt", ".2f"), ("torque chatter", "chatter", ".3f"), ("effort", "effort", ".3g")),
@@ -149,6 +161,63 @@ TABLES = {
             ("final m_b estimate [kg]", _or_dash("final_m_b_hat", ".2f"), ""),
             ("final l estimate [m]", _or_dash("final_l_hat", ".3f"), ""),
             ("max residual [rad/s2]", _or_dash("max_residual", ".1e"), ""),
+        ),
+    ),
+    "ekf": Table(
+        "observer.md",
+        "readings (station-ekf-noisy)",
+        (
+            ("noisy (seed 7)", "station-ekf-noisy", {}),
+            ("noise-free, the ball spinning at 0.37 rad/s at the start", "station-ekf-noisy", NOISE_FREE),
+        ),
+        (
+            ("EKF attitude rms after 3 s", "ekf_attitude_error_rms_after_3s", ".2e"),
+            ("geometric attitude rms", "geo_attitude_error_rms_after_3s", ".2e"),
+            ("Kalman attitude rms", "kf_attitude_error_rms_after_3s", ".2e"),
+            ("EKF rate rms", "ekf_rate_error_rms_after_3s", ".2e"),
+            ("geometric rate rms", "geo_rate_error_rms_after_3s", ".2e"),
+            ("Kalman rate rms", "kf_rate_error_rms_after_3s", ".2e"),
+            ("EKF sphere-rate rms", "ekf_sphere_rate_error_rms_after_3s", ".2e"),
+            ("geometric sphere-rate rms", "geo_sphere_rate_error_rms_after_3s", ".2e"),
+            ("EKF attitude max after 8 s", "ekf_attitude_error_max_after_8s", ".1e"),
+            ("EKF rate max after 8 s", "ekf_rate_error_max_after_8s", ".1e"),
+            ("EKF sphere-rate max after 8 s", "ekf_sphere_rate_error_max_after_8s", ".1e"),
+            ("geometric attitude max after 8 s", "geo_attitude_error_max_after_8s", ".1e"),
+            ("NEES mean (9 expected)", "nees_mean", ".2f"),
+            ("NEES mean's percentile of χ²(9N)/N (in [0.025, 0.975])", "nees_mean_percentile", ".3f"),
+            ("NEES in its 95 % band (0.95 expected)", "nees_in_band", ".3f"),
+            ("NIS mean (7.25 expected)", "nis_mean", ".2f"),
+        ),
+    ),
+    "ekf-tuning": Table(
+        "observer.md",
+        "EKF noise model (station-ekf-noisy)",
+        (
+            ("default: q = 1e-6 rad²/s³, encoder as white noise of one quantum", "station-ekf-noisy", {}),
+            (
+                "more process noise, q = 1e-5 rad²/s³",
+                "station-ekf-noisy",
+                {"ekf.q_omega_b": 1e-5, "ekf.q_omega_s": 1e-5},
+            ),
+            (
+                "encoder rounding as a Gauss–Markov offset (enc_quantum = 2π/2048, enc_std = 1e-4 rad), q = 1e-8",
+                "station-ekf-noisy",
+                {
+                    "ekf.enc_quantum": 2 * math.pi / 2048,
+                    "ekf.enc_std": 1e-4,
+                    "ekf.q_omega_b": 1e-8,
+                    "ekf.q_omega_s": 1e-8,
+                },
+            ),
+        ),
+        (
+            ("attitude rms after 3 s", "ekf_attitude_error_rms_after_3s", ".2e"),
+            ("rate rms", "ekf_rate_error_rms_after_3s", ".2e"),
+            ("sphere-rate rms", "ekf_sphere_rate_error_rms_after_3s", ".2e"),
+            ("NEES mean (9 expected)", "nees_mean", ".2f"),
+            ("NEES mean's percentile of χ²(9N)/N (in [0.025, 0.975])", "nees_mean_percentile", ".3f"),
+            ("NEES in its 95 % band (0.95 expected)", "nees_in_band", ".3f"),
+            ("NIS mean (7.25 expected)", "nis_mean", ".2f"),
         ),
     ),
     "robot-like": Table(

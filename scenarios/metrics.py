@@ -125,6 +125,33 @@ def control_effort(data, t, signals):
     return float(np.sum(0.5 * (u2[1:] + u2[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
 
 
+def mean(data, t, signal, after=0.0):
+    """Mean of the scalar ``signal`` over t >= ``after``."""
+    x = data[signal[0]][_window(t, after)]
+    return float(np.mean(x)) if x.size else math.nan
+
+
+def chi2_band_fraction(data, t, signal, dof, after=0.0):
+    r"""Fraction of the samples after ``after`` with ``signal`` inside the two-sided 95 % band of
+    the chi-square distribution with ``dof`` degrees of freedom, :math:`[\chi^2_{0.025},
+    \chi^2_{0.975}]`: about 0.95 for the NEES of a consistent filter."""
+    from scipy.stats import chi2
+
+    x = data[signal[0]][_window(t, after)]
+    lo, hi = chi2.ppf([0.025, 0.975], dof)
+    return float(np.mean((x >= lo) & (x <= hi))) if x.size else math.nan
+
+
+def chi2_mean_percentile(data, t, signal, dof, after=0.0):
+    r"""Where the mean of the N samples of ``signal`` after ``after`` falls in the distribution of
+    the mean of N independent chi-square(``dof``) values, :math:`\chi^2(N\,\mathrm{dof})/N`: the
+    time-averaged NEES test of a single run, inside its 95 % band for a value in [0.025, 0.975]."""
+    from scipy.stats import chi2
+
+    x = data[signal[0]][_window(t, after)]
+    return float(chi2.cdf(np.sum(x), dof * x.size)) if x.size else math.nan
+
+
 def end_time(data, t):
     """Time of the last recorded sample (where a stop_when condition ended the run)."""
     return float(t[-1])
@@ -161,6 +188,9 @@ METRICS = {
     "final_error": (final_error, ("signals", "target"), "{u}"),
     "rms_error": (rms_error, ("signals", "reference"), "{u}"),
     "control_effort": (control_effort, ("signals",), "({u})2.s"),
+    "mean": (mean, ("signal",), "{u}"),
+    "chi2_band_fraction": (chi2_band_fraction, ("signal",), "1"),
+    "chi2_mean_percentile": (chi2_mean_percentile, ("signal",), "1"),
     "end_time": (end_time, (), "s"),
     "first_time_below": (first_time_below, ("signal",), "s"),
     "chatter": (chatter, ("signals",), "{u}"),

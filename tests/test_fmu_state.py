@@ -21,6 +21,7 @@ PARAMETERS = {
     "GeometricController4": {"position_control": True, "C_i": 1.0},
     "AdaptiveController": {"manifold": "SO3"},
     "GeometricObserver": {"init_from_measurement": True},
+    "EkfObserver": {"init_from_measurement": True},
 }
 PERIOD = {"LqrController": 0.005, "KalmanObserver": 0.005}
 #: the model identifiers of the FMUs built from fmus/build.py's FMUS (checked below)
@@ -34,6 +35,7 @@ NAMES = [
     "AdaptiveController",
     "PerfectObserver",
     "GeometricObserver",
+    "EkfObserver",
     "Pendulum3D",
     "LqrController",
     "KalmanObserver",

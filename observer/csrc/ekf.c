@@ -1,0 +1,285 @@
+/* Error-state EKF of the ballbot; see ekf.h and docs/observer.md ("Minimum-variance observer"). */
+#include "ekf.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "vec3.h"
+
+#define N BB_EKF_N
+#define NS 12 /* the error of the plant's state; the encoder offsets b follow */
+#define NX BB_NX(3)
+#define MAX_M 12 /* measurement rows: gyro, acc, mag, enc */
+
+static void hat(const double w[3], double W[9])
+{
+    W[0] = 0.0;   W[1] = -w[2]; W[2] = w[1];
+    W[3] = w[2];  W[4] = 0.0;   W[5] = -w[0];
+    W[6] = -w[1]; W[7] = w[0];  W[8] = 0.0;
+}
+
+static void mul3(const double A[9], const double B[9], double C[9])
+{
+    double r[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) r[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+    memcpy(C, r, sizeof r);
+}
+
+/* C (n x m) = op(A) op(B), op(A) n x k; ta, tb: the operand is stored transposed */
+static void mul(const double *A, int ta, const double *B, int tb, int n, int k, int m, double *C)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < m; j++) {
+            double s = 0.0;
+            for (int l = 0; l < k; l++) s += (ta ? A[l * n + i] : A[i * k + l]) * (tb ? B[j * k + l] : B[l * m + j]);
+            C[i * m + j] = s;
+        }
+}
+
+/* G (n x n) = X diag(d) X^T for X n x k (tx: X is stored transposed, k x n) */
+static void weighted_gram(const double *X, int tx, const double *d, int n, int k, double *G)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double s = 0.0;
+            for (int l = 0; l < k; l++) {
+                double xi = tx ? X[l * n + i] : X[i * k + l], xj = tx ? X[l * n + j] : X[j * k + l];
+                s += xi * d[l] * xj;
+            }
+            G[i * n + j] = s;
+        }
+}
+
+/* lower Cholesky factor L of the symmetric n x n A (L L^T = A); 0 if A is not positive definite */
+static int cholesky(const double *A, int n, double *L)
+{
+    memset(L, 0, sizeof(double) * (size_t)(n * n));
+    for (int j = 0; j < n; j++) {
+        double d = A[j * n + j];
+        for (int l = 0; l < j; l++) d -= L[j * n + l] * L[j * n + l];
+        if (!(d > 0.0) || !isfinite(d)) return 0;
+        L[j * n + j] = sqrt(d);
+        for (int i = j + 1; i < n; i++) {
+            double s = A[i * n + j];
+            for (int l = 0; l < j; l++) s -= L[i * n + l] * L[j * n + l];
+            L[i * n + j] = s / L[j * n + j];
+        }
+    }
+    return 1;
+}
+
+/* B (n x r) <- (L L^T)^-1 B */
+static void chol_solve(const double *L, int n, double *B, int r)
+{
+    for (int c = 0; c < r; c++) {
+        for (int i = 0; i < n; i++) {
+            double s = B[i * r + c];
+            for (int l = 0; l < i; l++) s -= L[i * n + l] * B[l * r + c];
+            B[i * r + c] = s / L[i * n + i];
+        }
+        for (int i = n - 1; i >= 0; i--) {
+            double s = B[i * r + c];
+            for (int l = i + 1; l < n; l++) s -= L[l * n + i] * B[l * r + c];
+            B[i * r + c] = s / L[i * n + i];
+        }
+    }
+}
+
+/* w = log(R)^vee, the rotation vector of R in SO(3), |w| <= pi */
+static void log_so3(const double R[9], double w[3])
+{
+    double v[3] = {0.5 * (R[7] - R[5]), 0.5 * (R[2] - R[6]), 0.5 * (R[3] - R[1])};
+    double s = norm(v), c = 0.5 * (R[0] + R[4] + R[8] - 1.0);
+    double th = atan2(s, c);
+    if (c > -0.99) { /* theta / sin(theta) times the skew part */
+        double f = s > 1e-12 ? th / s : 1.0 + s * s / 6.0;
+        for (int i = 0; i < 3; i++) w[i] = f * v[i];
+        return;
+    }
+    /* near pi: the axis from the symmetric part R + R^T = 2 cos I + 2 (1 - cos) a a^T */
+    int k = (R[0] >= R[4] && R[0] >= R[8]) ? 0 : (R[4] >= R[8] ? 1 : 2);
+    double a[3];
+    for (int i = 0; i < 3; i++) a[i] = 0.5 * (R[3 * i + k] + R[3 * k + i]) - (i == k ? c : 0.0);
+    double na = norm(a), sgn = dot(a, v) < 0.0 ? -1.0 : 1.0;
+    for (int i = 0; i < 3; i++) w[i] = sgn * th * a[i] / na;
+}
+
+/* out = x (+) s d: R_b <- exp(s theta~) R_b, the rates and wheel angles shifted by s d */
+static void retract(const double *x, const double d[N], double s, double *out)
+{
+    double w[3] = {s * d[0], s * d[1], s * d[2]}, E[9];
+    memcpy(out, x, sizeof(double) * NX);
+    bb_exp_so3(w, E);
+    mul3(E, x + BB_X_RB, out + BB_X_RB);
+    for (int i = 0; i < 3; i++) {
+        out[BB_X_WB + i] += s * d[3 + i];
+        out[BB_X_WS + i] += s * d[6 + i];
+        out[BB_X_PHI + i] += s * d[9 + i];
+    }
+}
+
+/* d = a (-) b: log(R_a R_b^T), then the differences of the rates and wheel angles */
+static void difference(const double *a, const double *b, double d[N])
+{
+    double Rt[9], E[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) Rt[3 * i + j] = b[BB_X_RB + 3 * j + i];
+    mul3(a + BB_X_RB, Rt, E);
+    log_so3(E, d);
+    for (int i = 0; i < 3; i++) {
+        d[3 + i] = a[BB_X_WB + i] - b[BB_X_WB + i];
+        d[6 + i] = a[BB_X_WS + i] - b[BB_X_WS + i];
+        d[9 + i] = a[BB_X_PHI + i] - b[BB_X_PHI + i];
+    }
+}
+
+static void symmetrize(double *P, int n)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = i + 1; j < n; j++) P[i * n + j] = P[j * n + i] = 0.5 * (P[i * n + j] + P[j * n + i]);
+}
+
+int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double b[3], double P[N * N],
+                   const double tau[3], const double tau_dist[3], double h, double h_int, long max_substeps)
+{
+    /* x^- = f(x^+, tau, h): the model core's step; F = df/d(delta) by central differences of f;
+     * b^- = a b, a = exp(-h |phi_dot| / quantum) per wheel (phi_dot of the prediction);
+     * P^- = F P F^T + Q,  Q = h/2 (F Qc F^T + Qc) (trapezoid of the integral of F Qc F^T),
+     * Qc = diag(0, q_b I, q_s I, 0) on the plant's error, (1 - a^2) quantum^2/12 on b */
+    double xn[NX], xp[NX], xm[NX], F[N * N], d[N], dp[N], FP[N * N], Q[N * N], Qc[N] = {0}, a[3];
+    int status;
+    memcpy(xn, x, sizeof xn);
+    status = bb_advance(m, xn, tau, tau_dist, h, h_int, max_substeps);
+    memset(F, 0, sizeof F);
+    for (int j = 0; j < NS && !(status & ~BB_ST_SATURATED); j++) {
+        memset(d, 0, sizeof d);
+        d[j] = 1.0;
+        retract(x, d, e->eps, xp);
+        retract(x, d, -e->eps, xm);
+        status |= bb_advance(m, xp, tau, tau_dist, h, h_int, max_substeps);
+        status |= bb_advance(m, xm, tau, tau_dist, h, h_int, max_substeps);
+        difference(xp, xm, dp);
+        for (int i = 0; i < NS; i++) F[i * N + j] = dp[i] / (2.0 * e->eps);
+    }
+    if (status & ~BB_ST_SATURATED) return status;
+    for (int i = 0; i < 3; i++) {
+        double rate = fabs(xn[BB_X_PHI + i] - x[BB_X_PHI + i]) / h;
+        a[i] = e->enc_quantum > 0.0 ? exp(-h * rate / e->enc_quantum) : 0.0;
+        F[(NS + i) * N + NS + i] = a[i];
+        Qc[3 + i] = e->q_omega_b, Qc[6 + i] = e->q_omega_s;
+    }
+    mul(F, 0, P, 0, N, N, N, FP);
+    mul(FP, 0, F, 1, N, N, N, P);
+    weighted_gram(F, 0, Qc, N, N, Q);
+    for (int i = 0; i < N * N; i++) Q[i] = 0.5 * h * (Q[i] + (i % (N + 1) == 0 ? Qc[i / (N + 1)] : 0.0));
+    for (int i = 0; i < 3; i++) Q[(NS + i) * (N + 1)] = (1.0 - a[i] * a[i]) * e->enc_quantum * e->enc_quantum / 12.0;
+    for (int i = 0; i < N * N; i++) P[i] += Q[i];
+    symmetrize(P, N);
+    memcpy(x, xn, sizeof xn);
+    for (int i = 0; i < 3; i++) b[i] *= a[i];
+    return status;
+}
+
+/* the measurement rows: their innovations nu = y - h(x^), Jacobians H = dh/d(delta) and variances.
+ * h(x) = (R^T omega_b, R^T v_acc, R^T v_mag, phi + b): with R = exp(theta~) R^, R^T u = R^T u + R^T u~ theta
+ * to first order (the gyroscope (6-3), the normalised accelerometer (6-5) and magnetometer (6-6)) */
+static int rows(const bb_ekf_params *e, const double *x, const double b[3], const double gyro[3],
+                const double acc[3], const double mag[3], const double enc[3], double *nu, double *H, double *var,
+                int *status)
+{
+    const double *R = x + BB_X_RB;
+    const double *u[3] = {x + BB_X_WB, e->v_acc, e->v_mag}, *y[3] = {gyro, acc, mag};
+    const double vars[3] = {e->var_gyro, e->var_acc, e->var_mag};
+    int m = 0;
+    for (int s = 0; s < 3; s++) {
+        double ny = s == 0 ? 1.0 : norm(y[s]); /* acc and mag are directions */
+        if (!(ny > 0.0)) {
+            *status |= s == 1 ? BB_EKF_NO_ACC : BB_EKF_NO_MAG;
+            continue;
+        }
+        double Uh[9], RtU[9], p[3];
+        hat(u[s], Uh);
+        mat_t_vec(R, u[s], p);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) RtU[3 * i + j] = R[i] * Uh[j] + R[3 + i] * Uh[3 + j] + R[6 + i] * Uh[6 + j];
+        for (int i = 0; i < 3; i++, m++) {
+            double *Hr = H + m * N;
+            memset(Hr, 0, sizeof(double) * N);
+            for (int j = 0; j < 3; j++) {
+                Hr[j] = RtU[3 * i + j];
+                if (s == 0) Hr[3 + j] = R[3 * j + i]; /* d(R^T omega_b)/d omega_b = R^T */
+            }
+            nu[m] = y[s][i] / ny - p[i];
+            var[m] = vars[s];
+        }
+    }
+    for (int i = 0; i < 3; i++, m++) {
+        memset(H + m * N, 0, sizeof(double) * N);
+        H[m * N + 9 + i] = 1.0;
+        H[m * N + NS + i] = 1.0;
+        nu[m] = enc[i] - x[BB_X_PHI + i] - b[i];
+        var[m] = e->var_enc;
+    }
+    return m;
+}
+
+int bb_ekf_correct(const bb_ekf_params *e, double *x, double b[3], double P[N * N], const double gyro[3],
+                   const double acc[3], const double mag[3], const double enc[3], double *nis)
+{
+    /* S = H P H^T + Rv, K = P H^T S^-1, delta = K nu, x <- x (+) delta,
+     * P <- G ((I - K H) P (I - K H)^T + K Rv K^T) G^T  (Joseph form), G = I + theta~/2 on the
+     * attitude block (the reset of the error to the new estimate), NIS = nu^T S^-1 nu */
+    double nu[MAX_M], H[MAX_M * N], var[MAX_M], PHt[N * MAX_M], S[MAX_M * MAX_M], L[MAX_M * MAX_M];
+    double Kt[MAX_M * N], delta[N], A[N * N], AP[N * N], Pn[N * N], w[MAX_M], G[N * N], th[9];
+    int status = 0;
+    int m = rows(e, x, b, gyro, acc, mag, enc, nu, H, var, &status);
+    mul(P, 0, H, 1, N, N, m, PHt);
+    mul(H, 0, PHt, 0, m, N, m, S);
+    for (int i = 0; i < m; i++) S[i * m + i] += var[i];
+    if (!cholesky(S, m, L)) return status | BB_EKF_NOT_PD;
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < N; j++) Kt[i * N + j] = PHt[j * m + i];
+    chol_solve(L, m, Kt, N); /* K^T = S^-1 (P H^T)^T */
+    memcpy(w, nu, sizeof(double) * (size_t)m);
+    chol_solve(L, m, w, 1);
+    *nis = 0.0;
+    for (int i = 0; i < m; i++) *nis += nu[i] * w[i];
+    mul(Kt, 1, nu, 0, N, m, 1, delta);
+    mul(Kt, 1, H, 0, N, m, N, A);
+    for (int i = 0; i < N * N; i++) A[i] = (i % (N + 1) == 0 ? 1.0 : 0.0) - A[i];
+    mul(A, 0, P, 0, N, N, N, AP);
+    mul(AP, 0, A, 1, N, N, N, Pn);
+    weighted_gram(Kt, 1, var, N, m, G); /* K Rv K^T */
+    for (int i = 0; i < N * N; i++) Pn[i] += G[i];
+    memset(G, 0, sizeof G);
+    for (int i = 0; i < N; i++) G[i * N + i] = 1.0;
+    hat(delta, th);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) G[i * N + j] += 0.5 * th[3 * i + j];
+    mul(G, 0, Pn, 0, N, N, N, AP);
+    mul(AP, 0, G, 1, N, N, N, Pn);
+    symmetrize(Pn, N);
+    double Ps[NS * NS], Lp[NS * NS]; /* the plant's block: b's is zero without quantisation */
+    for (int i = 0; i < NS; i++)
+        for (int j = 0; j < NS; j++) Ps[i * NS + j] = Pn[i * N + j];
+    if (!cholesky(Ps, NS, Lp)) return status | BB_EKF_NOT_PD;
+    memcpy(P, Pn, sizeof Pn);
+    double xn[NX];
+    retract(x, delta, 1.0, xn);
+    memcpy(x, xn, sizeof xn);
+    for (int i = 0; i < 3; i++) b[i] += delta[NS + i];
+    return status;
+}
+
+void bb_ekf_error(const double *x_hat, const double Rb[9], const double wb[3], const double ws[3], double err[9])
+{
+    /* the true state minus the estimate in the filter's error coordinates: log(R_b R^_b^T), then the rates */
+    double xt[NX], d[N];
+    memcpy(xt, x_hat, sizeof xt);
+    memcpy(xt + BB_X_RB, Rb, 9 * sizeof(double));
+    memcpy(xt + BB_X_WB, wb, 3 * sizeof(double));
+    memcpy(xt + BB_X_WS, ws, 3 * sizeof(double));
+    difference(xt, x_hat, d);
+    memcpy(err, d, 9 * sizeof(double));
+}

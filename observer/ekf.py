@@ -1,0 +1,280 @@
+r"""Minimum-variance geometric observer (thesis section 8-1): an error-state extended Kalman
+filter on the ballbot's configuration space, with its errors on the Lie algebra.
+
+Error state (15, :data:`ERROR_STATE`): the attitude error :math:`\theta \in \mathfrak{so}(3)` with
+:math:`R_b = \exp(\theta^\wedge)\hat R_b` (inertial frame, as the rates), then
+:math:`\delta\omega_b, \delta\omega_s` (rad/s, inertial), the wheel angles :math:`\delta\varphi` and
+the encoders' rounding offsets :math:`\delta b`: a Gauss–Markov offset per wheel,
+:math:`b^- = a b`, :math:`a = e^{-h|\dot\varphi|/q}`, variance :math:`q^2/12` (q the resolution).
+The ball's attitude and position are dead-reckoned with the prediction (not observable).
+
+At each sample :math:`t_k`, with the torque held since :math:`t_{k-1}`:
+
+.. math::
+    \hat x^- &= f(\hat x, \tau, h) \quad\text{(the plant library's RKMK4 step, the observer's parameters)} \\
+    P^- &= F P F^T + \tfrac h2 (F Q_c F^T + Q_c) + Q_b, \qquad F = \partial f/\partial\delta
+          \text{ (central differences of } f\text{; } a \text{ on } b), \quad Q_b = (1 - a^2) q^2/12 \\
+    y &= (\text{gyro}, \text{acc}, \text{mag}, \text{enc}), \quad
+    h(x) = (R_b^T\omega_b,\ R_b^T v_a,\ R_b^T v_m,\ \varphi + b) \quad (6\text{-}3), (6\text{-}5), (6\text{-}6) \\
+    H &= \partial h/\partial\delta: \quad \partial(R_b^T u)/\partial\theta = \hat R_b^T u^\wedge \\
+    K &= P^- H^T (H P^- H^T + R_v)^{-1}, \quad \delta = K (y - h(\hat x^-)), \quad
+    \hat x = \hat x^- \oplus \delta \\
+    P &= G\big((I - KH) P^- (I - KH)^T + K R_v K^T\big) G^T, \quad G = I + \tfrac12\hat\theta^\wedge
+        \text{ on the attitude block}
+
+(observer/csrc/ekf.c; the derivation and the choices in docs/observer.md). :math:`Q_c` is the
+density of unmodelled angular acceleration of body and ball, :math:`R_v` the sensors' noise
+variances per sample.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant import BallbotParams
+from plant.params import check_finite, check_positive, check_squares_representable, param
+from plant.signals import Layout, Signal
+from plant.so3 import orthogonality_error, rot_from_theta
+from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
+from plant.warn import WarnsOnce
+
+from ._core import EKF_NO_ACC, EKF_NO_MAG, EKF_NOT_PD, CEkfParams, lib
+from .attitude import measured_attitude, triad
+from .geometric import STATE
+from .prediction import check_prediction, prediction_model, state_signals
+
+__all__ = ["EkfNoise", "EkfStart", "ErrorStateEkf", "ERROR_STATE", "COVARIANCE_OUTPUTS", "NEES_DOF"]
+
+#: the filter's error state, in the order of its covariance P
+ERROR_STATE = Layout(
+    Signal("theta", (3,), "rad", "attitude error theta, R_b = exp(theta~) R_b_hat, inertial frame"),
+    Signal("omega_b", (3,), "rad/s", "body angular-velocity error, inertial frame"),
+    Signal("omega_s", (3,), "rad/s", "sphere angular-velocity error, inertial frame"),
+    Signal("phi", (3,), "rad", "wheel-angle error"),
+    Signal("b", (3,), "rad", "error of the encoders' rounding offsets"),
+)
+#: the diagonal of P as the observer FMU's outputs (variances of the error state)
+COVARIANCE_OUTPUTS = Layout(
+    Signal("var_theta", (3,), "rad2", "variance of the attitude error theta"),
+    Signal("var_omega_b", (3,), "rad2/s2", "variance of the body-rate error"),
+    Signal("var_omega_s", (3,), "rad2/s2", "variance of the sphere-rate error"),
+    Signal("var_phi", (3,), "rad2", "variance of the wheel-angle error"),
+    Signal("var_b", (3,), "rad2", "variance of the encoders' rounding-offset error"),
+)
+#: degrees of freedom of :meth:`ErrorStateEkf.nees` (attitude and rates)
+NEES_DOF = 9
+#: step of the central-difference Jacobian of the prediction (rad, rad/s)
+JACOBIAN_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class EkfNoise:
+    """The filter's noise model: the sensors' noise per sample (the plant's noisy scenarios, from
+    the STM32F3 board's data sheets) and the process noise (unmodelled angular acceleration)."""
+
+    gyro_std: float = param(0.005, "rad/s", "gyroscope noise per sample (L3GD20: 0.03 dps/sqrt(Hz) over 100 Hz)")
+    acc_std: float = param(0.004, "1", "accelerometer noise per sample, of the normalised reading (LSM303DLHC)")
+    mag_std: float = param(0.01, "1", "magnetometer noise per sample, of the normalised reading (LSM303DLHC)")
+    enc_std: float = param(
+        2 * math.pi / 2048,
+        "rad",
+        "white encoder noise per sample: one quantum (2048 counts/rev), not quantum/sqrt(12), with enc_quantum = 0",
+    )
+    enc_quantum: float = param(
+        0.0,
+        "rad",
+        "encoder resolution: > 0 models the rounding error as an offset b of variance quantum^2/12 that "
+        "decorrelates as the wheel turns one quantum (then enc_std is the rest); 0 = white noise only",
+    )
+    q_omega_b: float = param(1e-6, "rad2/s3", "density of the body's unmodelled angular acceleration")
+    q_omega_s: float = param(1e-6, "rad2/s3", "density of the ball's unmodelled angular acceleration")
+
+    def validate(self) -> EkfNoise:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
+        check_finite(self)
+        check_positive(self, "gyro_std", "acc_std", "mag_std", "enc_std", "q_omega_b", "q_omega_s")
+        if self.enc_quantum < 0:
+            raise ValueError(f"parameter 'enc_quantum' must be >= 0, got {self.enc_quantum!r}")
+        check_squares_representable(self, ("gyro_std", "acc_std", "mag_std", "enc_std"), "variance {}^2")
+        return self
+
+
+@dataclass(frozen=True)
+class EkfStart:
+    """Initial estimate and covariance, and the calibration readings of acc and mag."""
+
+    acc_cal: tuple = param((0.0, 0.0, 1.0), "1", "accelerometer reading at R_b = I (calibration, 6-16)")
+    mag_cal: tuple = param((0.39, 0.0, -0.92), "1", "magnetometer reading at R_b = I (calibration, 6-16)")
+    theta_hat0: tuple = param((0.0, 0.0, 0.0), "rad", "initial estimate R_hat(0) = Rz Ry Rx (default I)")
+    init_from_measurement: bool = param(
+        False, "-", "start from the first sample: R_hat from acc/mag (TRIAD), omega_hat_b = R_hat gyro, phi_hat = enc"
+    )
+    std_theta0: float = param(0.03, "rad", "initial standard deviation of the attitude error")
+    std_omega_b0: float = param(0.01, "rad/s", "initial standard deviation of the body-rate error")
+    std_omega_s0: float = param(0.1, "rad/s", "initial standard deviation of the sphere-rate error")
+    std_phi0: float = param(0.003, "rad", "initial standard deviation of the wheel-angle error")
+
+    def validate(self) -> EkfStart:
+        """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
+        check_finite(self)
+        check_positive(self, "std_theta0", "std_omega_b0", "std_omega_s0", "std_phi0")
+        if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:
+            raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
+        return self
+
+    def covariance(self, enc_quantum) -> np.ndarray:
+        """The initial covariance P(0), diagonal (15 x 15); the rounding offsets' variance is
+        ``enc_quantum``^2 / 12."""
+        stds = [self.std_theta0, self.std_omega_b0, self.std_omega_s0, self.std_phi0, enc_quantum / math.sqrt(12)]
+        return np.diag(np.repeat(np.square(stds), 3))
+
+
+def _unit(v) -> tuple:
+    """``v`` normalised, as a tuple."""
+    return tuple(np.asarray(v, float) / np.linalg.norm(v))
+
+
+class ErrorStateEkf(WarnsOnce):
+    """Sampled error-state EKF; :meth:`update` takes one sample of the sensors.
+
+    Parameters
+    ----------
+    noise : EkfNoise
+    start : EkfStart
+    model : BallbotParams
+        The filter's model of the robot (its own parameter set, three wheels).
+    use_friction : bool
+        Keep the model's friction in the prediction (default: friction left out).
+    h_int : float
+        Internal step of the prediction (as the plant's ``h_int``).
+    """
+
+    def __init__(
+        self,
+        noise=EkfNoise(),
+        start=EkfStart(),
+        model=BallbotParams(),
+        use_friction=False,
+        h_int=DEFAULT_H_INT,
+        warn=None,
+    ):
+        self.noise, self.start = noise.validate(), start.validate()
+        if not (math.isfinite(h_int) and h_int > 0):
+            raise ValueError(f"parameter 'h_int' must be > 0 and finite, got {h_int!r}")
+        self.model = prediction_model(model, use_friction)
+        self.h_int = float(h_int)
+        self.init_warnings(warn, "ballbot.observer")
+        self.M0 = triad(np.asarray(start.acc_cal, float), np.asarray(start.mag_cal, float))[0]
+        n = self.noise
+        self._c = CEkfParams(
+            var_gyro=n.gyro_std**2,
+            var_acc=n.acc_std**2,
+            var_mag=n.mag_std**2,
+            var_enc=n.enc_std**2,
+            enc_quantum=n.enc_quantum,
+            q_omega_b=n.q_omega_b,
+            q_omega_s=n.q_omega_s,
+            v_acc=_unit(start.acc_cal),  # the inertial directions: R_b = I reads them
+            v_mag=_unit(start.mag_cal),
+            eps=JACOBIAN_STEP,
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial estimate and covariance."""
+        self.x = STATE.pack(R_s=np.eye(3), R_b=rot_from_theta(np.asarray(self.start.theta_hat0, float)))
+        #: the encoders' rounding offsets (rad), the filter's estimate
+        self.b = np.zeros(3)
+        self.P = self.start.covariance(self.noise.enc_quantum)
+        self.started = False
+        self.fallback = False
+        self.nis = 0.0
+        self.warned = set()
+
+    def state_outputs(self) -> np.ndarray:
+        """The standard state signals (:data:`plant.system.STATE_SIGNALS`) of the estimate."""
+        return state_signals(self.model, self.x)
+
+    def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3) -> None:
+        """One sample: predict over the last period ``h`` (s) with the held ``tau`` (N m, per
+        wheel) and ``tau_dist`` (N m, inertial), then correct with the readings (standard sensor
+        signals). A zero acc or mag reading leaves its rows out (flag :attr:`fallback`)."""
+        readings = {"gyro": gyro, "acc": acc, "mag": mag, "enc": enc}
+        y = {k: np.ascontiguousarray(v, dtype=float) for k, v in readings.items()}
+        for name, v in y.items():
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"input '{name}' of the EKF must be 3 finite values, got {v.tolist()}")
+        if self.started:
+            self._predict(tau, tau_dist, h)
+        elif self.start.init_from_measurement:
+            self.started = True
+            self._initialise(y)
+            return
+        self.started = True
+        nis = ctypes.c_double()
+        status = lib.bb_ekf_correct(
+            ctypes.byref(self._c),
+            self.x.ctypes.data,
+            self.b.ctypes.data,
+            self.P.ctypes.data,
+            y["gyro"].ctypes.data,
+            y["acc"].ctypes.data,
+            y["mag"].ctypes.data,
+            y["enc"].ctypes.data,
+            ctypes.byref(nis),
+        )
+        if status & EKF_NOT_PD:
+            raise FloatingPointError("the EKF's covariance is no longer positive definite")
+        self.nis = nis.value
+        self.fallback = bool(status & (EKF_NO_ACC | EKF_NO_MAG))
+        if self.fallback:
+            self.warn_once(
+                "fallback",
+                "an accelerometer or magnetometer reading is zero: its rows left out (flag attitude_fallback)",
+            )
+
+    def _predict(self, tau, tau_dist, h):
+        tau = np.ascontiguousarray(tau, dtype=float)
+        tau_dist = np.ascontiguousarray(tau_dist, dtype=float)
+        status = lib.bb_ekf_predict(
+            self.model.ref,
+            ctypes.byref(self._c),
+            self.x.ctypes.data,
+            self.b.ctypes.data,
+            self.P.ctypes.data,
+            tau.ctypes.data,
+            tau_dist.ctypes.data,
+            float(h),
+            self.h_int,
+            MAX_SUBSTEPS,
+        )
+        check_prediction(status, tau.tolist(), tau_dist.tolist(), self.h_int, h)
+
+    def _initialise(self, y):
+        """The estimate from the first sample: the TRIAD attitude, its gyro rate, the encoders."""
+        R_y, ok = measured_attitude(self.M0, y["acc"], y["mag"])
+        if not ok:
+            raise ValueError("init_from_measurement: the first acc and mag readings are zero or parallel")
+        STATE.pack(self.x, R_b=R_y, omega_b=R_y @ y["gyro"], phi=y["enc"])
+
+    def error(self, R_b, omega_b, omega_s) -> np.ndarray:
+        r"""The true state minus the estimate in the error coordinates, (9,):
+        :math:`(\log(R_b\hat R_b^T)^\vee,\ \omega_b - \hat\omega_b,\ \omega_s - \hat\omega_s)`."""
+        e = np.empty(NEES_DOF)
+        truth = [np.ascontiguousarray(v, dtype=float) for v in (R_b, omega_b, omega_s)]
+        lib.bb_ekf_error(self.x.ctypes.data, *(v.ctypes.data for v in truth), e.ctypes.data)
+        return e
+
+    def nees(self, R_b, omega_b, omega_s) -> float:
+        r"""Normalised estimation error squared of attitude and rates against the truth,
+        :math:`e^T P_9^{-1} e` (:meth:`error`, :math:`P_9` its block of P): chi-square with
+        :data:`NEES_DOF` degrees of freedom for a consistent filter."""
+        if orthogonality_error(np.asarray(R_b, float)) > 1e-6:
+            raise ValueError(f"the true attitude for the NEES is not a rotation: {np.asarray(R_b).tolist()}")
+        e = self.error(R_b, omega_b, omega_s)
+        P9 = self.P[:NEES_DOF, :NEES_DOF]
+        return float(e @ np.linalg.solve(P9, e))
