@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant import BallbotParams
-from plant.params import check_finite, check_positive, check_squares_representable, param
+from plant.params import check_finite, check_length, check_positive, check_squares_representable, param
 from plant.signals import Layout, Signal
 from plant.so3 import orthogonality_error, rot_from_theta
 from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
@@ -120,6 +120,8 @@ class EkfStart:
 
     def validate(self) -> EkfStart:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
+        for name in ("acc_cal", "mag_cal", "theta_hat0"):
+            check_length(self, name, 3)
         check_finite(self)
         check_positive(self, "std_theta0", "std_omega_b0", "std_omega_s0", "std_phi0")
         if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:
@@ -131,6 +133,15 @@ class EkfStart:
         ``enc_quantum``^2 / 12."""
         stds = [self.std_theta0, self.std_omega_b0, self.std_omega_s0, self.std_phi0, enc_quantum / math.sqrt(12)]
         return np.diag(np.repeat(np.square(stds), 3))
+
+
+def _three_finite(**values) -> dict[str, np.ndarray]:
+    """The named inputs as float arrays, or ``ValueError`` naming one that is not 3 finite values."""
+    out = {k: np.ascontiguousarray(v, dtype=float) for k, v in values.items()}
+    for name, v in out.items():
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"input '{name}' of the EKF must be 3 finite values, got {v.tolist()}")
+    return out
 
 
 def _unit(v) -> tuple:
@@ -203,13 +214,11 @@ class ErrorStateEkf(WarnsOnce):
         """One sample: predict over the last period ``h`` (s) with the held ``tau`` (N m, per
         wheel) and ``tau_dist`` (N m, inertial), then correct with the readings (standard sensor
         signals). A zero acc or mag reading leaves its rows out (flag :attr:`fallback`)."""
-        readings = {"gyro": gyro, "acc": acc, "mag": mag, "enc": enc}
-        y = {k: np.ascontiguousarray(v, dtype=float) for k, v in readings.items()}
-        for name, v in y.items():
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise ValueError(f"input '{name}' of the EKF must be 3 finite values, got {v.tolist()}")
+        y = _three_finite(gyro=gyro, acc=acc, mag=mag, enc=enc)
         if self.started:
-            self._predict(tau, tau_dist, h)
+            if not (h > 0 and math.isfinite(h)):
+                raise ValueError(f"the EKF's step size must be > 0 and finite, got {h!r}")
+            self._predict(**_three_finite(tau=tau, tau_dist=tau_dist), h=h)
         elif self.start.init_from_measurement:
             self.started = True
             self._initialise(y)
@@ -238,8 +247,7 @@ class ErrorStateEkf(WarnsOnce):
             )
 
     def _predict(self, tau, tau_dist, h):
-        tau = np.ascontiguousarray(tau, dtype=float)
-        tau_dist = np.ascontiguousarray(tau_dist, dtype=float)
+        tau, tau_dist = (np.ascontiguousarray(v, dtype=float) for v in (tau, tau_dist))
         status = lib.bb_ekf_predict(
             self.model.ref,
             ctypes.byref(self._c),
@@ -264,17 +272,18 @@ class ErrorStateEkf(WarnsOnce):
     def error(self, R_b, omega_b, omega_s) -> np.ndarray:
         r"""The true state minus the estimate in the error coordinates, (9,):
         :math:`(\log(R_b\hat R_b^T)^\vee,\ \omega_b - \hat\omega_b,\ \omega_s - \hat\omega_s)`."""
+        R_b = np.ascontiguousarray(R_b, dtype=float)
+        if R_b.shape != (3, 3) or not np.all(np.isfinite(R_b)) or orthogonality_error(R_b) > 1e-6:
+            raise ValueError(f"the true attitude R_b is not a rotation: {R_b.tolist()}")
+        rates = _three_finite(omega_b=omega_b, omega_s=omega_s)
         e = np.empty(NEES_DOF)
-        truth = [np.ascontiguousarray(v, dtype=float) for v in (R_b, omega_b, omega_s)]
-        lib.bb_ekf_error(self.x.ctypes.data, *(v.ctypes.data for v in truth), e.ctypes.data)
+        lib.bb_ekf_error(self.x.ctypes.data, R_b.ctypes.data, *(v.ctypes.data for v in rates.values()), e.ctypes.data)
         return e
 
     def nees(self, R_b, omega_b, omega_s) -> float:
         r"""Normalised estimation error squared of attitude and rates against the truth,
         :math:`e^T P_9^{-1} e` (:meth:`error`, :math:`P_9` its block of P): chi-square with
         :data:`NEES_DOF` degrees of freedom for a consistent filter."""
-        if orthogonality_error(np.asarray(R_b, float)) > 1e-6:
-            raise ValueError(f"the true attitude for the NEES is not a rotation: {np.asarray(R_b).tolist()}")
         e = self.error(R_b, omega_b, omega_s)
         P9 = self.P[:NEES_DOF, :NEES_DOF]
         return float(e @ np.linalg.solve(P9, e))

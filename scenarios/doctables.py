@@ -78,6 +78,12 @@ def _or_dash(metric, fmt):
     return lambda status, values: format(values[metric], fmt) if metric in values else "—"
 
 
+def _if_balanced(metric, fmt):
+    """A column of ``metric`` that shows a dash for a run that falls: after the fall the body
+    lies on the floor and its numbers amplify differences of one rounding step."""
+    return lambda status, values: format(values[metric], fmt) if _balances(status, values) == "yes" else "—"
+
+
 #: the plant of uncertain-adaptive-* set back to the Table 5-1 nominal robot
 NOMINAL_PLANT = {
     f"plant.{name}": list(getattr(PARAMETER_SETS["table5-1-nominal"], name))
@@ -217,7 +223,7 @@ TABLES = {
             ("NEES mean (9 expected)", "nees_mean", ".2f"),
             ("NEES mean's percentile of χ²(9N)/N (in [0.025, 0.975])", "nees_mean_percentile", ".3f"),
             ("NEES in its 95 % band (0.95 expected)", "nees_in_band", ".3f"),
-            ("NIS mean (7.25 expected)", "nis_mean", ".2f"),
+            ("NIS mean (7.25 expected for the default)", "nis_mean", ".2f"),
         ),
     ),
     "robot-like": Table(
@@ -242,10 +248,10 @@ TABLES = {
         ),
         (
             ("balances", _balances, ""),
-            ("max tilt", "max_tilt", ".2f"),
-            ("final position", "final_position", ".3f"),
-            ("position estimate error", "position_estimate_error_final", ".3f"),
-            ("effort", "effort", ".3g"),
+            ("max tilt [deg]", _if_balanced("max_tilt", ".2f"), ""),
+            ("final position [m]", _if_balanced("final_position", ".3f"), ""),
+            ("position estimate error [m]", _if_balanced("position_estimate_error_final", ".3f"), ""),
+            ("effort [(N.m)2.s]", _if_balanced("effort", ".3g"), ""),
         ),
     ),
 }

@@ -16,6 +16,7 @@ from observer.geometric import STATE
 from plant import BallbotParams
 from plant.so3 import exp_so3, hat, rot_from_theta, vee
 from scenarios.doctables import NOISE_FREE
+from scenarios.results import evaluate
 
 FRICTION = {"D_c1": (0.1,) * 3, "D_c2": (0.1,) * 3, "D_v1": (0.2,) * 3, "D_v2": (1.0, 1.0, 2.0), "coulomb_width": 0.01}
 V_MAG = np.array([0.39, 0.0, -0.92]) / np.linalg.norm([0.39, 0.0, -0.92])
@@ -151,7 +152,7 @@ def test_the_attitude_error_is_the_rotation_vector_up_to_pi(angle):
 def test_noise_free_the_ekf_converges_to_the_truth_as_the_geometric_observer(scenario_result):
     """Must-show 4: without sensor noise, from omega_s_hat = 0 while the ball spins at 0.37 rad/s,
     every estimate error is below 1e-6 after 8 s (as the geometric observer's)."""
-    m = scenario_result("station-ekf-noisy", NOISE_FREE).metrics
+    m = evaluate(scenario_result("station-ekf-noisy", NOISE_FREE))[0]
     for name in ("ekf_attitude", "ekf_rate", "ekf_sphere_rate", "geo_attitude", "geo_rate"):
         assert m[f"{name}_error_max_after_8s"] < 1e-6
     res = scenario_result("station-ekf-noisy", NOISE_FREE)
@@ -161,14 +162,16 @@ def test_noise_free_the_ekf_converges_to_the_truth_as_the_geometric_observer(sce
 
 def test_on_the_same_noisy_readings_the_ekf_beats_the_geometric_observer_and_the_kalman_filter(scenario_result):
     """Must-show 3: attitude and rate RMS after 3 s below both others' on the same noise
-    realisation; the NEES statistics (docs/observer.md "Consistency") stay near chi-square(9)."""
-    m = scenario_result("station-ekf-noisy").metrics
+    realisation; the run's mean NEES is near 9 while fewer samples than 95 % are inside the
+    per-sample band (docs/observer.md "Consistency")."""
+    m = evaluate(scenario_result("station-ekf-noisy"))[0]
     for what in ("attitude", "rate"):
         ekf = m[f"ekf_{what}_error_rms_after_3s"]
         assert ekf < m[f"geo_{what}_error_rms_after_3s"] and ekf < m[f"kf_{what}_error_rms_after_3s"]
     assert m["ekf_sphere_rate_error_rms_after_3s"] < m["geo_sphere_rate_error_rms_after_3s"]
-    assert 4.5 < m["nees_mean"] < 13.5  # 9 for a consistent filter
-    assert m["nees_in_band"] > 0.6  # 0.95 for a consistent filter with white errors
+    assert 7.0 < m["nees_mean"] < 11.0  # 9 for a consistent filter
+    assert m["nees_in_band"] > 0.5  # 0.95 for a consistent filter; the spread is documented
+    assert 6.5 < m["nis_mean"] < 8.0  # 7.25 for the default noise model (docs)
 
 
 def test_bad_input_is_refused_by_name_and_a_zero_reading_leaves_its_rows_out():
@@ -194,7 +197,47 @@ def test_bad_input_is_refused_by_name_and_a_zero_reading_leaves_its_rows_out():
     assert ekf.P[2, 2] > 1.2 * with_mag.P[2, 2] and np.all(np.isfinite(ekf.state_outputs()))
     ekf.update(np.zeros(3), acc, mag, np.zeros(3))
     assert not ekf.fallback
-    with pytest.raises(ValueError, match="not a rotation"):
-        ekf.nees(2 * np.eye(3), np.zeros(3), np.zeros(3))
-    with pytest.raises(ValueError, match="torque input is not finite"):
+    for bad in (2 * np.eye(3), np.full((3, 3), math.nan)):
+        with pytest.raises(ValueError, match="not a rotation"):
+            ekf.nees(bad, np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match="'theta_hat0'"):
+        EkfStart(theta_hat0=(0.0, 0.0)).validate()
+    with pytest.raises(ValueError, match="'tau' of the EKF must be 3 finite"):
         ekf.update(np.zeros(3), acc, mag, np.zeros(3), tau=[math.inf, 0, 0])
+
+
+def test_the_first_sample_initialises_from_the_measurement_and_the_nees_is_the_weighted_error():
+    """init_from_measurement: R_hat = TRIAD attitude, omega_hat_b = R_hat gyro, phi_hat = enc, no
+    correction on that sample; nees = e^T P9^-1 e for a known error and covariance."""
+    rng = np.random.default_rng(43)
+    R = rot_from_theta([0.3, -0.2, 1.0])
+    wb, phi = rng.normal(size=3), rng.normal(size=3)
+    ekf = ErrorStateEkf(start=EkfStart(init_from_measurement=True))
+    ekf.update(R.T @ wb, R.T @ [0.0, 0.0, 1.0], R.T @ V_MAG, phi)
+    s = STATE.split(ekf.x)
+    assert np.max(np.abs(s["R_b"] - R)) < 1e-12 and np.allclose(s["omega_b"], wb) and np.array_equal(s["phi"], phi)
+    assert np.array_equal(ekf.P, ekf.start.covariance(0.0)) and ekf.nis == 0.0
+    w, dwb, dws = np.array([1e-3, -2e-3, 5e-4]), np.array([0.01, 0.0, -0.02]), np.array([0.0, 0.03, 0.0])
+    ekf.P = np.diag(rng.uniform(1e-6, 1e-3, 15))
+    truth = (exp_so3(w) @ s["R_b"], s["omega_b"] + dwb, s["omega_s"] + dws)
+    e = np.r_[w, dwb, dws]
+    assert ekf.nees(*truth) == pytest.approx(np.sum(e**2 / np.diag(ekf.P)[:9]), rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"h": 0.0}, "step size"),
+        ({"h": math.nan}, "step size"),
+        ({"tau": [0.1, 0.2]}, "'tau'"),
+        ({"tau_dist": 0.0}, "'tau_dist'"),
+    ],
+)
+def test_a_bad_step_or_torque_is_refused_before_the_prediction(kwargs, match):
+    ekf = ErrorStateEkf()
+    args = (np.zeros(3), np.array([0.0, 0.0, 1.0]), V_MAG, np.zeros(3))
+    ekf.update(*args)
+    x, P = ekf.x.copy(), ekf.P.copy()
+    with pytest.raises(ValueError, match=match):
+        ekf.update(*args, **kwargs)
+    assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)

@@ -1,5 +1,5 @@
 /* Error-state extended Kalman filter on the ballbot's configuration space (thesis section 8-1,
- * docs/observer.md "Minimum-variance observer"). Error state (12): the attitude error on the Lie
+ * docs/observer.md "Minimum-variance observer"). Error state (15): the attitude error on the Lie
  * algebra, theta with R_b = exp(theta~) R_b^ (inertial frame), then d omega_b, d omega_s
  * (inertial, rad/s), d phi (rad, per wheel) and d b, the encoders' rounding offsets (rad): a
  * Gauss-Markov offset of variance quantum^2/12 that decorrelates as a wheel turns one quantum,
