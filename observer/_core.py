@@ -8,11 +8,10 @@ from ctypes import c_double, c_int, c_int32, c_long, c_void_p
 
 from plant._core import lib
 
-__all__ = ["lib", "CObserverParams", "CEkfParams", "OBS_DIAG", "EKF_N", "EKF_NO_ACC", "EKF_NO_MAG", "EKF_NOT_PD"]
+__all__ = ["lib", "CObserverParams", "CEkfParams", "OBS_DIAG", "EKF_NO_ACC", "EKF_NO_MAG", "EKF_NOT_PD"]
 
 OBS_DIAG = 11
-#: the EKF's error-state dimension and its status bits (``ekf.h``)
-EKF_N = 15
+#: the EKF's status bits (``ekf.h``)
 EKF_NO_ACC, EKF_NO_MAG, EKF_NOT_PD = 32, 64, 128
 
 

@@ -17,7 +17,7 @@ from plant._core import as_c
 
 from ._core import lib
 
-__all__ = ["triad", "measured_attitude", "PARALLEL_TOL"]
+__all__ = ["triad", "calibration_triad", "measured_attitude", "PARALLEL_TOL"]
 
 #: readings whose normalised cross product is shorter than this are treated as parallel (C kernel)
 PARALLEL_TOL = 1e-6
@@ -29,6 +29,15 @@ def triad(v_a, v_m) -> tuple[np.ndarray, bool]:
     M = np.empty((3, 3))
     ok = lib.bb_triad(as_c(v_a).ctypes, as_c(v_m).ctypes, M.ctypes)
     return M, bool(ok)
+
+
+def calibration_triad(acc_cal, mag_cal) -> np.ndarray:
+    """The calibration triad M(0) of the readings at R_b = I, or ``ValueError`` naming the
+    parameters ``acc_cal`` and ``mag_cal`` when they are zero or parallel."""
+    M0, ok = triad(np.asarray(acc_cal, float), np.asarray(mag_cal, float))
+    if not ok:
+        raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
+    return M0
 
 
 def measured_attitude(M0, acc, mag) -> tuple[np.ndarray, bool]:

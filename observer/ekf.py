@@ -43,7 +43,7 @@ from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
 from plant.warn import WarnsOnce
 
 from ._core import EKF_NO_ACC, EKF_NO_MAG, EKF_NOT_PD, CEkfParams, lib
-from .attitude import measured_attitude, triad
+from .attitude import calibration_triad, measured_attitude
 from .geometric import STATE
 from .prediction import check_prediction, prediction_model, state_signals
 
@@ -59,11 +59,10 @@ ERROR_STATE = Layout(
 )
 #: the diagonal of P as the observer FMU's outputs (variances of the error state)
 COVARIANCE_OUTPUTS = Layout(
-    Signal("var_theta", (3,), "rad2", "variance of the attitude error theta"),
-    Signal("var_omega_b", (3,), "rad2/s2", "variance of the body-rate error"),
-    Signal("var_omega_s", (3,), "rad2/s2", "variance of the sphere-rate error"),
-    Signal("var_phi", (3,), "rad2", "variance of the wheel-angle error"),
-    Signal("var_b", (3,), "rad2", "variance of the encoders' rounding-offset error"),
+    *(
+        Signal(f"var_{s.name}", s.shape, {"rad": "rad2", "rad/s": "rad2/s2"}[s.unit], f"variance of the {s.doc}")
+        for s in ERROR_STATE.signals
+    )
 )
 #: degrees of freedom of :meth:`ErrorStateEkf.nees` (attitude and rates)
 NEES_DOF = 9
@@ -124,8 +123,7 @@ class EkfStart:
             check_length(self, name, 3)
         check_finite(self)
         check_positive(self, "std_theta0", "std_omega_b0", "std_omega_s0", "std_phi0")
-        if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:
-            raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
+        calibration_triad(self.acc_cal, self.mag_cal)
         return self
 
     def covariance(self, enc_quantum) -> np.ndarray:
@@ -179,7 +177,7 @@ class ErrorStateEkf(WarnsOnce):
         self.model = prediction_model(model, use_friction)
         self.h_int = float(h_int)
         self.init_warnings(warn, "ballbot.observer")
-        self.M0 = triad(np.asarray(start.acc_cal, float), np.asarray(start.mag_cal, float))[0]
+        self.M0 = calibration_triad(start.acc_cal, start.mag_cal)
         n = self.noise
         self._c = CEkfParams(
             var_gyro=n.gyro_std**2,
@@ -247,7 +245,7 @@ class ErrorStateEkf(WarnsOnce):
             )
 
     def _predict(self, tau, tau_dist, h):
-        tau, tau_dist = (np.ascontiguousarray(v, dtype=float) for v in (tau, tau_dist))
+        """The prediction over ``h`` with the held torques (float arrays of 3, checked by the caller)."""
         status = lib.bb_ekf_predict(
             self.model.ref,
             ctypes.byref(self._c),

@@ -48,7 +48,7 @@ from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
 from plant.warn import WarnsOnce
 
 from ._core import CObserverParams, lib
-from .attitude import measured_attitude, triad
+from .attitude import calibration_triad, measured_attitude
 from .prediction import check_prediction, prediction_model, state_signals
 
 __all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS", "FORMS"]
@@ -82,8 +82,7 @@ class ObserverGains:
         check_one_of(self, "form", FORMS)
         check_finite(self)
         check_positive(self, "alpha_obs", "L1", "L2", "L3", "L4")
-        if not triad(np.asarray(self.acc_cal, float), np.asarray(self.mag_cal, float))[1]:
-            raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
+        calibration_triad(self.acc_cal, self.mag_cal)
         return self
 
 
@@ -124,7 +123,7 @@ class GeometricObserver(WarnsOnce):
         self.init_warnings(warn, "ballbot.observer")
         self.C = self.model.encoder_map  # errata to (6-9)
         self.C_inv = np.linalg.inv(self.C)
-        self.M0 = triad(np.asarray(gains.acc_cal, float), np.asarray(gains.mag_cal, float))[0]
+        self.M0 = calibration_triad(gains.acc_cal, gains.mag_cal)
         g = self.gains
         self._c = CObserverParams(
             kind=KINDS.index(g.kind),

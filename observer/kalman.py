@@ -25,7 +25,7 @@ from plant.so3 import euler_from_rotation, rot_from_theta
 from plant.system import STATE_SIGNALS
 from plant.warn import WarnsOnce
 
-from .attitude import measured_attitude, triad
+from .attitude import calibration_triad, measured_attitude
 
 __all__ = ["KalmanNoise", "KalmanDesign", "KalmanObserver", "kalman_gain", "dare_residual"]
 
@@ -114,10 +114,7 @@ class KalmanObserver(WarnsOnce):
         bias_from_first_sample=False,
         warn=None,
     ):
-        M0, ok = triad(np.asarray(acc_cal, float), np.asarray(mag_cal, float))
-        if not ok:
-            raise ValueError("parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel")
-        self.design, self.M0 = design, M0
+        self.design, self.M0 = design, calibration_triad(acc_cal, mag_cal)
         #: subtract the first gyroscope sample as its bias, as the robot did (section 7-3)
         self.bias_from_first_sample = bool(bias_from_first_sample)
         self.init_warnings(warn, "ballbot.observer")
