@@ -1,6 +1,6 @@
 """Observer FMU: the error-state EKF (thesis section 8-1; adapter over observer.ekf)."""
 
-from pythonfmu import Fmi2Causality
+from pythonfmu import Fmi2Causality, Fmi2Variability
 
 from fmus._slave import Slave
 from observer.ekf import COVARIANCE_OUTPUTS, EkfNoise, EkfStart, ErrorStateEkf
@@ -40,6 +40,14 @@ class EkfObserver(Slave):
         self._x = self.signals(STATE_SIGNALS, OUT)
         self._P = self.signals(COVARIANCE_OUTPUTS, OUT)
         self._nis = self.real("nis", OUT, "1", "normalised innovation squared of the last correction")
+        self._dof = self.real(
+            "nis_dof",
+            OUT,
+            "1",
+            "degrees of freedom of nis (chi-square for a consistent filter)",
+            0.0,
+            Fmi2Variability.discrete,
+        )
         self._nees = self.real("nees", OUT, "1", "normalised estimation error squared of attitude and rates (9 dof)")
         self._fb = self.boolean("attitude_fallback", OUT, "acc or mag reading zero this sample: its rows left out")
 
@@ -64,5 +72,6 @@ class EkfObserver(Slave):
         self.set_outputs(self._x, c.state_outputs().tolist())
         self.set_outputs(self._P, c.P.diagonal().tolist())
         self._vals[self._nis] = c.nis
+        self._vals[self._dof] = float(c.nis_dof)
         self._vals[self._nees] = nees
         self._vals[self._fb] = c.fallback

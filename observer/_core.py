@@ -42,6 +42,7 @@ class CEkfParams(ctypes.Structure):
         ("enc_quantum", c_double),
         ("q_omega_b", c_double),
         ("q_omega_s", c_double),
+        ("var_dist", c_double * 3),
         ("v_acc", c_double * 3),
         ("v_mag", c_double * 3),
         ("eps", c_double),
@@ -53,6 +54,7 @@ lib.bb_triad.restype, lib.bb_triad.argtypes = c_int, [P, P, P]
 lib.bb_measured_attitude.restype, lib.bb_measured_attitude.argtypes = c_int, [P, P, P, P]
 lib.bb_observer_correct.restype, lib.bb_observer_correct.argtypes = None, [P, P, P, P, P, c_double, P]
 lib.bb_ekf_predict.restype = c_int
-lib.bb_ekf_predict.argtypes = [P, P, P, P, P, P, P, c_double, c_double, c_long]
-lib.bb_ekf_correct.restype, lib.bb_ekf_correct.argtypes = c_int, [P, P, P, P, P, P, P, P, P]
+lib.bb_ekf_predict.argtypes = [P, P, P, P, P, P, c_double, c_double, c_long]
+lib.bb_ekf_correct.restype = c_int
+lib.bb_ekf_correct.argtypes = [P, P, P, P, P, P, P, P, P, c_double, P, P]
 lib.bb_ekf_error.restype, lib.bb_ekf_error.argtypes = None, [P, P, P, P, P]

@@ -1,30 +1,34 @@
 r"""Minimum-variance geometric observer (thesis section 8-1): an error-state extended Kalman
 filter on the ballbot's configuration space, with its errors on the Lie algebra.
 
-Error state (15, :data:`ERROR_STATE`): the attitude error :math:`\theta \in \mathfrak{so}(3)` with
+Error state (12, :data:`ERROR_STATE`): the attitude error :math:`\theta \in \mathfrak{so}(3)` with
 :math:`R_b = \exp(\theta^\wedge)\hat R_b` (inertial frame, as the rates), then
-:math:`\delta\omega_b, \delta\omega_s` (rad/s, inertial), the wheel angles :math:`\delta\varphi` and
-the encoders' rounding offsets :math:`\delta b`: a Gauss–Markov offset per wheel,
-:math:`b^- = a b`, :math:`a = e^{-h|\dot\varphi|/q}`, variance :math:`q^2/12` (q the resolution).
+:math:`\delta\omega_b, \delta\omega_s` (rad/s, inertial) and the wheel angles :math:`\delta\varphi`.
 The ball's attitude and position are dead-reckoned with the prediction (not observable).
 
 At each sample :math:`t_k`, with the torque held since :math:`t_{k-1}`:
 
 .. math::
-    \hat x^- &= f(\hat x, \tau, h) \quad\text{(the plant library's RKMK4 step, the observer's parameters)} \\
-    P^- &= F P F^T + \tfrac h2 (F Q_c F^T + Q_c) + Q_b, \qquad F = \partial f/\partial\delta
-          \text{ (central differences of } f\text{; } a \text{ on } b), \quad Q_b = (1 - a^2) q^2/12 \\
+    \hat x^- &= f(\hat x, \tau, 0, h) \quad\text{(the plant library's RKMK4 step, the observer's parameters)} \\
+    P^- &= F P F^T + G \Sigma_d G^T + \tfrac h2 (F Q_c F^T + Q_c), \qquad
+          F = \partial f/\partial\delta, \quad G = \partial f/\partial\tau_{dist}
+          \text{ (central differences of } f\text{)} \\
     y &= (\text{gyro}, \text{acc}, \text{mag}, \text{enc}), \quad
-    h(x) = (R_b^T\omega_b,\ R_b^T v_a,\ R_b^T v_m,\ \varphi + b) \quad (6\text{-}3), (6\text{-}5), (6\text{-}6) \\
+    h(x) = (R_b^T\omega_b,\ R_b^T v_a,\ R_b^T v_m,\ \varphi) \quad (6\text{-}3), (6\text{-}5), (6\text{-}6) \\
     H &= \partial h/\partial\delta: \quad \partial(R_b^T u)/\partial\theta = \hat R_b^T u^\wedge \\
     K &= P^- H^T (H P^- H^T + R_v)^{-1}, \quad \delta = K (y - h(\hat x^-)), \quad
     \hat x = \hat x^- \oplus \delta \\
-    P &= G\big((I - KH) P^- (I - KH)^T + K R_v K^T\big) G^T, \quad G = I + \tfrac12\hat\theta^\wedge
+    P &= J\big((I - KH) P^- (I - KH)^T + K R_v K^T\big) J^T, \quad J = I + \tfrac12\hat\theta^\wedge
         \text{ on the attitude block}
 
-(observer/csrc/ekf.c; the derivation and the choices in docs/observer.md). :math:`Q_c` is the
-density of unmodelled angular acceleration of body and ball, :math:`R_v` the sensors' noise
-variances per sample.
+:math:`\Sigma_d` is the variance of an unknown torque on the body, white per sample and held over
+it (the process noise of a disturbed plant), :math:`Q_c` the density of other unmodelled angular
+acceleration of body and ball, :math:`R_v` the sensors' noise variances per sample. A rounded
+encoder (resolution q) is read only when its count changes: the wheel then crossed the cell
+boundary :math:`\beta = \text{enc} - s q/2` (s the sign of the change) within the last period, so
+:math:`\varphi = \beta + s u`, u uniform on :math:`[0, d]`, :math:`d = \min(q, |\dot{\hat\varphi}| h)`:
+the reading :math:`\beta + s d/2` with variance :math:`d^2/12` plus the white part.
+(observer/csrc/ekf.c; the derivation and the choices in docs/observer.md.)
 """
 
 from __future__ import annotations
@@ -55,7 +59,6 @@ ERROR_STATE = Layout(
     Signal("omega_b", (3,), "rad/s", "body angular-velocity error, inertial frame"),
     Signal("omega_s", (3,), "rad/s", "sphere angular-velocity error, inertial frame"),
     Signal("phi", (3,), "rad", "wheel-angle error"),
-    Signal("b", (3,), "rad", "error of the encoders' rounding offsets"),
 )
 #: the diagonal of P as the observer FMU's outputs (variances of the error state)
 COVARIANCE_OUTPUTS = Layout(
@@ -79,25 +82,30 @@ class EkfNoise:
     acc_std: float = param(0.004, "1", "accelerometer noise per sample, of the normalised reading (LSM303DLHC)")
     mag_std: float = param(0.01, "1", "magnetometer noise per sample, of the normalised reading (LSM303DLHC)")
     enc_std: float = param(
-        2 * math.pi / 2048,
+        1e-5,
         "rad",
-        "white encoder noise per sample: one quantum (2048 counts/rev), not quantum/sqrt(12), with enc_quantum = 0",
+        "white encoder noise per sample (before the rounding when enc_quantum > 0; there also the floor of a "
+        "count change's variance)",
     )
     enc_quantum: float = param(
-        0.0,
+        2 * math.pi / 2048,
         "rad",
-        "encoder resolution: > 0 models the rounding error as an offset b of variance quantum^2/12 that "
-        "decorrelates as the wheel turns one quantum (then enc_std is the rest); 0 = white noise only",
+        "encoder resolution (2048 counts/rev): > 0 reads an encoder only when its count changes (the wheel "
+        "crossed a cell boundary); 0 = continuous readings with white noise enc_std",
     )
-    q_omega_b: float = param(1e-6, "rad2/s3", "density of the body's unmodelled angular acceleration")
-    q_omega_s: float = param(1e-6, "rad2/s3", "density of the ball's unmodelled angular acceleration")
+    dist_std: float = param(
+        0.1, "N.m", "unknown torque on the body (inertial, per axis): white per sample, held over it"
+    )
+    q_omega_b: float = param(1e-10, "rad2/s3", "density of the body's other unmodelled angular acceleration")
+    q_omega_s: float = param(1e-10, "rad2/s3", "density of the ball's other unmodelled angular acceleration")
 
     def validate(self) -> EkfNoise:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_finite(self)
         check_positive(self, "gyro_std", "acc_std", "mag_std", "enc_std", "q_omega_b", "q_omega_s")
-        if self.enc_quantum < 0:
-            raise ValueError(f"parameter 'enc_quantum' must be >= 0, got {self.enc_quantum!r}")
+        for name in ("enc_quantum", "dist_std"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
         check_squares_representable(self, ("gyro_std", "acc_std", "mag_std", "enc_std"), "variance {}^2")
         return self
 
@@ -126,10 +134,9 @@ class EkfStart:
         calibration_triad(self.acc_cal, self.mag_cal)
         return self
 
-    def covariance(self, enc_quantum) -> np.ndarray:
-        """The initial covariance P(0), diagonal (15 x 15); the rounding offsets' variance is
-        ``enc_quantum``^2 / 12."""
-        stds = [self.std_theta0, self.std_omega_b0, self.std_omega_s0, self.std_phi0, enc_quantum / math.sqrt(12)]
+    def covariance(self) -> np.ndarray:
+        """The initial covariance P(0), diagonal (12 x 12)."""
+        stds = [self.std_theta0, self.std_omega_b0, self.std_omega_s0, self.std_phi0]
         return np.diag(np.repeat(np.square(stds), 3))
 
 
@@ -187,6 +194,7 @@ class ErrorStateEkf(WarnsOnce):
             enc_quantum=n.enc_quantum,
             q_omega_b=n.q_omega_b,
             q_omega_s=n.q_omega_s,
+            var_dist=(n.dist_std**2,) * 3,
             v_acc=_unit(start.acc_cal),  # the inertial directions: R_b = I reads them
             v_mag=_unit(start.mag_cal),
             eps=JACOBIAN_STEP,
@@ -196,12 +204,14 @@ class ErrorStateEkf(WarnsOnce):
     def reset(self) -> None:
         """Back to the initial estimate and covariance."""
         self.x = STATE.pack(R_s=np.eye(3), R_b=rot_from_theta(np.asarray(self.start.theta_hat0, float)))
-        #: the encoders' rounding offsets (rad), the filter's estimate
-        self.b = np.zeros(3)
-        self.P = self.start.covariance(self.noise.enc_quantum)
+        #: the last sample's encoder readings (rad): a count change is a crossing of a cell boundary
+        self.enc_prev = np.zeros(3)
+        self.P = self.start.covariance()
         self.started = False
         self.fallback = False
         self.nis = 0.0
+        #: degrees of freedom of :attr:`nis`: the rows of the last correction, less one per direction sensor
+        self.nis_dof = 0
         self.warned = set()
 
     def state_outputs(self) -> np.ndarray:
@@ -213,30 +223,42 @@ class ErrorStateEkf(WarnsOnce):
         wheel) and ``tau_dist`` (N m, inertial), then correct with the readings (standard sensor
         signals). A zero acc or mag reading leaves its rows out (flag :attr:`fallback`)."""
         y = _three_finite(gyro=gyro, acc=acc, mag=mag, enc=enc)
+        q = self.noise.enc_quantum
+        if q > 0 and np.any(np.abs(y["enc"] / q - np.round(y["enc"] / q)) > 1e-6):
+            raise ValueError(
+                f"input 'enc' = {y['enc'].tolist()} rad is not a whole number of counts of enc_quantum = {q!r} rad: "
+                "set enc_quantum to the encoders' resolution, or to 0 for continuous encoders"
+            )
+        if not (h > 0 and math.isfinite(h)):
+            raise ValueError(f"the EKF's step size must be > 0 and finite, got {h!r}")
         if self.started:
-            if not (h > 0 and math.isfinite(h)):
-                raise ValueError(f"the EKF's step size must be > 0 and finite, got {h!r}")
             self._predict(**_three_finite(tau=tau, tau_dist=tau_dist), h=h)
-        elif self.start.init_from_measurement:
-            self.started = True
-            self._initialise(y)
-            return
+        else:
+            self.enc_prev[:] = y["enc"]  # the first sample's counts: no change yet
+            if self.start.init_from_measurement:
+                self.started = True
+                self._initialise(y)
+                return
         self.started = True
-        nis = ctypes.c_double()
+        nis, dof = ctypes.c_double(), ctypes.c_int()
         status = lib.bb_ekf_correct(
+            self.model.ref,
             ctypes.byref(self._c),
             self.x.ctypes.data,
-            self.b.ctypes.data,
             self.P.ctypes.data,
             y["gyro"].ctypes.data,
             y["acc"].ctypes.data,
             y["mag"].ctypes.data,
             y["enc"].ctypes.data,
+            self.enc_prev.ctypes.data,
+            float(h),
             ctypes.byref(nis),
+            ctypes.byref(dof),
         )
+        self.enc_prev[:] = y["enc"]
         if status & EKF_NOT_PD:
             raise FloatingPointError("the EKF's covariance is no longer positive definite")
-        self.nis = nis.value
+        self.nis, self.nis_dof = nis.value, dof.value
         self.fallback = bool(status & (EKF_NO_ACC | EKF_NO_MAG))
         if self.fallback:
             self.warn_once(
@@ -250,7 +272,6 @@ class ErrorStateEkf(WarnsOnce):
             self.model.ref,
             ctypes.byref(self._c),
             self.x.ctypes.data,
-            self.b.ctypes.data,
             self.P.ctypes.data,
             tau.ctypes.data,
             tau_dist.ctypes.data,

@@ -1,14 +1,17 @@
-"""Disturbance-torque schedules for the plant's ``tau_dist`` input (the thesis' "push", 5-5-5)."""
+"""Disturbance-torque schedules for the plant's ``tau_dist`` input: the thesis' "push" (5-5-5) and a
+random torque, the unmodelled process noise a Kalman filter's consistency is tested against."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import ZERO3, check_finite, check_length, check_one_of, param
+import numpy as np
+
+from .params import ZERO3, check_finite, check_length, check_one_of, check_positive, param
 
 __all__ = ["DisturbanceSchedule", "SHAPES"]
 
-SHAPES = ("none", "step", "pulse")
+SHAPES = ("none", "step", "pulse", "noise")
 
 
 @dataclass(frozen=True)
@@ -16,13 +19,21 @@ class DisturbanceSchedule:
     r"""A torque on the body (inertial frame) as a function of time.
 
     .. math:: \tau_{dist}(t) = \begin{cases} A & \text{step: } t \ge t_0, \quad
-              \text{pulse: } t_0 \le t < t_0 + \Delta t \\ 0 & \text{otherwise} \end{cases}
+              \text{pulse: } t_0 \le t < t_0 + \Delta t \\
+              A \circ z_k, \ z_k \sim \mathcal N(0, I_3), \ k = \lfloor (t - t_0)/T \rfloor
+              & \text{noise: } t \ge t_0 \\ 0 & \text{otherwise} \end{cases}
+
+    For ``noise``, A is the standard deviation per axis and each draw is held for the period T:
+    white per period, reproducible from ``seed`` and k alone (so the same at any step size that
+    divides T, and after an FMU state restore).
     """
 
-    shape: str = param("none", "-", "none, step or pulse")
+    shape: str = param("none", "-", "none, step, pulse or noise")
     start: float = param(1.0, "s", "time the torque starts")
     duration: float = param(0.2, "s", "length of a pulse")
-    amplitude: tuple = param(ZERO3, "N.m", "torque on the body, inertial frame")
+    amplitude: tuple = param(ZERO3, "N.m", "torque on the body, inertial frame (noise: standard deviation per axis)")
+    period: float = param(0.001, "s", "noise: time each draw is held")
+    seed: int = param(0, "1", "noise: seed of the draws")
 
     def validate(self) -> DisturbanceSchedule:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
@@ -31,16 +42,28 @@ class DisturbanceSchedule:
         check_length(self, "amplitude", 3)
         if self.shape == "pulse" and not self.duration > 0:
             raise ValueError(f"parameter 'duration' must be > 0 for a pulse, got {self.duration!r}")
+        check_positive(self, "period")
+        if self.seed < 0 or self.seed != int(self.seed):
+            raise ValueError(f"parameter 'seed' must be an integer >= 0, got {self.seed!r}")
+        if self.shape == "noise" and min(self.amplitude) < 0:
+            raise ValueError(f"parameter 'amplitude' is a standard deviation for noise, >= 0, got {self.amplitude!r}")
         return self
 
     def value(self, t) -> tuple[float, float, float]:
         """The torque (N m, inertial) at time ``t`` (s).
 
         Switching times are compared with a tolerance of 1e-9 s (relative above 1 s), so that a
-        pulse of duration 0.2 s on a 1 ms grid lasts exactly 200 samples despite rounding.
+        pulse of duration 0.2 s on a 1 ms grid lasts exactly 200 samples despite rounding (and a
+        noise draw changes exactly at the multiples of ``period``).
         """
         eps = 1e-9 * max(1.0, abs(t))
         started = t >= self.start - eps
+        if self.shape == "noise":
+            if not started:
+                return ZERO3
+            k = int(np.floor((t - self.start + eps) / self.period))
+            z = np.random.default_rng([int(self.seed), k]).standard_normal(3)
+            return tuple((np.asarray(self.amplitude, float) * z).tolist())
         on = (self.shape == "step" and started) or (
             self.shape == "pulse" and started and t < self.start + self.duration - eps
         )

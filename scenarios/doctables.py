@@ -23,7 +23,7 @@ from plant import PARAMETER_SETS
 
 from .master import run
 from .metrics import metric_unit
-from .results import evaluate
+from .results import ENDED_EARLY, evaluate
 from .scenario import SCENARIO_DIR, load_scenario
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -32,7 +32,9 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 @dataclass(frozen=True)
 class Table:
     """Rows ``(label, scenario, overrides)``, columns ``(title, metric, format)``; a metric may be
-    a function ``(status, values) -> str`` (then the title carries no unit)."""
+    a function ``(status, values) -> str`` (then the title carries no unit). A run that ended
+    early (an FMU error, an interrupt) is refused unless every column is such a function, which
+    then says how a failed run shows."""
 
     doc: str
     first: str  # title of the label column
@@ -93,14 +95,33 @@ NOMINAL_PLANT = {
 }
 
 
-#: station-ekf-noisy without sensor noise, the ball spinning at the start (the observers start from omega_s = 0)
+#: station-ekf-noisy without sensor noise or the random torque, the ball spinning at the start (the observers start
+#: from omega_s = 0); the EKF reads the now continuous encoders as such
 NOISE_FREE = {
     "plant.gyro_noise": 0.0,
     "plant.acc_noise": 0.0,
     "plant.mag_noise": 0.0,
     "plant.enc_quantum": 0.0,
     "plant.omega_s0": [0.3, -0.2, 0.1],
+    "push.amplitude": [0.0, 0.0, 0.0],
+    "ekf.enc_quantum": 0.0,
 }
+
+#: the EKF tables' columns: the three observers' errors on the same readings, and the consistency statistics
+EKF_RMS = (
+    ("EKF attitude rms after 3 s", "ekf_attitude_error_rms_after_3s", ".2e"),
+    ("geometric attitude rms", "geo_attitude_error_rms_after_3s", ".2e"),
+    ("Kalman attitude rms", "kf_attitude_error_rms_after_3s", ".2e"),
+    ("EKF rate rms", "ekf_rate_error_rms_after_3s", ".2e"),
+    ("geometric rate rms", "geo_rate_error_rms_after_3s", ".2e"),
+    ("Kalman rate rms", "kf_rate_error_rms_after_3s", ".2e"),
+)
+EKF_CONSISTENCY = (
+    ("NEES mean (9 expected)", "nees_mean", ".2f"),
+    ("NEES in its 95 % band (0.95 expected)", "nees_in_band", ".3f"),
+    ("NIS mean", "nis_mean", ".2f"),
+    ("NIS degrees of freedom, mean", "nis_dof_mean", ".2f"),
+)
 
 
 def _robot(label, changes):
@@ -176,55 +197,49 @@ TABLES = {
             ("noisy (seed 7)", "station-ekf-noisy", {}),
             ("noise-free, the ball spinning at 0.37 rad/s at the start", "station-ekf-noisy", NOISE_FREE),
         ),
-        (
-            ("EKF attitude rms after 3 s", "ekf_attitude_error_rms_after_3s", ".2e"),
-            ("geometric attitude rms", "geo_attitude_error_rms_after_3s", ".2e"),
-            ("Kalman attitude rms", "kf_attitude_error_rms_after_3s", ".2e"),
-            ("EKF rate rms", "ekf_rate_error_rms_after_3s", ".2e"),
-            ("geometric rate rms", "geo_rate_error_rms_after_3s", ".2e"),
-            ("Kalman rate rms", "kf_rate_error_rms_after_3s", ".2e"),
+        EKF_RMS
+        + (
             ("EKF sphere-rate rms", "ekf_sphere_rate_error_rms_after_3s", ".2e"),
             ("geometric sphere-rate rms", "geo_sphere_rate_error_rms_after_3s", ".2e"),
             ("EKF attitude max after 8 s", "ekf_attitude_error_max_after_8s", ".1e"),
             ("EKF rate max after 8 s", "ekf_rate_error_max_after_8s", ".1e"),
             ("EKF sphere-rate max after 8 s", "ekf_sphere_rate_error_max_after_8s", ".1e"),
             ("geometric attitude max after 8 s", "geo_attitude_error_max_after_8s", ".1e"),
-            ("NEES mean (9 expected)", "nees_mean", ".2f"),
-            ("NEES mean's percentile of χ²(9N)/N (in [0.025, 0.975])", "nees_mean_percentile", ".3f"),
-            ("NEES in its 95 % band (0.95 expected)", "nees_in_band", ".3f"),
-            ("NIS mean (7.25 expected)", "nis_mean", ".2f"),
-        ),
+        )
+        + EKF_CONSISTENCY,
+    ),
+    "ekf-seeds": Table(
+        "observer.md",
+        "noise seed (station-ekf-noisy)",
+        tuple((str(seed), "station-ekf-noisy", {"plant.seed": seed, "push.seed": seed}) for seed in (1, 2, 3, 4, 5)),
+        EKF_RMS + EKF_CONSISTENCY,
     ),
     "ekf-tuning": Table(
         "observer.md",
-        "EKF noise model (station-ekf-noisy)",
+        "EKF noise model, plant (station-ekf-noisy)",
         (
-            ("default: q = 1e-6 rad²/s³, encoder as white noise of one quantum", "station-ekf-noisy", {}),
             (
-                "more process noise, q = 1e-5 rad²/s³",
+                "as shipped: the random torque modelled (dist_std = 0.1 N·m), encoders read at count changes",
                 "station-ekf-noisy",
-                {"ekf.q_omega_b": 1e-5, "ekf.q_omega_s": 1e-5},
+                {},
             ),
             (
-                "encoder rounding as a Gauss–Markov offset (enc_quantum = 2π/2048, enc_std = 1e-4 rad), q = 1e-8",
+                "encoders as white noise of one quantum (enc_quantum = 0, enc_std = 2π/2048)",
                 "station-ekf-noisy",
-                {
-                    "ekf.enc_quantum": 2 * math.pi / 2048,
-                    "ekf.enc_std": 1e-4,
-                    "ekf.q_omega_b": 1e-8,
-                    "ekf.q_omega_s": 1e-8,
-                },
+                {"ekf.enc_quantum": 0.0, "ekf.enc_std": 2 * math.pi / 2048},
+            ),
+            (
+                "the random torque not modelled: dist_std = 0, q = 1e-6 rad²/s³ instead",
+                "station-ekf-noisy",
+                {"ekf.dist_std": 0.0, "ekf.q_omega_b": 1e-6, "ekf.q_omega_s": 1e-6},
+            ),
+            (
+                "the plant without the random torque, the filter as shipped",
+                "station-ekf-noisy",
+                {"push.amplitude": [0.0, 0.0, 0.0]},
             ),
         ),
-        (
-            ("attitude rms after 3 s", "ekf_attitude_error_rms_after_3s", ".2e"),
-            ("rate rms", "ekf_rate_error_rms_after_3s", ".2e"),
-            ("sphere-rate rms", "ekf_sphere_rate_error_rms_after_3s", ".2e"),
-            ("NEES mean (9 expected)", "nees_mean", ".2f"),
-            ("NEES mean's percentile of χ²(9N)/N (in [0.025, 0.975])", "nees_mean_percentile", ".3f"),
-            ("NEES in its 95 % band (0.95 expected)", "nees_in_band", ".3f"),
-            ("NIS mean (7.25 expected for the default)", "nis_mean", ".2f"),
-        ),
+        EKF_RMS + (("EKF sphere-rate rms", "ekf_sphere_rate_error_rms_after_3s", ".2e"),) + EKF_CONSISTENCY,
     ),
     "robot-like": Table(
         "linear.md",
@@ -269,6 +284,8 @@ def render(name, fmu_dir, runner=fresh_run):
     runs = []
     for label, scenario, overrides in table.rows:
         result = runner(fmu_dir, scenario, overrides)
+        if result.status in ENDED_EARLY and not all(callable(metric) for _, metric, _ in table.columns):
+            raise RuntimeError(f"table '{name}', row '{label}': the run ended with {result.status}: {result.message}")
         runs.append((label, result.scenario, result.status, evaluate(result)[0]))
     sc0 = runs[0][1]
     header = [table.first] + [

@@ -142,16 +142,6 @@ def chi2_band_fraction(data, t, signal, dof, after=0.0):
     return float(np.mean((x >= lo) & (x <= hi))) if x.size else math.nan
 
 
-def chi2_mean_percentile(data, t, signal, dof, after=0.0):
-    r"""Where the mean of the N samples of ``signal`` after ``after`` falls in the distribution of
-    the mean of N independent chi-square(``dof``) values, :math:`\chi^2(N\,\mathrm{dof})/N`: the
-    time-averaged NEES test of a single run, inside its 95 % band for a value in [0.025, 0.975]."""
-    from scipy.stats import chi2
-
-    x = data[signal[0]][_window(t, after)]
-    return float(chi2.cdf(np.sum(x), dof * x.size)) if x.size else math.nan
-
-
 def end_time(data, t):
     """Time of the last recorded sample (where a stop_when condition ended the run)."""
     return float(t[-1])
@@ -190,7 +180,6 @@ METRICS = {
     "control_effort": (control_effort, ("signals",), "({u})2.s"),
     "mean": (mean, ("signal",), "{u}"),
     "chi2_band_fraction": (chi2_band_fraction, ("signal",), "1"),
-    "chi2_mean_percentile": (chi2_mean_percentile, ("signal",), "1"),
     "end_time": (end_time, (), "s"),
     "first_time_below": (first_time_below, ("signal",), "s"),
     "chatter": (chatter, ("signals",), "{u}"),

@@ -2,6 +2,7 @@
 one is named and rewritten (issue: outside use, must-show 6)."""
 
 import shutil
+from dataclasses import replace
 
 import pytest
 
@@ -28,3 +29,17 @@ def test_a_stale_table_is_named_and_rewritten(fmu_dir, tmp_path, monkeypatch, ta
     assert current("linear-results") != fresh  # --check writes nothing
     assert update(fmu_dir, names=["linear-results"], runner=table_runner) == ["linear-results"]
     assert current("linear-results") == fresh
+
+
+def test_a_run_that_ended_with_an_error_is_refused_not_written_as_nan(fmu_dir, monkeypatch, table_runner):
+    """A table of numeric columns from a run that failed (here its EKF cannot be instantiated)
+    raises, naming the table, the row and the failure, instead of rendering NaN."""
+
+    def failing(fmu_dir, scenario, overrides):
+        result = table_runner(fmu_dir, scenario, overrides)
+        return replace(result, status="error", message="EkfObserver: fmi2Instantiate failed")
+
+    with pytest.raises(
+        RuntimeError, match=r"table 'ekf', row 'noisy \(seed 7\)': the run ended with error: EkfObserver"
+    ):
+        render("ekf", fmu_dir, failing)

@@ -9,13 +9,21 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import scipy.linalg
+from scipy.stats import chi2
 
+from controller.geometric import AttitudeGains, GeometricController, PlannerParams
 from observer._core import lib
 from observer.ekf import NEES_DOF, EkfNoise, EkfStart, ErrorStateEkf
 from observer.geometric import STATE
-from plant import BallbotParams
+from plant import BallbotParams, BallbotPlant
+from plant.disturbance import DisturbanceSchedule
+from plant.model import BallbotModel
+from plant.params import InitialState, SensorParams
+from plant.sensors import sensor_readings
 from plant.so3 import exp_so3, hat, rot_from_theta, vee
+from plant.system import STATE_SIGNALS
 from scenarios.doctables import NOISE_FREE
+from scenarios.metrics import chi2_band_fraction
 from scenarios.results import evaluate
 
 FRICTION = {"D_c1": (0.1,) * 3, "D_c2": (0.1,) * 3, "D_v1": (0.2,) * 3, "D_v2": (1.0, 1.0, 2.0), "coulomb_width": 0.01}
@@ -23,8 +31,7 @@ V_MAG = np.array([0.39, 0.0, -0.92]) / np.linalg.norm([0.39, 0.0, -0.92])
 
 
 def _retract(x, d):
-    """x (+) d written again in NumPy: R_b <- exp(theta~) R_b, the rest added (the plant's 12
-    error coordinates; d[12:15], the encoder offsets, are added to b by the callers)."""
+    """x (+) d written again in NumPy: R_b <- exp(theta~) R_b, the rest added."""
     y = x.copy()
     s = STATE.split(y)
     s["R_b"][:] = exp_so3(d[:3]) @ s["R_b"]
@@ -41,12 +48,11 @@ def _difference(a, b):
     return np.r_[w, A["omega_b"] - B["omega_b"], A["omega_s"] - B["omega_s"], A["phi"] - B["phi"]]
 
 
-def _measurement(x, b):
-    """h(x) = (R^T omega_b, R^T e3, R^T v_m, phi + b): the sensor models (6-3), (6-5), (6-6), the
-    encoders with their rounding offsets b, noise-free."""
+def _measurement(x):
+    """h(x) = (R^T omega_b, R^T e3, R^T v_m, phi): the sensor models (6-3), (6-5), (6-6), noise-free."""
     s = STATE.split(x)
     R = s["R_b"]
-    return np.r_[R.T @ s["omega_b"], R.T @ [0.0, 0.0, 1.0], R.T @ V_MAG, s["phi"] + b]
+    return np.r_[R.T @ s["omega_b"], R.T @ [0.0, 0.0, 1.0], R.T @ V_MAG, s["phi"]]
 
 
 def _state(rng):
@@ -59,78 +65,123 @@ def _state(rng):
     )
 
 
-def test_the_correction_equals_a_numpy_ekf_step_with_a_numerical_jacobian():
-    """Innovation, gain, Joseph form, reset and injection: the C kernel equals the textbook EKF
-    step on h differentiated numerically along the retraction (encoder offsets included)."""
+def _correct(ekf, y, enc_prev, h):
+    """One call of the C correction on the reading y (12,); returns status, NIS and its dof."""
+    nis, dof = ctypes.c_double(), ctypes.c_int()
+    parts = [np.ascontiguousarray(y[i : i + 3]) for i in (0, 3, 6, 9)] + [np.ascontiguousarray(enc_prev, float)]
+    pointers = (ekf.x.ctypes.data, ekf.P.ctypes.data, *(p.ctypes.data for p in parts))
+    status = lib.bb_ekf_correct(ekf.model.ref, ctypes.byref(ekf._c), *pointers, h, ctypes.byref(nis), ctypes.byref(dof))
+    return status, nis.value, dof.value
+
+
+@pytest.mark.parametrize("quantum", [0.0, 2 * math.pi / 2048])
+def test_the_correction_equals_a_numpy_ekf_step_with_a_numerical_jacobian(quantum):
+    """Innovation, gain, Joseph form and reset: the C kernel equals the textbook EKF step on h
+    differentiated numerically along the retraction. Rounded encoders (quantum > 0): a wheel whose
+    count went up (down) reads the boundary it crossed, enc -/+ (q - d)/2, d = min(q, |phi_dot| h),
+    with variance d^2/12 + enc_std^2; a wheel whose count stayed gives no row."""
     rng = np.random.default_rng(40)
-    ekf = ErrorStateEkf(EkfNoise(enc_quantum=2 * math.pi / 2048, enc_std=1e-4))
-    n = ekf.noise
-    Rv = np.diag(np.repeat([n.gyro_std**2, n.acc_std**2, n.mag_std**2, n.enc_std**2], 3))
-    h = lambda x, b, d: _measurement(_retract(x, d), b + d[12:])
+    ekf = ErrorStateEkf(EkfNoise(enc_quantum=quantum, enc_std=1e-4))
+    n, h = ekf.noise, 1e-3
+    C = BallbotModel(BallbotParams()).encoder_map
     for _ in range(5):
-        x0, b0 = _state(rng), 1e-3 * rng.normal(size=3)
-        H = np.zeros((12, 15))
-        for j in range(15):
-            d = np.zeros(15)
+        x0 = _state(rng)
+        H = np.zeros((12, 12))
+        for j in range(12):
+            d = np.zeros(12)
             d[j] = 1e-6
-            H[:, j] = (h(x0, b0, d) - h(x0, b0, -d)) / 2e-6
-        P0 = np.diag(rng.uniform(0.01, 0.1, 15) ** 2)
-        y = h(x0, b0, 0.01 * rng.normal(size=15)) + rng.normal(size=12) * np.sqrt(np.diag(Rv))
+            H[:, j] = (_measurement(_retract(x0, d)) - _measurement(_retract(x0, -d))) / 2e-6
+        P0 = np.diag(rng.uniform(0.01, 0.1, 12) ** 2)
+        var = np.repeat([n.gyro_std**2, n.acc_std**2, n.mag_std**2, n.enc_std**2], 3)
+        y = _measurement(_retract(x0, 0.01 * rng.normal(size=12))) + rng.normal(size=12) * np.sqrt(var)
         y[3:6] /= np.linalg.norm(y[3:6])
         y[6:9] /= np.linalg.norm(y[6:9])
-        S = H @ P0 @ H.T + Rv
-        K = P0 @ H.T @ np.linalg.inv(S)
-        nu = y - _measurement(x0, b0)
+        z, rows, enc_prev = y.copy(), list(range(12)), y[9:].copy()
+        if quantum:
+            s = STATE.split(x0)
+            d = np.minimum(quantum, np.abs(C @ s["R_b"].T @ (s["omega_s"] - s["omega_b"])) * h)
+            y[9:] = quantum * np.round(y[9:] / quantum)
+            enc_prev = y[9:] - [quantum, -2 * quantum, 0.0]  # up one count, down two, unchanged
+            z[9:11] = y[9:11] - np.array([0.5, -0.5]) * (quantum - d[:2])
+            var[9:11] += d[:2] ** 2 / 12
+            rows = rows[:11]
+        Hr, Rv = H[rows], np.diag(var[rows])
+        S = Hr @ P0 @ Hr.T + Rv
+        K = P0 @ Hr.T @ np.linalg.inv(S)
+        nu = z[rows] - _measurement(x0)[rows]
         delta = K @ nu
-        A = np.eye(15) - K @ H
-        G = np.eye(15)
+        A = np.eye(12) - K @ Hr
+        G = np.eye(12)
         G[:3, :3] += 0.5 * hat(delta[:3])
         P_ref = G @ (A @ P0 @ A.T + K @ Rv @ K.T) @ G.T
-        ekf.x, ekf.b, ekf.P, ekf.started = x0.copy(), b0.copy(), P0.copy(), True
-        nis = ctypes.c_double()
-        parts = [np.ascontiguousarray(y[i : i + 3]) for i in (0, 3, 6, 9)]
-        pointers = (ekf.x.ctypes.data, ekf.b.ctypes.data, ekf.P.ctypes.data, *(p.ctypes.data for p in parts))
-        status = lib.bb_ekf_correct(ctypes.byref(ekf._c), *pointers, ctypes.byref(nis))
-        assert status == 0
+        ekf.x, ekf.P = x0.copy(), P0.copy()
+        status, nis, dof = _correct(ekf, y, enc_prev, h)
+        assert status == 0 and dof == len(rows) - 2
         assert np.max(np.abs(ekf.x - _retract(x0, delta))) < 1e-10
-        assert np.max(np.abs(ekf.b - (b0 + delta[12:]))) < 1e-12
         assert np.max(np.abs(ekf.P - P_ref)) < 1e-9 * np.max(np.abs(P0))  # the error of the numerical H
-        assert nis.value == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-9)
+        assert nis == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-9)
 
 
-def test_the_prediction_propagates_the_covariance_with_the_jacobian_of_the_model_step():
-    """P- = F P F^T + h/2 (F Qc F^T + Qc) + Q_b, F of the library's own step (BallbotModel.advance)
-    differentiated independently (NumPy retraction, SciPy logarithm), and on the encoder offsets
-    a = exp(-h |phi_dot| / quantum), Q_b = (1 - a^2) quantum^2 / 12."""
+def test_a_count_change_locates_the_wheel_without_bias_and_with_the_variance_it_is_given():
+    """The encoder row of a count change, checked against the plant's own rounding: a wheel turning
+    at |phi_dot| from a random phase is read at every sample (the plant's sensor model); at a count
+    change the boundary reading enc - s (q - d)/2 has mean error 0 and variance d^2/12."""
+    rng = np.random.default_rng(44)
+    q, h = 2 * math.pi / 2048, 1e-3
+    for rate in (0.3, 1.5, -2.0, 7.0):  # rad/s: d = |rate| h below q, and above (7 rad/s: d = q)
+        d = min(q, abs(rate) * h)
+        t = np.arange(1000) * h
+        errors = []
+        for phase in rng.uniform(0, 100 * q, 20):
+            phi = phase + rate * t
+            enc = np.array(
+                [
+                    sensor_readings(
+                        np.eye(3), np.zeros(3), [p, 0, 0], V_MAG, np.zeros(12), np.zeros(4), q, np.zeros(12)
+                    )[3][0]
+                    for p in phi
+                ]
+            )
+            k = np.flatnonzero(np.diff(enc)) + 1
+            s = np.sign(enc[k] - enc[k - 1])
+            errors.extend(enc[k] - 0.5 * s * (q - d) - phi[k])
+        errors = np.array(errors)
+        assert len(errors) > 1000
+        assert abs(errors.mean()) < 4 * d / math.sqrt(12 * len(errors))
+        assert errors.var() == pytest.approx(d**2 / 12, rel=0.1)
+
+
+def test_the_prediction_propagates_the_covariance_with_the_jacobians_of_the_model_step():
+    """P- = F P F^T + G Sd G^T + h/2 (F Qc F^T + Qc), F and G = d f / d tau_dist of the library's
+    own step (BallbotModel.advance) differentiated independently (NumPy retraction, SciPy
+    logarithm)."""
     rng = np.random.default_rng(41)
-    q, h, quantum = 0.3, 1e-3, 2 * math.pi / 2048
-    noise = EkfNoise(q_omega_b=q, q_omega_s=2 * q, enc_quantum=quantum)
+    q, h, dist = 0.3, 1e-3, 0.7
+    noise = EkfNoise(q_omega_b=q, q_omega_s=2 * q, dist_std=dist)
     ekf = ErrorStateEkf(noise, model=replace(BallbotParams(), **FRICTION), use_friction=True)
     tau = np.array([0.3, -0.2, 0.1])
 
-    def f(x):
+    def f(x, tau_dist=(0.0, 0.0, 0.0)):
         y = x.copy()
-        ekf.model.advance(y, tau, np.zeros(3), h, 1e-3, 10)
+        ekf.model.advance(y, tau, np.asarray(tau_dist, float), h, 1e-3, 10)
         return y
 
-    x0, b0 = _state(rng), 1e-3 * rng.normal(size=3)
-    F = np.zeros((15, 15))
+    x0 = _state(rng)
+    F, G = np.zeros((12, 12)), np.zeros((12, 3))
     for j in range(12):
-        d = np.zeros(15)
+        d = np.zeros(12)
         d[j] = 1e-5
-        F[:12, j] = _difference(f(_retract(x0, d)), f(_retract(x0, -d))) / 2e-5
-    a = np.exp(-np.abs(STATE.split(f(x0))["phi"] - STATE.split(x0)["phi"]) / quantum)
-    F[12:, 12:] = np.diag(a)
-    assert np.max(np.abs(F[:12, :12] - np.eye(12))) > 1e-3 and np.all(a < 0.9)  # not a trivial F
-    Qc = np.diag(np.r_[np.zeros(3), np.full(3, q), np.full(3, 2 * q), np.zeros(6)])
-    Qb = np.diag(np.r_[np.zeros(12), (1 - a**2) * quantum**2 / 12])
-    P0 = np.diag(rng.uniform(0.01, 0.1, 15) ** 2)
-    ekf.x, ekf.b, ekf.P, ekf.started = x0.copy(), b0.copy(), P0.copy(), True
+        F[:, j] = _difference(f(_retract(x0, d)), f(_retract(x0, -d))) / 2e-5
+    for j in range(3):
+        G[:, j] = _difference(f(x0, np.eye(3)[j] * 1e-2), f(x0, -np.eye(3)[j] * 1e-2)) / 2e-2
+    assert np.max(np.abs(F - np.eye(12))) > 1e-3 and np.max(np.abs(G[3:9])) > 1e-4  # not trivial
+    Qc = np.diag(np.r_[np.zeros(3), np.full(3, q), np.full(3, 2 * q), np.zeros(3)])
+    P0 = np.diag(rng.uniform(0.01, 0.1, 12) ** 2)
+    ekf.x, ekf.P, ekf.started = x0.copy(), P0.copy(), True
     ekf._predict(tau, np.zeros(3), h)
-    P_ref = F @ P0 @ F.T + 0.5 * h * (F @ Qc @ F.T + Qc) + Qb
+    P_ref = F @ P0 @ F.T + dist**2 * G @ G.T + 0.5 * h * (F @ Qc @ F.T + Qc)
     assert np.max(np.abs(ekf.P - P_ref)) < 1e-8 * np.max(np.abs(P0))
     assert np.array_equal(ekf.x, f(x0))  # the mean is the model's step
-    assert np.allclose(ekf.b, a * b0, rtol=1e-14, atol=0)
 
 
 @pytest.mark.parametrize("angle", [1e-9, 0.3, 2.0, 3.1, math.pi - 1e-7])
@@ -162,16 +213,24 @@ def test_noise_free_the_ekf_converges_to_the_truth_as_the_geometric_observer(sce
 
 def test_on_the_same_noisy_readings_the_ekf_beats_the_geometric_observer_and_the_kalman_filter(scenario_result):
     """Must-show 3: attitude and rate RMS after 3 s below both others' on the same noise
-    realisation; the run's mean NEES is near 9 while fewer samples than 95 % are inside the
-    per-sample band (docs/observer.md "Consistency")."""
+    realisation, and the filter consistent over the run: the NEES (9 dof) inside its 95 % band at
+    about 95 % of the samples, its mean near 9, the NIS's mean near its degrees of freedom."""
     m = evaluate(scenario_result("station-ekf-noisy"))[0]
     for what in ("attitude", "rate"):
         ekf = m[f"ekf_{what}_error_rms_after_3s"]
         assert ekf < m[f"geo_{what}_error_rms_after_3s"] and ekf < m[f"kf_{what}_error_rms_after_3s"]
     assert m["ekf_sphere_rate_error_rms_after_3s"] < m["geo_sphere_rate_error_rms_after_3s"]
-    assert 7.0 < m["nees_mean"] < 11.0  # 9 for a consistent filter
-    assert m["nees_in_band"] > 0.5  # 0.95 for a consistent filter; the spread is documented
-    assert 6.5 < m["nis_mean"] < 8.0  # 7.25 for the default noise model (docs)
+    assert m["nees_in_band"] > 0.9
+    assert 7.0 < m["nees_mean"] < 11.0
+    assert m["nis_mean"] == pytest.approx(m["nis_dof_mean"], rel=0.1)
+
+
+def test_the_band_fraction_of_chi_square_samples_is_their_coverage():
+    """chi2_band_fraction: 0.95 of chi-square(9) draws are inside the band; doubled, far fewer."""
+    x = np.random.default_rng(45).chisquare(9, 20000)
+    t = np.arange(x.size) * 1e-3
+    frac = lambda v: chi2_band_fraction({"n": v}, t, ["n"], 9, after=1.0)
+    assert frac(x) == pytest.approx(0.95, abs=0.01) and frac(2 * x) < 0.7
 
 
 def test_bad_input_is_refused_by_name_and_a_zero_reading_leaves_its_rows_out():
@@ -204,6 +263,8 @@ def test_bad_input_is_refused_by_name_and_a_zero_reading_leaves_its_rows_out():
         EkfStart(theta_hat0=(0.0, 0.0)).validate()
     with pytest.raises(ValueError, match="'tau' of the EKF must be 3 finite"):
         ekf.update(np.zeros(3), acc, mag, np.zeros(3), tau=[math.inf, 0, 0])
+    with pytest.raises(ValueError, match="'enc' .* is not a whole number of counts of enc_quantum"):
+        ekf.update(np.zeros(3), acc, mag, [0.001, 0.0, 0.0])  # continuous readings, rounded encoders assumed
 
 
 def test_the_first_sample_initialises_from_the_measurement_and_the_nees_is_the_weighted_error():
@@ -212,13 +273,13 @@ def test_the_first_sample_initialises_from_the_measurement_and_the_nees_is_the_w
     rng = np.random.default_rng(43)
     R = rot_from_theta([0.3, -0.2, 1.0])
     wb, phi = rng.normal(size=3), rng.normal(size=3)
-    ekf = ErrorStateEkf(start=EkfStart(init_from_measurement=True))
+    ekf = ErrorStateEkf(EkfNoise(enc_quantum=0.0), EkfStart(init_from_measurement=True))
     ekf.update(R.T @ wb, R.T @ [0.0, 0.0, 1.0], R.T @ V_MAG, phi)
     s = STATE.split(ekf.x)
     assert np.max(np.abs(s["R_b"] - R)) < 1e-12 and np.allclose(s["omega_b"], wb) and np.array_equal(s["phi"], phi)
-    assert np.array_equal(ekf.P, ekf.start.covariance(0.0)) and ekf.nis == 0.0
+    assert np.array_equal(ekf.P, ekf.start.covariance()) and ekf.nis == 0.0
     w, dwb, dws = np.array([1e-3, -2e-3, 5e-4]), np.array([0.01, 0.0, -0.02]), np.array([0.0, 0.03, 0.0])
-    ekf.P = np.diag(rng.uniform(1e-6, 1e-3, 15))
+    ekf.P = np.diag(rng.uniform(1e-6, 1e-3, 12))
     truth = (exp_so3(w) @ s["R_b"], s["omega_b"] + dwb, s["omega_s"] + dws)
     e = np.r_[w, dwb, dws]
     assert ekf.nees(*truth) == pytest.approx(np.sum(e**2 / np.diag(ekf.P)[:9]), rel=1e-9)
@@ -241,3 +302,43 @@ def test_a_bad_step_or_torque_is_refused_before_the_prediction(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ekf.update(*args, **kwargs)
     assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)
+
+
+def _closed_loop_nees(seed, stop, dist_std):
+    """station-ekf-noisy in the libraries (no FMUs): the EKF drives the sliding mode on a plant
+    pushed by a random body torque of ``dist_std`` per axis; the NEES and e_i^2/P_ii per sample."""
+    params = replace(BallbotParams(), **FRICTION)
+    sensors = SensorParams(gyro_noise=0.005, acc_noise=0.004, mag_noise=0.01, enc_quantum=2 * math.pi / 2048, seed=seed)
+    start = InitialState(theta0=(math.pi / 6, 2 * math.pi / 9, 11 * math.pi / 18), omega_b0=(0.2, 0.1, 0.05))
+    plant = BallbotPlant(params, sensors, start)
+    push = DisturbanceSchedule("noise", start=0.0, amplitude=(dist_std,) * 3, seed=seed).validate()
+    ekf = ErrorStateEkf(EkfNoise(dist_std=0.1), EkfStart(init_from_measurement=True), params, use_friction=True)
+    gains = AttitudeGains(law="sliding-mode", manifold="S2", switching="sat", alpha_S=3.0, k=30.0, eta=50.0, Delta=0.05)
+    ctrl = GeometricController(gains, PlannerParams(position_control=True, C_p=4.0, C_d=2.0), params)
+    h, tau, out = 1e-3, np.zeros(3), []
+    for k in range(round(stop / h)):
+        y = plant.output_layout.split(plant.y)
+        ekf.update(y["gyro"], y["acc"], y["mag"], y["enc"], tau, np.zeros(3), h)
+        s = plant.state()
+        e = ekf.error(s["R_b"], s["omega_b"], s["omega_s"])
+        out.append(np.r_[ekf.nees(s["R_b"], s["omega_b"], s["omega_s"]), e**2 / np.diag(ekf.P)[:NEES_DOF]])
+        est = STATE_SIGNALS.split(ekf.state_outputs())
+        tau = ctrl.update(est["R_b"], est["omega_b"], est["omega_s"], est["p"], est["v"], dt=h).copy()
+        plant.advance(h, tau, push.value(k * h))
+    return np.array(out)
+
+
+def test_over_monte_carlo_runs_the_nees_is_chi_square_on_a_plant_with_the_assumed_process_noise():
+    """The consistency test of Bar-Shalom et al. (Estimation with Applications to Tracking and
+    Navigation, 5.4.2) over M runs with their own sensor noise and body-torque draws: the
+    ensemble-averaged NEES lies in the 95 % band of chi-square(9 M)/M at about 95 % of the samples
+    (after 0.5 s), and every error component is on average as large as its variance says."""
+    M, stop = 6, 10.0
+    runs = np.array([_closed_loop_nees(seed, stop, 0.1) for seed in range(1, M + 1)])[:, 500:]
+    lo, hi = chi2.ppf([0.025, 0.975], NEES_DOF * M) / M
+    avg = runs[:, :, 0].mean(axis=0)
+    assert np.mean((avg >= lo) & (avg <= hi)) > 0.9
+    lo1, hi1 = chi2.ppf([0.025, 0.975], NEES_DOF)
+    assert np.mean((runs[:, :, 0] >= lo1) & (runs[:, :, 0] <= hi1)) > 0.9  # each sample against chi-square(9)
+    ratios = runs[:, :, 1:].mean(axis=(0, 1))
+    assert np.all((ratios > 0.5) & (ratios < 2.0)), ratios

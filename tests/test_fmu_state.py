@@ -10,6 +10,7 @@ from fmus.native.build import MODELS
 from plant.so3 import rot_from_theta
 from scenarios.fmu import FmuInstance
 
+ENC_QUANTUM = 2 * math.pi / 2048
 NOISY = {"gyro_noise": 0.01, "acc_noise": 0.01, "mag_noise": 0.01, "enc_noise": 0.001, "seed": 3}
 PARAMETERS = {
     "BallbotPlant": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
@@ -56,6 +57,8 @@ def _inputs(f, k):
             values[name] = 1.0
         elif base.startswith("mag["):
             values[name] = (0.39, 0.0, -0.92)[int(base[4]) - 1]
+        elif base.startswith("enc["):  # whole counts of a 2048-count encoder, changing now and then
+            values[name] = ENC_QUANTUM * round(0.1 * math.sin(0.7 * k + j) / ENC_QUANTUM)
         else:
             values[name] = 0.1 * math.sin(0.7 * k + j)
     return values

@@ -373,3 +373,27 @@ def test_fixed_ball_is_the_3d_pendulum_of_6_31():
         pend.advance(1e-3)
     assert abs(pend.output("energy") - E0) < 1e-9 * abs(E0)
     assert np.all(pend.omega_s == 0.0) and np.all(pend.state()["p"] == 0.0)
+
+
+def test_the_noise_disturbance_is_white_per_period_with_the_given_deviation_and_reproducible():
+    """DisturbanceSchedule "noise": A z_k held over each period T (z_k standard normal): per-axis
+    standard deviation A, no correlation between periods, the same draws for the same seed at any
+    sampling of a period, zero before the start; bad parameters named."""
+    from plant.disturbance import DisturbanceSchedule
+
+    A = (0.1, 0.2, 0.0)
+    d = DisturbanceSchedule("noise", start=0.5, amplitude=A, period=0.002, seed=3).validate()
+    v = np.array([d.value(0.5 + 0.002 * k) for k in range(20000)])
+    assert np.allclose(v.std(axis=0), A, rtol=0.02) and np.all(np.abs(v.mean(axis=0)) <= 0.03 * np.array(A))
+    assert abs(np.corrcoef(v[:-1, 0], v[1:, 0])[0, 1]) < 0.03 and abs(np.corrcoef(v[:, 0], v[:, 1])[0, 1]) < 0.03
+    assert d.value(0.5 + 0.002 * 7 + 0.0015) == d.value(0.5 + 0.002 * 7)  # held over the period
+    assert d.value(0.4999) == (0.0, 0.0, 0.0)
+    other = DisturbanceSchedule("noise", start=0.5, amplitude=A, period=0.002, seed=4)
+    assert other.value(0.6) != d.value(0.6) and DisturbanceSchedule(**vars(d)).value(0.6) == d.value(0.6)
+    for bad, name in (
+        ({"amplitude": (-0.1, 0.0, 0.0)}, "'amplitude'"),
+        ({"period": 0.0}, "'period'"),
+        ({"seed": -1}, "'seed'"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            DisturbanceSchedule("noise", **bad).validate()

@@ -7,9 +7,9 @@
 #include "vec3.h"
 
 #define N BB_EKF_N
-#define NS 12 /* the error of the plant's state; the encoder offsets b follow */
 #define NX BB_NX(3)
 #define MAX_M 12 /* measurement rows: gyro, acc, mag, enc */
+#define DIST_STEP 1e-3 /* N.m, step of the central difference in the body torque (f is nearly affine in it) */
 
 static void hat(const double w[3], double W[9])
 {
@@ -140,19 +140,17 @@ static void symmetrize(double *P, int n)
         for (int j = i + 1; j < n; j++) P[i * n + j] = P[j * n + i] = 0.5 * (P[i * n + j] + P[j * n + i]);
 }
 
-int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double b[3], double P[N * N],
-                   const double tau[3], const double tau_dist[3], double h, double h_int, long max_substeps)
+int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double P[N * N], const double tau[3],
+                   const double tau_dist[3], double h, double h_int, long max_substeps)
 {
-    /* x^- = f(x^+, tau, h): the model core's step; F = df/d(delta) by central differences of f;
-     * b^- = a b, a = exp(-h |phi_dot| / quantum) per wheel (phi_dot of the prediction);
-     * P^- = F P F^T + Q,  Q = h/2 (F Qc F^T + Qc) (trapezoid of the integral of F Qc F^T),
-     * Qc = diag(0, q_b I, q_s I, 0) on the plant's error, (1 - a^2) quantum^2/12 on b */
-    double xn[NX], xp[NX], xm[NX], F[N * N], d[N], dp[N], FP[N * N], Q[N * N], Qc[N] = {0}, a[3];
+    /* x^- = f(x^+, tau, tau_dist, h): the model core's step; F = df/d(delta) and G = df/d(tau_dist)
+     * by central differences of f; P^- = F P F^T + G diag(var_dist) G^T + Q,
+     * Q = h/2 (F Qc F^T + Qc) (trapezoid of the integral of F Qc F^T), Qc = diag(0, q_b I, q_s I, 0) */
+    double xn[NX], xp[NX], xm[NX], F[N * N], Gd[N * 3], d[N], dp[N], FP[N * N], Q[N * N], Qd[N * N], Qc[N] = {0};
     int status;
     memcpy(xn, x, sizeof xn);
     status = bb_advance(m, xn, tau, tau_dist, h, h_int, max_substeps);
-    memset(F, 0, sizeof F);
-    for (int j = 0; j < NS && !(status & ~BB_ST_SATURATED); j++) {
+    for (int j = 0; j < N && !(status & ~BB_ST_SATURATED); j++) {
         memset(d, 0, sizeof d);
         d[j] = 1.0;
         retract(x, d, e->eps, xp);
@@ -160,37 +158,48 @@ int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double 
         status |= bb_advance(m, xp, tau, tau_dist, h, h_int, max_substeps);
         status |= bb_advance(m, xm, tau, tau_dist, h, h_int, max_substeps);
         difference(xp, xm, dp);
-        for (int i = 0; i < NS; i++) F[i * N + j] = dp[i] / (2.0 * e->eps);
+        for (int i = 0; i < N; i++) F[i * N + j] = dp[i] / (2.0 * e->eps);
+    }
+    for (int j = 0; j < 3 && !(status & ~BB_ST_SATURATED); j++) {
+        double tp[3], tm[3];
+        memcpy(tp, tau_dist, sizeof tp);
+        memcpy(tm, tau_dist, sizeof tm);
+        tp[j] += DIST_STEP, tm[j] -= DIST_STEP;
+        memcpy(xp, x, sizeof xp);
+        memcpy(xm, x, sizeof xm);
+        status |= bb_advance(m, xp, tau, tp, h, h_int, max_substeps);
+        status |= bb_advance(m, xm, tau, tm, h, h_int, max_substeps);
+        difference(xp, xm, dp);
+        for (int i = 0; i < N; i++) Gd[i * 3 + j] = dp[i] / (2.0 * DIST_STEP);
     }
     if (status & ~BB_ST_SATURATED) return status;
-    for (int i = 0; i < 3; i++) {
-        double rate = fabs(xn[BB_X_PHI + i] - x[BB_X_PHI + i]) / h;
-        a[i] = e->enc_quantum > 0.0 ? exp(-h * rate / e->enc_quantum) : 0.0;
-        F[(NS + i) * N + NS + i] = a[i];
-        Qc[3 + i] = e->q_omega_b, Qc[6 + i] = e->q_omega_s;
-    }
+    for (int i = 0; i < 3; i++) Qc[3 + i] = e->q_omega_b, Qc[6 + i] = e->q_omega_s;
     mul(F, 0, P, 0, N, N, N, FP);
     mul(FP, 0, F, 1, N, N, N, P);
     weighted_gram(F, 0, Qc, N, N, Q);
-    for (int i = 0; i < N * N; i++) Q[i] = 0.5 * h * (Q[i] + (i % (N + 1) == 0 ? Qc[i / (N + 1)] : 0.0));
-    for (int i = 0; i < 3; i++) Q[(NS + i) * (N + 1)] = (1.0 - a[i] * a[i]) * e->enc_quantum * e->enc_quantum / 12.0;
-    for (int i = 0; i < N * N; i++) P[i] += Q[i];
+    weighted_gram(Gd, 0, e->var_dist, N, 3, Qd);
+    for (int i = 0; i < N * N; i++) P[i] += 0.5 * h * (Q[i] + (i % (N + 1) == 0 ? Qc[i / (N + 1)] : 0.0)) + Qd[i];
     symmetrize(P, N);
     memcpy(x, xn, sizeof xn);
-    for (int i = 0; i < 3; i++) b[i] *= a[i];
     return status;
 }
 
 /* the measurement rows: their innovations nu = y - h(x^), Jacobians H = dh/d(delta) and variances.
- * h(x) = (R^T omega_b, R^T v_acc, R^T v_mag, phi + b): with R = exp(theta~) R^, R^T u = R^T u + R^T u~ theta
- * to first order (the gyroscope (6-3), the normalised accelerometer (6-5) and magnetometer (6-6)) */
-static int rows(const bb_ekf_params *e, const double *x, const double b[3], const double gyro[3],
-                const double acc[3], const double mag[3], const double enc[3], double *nu, double *H, double *var,
-                int *status)
+ * h(x) = (R^T omega_b, R^T v_acc, R^T v_mag, phi): with R = exp(theta~) R^, R^T u = R^T u + R^T u~ theta
+ * to first order (the gyroscope (6-3), the normalised accelerometer (6-5) and magnetometer (6-6)).
+ * Rounded encoders (quantum q > 0) give a row only when their count changed since the last sample:
+ * the wheel then crossed the cell boundary beta = enc - s q/2 (s the sign of the change) within the
+ * last period, so phi = beta + s u with u uniform on [0, d], d = min(q, |phi_dot| h):
+ * the reading beta + s d/2 of variance d^2/12 + var_enc. Between changes the reading adds nothing
+ * new (the same cell), and treating it as noise about phi is what makes a filter overconfident at rest. */
+static int rows(const bb_model *mdl, const bb_ekf_params *e, const double *x, const double gyro[3], const double acc[3],
+                const double mag[3], const double enc[3], const double enc_prev[3], double h, double *nu, double *H,
+                double *var, int *status)
 {
     const double *R = x + BB_X_RB;
     const double *u[3] = {x + BB_X_WB, e->v_acc, e->v_mag}, *y[3] = {gyro, acc, mag};
     const double vars[3] = {e->var_gyro, e->var_acc, e->var_mag};
+    double rate[3];
     int m = 0;
     for (int s = 0; s < 3; s++) {
         double ny = s == 0 ? 1.0 : norm(y[s]); /* acc and mag are directions */
@@ -214,26 +223,37 @@ static int rows(const bb_ekf_params *e, const double *x, const double b[3], cons
             var[m] = vars[s];
         }
     }
-    for (int i = 0; i < 3; i++, m++) {
+    bb_encoder_rates(mdl, R, x + BB_X_WS, x + BB_X_WB, rate);
+    for (int i = 0; i < 3; i++) {
+        double z = enc[i], v = e->var_enc;
+        if (e->enc_quantum > 0.0) {
+            if (enc[i] == enc_prev[i]) continue;
+            double s = enc[i] > enc_prev[i] ? 1.0 : -1.0, d = fmin(e->enc_quantum, fabs(rate[i]) * h);
+            z = enc[i] - 0.5 * s * (e->enc_quantum - d);
+            v += d * d / 12.0;
+        }
         memset(H + m * N, 0, sizeof(double) * N);
         H[m * N + 9 + i] = 1.0;
-        H[m * N + NS + i] = 1.0;
-        nu[m] = enc[i] - x[BB_X_PHI + i] - b[i];
-        var[m] = e->var_enc;
+        nu[m] = z - x[BB_X_PHI + i];
+        var[m] = v;
+        m++;
     }
     return m;
 }
 
-int bb_ekf_correct(const bb_ekf_params *e, double *x, double b[3], double P[N * N], const double gyro[3],
-                   const double acc[3], const double mag[3], const double enc[3], double *nis)
+int bb_ekf_correct(const bb_model *mdl, const bb_ekf_params *e, double *x, double P[N * N], const double gyro[3],
+                   const double acc[3], const double mag[3], const double enc[3], const double enc_prev[3], double h,
+                   double *nis, int *nis_dof)
 {
     /* S = H P H^T + Rv, K = P H^T S^-1, delta = K nu, x <- x (+) delta,
      * P <- G ((I - K H) P (I - K H)^T + K Rv K^T) G^T  (Joseph form), G = I + theta~/2 on the
-     * attitude block (the reset of the error to the new estimate), NIS = nu^T S^-1 nu */
+     * attitude block (the reset of the error to the new estimate), NIS = nu^T S^-1 nu; its degrees of
+     * freedom are the rows less one per direction (acc, mag): a normalised reading has no noise along itself */
     double nu[MAX_M], H[MAX_M * N], var[MAX_M], PHt[N * MAX_M], S[MAX_M * MAX_M], L[MAX_M * MAX_M];
     double Kt[MAX_M * N], delta[N], A[N * N], AP[N * N], Pn[N * N], w[MAX_M], G[N * N], th[9];
     int status = 0;
-    int m = rows(e, x, b, gyro, acc, mag, enc, nu, H, var, &status);
+    int m = rows(mdl, e, x, gyro, acc, mag, enc, enc_prev, h, nu, H, var, &status);
+    *nis_dof = m - !(status & BB_EKF_NO_ACC) - !(status & BB_EKF_NO_MAG);
     mul(P, 0, H, 1, N, N, m, PHt);
     mul(H, 0, PHt, 0, m, N, m, S);
     for (int i = 0; i < m; i++) S[i * m + i] += var[i];
@@ -260,15 +280,11 @@ int bb_ekf_correct(const bb_ekf_params *e, double *x, double b[3], double P[N * 
     mul(G, 0, Pn, 0, N, N, N, AP);
     mul(AP, 0, G, 1, N, N, N, Pn);
     symmetrize(Pn, N);
-    double Ps[NS * NS], Lp[NS * NS]; /* the plant's block: b's is zero without quantisation */
-    for (int i = 0; i < NS; i++)
-        for (int j = 0; j < NS; j++) Ps[i * NS + j] = Pn[i * N + j];
-    if (!cholesky(Ps, NS, Lp)) return status | BB_EKF_NOT_PD;
+    if (!cholesky(Pn, N, AP)) return status | BB_EKF_NOT_PD;
     memcpy(P, Pn, sizeof Pn);
     double xn[NX];
     retract(x, delta, 1.0, xn);
     memcpy(x, xn, sizeof xn);
-    for (int i = 0; i < 3; i++) b[i] += delta[NS + i];
     return status;
 }
 
