@@ -1,4 +1,4 @@
-"""Source FMU: a disturbance-torque schedule (step or pulse) for the plant's tau_dist input."""
+"""Source FMU: a disturbance-torque schedule (step, pulse or white noise) for the plant's tau_dist input."""
 
 from pythonfmu import Fmi2Causality
 
@@ -10,10 +10,10 @@ OUTPUT = INPUTS.select("tau_dist")
 
 
 class DisturbanceSchedule(Slave):
-    """Step or pulse torque on the body (inertial frame), output tau_dist[1..3] (N.m)."""
+    """Step, pulse or random torque on the body (inertial frame), output tau_dist[1..3] (N.m)."""
 
     author = "ballbot-fmi"
-    description = "Disturbance torque schedule (step, pulse) on the ballbot body, thesis 5-5-5"
+    description = "Disturbance torque schedule (step, pulse, white noise) on the ballbot body, thesis 5-5-5"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

@@ -9,7 +9,8 @@ The ball's attitude and position are dead-reckoned with the prediction (not obse
 At each sample :math:`t_k`, with the torque held since :math:`t_{k-1}`:
 
 .. math::
-    \hat x^- &= f(\hat x, \tau, 0, h) \quad\text{(the plant library's RKMK4 step, the observer's parameters)} \\
+    \hat x^- &= f(\hat x, \tau, \tau_{dist}, h) \quad\text{(the plant library's RKMK4 step, the observer's
+        parameters; } \tau_{dist} \text{ the known part of the body torque)} \\
     P^- &= F P F^T + G \Sigma_d G^T + \tfrac h2 (F Q_c F^T + Q_c), \qquad
           F = \partial f/\partial\delta, \quad G = \partial f/\partial\tau_{dist}
           \text{ (central differences of } f\text{)} \\
@@ -24,10 +25,13 @@ At each sample :math:`t_k`, with the torque held since :math:`t_{k-1}`:
 :math:`\Sigma_d` is the variance of an unknown torque on the body, white per sample and held over
 it (the process noise of a disturbed plant), :math:`Q_c` the density of other unmodelled angular
 acceleration of body and ball, :math:`R_v` the sensors' noise variances per sample. A rounded
-encoder (resolution q) is read only when its count changes: the wheel then crossed the cell
-boundary :math:`\beta = \text{enc} - s q/2` (s the sign of the change) within the last period, so
-:math:`\varphi = \beta + s u`, u uniform on :math:`[0, d]`, :math:`d = \min(q, |\dot{\hat\varphi}| h)`:
-the reading :math:`\beta + s d/2` with variance :math:`d^2/12` plus the white part.
+encoder (resolution q) is read when its count changes: the wheel then crossed the cell boundary
+:math:`\beta = \text{enc} - s q/2` (s the sign of the change) within the last period, so
+:math:`\beta = \varphi - s u`, u uniform on :math:`[0, d]`, :math:`d = \min(q, |\dot\varphi| h)`
+(q after a change of two counts or more): the row
+:math:`\beta = \varphi - s\,|\dot\varphi(x)|\,h/2` (or :math:`\varphi - s q/2`) with variance
+:math:`d^2/12` plus the white part; no row while the count stays, the cell itself at the first
+sample.
 (observer/csrc/ekf.c; the derivation and the choices in docs/observer.md.)
 """
 
@@ -76,7 +80,8 @@ JACOBIAN_STEP = 1e-6
 @dataclass(frozen=True)
 class EkfNoise:
     """The filter's noise model: the sensors' noise per sample (the plant's noisy scenarios, from
-    the STM32F3 board's data sheets) and the process noise (unmodelled angular acceleration)."""
+    the STM32F3 board's data sheets) and the process noise: an unknown torque on the body, and a
+    floor of other unmodelled angular acceleration."""
 
     gyro_std: float = param(0.005, "rad/s", "gyroscope noise per sample (L3GD20: 0.03 dps/sqrt(Hz) over 100 Hz)")
     acc_std: float = param(0.004, "1", "accelerometer noise per sample, of the normalised reading (LSM303DLHC)")
@@ -94,7 +99,10 @@ class EkfNoise:
         "crossed a cell boundary); 0 = continuous readings with white noise enc_std",
     )
     dist_std: float = param(
-        0.1, "N.m", "unknown torque on the body (inertial, per axis): white per sample, held over it"
+        0.1,
+        "N.m",
+        "unknown torque on the body (inertial, per axis), white per sample and held over it: a torque drawn "
+        "every T s is dist_std at T = the filter's period (a slower one is correlated, this model misstates it)",
     )
     q_omega_b: float = param(1e-10, "rad2/s3", "density of the body's other unmodelled angular acceleration")
     q_omega_s: float = param(1e-10, "rad2/s3", "density of the ball's other unmodelled angular acceleration")
@@ -107,6 +115,9 @@ class EkfNoise:
             if getattr(self, name) < 0:
                 raise ValueError(f"parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
         check_squares_representable(self, ("gyro_std", "acc_std", "mag_std", "enc_std"), "variance {}^2")
+        for name in ("dist_std", "enc_quantum"):  # 0: no body torque modelled, continuous encoders
+            if getattr(self, name) > 0:
+                check_squares_representable(self, (name,), "variance {}^2")
         return self
 
 
@@ -224,21 +235,21 @@ class ErrorStateEkf(WarnsOnce):
         signals). A zero acc or mag reading leaves its rows out (flag :attr:`fallback`)."""
         y = _three_finite(gyro=gyro, acc=acc, mag=mag, enc=enc)
         q = self.noise.enc_quantum
-        if q > 0 and np.any(np.abs(y["enc"] / q - np.round(y["enc"] / q)) > 1e-6):
+        if q > 0 and not np.all(np.abs(y["enc"] / q - np.round(y["enc"] / q)) <= 1e-6):
             raise ValueError(
                 f"input 'enc' = {y['enc'].tolist()} rad is not a whole number of counts of enc_quantum = {q!r} rad: "
                 "set enc_quantum to the encoders' resolution, or to 0 for continuous encoders"
             )
         if not (h > 0 and math.isfinite(h)):
             raise ValueError(f"the EKF's step size must be > 0 and finite, got {h!r}")
-        if self.started:
+        first = not self.started
+        if not first:
             self._predict(**_three_finite(tau=tau, tau_dist=tau_dist), h=h)
-        else:
-            self.enc_prev[:] = y["enc"]  # the first sample's counts: no change yet
-            if self.start.init_from_measurement:
-                self.started = True
-                self._initialise(y)
-                return
+        elif self.start.init_from_measurement:
+            self.started = True
+            self._initialise(y)
+            self.enc_prev[:] = y["enc"]
+            return
         self.started = True
         nis, dof = ctypes.c_double(), ctypes.c_int()
         status = lib.bb_ekf_correct(
@@ -250,7 +261,7 @@ class ErrorStateEkf(WarnsOnce):
             y["acc"].ctypes.data,
             y["mag"].ctypes.data,
             y["enc"].ctypes.data,
-            self.enc_prev.ctypes.data,
+            None if first else self.enc_prev.ctypes.data,  # the first sample: each encoder's cell
             float(h),
             ctypes.byref(nis),
             ctypes.byref(dof),

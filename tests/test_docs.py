@@ -32,8 +32,8 @@ def test_a_stale_table_is_named_and_rewritten(fmu_dir, tmp_path, monkeypatch, ta
 
 
 def test_a_run_that_ended_with_an_error_is_refused_not_written_as_nan(fmu_dir, monkeypatch, table_runner):
-    """A table of numeric columns from a run that failed (here its EKF cannot be instantiated)
-    raises, naming the table, the row and the failure, instead of rendering NaN."""
+    """A table of numeric columns from a run that failed (a failure of the EKF's FMU, faked on the
+    session's run) raises, naming the table, the row and the failure, instead of rendering NaN."""
 
     def failing(fmu_dir, scenario, overrides):
         result = table_runner(fmu_dir, scenario, overrides)

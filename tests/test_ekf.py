@@ -4,11 +4,12 @@ noise, the comparison with the geometric observer and the Kalman filter, bad inp
 
 import ctypes
 import math
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import pytest
 import scipy.linalg
+import tomllib
 from scipy.stats import chi2
 
 from controller.geometric import AttitudeGains, GeometricController, PlannerParams
@@ -25,6 +26,7 @@ from plant.system import STATE_SIGNALS
 from scenarios.doctables import NOISE_FREE
 from scenarios.metrics import chi2_band_fraction
 from scenarios.results import evaluate
+from scenarios.scenario import SCENARIO_DIR
 
 FRICTION = {"D_c1": (0.1,) * 3, "D_c2": (0.1,) * 3, "D_v1": (0.2,) * 3, "D_v2": (1.0, 1.0, 2.0), "coulomb_width": 0.01}
 V_MAG = np.array([0.39, 0.0, -0.92]) / np.linalg.norm([0.39, 0.0, -0.92])
@@ -55,12 +57,12 @@ def _measurement(x):
     return np.r_[R.T @ s["omega_b"], R.T @ [0.0, 0.0, 1.0], R.T @ V_MAG, s["phi"]]
 
 
-def _state(rng):
+def _state(rng, rate_scale=1.0):
     return STATE.pack(
         R_s=np.eye(3),
         R_b=rot_from_theta(rng.uniform(-0.6, 0.6, 3)),
-        omega_b=rng.normal(size=3),
-        omega_s=rng.normal(size=3),
+        omega_b=rate_scale * rng.normal(size=3),
+        omega_s=rate_scale * rng.normal(size=3),
         phi=rng.normal(size=3),
     )
 
@@ -77,46 +79,59 @@ def _correct(ekf, y, enc_prev, h):
 @pytest.mark.parametrize("quantum", [0.0, 2 * math.pi / 2048])
 def test_the_correction_equals_a_numpy_ekf_step_with_a_numerical_jacobian(quantum):
     """Innovation, gain, Joseph form and reset: the C kernel equals the textbook EKF step on h
-    differentiated numerically along the retraction. Rounded encoders (quantum > 0): a wheel whose
-    count went up (down) reads the boundary it crossed, enc -/+ (q - d)/2, d = min(q, |phi_dot| h),
-    with variance d^2/12 + enc_std^2; a wheel whose count stayed gives no row."""
+    differentiated numerically along the retraction. Rounded encoders (quantum q > 0): a wheel
+    whose count went up one reads the boundary it crossed, beta = enc - q/2 = phi - |phi_dot(x)| h/2
+    with variance (phi_dot h)^2/12 + enc_std^2 (phi_dot = C R_b^T (omega_s - omega_b), so the row
+    depends on attitude and rates); one whose count went down two reads beta = enc + q/2 =
+    phi + q/2 with q^2/12 + enc_std^2; one whose count stayed gives no row."""
     rng = np.random.default_rng(40)
     ekf = ErrorStateEkf(EkfNoise(enc_quantum=quantum, enc_std=1e-4))
-    n, h = ekf.noise, 1e-3
+    n, h, q = ekf.noise, 1e-3, quantum
     C = BallbotModel(BallbotParams()).encoder_map
+
+    def wheel_rates(x):
+        s = STATE.split(x)
+        return C @ s["R_b"].T @ (s["omega_s"] - s["omega_b"])
+
+    def h_rows(x):  # the rows used: all twelve, or the two encoders whose count changed
+        y = _measurement(x)
+        if not q:
+            return y
+        return np.r_[y[:9], y[9] - 0.5 * abs(wheel_rates(x)[0]) * h, y[10] + 0.5 * q]
+
     for _ in range(5):
-        x0 = _state(rng)
-        H = np.zeros((12, 12))
+        x0 = _state(rng, rate_scale=0.3 if q else 1.0)
+        m = 12 if not q else 11
+        H = np.zeros((m, 12))
         for j in range(12):
             d = np.zeros(12)
             d[j] = 1e-6
-            H[:, j] = (_measurement(_retract(x0, d)) - _measurement(_retract(x0, -d))) / 2e-6
+            H[:, j] = (h_rows(_retract(x0, d)) - h_rows(_retract(x0, -d))) / 2e-6
         P0 = np.diag(rng.uniform(0.01, 0.1, 12) ** 2)
         var = np.repeat([n.gyro_std**2, n.acc_std**2, n.mag_std**2, n.enc_std**2], 3)
         y = _measurement(_retract(x0, 0.01 * rng.normal(size=12))) + rng.normal(size=12) * np.sqrt(var)
         y[3:6] /= np.linalg.norm(y[3:6])
         y[6:9] /= np.linalg.norm(y[6:9])
-        z, rows, enc_prev = y.copy(), list(range(12)), y[9:].copy()
-        if quantum:
-            s = STATE.split(x0)
-            d = np.minimum(quantum, np.abs(C @ s["R_b"].T @ (s["omega_s"] - s["omega_b"])) * h)
-            y[9:] = quantum * np.round(y[9:] / quantum)
-            enc_prev = y[9:] - [quantum, -2 * quantum, 0.0]  # up one count, down two, unchanged
-            z[9:11] = y[9:11] - np.array([0.5, -0.5]) * (quantum - d[:2])
-            var[9:11] += d[:2] ** 2 / 12
-            rows = rows[:11]
-        Hr, Rv = H[rows], np.diag(var[rows])
-        S = Hr @ P0 @ Hr.T + Rv
-        K = P0 @ Hr.T @ np.linalg.inv(S)
-        nu = z[rows] - _measurement(x0)[rows]
+        z, enc_prev = y[:m].copy(), y[9:].copy()
+        if q:
+            d0 = abs(wheel_rates(x0)[0]) * h
+            assert d0 < q  # the rate-dependent case
+            y[9:] = q * np.round(y[9:] / q)
+            enc_prev = y[9:] + np.array([-1, 2, 0]) * q  # up one count, down two, unchanged
+            z[9:11] = y[9:11] + np.array([-0.5, 0.5]) * q  # the boundaries crossed
+            var[9:11] += np.array([d0, q]) ** 2 / 12
+        Rv = np.diag(var[:m])
+        S = H @ P0 @ H.T + Rv
+        K = P0 @ H.T @ np.linalg.inv(S)
+        nu = z - h_rows(x0)
         delta = K @ nu
-        A = np.eye(12) - K @ Hr
-        G = np.eye(12)
-        G[:3, :3] += 0.5 * hat(delta[:3])
-        P_ref = G @ (A @ P0 @ A.T + K @ Rv @ K.T) @ G.T
+        A = np.eye(12) - K @ H
+        J = np.eye(12)
+        J[:3, :3] += 0.5 * hat(delta[:3])
+        P_ref = J @ (A @ P0 @ A.T + K @ Rv @ K.T) @ J.T
         ekf.x, ekf.P = x0.copy(), P0.copy()
         status, nis, dof = _correct(ekf, y, enc_prev, h)
-        assert status == 0 and dof == len(rows) - 2
+        assert status == 0 and dof == m - 2
         assert np.max(np.abs(ekf.x - _retract(x0, delta))) < 1e-10
         assert np.max(np.abs(ekf.P - P_ref)) < 1e-9 * np.max(np.abs(P0))  # the error of the numerical H
         assert nis == pytest.approx(nu @ np.linalg.solve(S, nu), rel=1e-9)
@@ -215,12 +230,16 @@ def test_on_the_same_noisy_readings_the_ekf_beats_the_geometric_observer_and_the
     """Must-show 3: attitude and rate RMS after 3 s below both others' on the same noise
     realisation, and the filter consistent over the run: the NEES (9 dof) inside its 95 % band at
     about 95 % of the samples, its mean near 9, the NIS's mean near its degrees of freedom."""
-    m = evaluate(scenario_result("station-ekf-noisy"))[0]
+    res = scenario_result("station-ekf-noisy")
+    m = evaluate(res)[0]
     for what in ("attitude", "rate"):
         ekf = m[f"ekf_{what}_error_rms_after_3s"]
         assert ekf < m[f"geo_{what}_error_rms_after_3s"] and ekf < m[f"kf_{what}_error_rms_after_3s"]
     assert m["ekf_sphere_rate_error_rms_after_3s"] < m["geo_sphere_rate_error_rms_after_3s"]
     assert m["nees_in_band"] > 0.9
+    nees = res.data["ekf.nees"][res.t >= 0.5]
+    lo, hi = chi2.ppf([0.025, 0.975], NEES_DOF)
+    assert np.mean(nees > hi) < 0.04 and np.mean(nees < lo) < 0.04  # 0.025 each: over- and underconfident
     assert 7.0 < m["nees_mean"] < 11.0
     assert m["nis_mean"] == pytest.approx(m["nis_dof_mean"], rel=0.1)
 
@@ -238,6 +257,11 @@ def test_bad_input_is_refused_by_name_and_a_zero_reading_leaves_its_rows_out():
         EkfNoise(gyro_std=0.0).validate()
     with pytest.raises(ValueError, match="'q_omega_s'"):
         EkfNoise(q_omega_s=math.inf).validate()
+    for name in ("dist_std", "enc_quantum"):
+        with pytest.raises(ValueError, match=f"'{name}' must be >= 0"):
+            EkfNoise(**{name: -1.0}).validate()
+    with pytest.raises(ValueError, match="'dist_std' = 1e[+]200: the variance"):
+        EkfNoise(dist_std=1e200).validate()
     with pytest.raises(ValueError, match="'std_phi0'"):
         ErrorStateEkf(start=EkfStart(std_phi0=-1.0))
     ekf = ErrorStateEkf(warn=(warnings := []).append)
@@ -265,6 +289,8 @@ def test_bad_input_is_refused_by_name_and_a_zero_reading_leaves_its_rows_out():
         ekf.update(np.zeros(3), acc, mag, np.zeros(3), tau=[math.inf, 0, 0])
     with pytest.raises(ValueError, match="'enc' .* is not a whole number of counts of enc_quantum"):
         ekf.update(np.zeros(3), acc, mag, [0.001, 0.0, 0.0])  # continuous readings, rounded encoders assumed
+    with pytest.raises(ValueError, match="'enc_quantum' = 1e-320: the variance"):
+        EkfNoise(enc_quantum=1e-320).validate()  # enc / q would overflow
 
 
 def test_the_first_sample_initialises_from_the_measurement_and_the_nees_is_the_weighted_error():
@@ -283,6 +309,22 @@ def test_the_first_sample_initialises_from_the_measurement_and_the_nees_is_the_w
     truth = (exp_so3(w) @ s["R_b"], s["omega_b"] + dwb, s["omega_s"] + dws)
     e = np.r_[w, dwb, dws]
     assert ekf.nees(*truth) == pytest.approx(np.sum(e**2 / np.diag(ekf.P)[:9]), rel=1e-9)
+
+
+def test_the_encoders_give_rows_at_the_first_sample_and_at_count_changes_only():
+    """The bookkeeping of the last counts through update(): the first sample reads each encoder's
+    cell (3 + 2 + 2 + 3 degrees of freedom), a repeated count gives no row (7), a changed one a
+    row each (8, 9), also after a reset."""
+    q = 2 * math.pi / 2048
+    ekf = ErrorStateEkf()
+    acc, mag = np.array([0.0, 0.0, 1.0]), V_MAG
+    for _ in range(2):
+        dofs = []
+        for counts in ([5, 0, -3], [5, 0, -3], [6, 0, -3], [6, 2, -4], [6, 2, -4]):
+            ekf.update(np.zeros(3), acc, mag, q * np.array(counts, float))
+            dofs.append(ekf.nis_dof)
+        assert dofs == [10, 7, 8, 9, 7]
+        ekf.reset()
 
 
 @pytest.mark.parametrize(
@@ -304,17 +346,30 @@ def test_a_bad_step_or_torque_is_refused_before_the_prediction(kwargs, match):
     assert np.array_equal(ekf.x, x) and np.array_equal(ekf.P, P)
 
 
-def _closed_loop_nees(seed, stop, dist_std):
-    """station-ekf-noisy in the libraries (no FMUs): the EKF drives the sliding mode on a plant
-    pushed by a random body torque of ``dist_std`` per axis; the NEES and e_i^2/P_ii per sample."""
-    params = replace(BallbotParams(), **FRICTION)
-    sensors = SensorParams(gyro_noise=0.005, acc_noise=0.004, mag_noise=0.01, enc_quantum=2 * math.pi / 2048, seed=seed)
-    start = InitialState(theta0=(math.pi / 6, 2 * math.pi / 9, 11 * math.pi / 18), omega_b0=(0.2, 0.1, 0.05))
-    plant = BallbotPlant(params, sensors, start)
-    push = DisturbanceSchedule("noise", start=0.0, amplitude=(dist_std,) * 3, seed=seed).validate()
-    ekf = ErrorStateEkf(EkfNoise(dist_std=0.1), EkfStart(init_from_measurement=True), params, use_friction=True)
-    gains = AttitudeGains(law="sliding-mode", manifold="S2", switching="sat", alpha_S=3.0, k=30.0, eta=50.0, Delta=0.05)
-    ctrl = GeometricController(gains, PlannerParams(position_control=True, C_p=4.0, C_d=2.0), params)
+def _closed_loop_nees(seed, stop, noise=None):
+    """station-ekf-noisy in the libraries (no FMUs), its parameters read from the scenario file: the
+    EKF (its noise model, or ``noise``) drives the sliding mode on the plant pushed by the random
+    body torque; sensor noise and torque drawn from ``seed``. The NEES and e_i^2/P_ii per sample."""
+    comps = tomllib.loads((SCENARIO_DIR / "station-ekf-noisy.toml").read_text())["components"]
+    par = {
+        name: {k: tuple(v) if isinstance(v, list) else v for k, v in c.get("parameters", {}).items()}
+        for name, c in comps.items()
+    }
+
+    def pick(cls, d, **extra):
+        return cls(**{**{f.name: d[f.name] for f in fields(cls) if f.name in d}, **extra}).validate()
+
+    model = pick(BallbotParams, par["ekf"])
+    plant = BallbotPlant(
+        pick(BallbotParams, par["plant"]), pick(SensorParams, par["plant"], seed=seed), pick(InitialState, par["plant"])
+    )
+    push = pick(DisturbanceSchedule, par["push"], seed=seed)
+    ekf = ErrorStateEkf(
+        noise or pick(EkfNoise, par["ekf"]), pick(EkfStart, par["ekf"]), model, par["ekf"]["use_friction"]
+    )
+    ctrl = GeometricController(
+        pick(AttitudeGains, par["ctrl"]), pick(PlannerParams, par["ctrl"]), pick(BallbotParams, par["ctrl"])
+    )
     h, tau, out = 1e-3, np.zeros(3), []
     for k in range(round(stop / h)):
         y = plant.output_layout.split(plant.y)
@@ -328,17 +383,29 @@ def _closed_loop_nees(seed, stop, dist_std):
     return np.array(out)
 
 
-def test_over_monte_carlo_runs_the_nees_is_chi_square_on_a_plant_with_the_assumed_process_noise():
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "encoders, consistent",
+    [("read at count changes", True), ("white noise of one quantum", False)],
+)
+def test_over_monte_carlo_runs_the_nees_is_chi_square_on_a_plant_with_the_assumed_process_noise(encoders, consistent):
     """The consistency test of Bar-Shalom et al. (Estimation with Applications to Tracking and
-    Navigation, 5.4.2) over M runs with their own sensor noise and body-torque draws: the
-    ensemble-averaged NEES lies in the 95 % band of chi-square(9 M)/M at about 95 % of the samples
-    (after 0.5 s), and every error component is on average as large as its variance says."""
+    Navigation, 5.4.2) over M runs of station-ekf-noisy with their own sensor noise and body-torque
+    draws, after 0.5 s: the ensemble-averaged NEES lies in the 95 % band of chi-square(9 M)/M at
+    more than 90 % of the samples, each sample in chi-square(9)'s at more than 90 %, and every
+    error component is on average as large as its variance says (e_i^2/P_ii within [0.5, 2]).
+    The encoders read as white noise of one quantum (a reading at every sample) fail it: at rest
+    the tilt grows overconfident."""
     M, stop = 6, 10.0
-    runs = np.array([_closed_loop_nees(seed, stop, 0.1) for seed in range(1, M + 1)])[:, 500:]
+    noise = None if consistent else EkfNoise(enc_quantum=0.0, enc_std=2 * math.pi / 2048)
+    runs = np.array([_closed_loop_nees(seed, stop, noise) for seed in range(1, M + 1)])[:, 500:]
     lo, hi = chi2.ppf([0.025, 0.975], NEES_DOF * M) / M
     avg = runs[:, :, 0].mean(axis=0)
-    assert np.mean((avg >= lo) & (avg <= hi)) > 0.9
     lo1, hi1 = chi2.ppf([0.025, 0.975], NEES_DOF)
-    assert np.mean((runs[:, :, 0] >= lo1) & (runs[:, :, 0] <= hi1)) > 0.9  # each sample against chi-square(9)
     ratios = runs[:, :, 1:].mean(axis=(0, 1))
-    assert np.all((ratios > 0.5) & (ratios < 2.0)), ratios
+    passes = (
+        np.mean((avg >= lo) & (avg <= hi)) > 0.9
+        and np.mean((runs[:, :, 0] >= lo1) & (runs[:, :, 0] <= hi1)) > 0.9  # each sample against chi-square(9)
+        and np.all((ratios > 0.5) & (ratios < 2.0))
+    )
+    assert passes == consistent, (np.mean((avg >= lo) & (avg <= hi)), ratios)

@@ -140,13 +140,26 @@ static void symmetrize(double *P, int n)
         for (int j = i + 1; j < n; j++) P[i * n + j] = P[j * n + i] = 0.5 * (P[i * n + j] + P[j * n + i]);
 }
 
+/* column j (of n) of a central-difference Jacobian: (f(xp, tdp) (-) f(xm, tdm)) / (2 eps), xp and xm the
+ * perturbed starts (overwritten), tdp and tdm the body torques; the status bits of both steps */
+static int jacobian_column(const bb_model *m, double *xp, double *xm, const double tau[3], const double tdp[3],
+                           const double tdm[3], double h, double h_int, long max_substeps, double eps, int j, int n,
+                           double *J)
+{
+    double dp[N];
+    int status = bb_advance(m, xp, tau, tdp, h, h_int, max_substeps) | bb_advance(m, xm, tau, tdm, h, h_int, max_substeps);
+    difference(xp, xm, dp);
+    for (int i = 0; i < N; i++) J[i * n + j] = dp[i] / (2.0 * eps);
+    return status;
+}
+
 int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double P[N * N], const double tau[3],
                    const double tau_dist[3], double h, double h_int, long max_substeps)
 {
     /* x^- = f(x^+, tau, tau_dist, h): the model core's step; F = df/d(delta) and G = df/d(tau_dist)
      * by central differences of f; P^- = F P F^T + G diag(var_dist) G^T + Q,
      * Q = h/2 (F Qc F^T + Qc) (trapezoid of the integral of F Qc F^T), Qc = diag(0, q_b I, q_s I, 0) */
-    double xn[NX], xp[NX], xm[NX], F[N * N], Gd[N * 3], d[N], dp[N], FP[N * N], Q[N * N], Qd[N * N], Qc[N] = {0};
+    double xn[NX], xp[NX], xm[NX], F[N * N], Gd[N * 3], d[N], FP[N * N], Q[N * N], Qd[N * N], Qc[N] = {0};
     int status;
     memcpy(xn, x, sizeof xn);
     status = bb_advance(m, xn, tau, tau_dist, h, h_int, max_substeps);
@@ -155,10 +168,7 @@ int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double 
         d[j] = 1.0;
         retract(x, d, e->eps, xp);
         retract(x, d, -e->eps, xm);
-        status |= bb_advance(m, xp, tau, tau_dist, h, h_int, max_substeps);
-        status |= bb_advance(m, xm, tau, tau_dist, h, h_int, max_substeps);
-        difference(xp, xm, dp);
-        for (int i = 0; i < N; i++) F[i * N + j] = dp[i] / (2.0 * e->eps);
+        status |= jacobian_column(m, xp, xm, tau, tau_dist, tau_dist, h, h_int, max_substeps, e->eps, j, N, F);
     }
     for (int j = 0; j < 3 && !(status & ~BB_ST_SATURATED); j++) {
         double tp[3], tm[3];
@@ -167,10 +177,7 @@ int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double 
         tp[j] += DIST_STEP, tm[j] -= DIST_STEP;
         memcpy(xp, x, sizeof xp);
         memcpy(xm, x, sizeof xm);
-        status |= bb_advance(m, xp, tau, tp, h, h_int, max_substeps);
-        status |= bb_advance(m, xm, tau, tm, h, h_int, max_substeps);
-        difference(xp, xm, dp);
-        for (int i = 0; i < N; i++) Gd[i * 3 + j] = dp[i] / (2.0 * DIST_STEP);
+        status |= jacobian_column(m, xp, xm, tau, tp, tm, h, h_int, max_substeps, DIST_STEP, j, 3, Gd);
     }
     if (status & ~BB_ST_SATURATED) return status;
     for (int i = 0; i < 3; i++) Qc[3 + i] = e->q_omega_b, Qc[6 + i] = e->q_omega_s;
@@ -187,19 +194,23 @@ int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double 
 /* the measurement rows: their innovations nu = y - h(x^), Jacobians H = dh/d(delta) and variances.
  * h(x) = (R^T omega_b, R^T v_acc, R^T v_mag, phi): with R = exp(theta~) R^, R^T u = R^T u + R^T u~ theta
  * to first order (the gyroscope (6-3), the normalised accelerometer (6-5) and magnetometer (6-6)).
- * Rounded encoders (quantum q > 0) give a row only when their count changed since the last sample:
- * the wheel then crossed the cell boundary beta = enc - s q/2 (s the sign of the change) within the
- * last period, so phi = beta + s u with u uniform on [0, d], d = min(q, |phi_dot| h):
- * the reading beta + s d/2 of variance d^2/12 + var_enc. Between changes the reading adds nothing
- * new (the same cell), and treating it as noise about phi is what makes a filter overconfident at rest. */
+ * Rounded encoders (quantum q > 0) give a row when their count n = enc/q changed since the last
+ * sample: the wheel then crossed the cell boundary beta = enc - s q/2 (s the sign of the change)
+ * within the last period, so beta = phi - s u, u uniform on [0, d]: d = |phi_dot| h below q, and q once
+ * the wheel turns a cell a sample or the count moved by two or more. The row is
+ * beta = phi - s d(x)/2 + noise of variance d^2/12 + var_enc; while d < q it depends on the rates
+ * through phi_dot = A (omega_s - omega_b), A = (r_s/r_w) W^T R^T, whose rotation R^T = R^^T exp(-theta~)
+ * gives d phi_dot/d theta = A w~, w = omega_s - omega_b. Between changes the reading is the same cell
+ * again (its error a constant or a sawtooth, not new noise) and gives no row; with enc_prev NULL (the
+ * first sample) each encoder gives its cell, enc with variance q^2/12 + var_enc. */
 static int rows(const bb_model *mdl, const bb_ekf_params *e, const double *x, const double gyro[3], const double acc[3],
-                const double mag[3], const double enc[3], const double enc_prev[3], double h, double *nu, double *H,
+                const double mag[3], const double enc[3], const double *enc_prev, double h, double *nu, double *H,
                 double *var, int *status)
 {
     const double *R = x + BB_X_RB;
     const double *u[3] = {x + BB_X_WB, e->v_acc, e->v_mag}, *y[3] = {gyro, acc, mag};
     const double vars[3] = {e->var_gyro, e->var_acc, e->var_mag};
-    double rate[3];
+    const double q = e->enc_quantum;
     int m = 0;
     for (int s = 0; s < 3; s++) {
         double ny = s == 0 ? 1.0 : norm(y[s]); /* acc and mag are directions */
@@ -223,34 +234,52 @@ static int rows(const bb_model *mdl, const bb_ekf_params *e, const double *x, co
             var[m] = vars[s];
         }
     }
-    bb_encoder_rates(mdl, R, x + BB_X_WS, x + BB_X_WB, rate);
+    double w[3], rate[3], A[9], Aw[9], W[9];
+    for (int i = 0; i < 3; i++) w[i] = x[BB_X_WS + i] - x[BB_X_WB + i];
+    for (int j = 0; j < 3; j++) { /* A e_j: the rates are linear in omega_s - omega_b */
+        double ej[3] = {j == 0, j == 1, j == 2}, zero[3] = {0.0, 0.0, 0.0}, col[3];
+        bb_encoder_rates(mdl, R, ej, zero, col);
+        for (int i = 0; i < 3; i++) A[3 * i + j] = col[i];
+    }
+    hat(w, W);
+    mul3(A, W, Aw);
+    mat_vec(A, w, rate);
     for (int i = 0; i < 3; i++) {
-        double z = enc[i], v = e->var_enc;
-        if (e->enc_quantum > 0.0) {
-            if (enc[i] == enc_prev[i]) continue;
-            double s = enc[i] > enc_prev[i] ? 1.0 : -1.0, d = fmin(e->enc_quantum, fabs(rate[i]) * h);
-            z = enc[i] - 0.5 * s * (e->enc_quantum - d);
-            v += d * d / 12.0;
+        double *Hr = H + m * N, v = e->var_enc, z = enc[i], dn = 0.0, s = 0.0, d = q;
+        if (q > 0.0 && enc_prev) {
+            dn = nearbyint(enc[i] / q) - nearbyint(enc_prev[i] / q);
+            if (dn == 0.0) continue;
+            s = dn > 0.0 ? 1.0 : -1.0;
+            d = fabs(dn) >= 2.0 ? q : fmin(q, fabs(rate[i]) * h);
+            z = enc[i] - 0.5 * s * (q - d); /* the reading beta + s d/2 */
         }
-        memset(H + m * N, 0, sizeof(double) * N);
-        H[m * N + 9 + i] = 1.0;
+        memset(Hr, 0, sizeof(double) * N);
+        Hr[9 + i] = 1.0;
+        if (q > 0.0 && enc_prev && d < q) { /* d(-s |phi_dot| h/2)/d(delta) */
+            double k = -0.5 * s * h * (rate[i] < 0.0 ? -1.0 : 1.0);
+            for (int j = 0; j < 3; j++) {
+                Hr[j] = k * Aw[3 * i + j];
+                Hr[3 + j] = -k * A[3 * i + j];
+                Hr[6 + j] = k * A[3 * i + j];
+            }
+        }
         nu[m] = z - x[BB_X_PHI + i];
-        var[m] = v;
+        var[m] = v + (q > 0.0 ? d * d / 12.0 : 0.0);
         m++;
     }
     return m;
 }
 
 int bb_ekf_correct(const bb_model *mdl, const bb_ekf_params *e, double *x, double P[N * N], const double gyro[3],
-                   const double acc[3], const double mag[3], const double enc[3], const double enc_prev[3], double h,
+                   const double acc[3], const double mag[3], const double enc[3], const double *enc_prev, double h,
                    double *nis, int *nis_dof)
 {
     /* S = H P H^T + Rv, K = P H^T S^-1, delta = K nu, x <- x (+) delta,
-     * P <- G ((I - K H) P (I - K H)^T + K Rv K^T) G^T  (Joseph form), G = I + theta~/2 on the
+     * P <- J ((I - K H) P (I - K H)^T + K Rv K^T) J^T  (Joseph form), J = I + theta~/2 on the
      * attitude block (the reset of the error to the new estimate), NIS = nu^T S^-1 nu; its degrees of
      * freedom are the rows less one per direction (acc, mag): a normalised reading has no noise along itself */
     double nu[MAX_M], H[MAX_M * N], var[MAX_M], PHt[N * MAX_M], S[MAX_M * MAX_M], L[MAX_M * MAX_M];
-    double Kt[MAX_M * N], delta[N], A[N * N], AP[N * N], Pn[N * N], w[MAX_M], G[N * N], th[9];
+    double Kt[MAX_M * N], delta[N], A[N * N], AP[N * N], Pn[N * N], w[MAX_M], J[N * N], th[9];
     int status = 0;
     int m = rows(mdl, e, x, gyro, acc, mag, enc, enc_prev, h, nu, H, var, &status);
     *nis_dof = m - !(status & BB_EKF_NO_ACC) - !(status & BB_EKF_NO_MAG);
@@ -270,15 +299,15 @@ int bb_ekf_correct(const bb_model *mdl, const bb_ekf_params *e, double *x, doubl
     for (int i = 0; i < N * N; i++) A[i] = (i % (N + 1) == 0 ? 1.0 : 0.0) - A[i];
     mul(A, 0, P, 0, N, N, N, AP);
     mul(AP, 0, A, 1, N, N, N, Pn);
-    weighted_gram(Kt, 1, var, N, m, G); /* K Rv K^T */
-    for (int i = 0; i < N * N; i++) Pn[i] += G[i];
-    memset(G, 0, sizeof G);
-    for (int i = 0; i < N; i++) G[i * N + i] = 1.0;
+    weighted_gram(Kt, 1, var, N, m, J); /* K Rv K^T */
+    for (int i = 0; i < N * N; i++) Pn[i] += J[i];
+    memset(J, 0, sizeof J);
+    for (int i = 0; i < N; i++) J[i * N + i] = 1.0;
     hat(delta, th);
     for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) G[i * N + j] += 0.5 * th[3 * i + j];
-    mul(G, 0, Pn, 0, N, N, N, AP);
-    mul(AP, 0, G, 1, N, N, N, Pn);
+        for (int j = 0; j < 3; j++) J[i * N + j] += 0.5 * th[3 * i + j];
+    mul(J, 0, Pn, 0, N, N, N, AP);
+    mul(AP, 0, J, 1, N, N, N, Pn);
     symmetrize(Pn, N);
     if (!cholesky(Pn, N, AP)) return status | BB_EKF_NOT_PD;
     memcpy(P, Pn, sizeof Pn);

@@ -29,11 +29,11 @@ typedef struct {
 
 BB_API int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double P[BB_EKF_N * BB_EKF_N],
                           const double tau[3], const double tau_dist[3], double h, double h_int, long max_substeps);
-/* enc_prev: the last sample's encoder readings; h: the period since it (s); out: the NIS and its
- * degrees of freedom */
+/* enc_prev: the last sample's encoder readings, NULL at the first sample; h: the period since it (s);
+ * out: the NIS and its degrees of freedom */
 BB_API int bb_ekf_correct(const bb_model *mdl, const bb_ekf_params *e, double *x, double P[BB_EKF_N * BB_EKF_N],
                           const double gyro[3], const double acc[3], const double mag[3], const double enc[3],
-                          const double enc_prev[3], double h, double *nis, int *nis_dof);
+                          const double *enc_prev, double h, double *nis, int *nis_dof);
 BB_API void bb_ekf_error(const double *x_hat, const double Rb[9], const double wb[3], const double ws[3],
                          double err[9]);
 
