@@ -111,11 +111,10 @@ class EkfNoise:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_finite(self)
         check_positive(self, "gyro_std", "acc_std", "mag_std", "enc_std", "q_omega_b", "q_omega_s")
-        for name in ("enc_quantum", "dist_std"):
+        check_squares_representable(self, ("gyro_std", "acc_std", "mag_std", "enc_std"), "variance {}^2")
+        for name in ("enc_quantum", "dist_std"):  # 0: continuous encoders, no body torque modelled
             if getattr(self, name) < 0:
                 raise ValueError(f"parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
-        check_squares_representable(self, ("gyro_std", "acc_std", "mag_std", "enc_std"), "variance {}^2")
-        for name in ("dist_std", "enc_quantum"):  # 0: no body torque modelled, continuous encoders
             if getattr(self, name) > 0:
                 check_squares_representable(self, (name,), "variance {}^2")
         return self

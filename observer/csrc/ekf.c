@@ -234,19 +234,23 @@ static int rows(const bb_model *mdl, const bb_ekf_params *e, const double *x, co
             var[m] = vars[s];
         }
     }
-    double w[3], rate[3], A[9], Aw[9], W[9];
-    for (int i = 0; i < 3; i++) w[i] = x[BB_X_WS + i] - x[BB_X_WB + i];
-    for (int j = 0; j < 3; j++) { /* A e_j: the rates are linear in omega_s - omega_b */
-        double ej[3] = {j == 0, j == 1, j == 2}, zero[3] = {0.0, 0.0, 0.0}, col[3];
-        bb_encoder_rates(mdl, R, ej, zero, col);
-        for (int i = 0; i < 3; i++) A[3 * i + j] = col[i];
+    const int counts = q > 0.0 && enc_prev != NULL; /* rows at count changes (else every reading, or the cells) */
+    double rate[3], A[9], Aw[9];
+    if (counts) {
+        double w[3], W[9];
+        for (int i = 0; i < 3; i++) w[i] = x[BB_X_WS + i] - x[BB_X_WB + i];
+        for (int j = 0; j < 3; j++) { /* A e_j: the rates are linear in omega_s - omega_b */
+            double ej[3] = {j == 0, j == 1, j == 2}, zero[3] = {0.0, 0.0, 0.0}, col[3];
+            bb_encoder_rates(mdl, R, ej, zero, col);
+            for (int i = 0; i < 3; i++) A[3 * i + j] = col[i];
+        }
+        hat(w, W);
+        mul3(A, W, Aw);
+        mat_vec(A, w, rate);
     }
-    hat(w, W);
-    mul3(A, W, Aw);
-    mat_vec(A, w, rate);
     for (int i = 0; i < 3; i++) {
         double *Hr = H + m * N, v = e->var_enc, z = enc[i], dn = 0.0, s = 0.0, d = q;
-        if (q > 0.0 && enc_prev) {
+        if (counts) {
             dn = nearbyint(enc[i] / q) - nearbyint(enc_prev[i] / q);
             if (dn == 0.0) continue;
             s = dn > 0.0 ? 1.0 : -1.0;
@@ -255,7 +259,7 @@ static int rows(const bb_model *mdl, const bb_ekf_params *e, const double *x, co
         }
         memset(Hr, 0, sizeof(double) * N);
         Hr[9 + i] = 1.0;
-        if (q > 0.0 && enc_prev && d < q) { /* d(-s |phi_dot| h/2)/d(delta) */
+        if (counts && d < q) { /* d(-s |phi_dot| h/2)/d(delta) */
             double k = -0.5 * s * h * (rate[i] < 0.0 ? -1.0 : 1.0);
             for (int j = 0; j < 3; j++) {
                 Hr[j] = k * Aw[3 * i + j];
