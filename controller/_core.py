@@ -8,7 +8,22 @@ from ctypes import c_double, c_int32, c_void_p
 
 from plant._core import lib
 
-__all__ = ["lib", "CGeometricParams"]
+__all__ = [
+    "lib",
+    "CGeometricParams",
+    "CReference",
+    "GC_INPUT_NONFINITE",
+    "GC_NOT_ROTATION",
+    "GC_OVERFLOW",
+    "GC_OUT_OF_DOMAIN",
+    "GC_ZEROED",
+    "GC_SATURATED",
+]
+
+#: what bb_geometric_sample found (bits of geometric_control.h)
+GC_INPUT_NONFINITE, GC_NOT_ROTATION, GC_OVERFLOW, GC_OUT_OF_DOMAIN, GC_ZEROED, GC_SATURATED = 1, 2, 4, 8, 16, 32
+#: the most vertices of a segments reference (``BB_REF_MAX_VERTICES`` of reference.h)
+REF_MAX_VERTICES = 8
 
 
 class CGeometricParams(ctypes.Structure):
@@ -35,12 +50,27 @@ class CGeometricParams(ctypes.Structure):
     ]
 
 
+class CReference(ctypes.Structure):
+    """``bb_reference`` of ``reference.h``."""
+
+    _fields_ = [
+        ("kind", c_int32),
+        ("n_vertices", c_int32),
+        ("p_d", c_double * 2),
+        ("center", c_double * 2),
+        ("radius", c_double),
+        ("rate", c_double),
+        ("vertices", c_double * (2 * REF_MAX_VERTICES)),
+        ("t_delta", c_double),
+    ]
+
+
 P = c_void_p
-for _name, _args in {
-    "bb_attitude_from_axis": [P, P, P],
-    "bb_geometric_update": [P, P, P, P, P],
-}.items():
-    _f = getattr(lib, _name)
-    _f.restype, _f.argtypes = (ctypes.c_int if _name == "bb_geometric_update" else None), _args
+lib.bb_attitude_from_axis.restype, lib.bb_attitude_from_axis.argtypes = None, [P, P, P]
+lib.bb_geometric_update.restype, lib.bb_geometric_update.argtypes = ctypes.c_int, [P, P, P, P, P]
+lib.bb_geometric_prepare.restype, lib.bb_geometric_prepare.argtypes = None, [P, c_double, P]
+lib.bb_geometric_sample.restype = ctypes.c_int
+lib.bb_geometric_sample.argtypes = [P, P, c_double, P, P, P]
+lib.bb_reference_value.restype, lib.bb_reference_value.argtypes = None, [P, c_double, P]
 lib.bb_sgn.restype, lib.bb_sgn.argtypes = c_double, [c_double]
 lib.bb_sat.restype, lib.bb_sat.argtypes = c_double, [c_double, c_double]

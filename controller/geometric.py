@@ -37,7 +37,16 @@ from plant.signals import Layout, Signal
 from plant.system import CONTROLLER_STATE, plant_inputs
 from plant.warn import WarnsOnce
 
-from ._core import CGeometricParams, lib
+from ._core import (
+    GC_INPUT_NONFINITE,
+    GC_NOT_ROTATION,
+    GC_OUT_OF_DOMAIN,
+    GC_OVERFLOW,
+    GC_SATURATED,
+    GC_ZEROED,
+    CGeometricParams,
+    lib,
+)
 from .reference import REFERENCE
 
 __all__ = [
@@ -182,19 +191,14 @@ class GeometricController(WarnsOnce):
         self.model = BallbotModel(model, r_hat, u_hat)
         self.use_friction = bool(use_friction)
         self.init_warnings(warn, "ballbot.controller")
-        tilt = self.planner.max_tilt
-        #: the maximum sphere acceleration of (5-76), |f(b3_max)| with b3_max at max_tilt
-        self.omega_s_dot_max = float(
-            np.linalg.norm(self.model.static_acceleration(np.array([math.sin(tilt), 0.0, math.cos(tilt)])))
-        )
         self._in = np.zeros(KERNEL_INPUTS.size)
         self.reset()
 
     def _c_params(self):
-        """The law, gains and planner as the C kernel's ``bb_geometric_params``."""
+        """The law, gains and planner as the C kernel's ``bb_geometric_params``, completed by it
+        (unit heading, the limit of (5-76))."""
         g, pl = self.gains, self.planner
-        h = np.asarray(pl.heading, dtype=float)
-        return CGeometricParams(
+        c = CGeometricParams(
             law=LAWS.index(g.law),
             manifold=MANIFOLDS.index(g.manifold),
             switching=SWITCHINGS.index(g.switching),
@@ -210,9 +214,15 @@ class GeometricController(WarnsOnce):
             C_p=pl.C_p,
             C_d=pl.C_d,
             C_i=pl.C_i,
-            omega_s_dot_max=self.omega_s_dot_max,
-            heading=tuple(h / np.linalg.norm(h)),
+            heading=tuple(pl.heading),
         )
+        lib.bb_geometric_prepare(self.model.ref, pl.max_tilt, ctypes.byref(c))
+        return c
+
+    @property
+    def omega_s_dot_max(self) -> float:
+        """The maximum sphere acceleration of (5-76), |f(b3_max)| with b3_max at max_tilt (rad/s2)."""
+        return self._c.omega_s_dot_max
 
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if k not in _DERIVED}
@@ -241,6 +251,7 @@ class GeometricController(WarnsOnce):
         self._args = (
             self.model.ref,
             ctypes.addressof(self._c),
+            ctypes.c_double(self.gains.tau_sat),
             self._in.ctypes.data,
             self.integral.ctypes.data,
             self.y.ctypes.data,
@@ -270,62 +281,50 @@ class GeometricController(WarnsOnce):
 
         The planner (5-63)-(5-77) gives b_d from the position reference (if ``position_control``),
         the attitude law the torque; both in one call of the C kernel (controller/csrc).
-        Outside the domain of Lemma 1 (b3z <= 0) the law is still evaluated but the flag
-        ``out_of_domain`` is raised with a warning; there a non-finite torque (g2 singular) becomes
-        zero, and any torque beyond ``tau_sat`` is clipped, each with a flag and a warning. Inside the
-        domain a non-finite result from finite inputs is a ``ValueError`` naming the input out of range.
+        The edges of the law's domain are the C kernel's (``bb_geometric_sample``): outside the
+        domain of Lemma 1 (b3z <= 0) the law is still evaluated but the flag ``out_of_domain`` is
+        raised with a warning; there a non-finite torque (g2 singular) becomes zero, and any torque
+        beyond ``tau_sat`` is clipped (the torque reported in the warning is the clipped one), each
+        with a flag and a warning. A non-finite input, or inside the domain a non-finite result from
+        finite inputs, is a ``ValueError`` naming the input.
         """
         x = KERNEL_INPUTS.pack(
             self._in, R_b=R_b, omega_s=omega_s, omega_b=omega_b, p=p, v=v, p_ref=p_ref, v_ref=v_ref, a_ref=a_ref, dt=dt
         )
-        finite = lib.bb_geometric_update(*self._args)
-        tau = self.y[self._tau]
-        b3z = float(self._R_b[2, 2])
-        if finite < 0:
-            R = self._R_b.ravel()
-            if not np.all(np.isfinite(R)):
-                raise ValueError(f"input 'R_b' of the controller is not finite: {R.tolist()}")
-            # not an attitude (e.g. the zeros a host feeds before its first exchange): no torque, flagged
+        flags = lib.bb_geometric_sample(*self._args)
+        self.out_of_domain = bool(flags & GC_OUT_OF_DOMAIN)
+        self.saturated = bool(flags & GC_SATURATED)
+        if flags & GC_INPUT_NONFINITE:
+            name = next(n for n in KERNEL_INPUTS.names if not np.all(np.isfinite(x[KERNEL_INPUTS.slice(n)])))
+            raise ValueError(f"input '{name}' of the controller is not finite: {x[KERNEL_INPUTS.slice(name)].tolist()}")
+        if flags & GC_OVERFLOW:
+            name, sl = max(_KERNEL_SIGNALS, key=lambda item: float(np.max(np.abs(x[item[1]]))))
+            raise ValueError(
+                f"the attitude law overflowed: input '{name}' = {x[sl].tolist()} is beyond the range of the model"
+            )
+        if flags & GC_NOT_ROTATION:
             self.warn_once(
                 "rotation",
                 f"input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): "
-                f"{np.round(R, 6).tolist()}; torque 0 and out_of_domain raised",
+                f"{np.round(self._R_b.ravel(), 6).tolist()}; torque 0 and out_of_domain raised",
             )
-            self.y[:] = 0.0
-            self.y[self._b_d] = (0.0, 0.0, 1.0)
-            self.out_of_domain, self.saturated = True, False
             return self.y[self._tau].copy()
-        if not finite:
-            # cheap on the fast path: only a non-finite result looks at the inputs
-            inputs = _KERNEL_SIGNALS
-            for name, sl in inputs:
-                if not np.all(np.isfinite(x[sl])):
-                    raise ValueError(f"input '{name}' of the controller is not finite: {x[sl].tolist()}")
-            if b3z > 0.0:  # inside Lemma 1's domain, finite inputs: they were out of range
-                name, sl = max(inputs, key=lambda item: float(np.max(np.abs(x[item[1]]))))
-                raise ValueError(
-                    f"the attitude law overflowed: input '{name}' = {x[sl].tolist()} is beyond the range of the model"
-                )
-        self.out_of_domain = b3z <= 0.0
-        if self.out_of_domain:
+        if self._R_b[2, 2] <= 0.0:
             self.warn_once(
                 "domain",
-                f"b3z = {b3z:.3f} <= 0: outside the domain of Lemma 1; the torque "
+                f"b3z = {float(self._R_b[2, 2]):.3f} <= 0: outside the domain of Lemma 1; the torque "
                 "is kept finite and within tau_sat, and the flag out_of_domain is raised",
             )
-        if not finite:  # outside the domain: g2 singular
+        if flags & GC_ZEROED:
             self.warn_once(
                 "nonfinite",
                 "the attitude law gave a non-finite result outside the domain of Lemma 1 "
                 "(g2 singular); the torque and the non-finite diagnostics are set to 0",
             )
-            self.y[~np.isfinite(self.y)] = 0.0
-            self.out_of_domain = True
-        lim = self.gains.tau_sat
-        self.saturated = max(map(abs, tau.tolist())) > lim
         if self.saturated:
             self.warn_once(
-                "tau_sat", f"torque {np.round(tau, 3).tolist()} N.m clipped at tau_sat = {lim} N.m (warned once)"
+                "tau_sat",
+                f"torque {np.round(self.y[self._tau], 3).tolist()} N.m clipped at tau_sat = {self.gains.tau_sat} N.m "
+                "(warned once)",
             )
-            np.clip(tau, -lim, lim, out=tau)
-        return tau.copy()
+        return self.y[self._tau].copy()

@@ -12,11 +12,15 @@ Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, 
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 from plant.params import check_finite, check_one_of, dataclass_from_values, param
 from plant.signals import Layout, Signal
+
+from ._core import REF_MAX_VERTICES, CReference, lib
 
 __all__ = ["Reference", "REFERENCE", "KINDS", "MAX_VERTICES"]
 
@@ -27,7 +31,7 @@ REFERENCE = Layout(
     Signal("v_ref", (2,), "m/s", "reference velocity"),
     Signal("a_ref", (2,), "m/s2", "reference acceleration"),
 )
-MAX_VERTICES = 8
+MAX_VERTICES = REF_MAX_VERTICES
 
 
 @dataclass(frozen=True)
@@ -69,26 +73,25 @@ class Reference:
         return self
 
     def value(self, t) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
-        """Return ``(p, v, a)``, each a 2-tuple, at time ``t`` (s)."""
-        if self.kind == "setpoint":
-            return tuple(self.p_d), (0.0, 0.0), (0.0, 0.0)
-        if self.kind == "circle":
-            a, c = self.radius, self.rate
-            s, co = math.sin(c * t), math.cos(c * t)
-            return (
-                (self.center[0] + a * s, self.center[1] + a * co),
-                (a * c * co, -a * c * s),
-                (-a * c * c * s, -a * c * c * co),
-            )
-        n = len(self.vertices)
-        k = int(math.floor(t / self.t_delta))
-        tau = t - k * self.t_delta
-        pi_, pj = self.vertices[k % n], self.vertices[(k + 1) % n]
-        w = math.pi / self.t_delta
-        s, co = math.sin(w * tau), math.cos(w * tau)
-        d = (pj[0] - pi_[0], pj[1] - pi_[1])
-        return (
-            (pi_[0] + d[0] * 0.5 * (1 - co), pi_[1] + d[1] * 0.5 * (1 - co)),
-            (d[0] * 0.5 * w * s, d[1] * 0.5 * w * s),
-            (d[0] * 0.5 * w * w * co, d[1] * 0.5 * w * w * co),
-        )
+        """Return ``(p, v, a)``, each a 2-tuple, at time ``t`` (s): the C kernel
+        (controller/csrc/reference.c, the same in the ReferenceGenerator FMU)."""
+        out = (ctypes.c_double * 6)()
+        lib.bb_reference_value(ctypes.byref(_c_struct(self)), float(t), out)
+        return (out[0], out[1]), (out[2], out[3]), (out[4], out[5])
+
+
+@lru_cache(maxsize=256)
+def _c_struct(params: Reference) -> CReference:
+    """The validated reference as the C kernel's ``bb_reference``."""
+    params.validate()
+    flat = [x for xy in params.vertices for x in xy]
+    return CReference(
+        kind=KINDS.index(params.kind),
+        n_vertices=len(params.vertices),
+        p_d=tuple(params.p_d),
+        center=tuple(params.center),
+        radius=params.radius,
+        rate=params.rate,
+        vertices=tuple(flat),
+        t_delta=params.t_delta,
+    )

@@ -1,14 +1,13 @@
-"""The adapter of the geometric controller FMUs (GeometricController for three wheels,
-GeometricController4 for four): computed-torque / sliding-mode attitude control on SO(3) or S^2
-with the shape-space position planner, over controller.geometric.GeometricController. Each FMU
-script subclasses it with its wheel count."""
+"""The pythonfmu adapter of a controller built on the geometric controller's interface (the
+AdaptiveController): its gains, planner and model parameters, the state and reference in, the
+torques and diagnostics out. The GeometricController FMUs themselves are native
+(fmus/native/controller_fmu.c), with the same variables (fmus/native/components.py)."""
 
 from pythonfmu import Fmi2Causality
 
 from controller.geometric import AttitudeGains, PlannerParams, controller_outputs
-from controller.geometric import GeometricController as Law
 from controller.reference import REFERENCE
-from plant import BallbotParams, omni_wheel_layout
+from plant import BallbotParams
 from plant.system import CONTROLLER_STATE
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
@@ -17,14 +16,14 @@ NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 
 
 class GeometricControllerAdapter:
-    """Sampled geometric controller (thesis ch. 5): state and reference in, motor torques out.
+    """Sampled controller on the geometric controller's interface: state and reference in, motor
+    torques out; the subclass builds ``self.component`` (with ``y``, ``saturated``,
+    ``out_of_domain`` and ``update``) in its ``initialize``.
 
     A mixin before :class:`fmus._slave.Slave`: each FMU script defines its class from both (a
     Fmi2Slave subclass defined outside the script breaks pythonfmu 0.7's re-instantiation)."""
 
     author = "ballbot-fmi"
-    #: omni-wheels of the robot it controls (one torque output each), evenly spaced at alpha
-    n_wheels = 3
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -40,22 +39,9 @@ class GeometricControllerAdapter:
         )
         self._x = self.signals(CONTROLLER_STATE, IN)
         self._r = self.signals(REFERENCE, IN)
-        self._y = self.signals(controller_outputs(self.n_wheels), OUT)
+        self._y = self.signals(controller_outputs(), OUT)
         self._sat = self.boolean("saturated", OUT, "torque clipped at tau_sat this sample")
         self._dom = self.boolean("out_of_domain", OUT, "b3z <= 0 or g2 singular this sample (Lemma 1)")
-
-    def initialize(self):
-        model = self.dataclass_value(BallbotParams)
-        self.component = Law(
-            self.dataclass_value(AttitudeGains),
-            self.dataclass_value(PlannerParams),
-            model,
-            bool(self.value("use_friction")),
-            warn=self.warning,
-            wheels=omni_wheel_layout(model.alpha, self.n_wheels),
-        )
-        self._vals[self._max] = self.component.omega_s_dot_max
-        self.set_outputs(self._y, self.component.y.tolist())
 
     def step(self, current_time, step_size):
         v = self._vals  # the law checks its inputs (ValueError)

@@ -23,33 +23,9 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 from plant.params import parameters_from_values
 
 from . import _state
+from .variables import UNITS, signal_start
 
 __all__ = ["Slave", "Fmi2Status"]
-
-# SI base-unit exponents of every unit the project uses (FMI 2.0 UnitDefinitions)
-_UNITS = {
-    "1": {},
-    "kg": {"kg": 1},
-    "m": {"m": 1},
-    "s": {"s": 1},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "rad/s2": {"rad": 1, "s": -2},
-    "rad2": {"rad": 2},
-    "rad2/s2": {"rad": 2, "s": -2},
-    "rad2/s3": {"rad": 2, "s": -3},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "kg.m": {"kg": 1, "m": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-    "J": {"kg": 1, "m": 2, "s": -2},
-    "1/s": {"s": -1},
-    "1/s2": {"s": -2},
-    "1/s3": {"s": -3},
-    "W": {"kg": 1, "m": 2, "s": -3},
-}
 
 
 #: content hashes of the library sources in use in this process: {package: {file: sha256}}
@@ -345,7 +321,7 @@ class Slave(Fmi2Slave):
 
     def real(self, name, causality, unit, doc, start=0.0, variability=None):
         """Declare a Real variable; returns its value reference."""
-        if unit not in _UNITS:
+        if unit not in UNITS:
             raise ValueError(f"unit '{unit}' of '{name}' has no UnitDefinition")
         if causality == Fmi2Causality.output:
             return self._add(
@@ -397,10 +373,7 @@ class Slave(Fmi2Slave):
         the first value reference. Rotation-matrix signals start at the identity (a zero matrix is
         no attitude)."""
 
-        def start(n):
-            return 1.0 if n.startswith("R_") and n[4:-1].split(",")[0] == n[4:-1].split(",")[-1] else 0.0
-
-        return [self.real(prefix + n, causality, u, d, start(n)) for n, u, d in layout.scalars()][0]
+        return [self.real(prefix + n, causality, u, d, signal_start(n)) for n, u, d in layout.scalars()][0]
 
     def inputs(self, first_vr, layout):
         """The inputs declared by :meth:`signals` from ``first_vr``, split by the layout into named
@@ -483,7 +456,7 @@ class Slave(Fmi2Slave):
         defs = Element("UnitDefinitions")
         for u in sorted(used):
             unit = SubElement(defs, "Unit", name=u)
-            SubElement(unit, "BaseUnit", {k: str(e) for k, e in _UNITS[u].items()})
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
         root.insert(list(root).index(root.find("CoSimulation")) + 1, defs)
         vendor = Element("VendorAnnotations")
         tool = SubElement(vendor, "Tool", name="ballbot-fmi")

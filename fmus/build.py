@@ -1,9 +1,11 @@
 """Build every FMU of the project into one folder (default ``build/fmus``).
 
-The plant FMUs (BallbotPlant, Pendulum3D) are native C, built by :mod:`fmus.native.build` (FMI 2
-here, FMI 3 in ``fmi3/``); the controllers, observers and sources are pythonfmu FMUs that ship
-the library packages they import, with the compiled model library of each platform they have a
-binary for (linux64: the one ``pip install`` built; win64: cross-compiled with zig).
+The components whose law is C (the plants, the geometric controllers and observer, the perfect
+observer, the reference and disturbance sources) are native FMUs, built by
+:mod:`fmus.native.build` (FMI 2 here, FMI 3 in ``fmi3/``); those whose law is Python (the LQR,
+the Kalman filter, the EKF, the adaptive controller) are pythonfmu FMUs that ship the library
+packages they import, with the compiled model library of each platform they have a binary for
+(linux64: the one ``pip install`` built; win64: cross-compiled with zig).
 """
 
 from __future__ import annotations
@@ -23,13 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: FMU scripts (in fmus/): the library packages each ships in its resources, and whether it
 #: accepts any communication step (the LQR and the Kalman filter are designed for one period)
 FMUS = {
-    "disturbance_schedule.py": (("plant", "fmus"), True),
-    "reference_generator.py": (("plant", "controller", "fmus"), True),
-    "geometric_controller.py": (("plant", "controller", "fmus"), True),
-    "geometric_controller_4.py": (("plant", "controller", "fmus"), True),
     "adaptive_controller.py": (("plant", "controller", "fmus"), True),
-    "perfect_observer.py": (("plant", "fmus"), True),
-    "geometric_observer.py": (("plant", "controller", "observer", "fmus"), True),
     "ekf_observer.py": (("plant", "controller", "observer", "fmus"), True),
     "lqr_controller.py": (("plant", "controller", "observer", "fmus"), False),
     "kalman_observer.py": (("plant", "controller", "observer", "fmus"), False),
@@ -179,7 +175,7 @@ def _stage(package, tmp, windows_lib=None):
         return staged
     staged.mkdir(parents=True)
     names = (
-        ("__init__.py", "_slave.py", "_state.py", "_geometric_controller.py")
+        ("__init__.py", "_slave.py", "_state.py", "_geometric_controller.py", "variables.py")
         if package == "fmus"
         else [p.name for p in (ROOT / package).glob("*.py")]
     )

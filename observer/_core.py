@@ -8,9 +8,22 @@ from ctypes import c_double, c_int, c_int32, c_long, c_void_p
 
 from plant._core import lib
 
-__all__ = ["lib", "CObserverParams", "CEkfParams", "OBS_DIAG", "EKF_NO_ACC", "EKF_NO_MAG", "EKF_NOT_PD"]
+__all__ = [
+    "lib",
+    "CObserverParams",
+    "OBS_STARTED",
+    "OBS_CORRECTING",
+    "OBS_FALLBACK",
+    "CEkfParams",
+    "OBS_DIAG",
+    "EKF_NO_ACC",
+    "EKF_NO_MAG",
+    "EKF_NOT_PD",
+]
 
 OBS_DIAG = 11
+#: the geometric observer's flags (``BB_OBS_*`` of geometric_observer.h)
+OBS_STARTED, OBS_CORRECTING, OBS_FALLBACK = 0, 1, 2
 #: the EKF's status bits (``ekf.h``)
 EKF_NO_ACC, EKF_NO_MAG, EKF_NOT_PD = 32, 64, 128
 
@@ -28,6 +41,10 @@ class CObserverParams(ctypes.Structure):
         ("L4", c_double * 3),
         ("C", c_double * 9),
         ("C_inv", c_double * 9),
+        ("M0", c_double * 9),
+        ("h_int", c_double),
+        ("init_from_measurement", c_int32),
+        ("max_substeps", c_int32),
     ]
 
 
@@ -53,6 +70,9 @@ P = c_void_p
 lib.bb_triad.restype, lib.bb_triad.argtypes = c_int, [P, P, P]
 lib.bb_measured_attitude.restype, lib.bb_measured_attitude.argtypes = c_int, [P, P, P, P]
 lib.bb_observer_correct.restype, lib.bb_observer_correct.argtypes = None, [P, P, P, P, P, c_double, P]
+lib.bb_observer_setup.restype, lib.bb_observer_setup.argtypes = c_int, [P, P, P, P]
+lib.bb_observer_update.restype = c_int
+lib.bb_observer_update.argtypes = [P, P, P, P, P, P, P, P, P, P, P, c_double, P]
 lib.bb_ekf_predict.restype = c_int
 lib.bb_ekf_predict.argtypes = [P, P, P, P, P, P, c_double, c_double, c_long]
 lib.bb_ekf_correct.restype = c_int

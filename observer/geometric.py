@@ -47,8 +47,8 @@ from plant.so3 import rot_from_theta
 from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
 from plant.warn import WarnsOnce
 
-from ._core import CObserverParams, lib
-from .attitude import calibration_triad, measured_attitude
+from ._core import OBS_FALLBACK, CObserverParams, lib
+from .attitude import calibration_triad
 from .prediction import check_prediction, prediction_model, state_signals
 
 __all__ = ["ObserverGains", "GeometricObserver", "OBSERVER_DIAGNOSTICS", "KINDS", "FORMS"]
@@ -121,9 +121,7 @@ class GeometricObserver(WarnsOnce):
         self.model = prediction_model(model, use_friction, fixed_ball=gains.kind == "so3")
         self.h_int = float(h_int)
         self.init_warnings(warn, "ballbot.observer")
-        self.C = self.model.encoder_map  # errata to (6-9)
-        self.C_inv = np.linalg.inv(self.C)
-        self.M0 = calibration_triad(gains.acc_cal, gains.mag_cal)
+        calibration_triad(gains.acc_cal, gains.mag_cal)  # names the calibration parameters
         g = self.gains
         self._c = CObserverParams(
             kind=KINDS.index(g.kind),
@@ -133,20 +131,31 @@ class GeometricObserver(WarnsOnce):
             L2=tuple(g.L2),
             L3=tuple(g.L3),
             L4=tuple(g.L4),
-            C=tuple(self.C.ravel()),
-            C_inv=tuple(self.C_inv.ravel()),
+            h_int=self.h_int,
+            init_from_measurement=int(g.init_from_measurement),
+            max_substeps=MAX_SUBSTEPS,
         )
+        if not lib.bb_observer_setup(
+            self.model.ref, as_c(g.acc_cal).ctypes, as_c(g.mag_cal).ctypes, ctypes.byref(self._c)
+        ):
+            raise ValueError("the observer model's encoder map C = (r_s/r_w) W^T is singular")
+        #: the encoder map C = (r_s/r_w) W^T (errata to (6-9)), its inverse, the calibration triad M(0)
+        self.C, self.C_inv, self.M0 = (np.array(getattr(self._c, n)).reshape(3, 3) for n in ("C", "C_inv", "M0"))
         self.reset()
 
     def reset(self) -> None:
         """Back to the initial estimate (R_hat from ``theta_hat0``, zero rates and angles)."""
         self.x = STATE.pack(R_s=np.eye(3), R_b=rot_from_theta(np.asarray(self.gains.theta_hat0, float)))
         self.R_y = np.eye(3)
-        self.started = False
-        self.started_correcting = False
-        self.fallback = False
+        #: started (a first sample was taken), correcting, attitude fallback this sample (BB_OBS_*)
+        self.flags = np.zeros(3, dtype=np.int32)
         self.warned = set()
         self.diag = np.zeros(OBSERVER_DIAGNOSTICS.size)
+
+    @property
+    def fallback(self) -> bool:
+        """True when this sample's accelerometer and magnetometer gave no attitude."""
+        return bool(self.flags[OBS_FALLBACK])
 
     @property
     def R_hat(self) -> np.ndarray:
@@ -159,39 +168,28 @@ class GeometricObserver(WarnsOnce):
 
     def update(self, gyro, acc, mag, enc, tau=(0.0, 0.0, 0.0), tau_dist=(0.0, 0.0, 0.0), h=1e-3) -> None:
         """One sample: predict over the last period with the held ``tau`` (N m, per wheel) and
-        ``tau_dist`` (N m, inertial), then correct with the readings (standard sensor signals)."""
-        tau = np.asarray(tau, dtype=float)
-        tau_dist = np.asarray(tau_dist, dtype=float)
-        if self.started:  # prediction
-            status = self.model.advance(self.x, tau, tau_dist, h, self.h_int, MAX_SUBSTEPS)
-            check_prediction(status, tau.tolist(), tau_dist.tolist(), self.h_int, h)
-        self.started = True
-        R_y, ok = measured_attitude(self.M0, np.asarray(acc, float), np.asarray(mag, float))
-        first = not self.started_correcting
-        self.started_correcting = True
-        self.fallback = not ok
-        if ok:
-            self.R_y = R_y
-            if first and self.gains.init_from_measurement:
-                STATE.pack(self.x, R_b=R_y, omega_b=R_y @ np.asarray(gyro, float))
-                if self.gains.kind == "ballbot":
-                    STATE.pack(self.x, phi=enc)
-        else:
+        ``tau_dist`` (N m, inertial), then correct with the readings (standard sensor signals);
+        the C kernel's ``bb_observer_update`` (observer/csrc), as in the GeometricObserver FMU."""
+        tau, tau_dist = as_c(tau), as_c(tau_dist)
+        status = lib.bb_observer_update(
+            self.model.ref,
+            ctypes.byref(self._c),
+            self.x.ctypes,
+            self.R_y.ctypes,
+            self.flags.ctypes,
+            as_c(gyro).ctypes,
+            as_c(acc).ctypes,
+            as_c(mag).ctypes,
+            as_c(enc).ctypes,
+            tau.ctypes,
+            tau_dist.ctypes,
+            float(h),
+            self.diag.ctypes,
+        )
+        check_prediction(status, tau.tolist(), tau_dist.tolist(), self.h_int, h)
+        if self.fallback:
             self.warn_once(
                 "fallback",
                 "accelerometer and magnetometer readings are zero or parallel: keeping the last "
                 "good attitude (flag attitude_fallback)",
             )
-        self._correct(np.asarray(gyro, float), np.asarray(enc, float), h)
-
-    def _correct(self, gyro, enc, h):
-        """The correction over one period (observer/csrc, docstring of this module)."""
-        lib.bb_observer_correct(
-            ctypes.byref(self._c),
-            self.x.ctypes,
-            self.R_y.ctypes,
-            as_c(gyro).ctypes,
-            as_c(enc).ctypes,
-            float(h),
-            self.diag.ctypes,
-        )

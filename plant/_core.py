@@ -23,6 +23,7 @@ __all__ = [
     "CModel",
     "CSensors",
     "CRng",
+    "CDisturbance",
     "MAX_WHEELS",
     "state_layout",
     "ST_TAU_NONFINITE",
@@ -97,6 +98,20 @@ class CRng(ctypes.Structure):
     _fields_ = [("s", c_uint64 * 4)]
 
 
+class CDisturbance(ctypes.Structure):
+    """``bb_disturbance`` of ``disturbance.h``."""
+
+    _fields_ = [
+        ("shape", c_int32),
+        ("pad", c_int32),
+        ("start", c_double),
+        ("duration", c_double),
+        ("amplitude", _D3),
+        ("period", c_double),
+        ("seed", c_uint64),
+    ]
+
+
 def library_path() -> Path:
     """Path of the compiled model library of this platform."""
     name = {"win32": "ballbot.dll", "darwin": "libballbot.dylib"}.get(sys.platform, "libballbot.so")
@@ -147,6 +162,7 @@ def _load():
         "bb_sensors_init": (None, [P, c_int, P, P, c_double, P]),
         "bb_sensor_readings": (None, [P, c_int, P, P, P, P, P, P, P, P]),
         "bb_fill_outputs": (None, [P, P, P, P, P]),
+        "bb_disturbance_value": (None, [P, c_double, P]),
     }
     for name, (res, args) in sigs.items():
         f = getattr(lib, name)

@@ -3,10 +3,11 @@ random torque, the unmodelled process noise a Kalman filter's consistency is tes
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
+from functools import lru_cache
 
-import numpy as np
-
+from ._core import CDisturbance, lib
 from .params import ZERO3, check_finite, check_length, check_one_of, check_positive, param
 
 __all__ = ["DisturbanceSchedule", "SHAPES"]
@@ -25,7 +26,9 @@ class DisturbanceSchedule:
 
     For ``noise``, A is the standard deviation per axis and each draw is held for the period T:
     white per period, reproducible from ``seed`` and k alone (so the same at any step size that
-    divides T, and after an FMU state restore).
+    divides T, and after an FMU state restore): the model core's xoshiro256** generator seeded
+    by splitmix64 of the pair, normals by Box-Muller. The schedule is C (plant/csrc/disturbance.c),
+    the same in the DisturbanceSchedule FMU.
     """
 
     shape: str = param("none", "-", "none, step, pulse or noise")
@@ -56,15 +59,20 @@ class DisturbanceSchedule:
         pulse of duration 0.2 s on a 1 ms grid lasts exactly 200 samples despite rounding (and a
         noise draw changes exactly at the multiples of ``period``).
         """
-        eps = 1e-9 * max(1.0, abs(t))
-        started = t >= self.start - eps
-        if self.shape == "noise":
-            if not started:
-                return ZERO3
-            k = int(np.floor((t - self.start + eps) / self.period))
-            z = np.random.default_rng([int(self.seed), k]).standard_normal(3)
-            return tuple((np.asarray(self.amplitude, float) * z).tolist())
-        on = (self.shape == "step" and started) or (
-            self.shape == "pulse" and started and t < self.start + self.duration - eps
-        )
-        return tuple(self.amplitude) if on else ZERO3
+        out = (ctypes.c_double * 3)()
+        lib.bb_disturbance_value(ctypes.byref(_c_struct(self)), float(t), out)
+        return tuple(out)
+
+
+@lru_cache(maxsize=256)
+def _c_struct(params: DisturbanceSchedule) -> CDisturbance:
+    """The validated schedule as the C kernel's ``bb_disturbance``."""
+    params.validate()
+    return CDisturbance(
+        shape=SHAPES.index(params.shape),
+        start=params.start,
+        duration=params.duration,
+        amplitude=tuple(params.amplitude),
+        period=params.period,
+        seed=int(params.seed),
+    )

@@ -16,7 +16,7 @@ PARAMETERS = {
     "BallbotPlant": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
     "Pendulum3D": {**NOISY, "theta0[1]": 1.0},
     "BallbotPlant4": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
-    "DisturbanceSchedule": {"shape": "pulse", "start": 0.003, "duration": 0.004, "amplitude[1]": 1.0},
+    "DisturbanceSchedule": {"shape": "noise", "start": 0.003, "amplitude[1]": 1.0, "amplitude[2]": 0.5, "seed": 5},
     "ReferenceGenerator": {"kind": "circle"},
     "GeometricController": {"position_control": True, "C_i": 1.0},
     "GeometricController4": {"position_control": True, "C_i": 1.0},

@@ -23,7 +23,7 @@ def controller(fmu_dir):
     made = []
 
     def make(name="ctrl"):
-        f = FmuInstance(fmu_dir / "GeometricController.fmu", name)
+        f = FmuInstance(fmu_dir / "AdaptiveController.fmu", name)
         made.append(f)
         return f
 
@@ -87,7 +87,7 @@ def test_a_parameter_error_at_initialisation_and_the_calls_after_it(controller):
 
 
 def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
-    path = fmu_dir / "GeometricController.fmu"
+    path = fmu_dir / "AdaptiveController.fmu"
     md = read_model_description(str(path))
     d = extract(str(path), unzipdir=str(tmp_path / "ok"))
     f = FmuInstance(path, "probe")  # for its logger callbacks
@@ -106,7 +106,7 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
         bare.instantiate(callbacks=f._callbacks)
     assert "resources are missing" in f.log[-1][1]
     d3 = extract(str(path), unzipdir=str(tmp_path / "noslave"))
-    (Path(d3) / "resources" / "geometric_controller.py").unlink()  # pythonfmu would segfault here
+    (Path(d3) / "resources" / "adaptive_controller.py").unlink()  # pythonfmu would segfault here
     slave = FMU2Slave(
         guid=md.guid, unzipDirectory=d3, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-slave"
     )
@@ -168,7 +168,7 @@ def test_state_bytes_cannot_run_code_and_foreign_bytes_are_errors(controller, tm
 def test_another_fmus_state_is_refused(fmu_dir, controller):
     f = controller()
     f.initialize()
-    other = FmuInstance(fmu_dir / "PerfectObserver.fmu", "obs")
+    other = FmuInstance(fmu_dir / "EkfObserver.fmu", "obs")
     other.initialize()
     blob = bytes(other.slave.serializeFMUstate(other.slave.getFMUstate()))
     expect_error(f, f.slave.deSerializeFMUstate, blob, says="belongs to another FMU")
@@ -179,7 +179,7 @@ def test_a_state_of_another_fmu_cannot_be_restored_or_freed_through_this_one(fmu
     """Every FMU carries its own copy of the guard, which owns the states it made."""
     f = controller()
     f.initialize()
-    other = FmuInstance(fmu_dir / "PerfectObserver.fmu", "obs")
+    other = FmuInstance(fmu_dir / "EkfObserver.fmu", "obs")
     other.initialize()
     theirs = other.slave.getFMUstate()
     expect_error(f, f.slave.setFMUstate, theirs, says="not made by this FMU")
@@ -227,9 +227,9 @@ def test_a_state_taken_after_an_error_restores_into_error_mode(controller):
 
 
 def test_a_non_finite_output_is_an_error_of_the_step_that_made_it(fmu_dir):
-    """The observer's Lyapunov value overflows for a gyro reading of 1e300 rad/s, which is finite
+    """The EKF's NIS overflows for a gyro reading of 1e300 rad/s, which is finite
     on input: the step that computes it is refused, not the next one."""
-    f = FmuInstance(fmu_dir / "GeometricObserver.fmu", "obs")
+    f = FmuInstance(fmu_dir / "EkfObserver.fmu", "obs")
     f.initialize()
     f.slave.setReal([f.vr("gyro[1]")], [1e300])
     expect_error(f, f.slave.doStep, 0.0, 1e-3, says="after the step: an input or parameter is beyond")
@@ -256,8 +256,8 @@ def test_design_parameters_whose_squares_overflow_are_named(fmu_dir, fmu, parame
 def test_a_truncated_variable_table_is_refused_at_instantiation(fmu_dir, tmp_path):
     import zipfile
 
-    bad = tmp_path / "GeometricController.fmu"
-    with zipfile.ZipFile(fmu_dir / "GeometricController.fmu") as src, zipfile.ZipFile(bad, "w") as dst:
+    bad = tmp_path / "AdaptiveController.fmu"
+    with zipfile.ZipFile(fmu_dir / "AdaptiveController.fmu") as src, zipfile.ZipFile(bad, "w") as dst:
         for item in src.infolist():
             data = src.read(item.filename)
             dst.writestr(item, data[: len(data) // 2] if item.filename.endswith("fmi_variables.txt") else data)

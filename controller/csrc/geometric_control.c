@@ -24,6 +24,14 @@ void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9
     }
 }
 
+void bb_geometric_prepare(const bb_model *m, double max_tilt, bb_geometric_params *g)
+{
+    double b3[3] = {sin(max_tilt), 0.0, cos(max_tilt)}, f[3], nh = norm(g->heading);
+    bb_static_acceleration(m, b3, f);
+    g->omega_s_dot_max = norm(f);                                                /* (5-76) */
+    for (int i = 0; i < 3; i++) g->heading[i] /= nh;
+}
+
 double bb_sgn(double s) { return s > 0.0 ? 1.0 : (s < 0.0 ? -1.0 : 0.0); }    /* standard sgn (errata to 5-41) */
 
 double bb_sat(double s, double delta)
@@ -159,4 +167,33 @@ int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const d
     for (int i = 0; i < BB_GC_OUT(n); i++)
         if (!isfinite(y[i])) return 0;
     return 1;
+}
+
+int bb_geometric_sample(const bb_model *m, const bb_geometric_params *g, double tau_sat,
+                        const double in[BB_GC_IN], double integral[2], double *y)
+{
+    int n = m->n_wheels, flags = 0;
+    for (int i = 0; i < BB_GC_IN; i++)
+        if (!isfinite(in[i])) return BB_GC_INPUT_NONFINITE;
+    int r = bb_geometric_update(m, g, in, integral, y);
+    if (r < 0) {                  /* e.g. the zeros a host feeds before its first exchange */
+        for (int i = 0; i < BB_GC_OUT(n); i++) y[i] = 0.0;
+        y[n + 2] = 1.0;           /* b_d = e3 */
+        return BB_GC_NOT_ROTATION | BB_GC_OUT_OF_DOMAIN;
+    }
+    double b3z = in[8];
+    if (r == 0 && b3z > 0.0) return BB_GC_OVERFLOW;
+    if (!(b3z > 0.0)) flags |= BB_GC_OUT_OF_DOMAIN;
+    if (r == 0) {                 /* outside the domain: g2 singular */
+        for (int i = 0; i < BB_GC_OUT(n); i++)
+            if (!isfinite(y[i])) y[i] = 0.0;
+        flags |= BB_GC_ZEROED | BB_GC_OUT_OF_DOMAIN;
+    }
+    double peak = 0.0;
+    for (int j = 0; j < n; j++) peak = fmax(peak, fabs(y[j]));
+    if (peak > tau_sat) {
+        for (int j = 0; j < n; j++) y[j] = fmin(fmax(y[j], -tau_sat), tau_sat);
+        flags |= BB_GC_SATURATED;
+    }
+    return flags;
 }

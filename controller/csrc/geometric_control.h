@@ -26,6 +26,9 @@ typedef struct {
 /* outputs for n wheels: tau (n), b_d (3), e_att (3), e_omega (3), S (3), V1, V2, omega_s_dot_d (2) */
 #define BB_GC_OUT(n) (16 + (n))
 
+/* complete g for model m: heading normalised to unit length, omega_s_dot_max = |f(b3_max)| of
+ * (5-76) with b3_max = [sin max_tilt, 0, cos max_tilt] */
+BB_API void bb_geometric_prepare(const bb_model *m, double max_tilt, bb_geometric_params *g);
 BB_API double bb_sgn(double s);                 /* standard sign: +1 for s > 0, 0 at 0 */
 BB_API double bb_sat(double s, double delta);   /* s / delta inside |s| <= delta, sgn(s) outside */
 BB_API void bb_attitude_from_axis(const double b3d[3], const double b1d[3], double Rd[9]);
@@ -39,5 +42,21 @@ BB_API void bb_plan(const bb_model *m, const bb_geometric_params *g, const doubl
  * -1 (nothing computed) if R_b is not a rotation (R^T R = I to 1e-6, det > 0) */
 BB_API int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],
                                double integral[2], double *y);
+
+/* what bb_geometric_sample found (bits) */
+enum {
+    BB_GC_INPUT_NONFINITE = 1,    /* an input is not finite: nothing computed (an error) */
+    BB_GC_NOT_ROTATION = 2,       /* R_b is not a rotation: torque 0, b_d = e3 */
+    BB_GC_OVERFLOW = 4,           /* non-finite result inside Lemma 1's domain from finite inputs (an error) */
+    BB_GC_OUT_OF_DOMAIN = 8,      /* b3z <= 0, g2 singular, or R_b not a rotation */
+    BB_GC_ZEROED = 16,            /* outside the domain: the non-finite outputs set to 0 */
+    BB_GC_SATURATED = 32          /* torque clipped at tau_sat */
+};
+/* one sample of the controller as a component: bb_geometric_update, then what the law does at the
+ * edges of its domain (Lemma 1): an R_b that is no rotation gives no torque; outside b3z > 0 a
+ * non-finite result (g2 singular) becomes 0; a torque beyond tau_sat is clipped. Returns the bits
+ * above (0: a regular sample) */
+BB_API int bb_geometric_sample(const bb_model *m, const bb_geometric_params *g, double tau_sat,
+                               const double in[BB_GC_IN], double integral[2], double *y);
 
 #endif

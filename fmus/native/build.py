@@ -1,7 +1,7 @@
 """Build the native (Python-free) plant FMUs from one C source: FMI 2.0 and FMI 3.0.
 
-One declaration of the variables (:func:`variables`, from the library's parameter dataclasses
-and signal tables, which carry units and descriptions) gives ``config.h`` (value references,
+One declaration of the variables (:mod:`fmus.native.components`, from the library's parameter
+dataclasses and signal tables, which carry units and descriptions) gives ``config.h`` (value references,
 storage offsets, start values), both model descriptions and ``documentation/index.html``. The
 C sources are the model core (``plant/csrc``), the FMI layer (``fmu.c``), the model part
 (``plant_fmu.c``) and one file per FMI version (``fmi2.c``, ``fmi3.c``).
@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import html
-import math
 import re
 import shutil
 import subprocess
@@ -25,12 +24,25 @@ import tempfile
 import uuid
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
-from plant import PARAMETER_SETS, BallbotParams, InitialState, SensorParams
-from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS, plant_inputs, plant_outputs
+from plant import PARAMETER_SETS, BallbotParams
+from plant.system import MAX_SUBSTEPS, plant_outputs
+
+from ..variables import UNITS
+from .components import BOUNDS, MODELS
+
+__all__ = [
+    "MODELS",
+    "build_native",
+    "build_native_fmu",
+    "CFLAGS",
+    "CORE_CFLAGS",
+    "PLATFORMS",
+    "fmi_headers",
+    "compiler",
+]
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
@@ -38,10 +50,9 @@ CORE = ROOT / "plant" / "csrc"
 #: the C flags of the model core (setup.py reads the same file), plus hidden core symbols in an FMU
 CORE_CFLAGS = (CORE / "cflags.txt").read_text().split()
 CFLAGS = CORE_CFLAGS + ["-DBB_API="]
-SOURCES = {
-    "core": [CORE / "ballbot.h", CORE / "ballbot_model.c", CORE / "ballbot_sensors.c"],
-    "layer": [HERE / "fmu.h", HERE / "fmu.c", HERE / "plant_fmu.c"],
-}
+#: the model core and the FMI layer, in every native FMU
+CORE_SOURCES = sorted(CORE.glob("*.[ch]"))
+LAYER_SOURCES = [HERE / "fmu.h", HERE / "fmu.c", HERE / "ballbot_params.h"]
 #: binaries folder -> zig target (None: the host compiler), per FMI version
 PLATFORMS = {
     2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},
@@ -53,197 +64,6 @@ PLATFORMS = {
     },
 }
 EXT = {"linux": ".so", "windows": ".dll", "darwin": ".dylib"}
-PI_2 = math.pi / 2
-
-#: physical bounds written as min/max (the C core enforces the strict ones: > 0)
-BOUNDS = {
-    **{
-        n: (0.0, None)
-        for n in (
-            "m_s",
-            "m_b",
-            "j_s",
-            "j_b",
-            "l",
-            "r_s",
-            "r_w",
-            "g",
-            "D_c1",
-            "D_v1",
-            "D_c2",
-            "D_v2",
-            "coulomb_width",
-            "tau_max",
-            "ripple_amplitude",
-            "ripple_switches",
-            "gyro_noise",
-            "acc_noise",
-            "mag_noise",
-            "enc_noise",
-            "enc_quantum",
-            "h_int",
-            "seed",
-        )
-    },
-    "alpha": (0.0, PI_2),
-}
-#: the library's parameter classes whose fields are the FMUs' parameters (checked at scenario load)
-PARAMETER_CLASSES = (BallbotParams, SensorParams, InitialState)
-#: names the model part (plant_fmu.c) looks up; absent ones get offset -1
-KNOWN = (
-    "fmu_error",
-    *(f.name for cls in PARAMETER_CLASSES for f in dataclasses.fields(cls)),
-    "h_int",
-    "wheel_layout",
-    "r_hat",
-    "u_hat",
-    "tau",
-    "tau_dist",
-    "fallen",
-)
-
-
-@dataclass
-class Var:
-    """One scalar variable (FMI 2 granularity); FMI 3 groups ``name[i]`` / ``name[i,j]`` into arrays."""
-
-    name: str
-    type: str  # Real, Integer, Boolean, String
-    causality: str  # parameter, input, output, local
-    unit: str | None
-    description: str
-    start: object = None
-    offset: int = 0
-
-    @property
-    def base(self):
-        return self.name.split("[")[0]
-
-    @property
-    def index(self):
-        m = re.search(r"\[([\d,]+)\]$", self.name)
-        return tuple(int(i) for i in m.group(1).split(",")) if m else ()
-
-
-@dataclass
-class Model:
-    """What differs between the two plant FMUs."""
-
-    name: str
-    description: str
-    fixed_ball: bool
-    variables: list
-    n_wheels: int = 3
-
-
-def _dataclass_vars(instance, exclude=()):
-    out = []
-    for f in dataclasses.fields(instance):
-        if f.name in exclude:
-            continue
-        v, unit, doc = getattr(instance, f.name), f.metadata["unit"], f.metadata["doc"]
-        if isinstance(v, tuple):
-            out += [
-                Var(f"{f.name}[{i + 1}]", "Real", "parameter", unit, f"{doc} ({i + 1})", float(x))
-                for i, x in enumerate(v)
-            ]
-        elif isinstance(v, int) and not isinstance(v, bool):
-            out.append(Var(f.name, "Integer", "parameter", None, doc, v))
-        else:
-            out.append(Var(f.name, "Real", "parameter", unit, doc, float(v)))
-    return out
-
-
-def variables(pendulum, n_wheels=3):
-    """The variables of BallbotPlant (``pendulum`` False; ``n_wheels`` omni-wheels) or Pendulum3D,
-    in value-reference order: the same names, units, causality and order as the earlier pythonfmu
-    FMUs."""
-    out = [
-        Var(
-            "fmu_error",
-            "Boolean",
-            "local",
-            None,
-            "true once the FMU has reported an error (the reason is in its log)",
-            False,
-        )
-    ]
-    out += _dataclass_vars(
-        BallbotParams(), ("tau_max", "ripple_amplitude", "ripple_switches", "alpha") if pendulum else ()
-    )
-    out += _dataclass_vars(SensorParams().for_wheels(n_wheels))
-    out += _dataclass_vars(InitialState(), ("omega_s0", "p0") if pendulum else ())
-    out.append(Var("h_int", "Real", "parameter", "s", "maximum internal integration step (RKMK4)", DEFAULT_H_INT))
-    if not pendulum:
-        from plant import omni_wheel_layout
-
-        out.append(
-            Var(
-                "wheel_layout",
-                "String",
-                "parameter",
-                None,
-                f"omni{n_wheels}: {n_wheels} omni-wheels evenly spaced at alpha; custom: the vectors r_hat, u_hat",
-                f"omni{n_wheels}",
-            )
-        )
-        for name, vectors, doc in zip(
-            ("r_hat", "u_hat"),
-            omni_wheel_layout(BallbotParams().alpha, n_wheels),
-            ("ball centre to contact point", "force direction on the ball"),
-            strict=False,
-        ):
-            out += [
-                Var(
-                    f"{name}[{j + 1},{i + 1}]",
-                    "Real",
-                    "parameter",
-                    "1",
-                    f"custom layout: wheel {j + 1} unit vector, {doc} (body frame), component {i + 1}",
-                    float(vectors[j][i]),
-                )
-                for j in range(n_wheels)
-                for i in range(3)
-            ]
-    inputs, outputs = plant_inputs(n_wheels).scalars(), plant_outputs(n_wheels).scalars()
-    out += [Var(n, "Real", "input", u, d, 0.0) for n, u, d in inputs if not pendulum or n.startswith("tau_dist")]
-    keep = ("R_b", "omega_b", "b3", "gyro", "acc", "mag", "energy")
-    out += [Var(n, "Real", "output", u, d, 0.0) for n, u, d in outputs if not pendulum or n.split("[")[0] in keep]
-    if not pendulum:
-        out.append(Var("fallen", "Boolean", "output", None, "body below horizontal (b3z < 0)", False))
-    n_str = 0
-    offset = 0
-    for v in out:
-        if v.type == "String":
-            v.offset, n_str = n_str, n_str + 1
-        else:
-            v.offset, offset = offset, offset + 1
-    return out
-
-
-MODELS = {
-    "BallbotPlant": Model(
-        "BallbotPlant",
-        "Coordinate-free 3D ballbot plant (thesis ch. 4) with gyroscope, "
-        "accelerometer, magnetometer and encoders (sec. 6-1); native C, no Python",
-        False,
-        variables(False),
-    ),
-    "BallbotPlant4": Model(
-        "BallbotPlant4",
-        "The ballbot plant of BallbotPlant on four omni-wheels (90 degrees apart at alpha): tau and enc "
-        "have four entries; native C, no Python",
-        False,
-        variables(False, 4),
-        4,
-    ),
-    "Pendulum3D": Model(
-        "Pendulum3D",
-        "3D pendulum (thesis 6-31/6-32): the ballbot body about a fixed pivot, with its sensors; native C, no Python",
-        True,
-        variables(True),
-    ),
-}
 
 
 def fmi3_groups(vs):
@@ -270,6 +90,7 @@ def _c_causality(c):
         "output": "C_OUTPUT",
         "local": "C_LOCAL",
         "independent": "C_INDEPENDENT",
+        "calculatedParameter": "C_CALCULATED",
     }[c]
 
 
@@ -277,32 +98,31 @@ def _c_type(t):
     return {"Real": "T_REAL", "Integer": "T_INT", "Boolean": "T_BOOL", "String": "T_STRING"}[t]
 
 
+def _c_name(base):
+    """The C identifier of a variable's base name (``true.R_b`` -> ``true_R_b``)."""
+    return re.sub(r"\W", "_", base)
+
+
 def config_h(model, tokens):
+    """config.h of ``model``: its macros, the storage offset ``V_<name>`` of every variable (-1 for
+    an optional name it does not declare), start values and the FMI 2 and FMI 3 variable tables."""
     vs = model.variables
     first = {}
     for v in vs:
-        first.setdefault(v.base, v.offset)
+        first.setdefault(_c_name(v.base), v.offset)
     numeric = [v for v in vs if v.type != "String"]
     strings = [v for v in vs if v.type == "String"]
-    outputs = [v for v in vs if v.causality == "output" and v.type == "Real"]
-    layout = plant_outputs(model.n_wheels)
-    y_index = {n: layout.index(n) for n, _, _ in layout.scalars()}
-    assert [v.offset for v in outputs] == list(range(outputs[0].offset, outputs[0].offset + len(outputs)))
     lines = [
         f"/* {model.name}: variables of the native FMU, written by fmus/native/build.py from the Python",
-        " * library's tables (plant/params.py, plant/system.py). Do not edit. */",
+        " * library's tables (fmus/native/components.py). Do not edit. */",
         "#ifndef BALLBOT_CONFIG_H",
         "#define BALLBOT_CONFIG_H",
         "",
         f'#define MODEL_IDENTIFIER "{model.name}"',
-        f"#define FIXED_BALL {int(model.fixed_ball)}",
-        f"#define N_WHEELS {model.n_wheels}",
-        f'#define OMNI_LAYOUT "omni{model.n_wheels}"',
-        f"#define MAX_SUBSTEPS {MAX_SUBSTEPS}L",
+        f'#define MODEL_HEADER "{model.part}.h"',
+        *(f"#define {k} {v}" for k, v in model.defines.items()),
         f"#define N_STORE {len(numeric)}",
         f"#define N_STRINGS {len(strings)}",
-        f"#define N_REAL_OUTPUTS {len(outputs)}",
-        f"#define V_OUTPUTS {outputs[0].offset}",
         "#if defined(FMI_VERSION) && FMI_VERSION == 3",
         f'#define INSTANTIATION_TOKEN "{tokens[3]}"',
         "#else",
@@ -311,23 +131,20 @@ def config_h(model, tokens):
         "",
         "/* storage offset of each variable (first element of a vector; -1: not in this model) */",
     ]
-    lines += [f"#define V_{n} {first.get(n, -1)}" for n in KNOWN]
-    lines += [
-        "",
-        "#ifdef CONFIG_MODEL_DATA  /* only the model part (plant_fmu.c) needs these */",
-        "static const double START_VALUES[N_STORE] = {",
-    ]
+    lines += [f"#define V_{n} {o}" for n, o in first.items()]
+    lines += [f"#define V_{n} -1" for n in model.optional if n not in first]
+    lines += ["", "#ifdef CONFIG_START_VALUES  /* only the layer (fmu.c) needs these */"]
+    lines += ["static const double START_VALUES[N_STORE] = {"]
     lines += [f"    {float(v.start)!r},  /* {v.name} */" for v in numeric]
     lines += ["};"]
     if strings:
         lines += [
             "static const char *const START_STRINGS[N_STRINGS] = {" + ", ".join(f'"{v.start}"' for v in strings) + "};"
         ]
+    lines += ["#endif", ""]
+    if model.part == "plant_fmu":
+        lines += _plant_output_map(model)
     lines += [
-        "/* index of each real output in the core's output vector (bb_fill_outputs) */",
-        "static const int OUTPUT_Y[N_REAL_OUTPUTS] = {" + ", ".join(str(y_index[v.name]) for v in outputs) + "};",
-        "#endif",
-        "",
         "/* FMI 2: one variable per scalar, value reference = position */",
         "#define FMI2_VARIABLES { \\",
     ]
@@ -350,25 +167,36 @@ def config_h(model, tokens):
     return "\n".join(lines)
 
 
+def _plant_output_map(model):
+    """The plant part's map from its Real outputs to the core's output vector (bb_fill_outputs)."""
+    outputs = [v for v in model.variables if v.causality == "output" and v.type == "Real"]
+    layout = plant_outputs(model.defines["N_WHEELS"])
+    y_index = {n: layout.index(n) for n, _, _ in layout.scalars()}
+    assert [v.offset for v in outputs] == list(range(outputs[0].offset, outputs[0].offset + len(outputs)))
+    return [
+        f"#define N_REAL_OUTPUTS {len(outputs)}",
+        f"#define V_OUTPUTS {outputs[0].offset}",
+        "#ifdef CONFIG_MODEL_DATA  /* only the model part (plant_fmu.c) needs these */",
+        "/* index of each real output in the core's output vector (bb_fill_outputs) */",
+        "static const int OUTPUT_Y[N_REAL_OUTPUTS] = {" + ", ".join(str(y_index[v.name]) for v in outputs) + "};",
+        "#endif",
+        "",
+    ]
+
+
 # --- model descriptions ------------------------------------------------------------------------
-def _units():
-    from fmus._slave import _UNITS
-
-    return _UNITS
-
-
 def _unit_definitions(root, used):
     defs = SubElement(root, "UnitDefinitions")
     for u in sorted(used):
         unit = SubElement(defs, "Unit", name=u)
-        SubElement(unit, "BaseUnit", {k: str(e) for k, e in _units()[u].items()})
+        SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[u].items()})
 
 
-def _log_categories(root):
+def _log_categories(root, model):
     cats = SubElement(root, "LogCategories")
     for name, doc in (
         ("logEvents", "informational messages (with debug logging on)"),
-        ("logStatusWarning", "warnings (torque saturation, body below horizontal)"),
+        ("logStatusWarning", f"warnings ({model.warnings or 'none expected'})"),
         ("logStatusError", "errors: the call or variable at fault and why"),
     ):
         SubElement(cats, "Category", name=name, description=doc)
@@ -382,13 +210,15 @@ def _bounds(v):
     if hi is not None:
         out["max"] = repr(hi)
     if v.base == "seed":
-        out["max"] = "2147483647"
+        out.update(min="0", max="2147483647")
     return out
 
 
-def _class_names():
-    """The ballbot-fmi vendor annotation's parameter classes (read by scenarios/fmu.py)."""
-    return " ".join(f"{c.__module__}:{c.__qualname__}" for c in PARAMETER_CLASSES)
+def _vendor(parent, model):
+    """The ballbot-fmi vendor annotation: output timing and the parameter classes (read by
+    scenarios/fmu.py)."""
+    classes = " ".join(f"{c.__module__}:{c.__qualname__}" for c in model.classes)
+    SubElement(parent, "Component", outputs=model.timing, parameters=classes)
 
 
 def _fmt(x):
@@ -428,15 +258,16 @@ def model_description_2(model, token, sources):
         if s.endswith(".c"):
             SubElement(files, "File", name=s)
     _unit_definitions(root, {v.unit for v in vs if v.unit})
-    _log_categories(root)
+    _log_categories(root, model)
     SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
-    vendor = SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi")
-    SubElement(vendor, "Component", outputs="continuous", parameters=_class_names())
+    _vendor(SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi"), model)
     mv = SubElement(root, "ModelVariables")
     for i, v in enumerate(vs):
         attrs = dict(name=v.name, valueReference=str(i), description=v.description, causality=v.causality)
         if v.causality == "parameter":
             attrs.update(variability="fixed", initial="exact")
+        elif v.causality == "calculatedParameter":
+            attrs.update(variability="fixed", initial="calculated")
         elif v.causality == "output":
             attrs.update(variability="continuous" if v.type == "Real" else "discrete", initial="calculated")
         elif v.causality == "local":
@@ -456,12 +287,13 @@ def model_description_2(model, token, sources):
         SubElement(sv, v.type, t)
     ms = SubElement(root, "ModelStructure")
     outs = [i + 1 for i, v in enumerate(vs) if v.causality == "output"]
+    initial = [i + 1 for i, v in enumerate(vs) if v.causality in ("output", "calculatedParameter")]
     params = " ".join(str(i + 1) for i, v in enumerate(vs) if v.causality == "parameter")
     node = SubElement(ms, "Outputs")
     for i in outs:
         SubElement(node, "Unknown", index=str(i), dependencies="")
     node = SubElement(ms, "InitialUnknowns")
-    for i in outs:
+    for i in initial:
         SubElement(node, "Unknown", index=str(i), dependencies=params)
     return _xml(root)
 
@@ -475,6 +307,8 @@ def _variable_3(parent, vr, group):
     attrs = dict(name=v.base if shape else v.name, valueReference=str(vr), description=doc, causality=v.causality)
     if v.causality == "parameter":
         attrs.update(variability="fixed", initial="exact")
+    elif v.causality == "calculatedParameter":
+        attrs.update(variability="fixed", initial="calculated")
     elif v.causality in ("output", "local"):
         attrs.update(variability="continuous" if v.type == "Real" and v.causality == "output" else "discrete")
     else:
@@ -520,7 +354,7 @@ def model_description_3(model, token):
         canBeInstantiatedOnlyOncePerProcess="false",
     )
     _unit_definitions(root, {v.unit for v in vs if v.unit})
-    _log_categories(root)
+    _log_categories(root, model)
     SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
     mv = SubElement(root, "ModelVariables")
     SubElement(
@@ -540,10 +374,9 @@ def model_description_3(model, token):
         if g[0].causality == "output":
             SubElement(ms, "Output", valueReference=str(vr), dependencies="")
     for vr, g in enumerate(groups, start=1):
-        if g[0].causality == "output":
+        if g[0].causality in ("output", "calculatedParameter"):
             SubElement(ms, "InitialUnknown", valueReference=str(vr))
-    vendor = SubElement(SubElement(root, "Annotations"), "Annotation", type="ballbot-fmi")
-    SubElement(vendor, "Component", outputs="continuous", parameters=_class_names())
+    _vendor(SubElement(SubElement(root, "Annotations"), "Annotation", type="ballbot-fmi"), model)
     return _xml(root)
 
 
@@ -566,22 +399,9 @@ def _xml(root):
 
 
 # --- documentation -------------------------------------------------------------------------------
-EQUATIONS = [
-    ("reduced equations of motion, mass-matrix blocks M11, M12, M21, M22, bias h = C q̇", "(4-55)"),
-    (
-        "friction D of sphere-body and sphere-floor (Coulomb with a saturation of width coulomb_width, viscous)",
-        "(4-52)–(4-54)",
-    ),
-    ("input map B = (r_s/r_w)[I; −I] R_b W, wheel matrix W = [r̂_j × û_j]", "(4-43), (4-48)"),
-    ("partition ω̇_s = f1 + g1 τ, ω̇_b = f2 + g2 τ", "(5-6)"),
-    ("static relation f(b3) = −(M11 + M21)⁻¹ G", "(5-70)"),
-    ("3D pendulum about the held ball centre (Pendulum3D)", "(6-31), (6-32)"),
-    ("gyroscope, accelerometer, magnetometer, encoders", "(6-3), (6-5), (6-6), section 6-1"),
-    ("Runge–Kutta–Munthe-Kaas order 4 on SO(3) × SO(3) × R², exact dexp⁻¹", "chapter 3 (Lie-group integration)"),
-]
-
-
 def documentation(model, fmi_version):
+    """documentation/index.html: what the FMU models, with the thesis' equations, its timing,
+    errors, the parameter sets of its model parameters and every variable."""
     vs = model.variables
     rows = "\n".join(
         f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.causality}</td><td>{v.type}</td>"
@@ -593,18 +413,32 @@ def documentation(model, fmi_version):
     names = [
         f.name
         for f in dataclasses.fields(BallbotParams)
-        if isinstance(getattr(BallbotParams(), f.name), (float, tuple))
+        if isinstance(getattr(BallbotParams(), f.name), (float, tuple)) and any(v.base == f.name for v in vs)
     ]
-    names = [n for n in names if any(v.base == n for v in vs)]
     sets = "\n".join(
-        "<tr><td><code>"
-        + n
-        + "</code></td>"
+        f"<tr><td><code>{n}</code></td>"
         + "".join(f"<td>{html.escape(str(getattr(p, n)))}</td>" for p in PARAMETER_SETS.values())
         + "</tr>"
         for n in names
     )
-    eq = "\n".join(f"<li>{html.escape(d)}: thesis {html.escape(n)}</li>" for d, n in EQUATIONS)
+    sets_html = (
+        "<h2>Parameter sets</h2><p>The thesis' sets (Tables 5-1 and 7-1) of the model parameters; the start "
+        "values are <code>table5-1-nominal</code>.</p><table><tr><th>parameter</th>"
+        + "".join(f"<th>{k}</th>" for k in PARAMETER_SETS)
+        + f"</tr>{sets}</table>"
+        if names
+        else ""
+    )
+    eq = "\n".join(f"<li>{html.escape(d)}: thesis {html.escape(n)}</li>" for d, n in model.equations)
+    if model.timing == "continuous":
+        timing = """Inputs are held over each communication step (zero-order hold); the FMU integrates with RKMK4
+in equal internal steps no longer than <code>h_int</code>; rotations stay on SO(3) to rounding. Outputs after
+<code>doStep(t, h)</code> are the values at t + h. Sensor noise is white, drawn per communication point from a
+seeded xoshiro256** generator whose state is part of the FMU state."""
+    else:
+        timing = """A sampled component: <code>doStep(t, h)</code> takes the inputs at t and publishes the sample at
+t, held until the next step (the vendor annotation says <code>outputs="sampled"</code>); after initialisation the
+outputs are the sample at the start time."""
     plats = ", ".join(PLATFORMS[fmi_version])
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{model.name}</title>
@@ -613,19 +447,15 @@ td,th{{border:1px solid #bbb;padding:2px 6px;font-size:90%}}</style></head><body
 <h1>{model.name} (FMI {fmi_version}.0 co-simulation)</h1>
 <p>{html.escape(model.description)}. From the MSc thesis <em>Geometric control of a ballbot</em> (C. Verdier),
 built by the ballbot-fmi project. The binary is plain C: it needs no Python, no other library than the C runtime
-(with libm) and no resources; the same C model core is the project's Python library.</p>
+(with libm) and no resources; the same C kernels are the project's Python library.</p>
 <h2>What it models</h2><ul>{eq}</ul>
-<p>Inputs are held over each communication step (zero-order hold); the FMU integrates with RKMK4 in equal
-internal steps no longer than <code>h_int</code>; rotations stay on SO(3) to rounding. Outputs after
-<code>doStep(t, h)</code> are the values at t + h. Vectors are inertial unless the description says body frame;
-<code>R_b[i,j]</code> is row i, column j of the body-to-inertial rotation. Sensor noise is white, drawn per
-communication point from a seeded xoshiro256** generator whose state is part of the FMU state.</p>
-<h2>Errors</h2><p>Every illegal call, illegal argument, non-finite value, parameter out of its physical range
-and internal step count beyond {MAX_SUBSTEPS} returns an error status with a log message (category
-logStatusError) naming the call or variable. FMU states are plain data with a versioned header, checked on
-restore.</p>
-<h2>Parameter sets</h2><p>The thesis' sets (Tables 5-1 and 7-1); the start values are <code>table5-1-nominal</code>.</p>
-<table><tr><th>parameter</th>{"".join(f"<th>{k}</th>" for k in PARAMETER_SETS)}</tr>{sets}</table>
+<p>{timing} Vectors are inertial unless the description says body frame;
+<code>R_b[i,j]</code> is row i, column j of the body-to-inertial rotation.</p>
+<h2>Errors</h2><p>Every illegal call, illegal argument, non-finite value and parameter out of its range
+(and, where the model is integrated, an internal step count beyond {MAX_SUBSTEPS}) returns an error status with
+a log message (category logStatusError) naming the call or variable. FMU states are plain data with a versioned
+header, checked on restore.</p>
+{sets_html}
 <h2>Variables</h2>
 <table><tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}</table>
@@ -699,20 +529,21 @@ def token(model, fmi_version, sources):
 
 
 def source_files(model, fmi_version):
-    """{file name in sources/: text} before the token is known (config.h gets it afterwards)."""
-    files = {p.name: p.read_text() for p in SOURCES["core"] + SOURCES["layer"]}
-    files[f"fmi{fmi_version}.c"] = (HERE / f"fmi{fmi_version}.c").read_text()
-    return files
+    """{file name in sources/: text} before the token is known (config.h gets it afterwards): the
+    model core, the kernels the model part calls, the layer, the model part, the FMI version."""
+    paths = CORE_SOURCES + [p for d in model.kernels for p in sorted((ROOT / d).glob("*.[ch]"))]
+    paths += LAYER_SOURCES + [HERE / f"{model.part}.h", HERE / f"{model.part}.c", HERE / f"fmi{fmi_version}.c"]
+    return {p.name: p.read_text() for p in paths}
 
 
 def build_native_fmu(name, fmi_version, dest, platforms=None):
-    """Build ``name`` (BallbotPlant or Pendulum3D) as an FMI ``fmi_version`` FMU into ``dest``."""
+    """Build the native FMU ``name`` (a key of MODELS) as an FMI ``fmi_version`` FMU into ``dest``."""
     model = MODELS[name]
     platforms = platforms or PLATFORMS[fmi_version]
     files = source_files(model, fmi_version)
     tokens = {v: token(model, v, {**files, "config": config_h(model, {2: "", 3: ""})}) for v in (2, 3)}
     files["config.h"] = config_h(model, tokens)
-    order = ["ballbot_model.c", "ballbot_sensors.c", "fmu.c", "plant_fmu.c", f"fmi{fmi_version}.c"]
+    order = sorted(n for n in files if n.endswith(".c"))
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -744,7 +575,8 @@ def build_native_fmu(name, fmi_version, dest, platforms=None):
 
 
 def build_native(dest, names=None, platforms=None):
-    """Both native FMUs as FMI 2 into ``dest`` and as FMI 3 into ``dest/fmi3``; returns the paths."""
+    """The native FMUs (all, or those ``names``) as FMI 2 into ``dest`` and as FMI 3 into
+    ``dest/fmi3``; returns the paths."""
     out = []
     for name in MODELS:
         if names and name not in names:

@@ -3,6 +3,7 @@
  * reason, leaves the instance as it was and keeps it answering; a failure of the model itself
  * (invalid parameters, non-finite input or state) moves it to the error phase, from which
  * reset, a stored FMU state, the getters and free lead on. */
+#define CONFIG_START_VALUES
 #include "fmu.h"
 
 #include <math.h>
@@ -61,10 +62,52 @@ int fmu_allowed(fmu_instance *inst, const char *call, int phases)
     return 0;
 }
 
+int fmu_finite_inputs(fmu_instance *inst, int offset, int n)
+{
+    for (int i = offset; i < offset + n; i++) {
+        if (isfinite(inst->d.v[i])) continue;
+        const char *name = "?";
+        for (size_t k = 0; k < inst->n_vars; k++) {
+            const fmu_var *v = &inst->vars[k];
+            if (v->type != T_STRING && v->causality != C_INDEPENDENT && i >= v->offset && i < v->offset + v->count)
+                name = v->name;
+        }
+        fmu_error(inst, "input '%s' is not finite: %g (doStep at t = %g s)", name, inst->d.v[i], inst->d.time);
+        return 0;
+    }
+    return 1;
+}
+
+int fmu_choice(fmu_instance *inst, int offset, const char *name, const char *const *allowed, int n)
+{
+    const char *s = inst->d.str[offset];
+    char list[256] = "";
+    for (int k = 0; k < n; k++) {
+        if (strcmp(s, allowed[k]) == 0) return k;
+        snprintf(list + strlen(list), sizeof list - strlen(list), "%s%s", k ? ", " : "", allowed[k]);
+    }
+    fmu_error(inst, "parameter '%s' must be one of %s, got '%s'", name, list, s);
+    return -1;
+}
+
+int fmu_positive(fmu_instance *inst, int offset, int n, const char *name)
+{
+    for (int i = 0; i < n; i++)
+        if (!(inst->d.v[offset + i] > 0.0)) {
+            if (n == 1) fmu_error(inst, "parameter '%s' must be > 0, got %g", name, inst->d.v[offset]);
+            else fmu_error(inst, "parameter '%s' must be > 0, got element %d = %g", name, i + 1, inst->d.v[offset + i]);
+            return 0;
+        }
+    return 1;
+}
+
 static void start(fmu_instance *inst)
 {
     memset(&inst->d, 0, sizeof inst->d);
-    model_start_values(&inst->d);
+    memcpy(inst->d.v, START_VALUES, sizeof START_VALUES);
+#if N_STRINGS > 0
+    for (int i = 0; i < N_STRINGS; i++) strcpy(inst->d.str[i], START_STRINGS[i]);
+#endif
     inst->d.phase = PH_INSTANTIATED;
     inst->d.dirty = 1;
 }
@@ -122,6 +165,32 @@ void fmu_free(fmu_instance *inst)
     inst->release(inst->alloc_env, inst);
 }
 
+/* 1, or 0 with an error naming the first Real output (or calculated parameter) that is not finite
+ * after `what`: a finite input or parameter beyond what the model can represent is an error there,
+ * never an OK status with inf or NaN */
+static int outputs_finite(fmu_instance *inst, const char *what)
+{
+    for (size_t k = 0; k < inst->n_vars; k++) {
+        const fmu_var *v = &inst->vars[k];
+        if (v->type != T_REAL || (v->causality != C_OUTPUT && v->causality != C_CALCULATED)) continue;
+        for (int e = 0; e < v->count; e++)
+            if (!isfinite(inst->d.v[v->offset + e])) {
+                fmu_error(inst, "output '%s' is %g after %s: an input or parameter is beyond what the model can "
+                          "represent", v->name, inst->d.v[v->offset + e], what);
+                return 0;
+            }
+    }
+    return 1;
+}
+
+/* the model from the parameters, its initial state and outputs; clean until a parameter is set */
+static int initialise(fmu_instance *inst)
+{
+    if (!model_initialise(inst) || !outputs_finite(inst, "initialisation")) return 0;
+    inst->d.dirty = 0;
+    return 1;
+}
+
 int fmu_setup(fmu_instance *inst, const char *call, double start_time, int stop_defined, double stop_time)
 {
     if (!fmu_allowed(inst, call, PH_INSTANTIATED)) return ST_ERROR;
@@ -145,7 +214,7 @@ int fmu_enter_init(fmu_instance *inst, const char *call)
 int fmu_exit_init(fmu_instance *inst, const char *call)
 {
     if (!fmu_allowed(inst, call, PH_INIT)) return ST_ERROR;
-    if (inst->d.dirty && !model_initialise(inst)) {
+    if (inst->d.dirty && !initialise(inst)) {
         inst->d.phase = PH_ERROR;
         return ST_ERROR;
     }
@@ -168,7 +237,11 @@ int fmu_do_step(fmu_instance *inst, const char *call, double t, double h)
     if (inst->d.stop_defined && t + h > inst->d.stop_time + 1e-9 * fmax(1.0, fabs(inst->d.stop_time)))
         return fmu_error(inst, "%s: the step to %.17g s goes beyond the stop time %.17g s", call, t + h,
                          inst->d.stop_time);
-    if (!model_step(inst, h)) {
+    fmu_data keep = inst->d;              /* a failed step leaves the last valid values */
+    inst->d.time = t;                     /* the host's communication point, as the model part sees it */
+    if (!model_step(inst, h) || !outputs_finite(inst, "the step")) {
+        inst->d = keep;
+        inst->d.v[V_fmu_error] = 1.0;
         inst->d.phase = PH_ERROR;
         return ST_ERROR;
     }
@@ -224,11 +297,11 @@ int fmu_get(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
         const fmu_var *v = lookup(inst, call, vr[k], type);
         if (!v) return ST_ERROR;
         total += (size_t)v->count;
-        outputs |= v->causality == C_OUTPUT;
+        outputs |= v->causality == C_OUTPUT || v->causality == C_CALCULATED;
     }
     if (total != nvalues)
         return fmu_error(inst, "%s: %zu values for variables holding %zu", call, nvalues, total);
-    if (outputs && inst->d.phase == PH_INIT && inst->d.dirty && !model_initialise(inst))
+    if (outputs && inst->d.phase == PH_INIT && inst->d.dirty && !initialise(inst))
         return ST_ERROR;                  /* outputs in initialization mode follow the parameters */
     size_t j = 0;
     for (size_t k = 0; k < nvr; k++) {
@@ -262,10 +335,11 @@ int fmu_set(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
     for (size_t k = 0; k < nvr; k++) {               /* check everything before changing anything */
         const fmu_var *v = lookup(inst, call, vr[k], type);
         if (!v) return ST_ERROR;
-        if (v->causality == C_OUTPUT || v->causality == C_LOCAL || v->causality == C_INDEPENDENT)
+        if (v->causality != C_PARAMETER && v->causality != C_INPUT)
             return fmu_error(inst, "%s: variable '%s' is %s and cannot be set", call, v->name,
                              v->causality == C_OUTPUT ? "an output" :
-                             (v->causality == C_LOCAL ? "a local variable" : "the independent variable"));
+                             v->causality == C_LOCAL ? "a local variable" :
+                             v->causality == C_CALCULATED ? "a calculated parameter" : "the independent variable");
         if (v->causality == C_PARAMETER && !(inst->d.phase & (PH_INSTANTIATED | PH_INIT)))
             return fmu_error(inst, "%s: parameter '%s' is fixed and cannot be set after initialisation", call,
                              v->name);
@@ -438,12 +512,8 @@ static const char *check_data(fmu_instance *inst, const fmu_data *d)
             if (v->type == T_INT && (x != floor(x) || fabs(x) > 2147483647.0)) return "an Integer out of range";
         }
     }
-    for (int i = 0; i < BB_NX(N_WHEELS); i++)
-        if (!isfinite(d->x[i])) return "a non-finite model state";
-    if (d->phase & (PH_STEP | PH_TERMINATED)) {
-        const char *why = model_state_problem(d->x);
-        if (why) return why;
-    }
+    const char *why = model_state_problem(&d->m, d->phase);
+    if (why) return why;
     if (!(isfinite(d->time) && isfinite(d->start_time) && isfinite(d->stop_time))) return "a non-finite time";
     if ((d->stop_defined | d->dirty) & ~1) return "invalid flags";
     return NULL;

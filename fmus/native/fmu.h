@@ -1,7 +1,10 @@
-/* Version-neutral FMI layer of the native plant FMUs (after the Modelica Reference-FMUs' shape):
- * one instance type, the state machine, argument checks, get/set by value reference, logging
- * and the FMU state, shared by fmi2.c and fmi3.c; the model lives in plant_fmu.c over the C
- * model core (plant/csrc), and config.h (written by fmus/native/build.py) holds its variables.
+/* Version-neutral FMI layer of every native FMU (after the Modelica Reference-FMUs' shape): one
+ * instance type, the state machine, argument checks, get/set by value reference, logging and
+ * the FMU state, shared by fmi2.c and fmi3.c. The model lives in a model part per component
+ * (plant_fmu.c, controller_fmu.c, ...: the functions at the end of this file) over the C kernels;
+ * config.h (written by fmus/native/build.py) holds its variables and names the model part's
+ * header (MODEL_HEADER), which defines its model_state (plain data, part of the FMU state) and
+ * model_cache (derived from the parameters, rebuilt after a restore).
  */
 #ifndef BALLBOT_FMU_H
 #define BALLBOT_FMU_H
@@ -9,11 +12,14 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "ballbot.h"
+#include "ballbot.h"                      /* BB_VERSION, BB_API: every model part is over the model core */
 #include "config.h"
+#include MODEL_HEADER
 
 typedef enum { T_REAL = 0, T_INT = 1, T_BOOL = 2, T_STRING = 3 } var_type;
-typedef enum { C_PARAMETER = 0, C_INPUT = 1, C_OUTPUT = 2, C_LOCAL = 3, C_INDEPENDENT = 4 } var_causality;
+typedef enum {
+    C_PARAMETER = 0, C_INPUT = 1, C_OUTPUT = 2, C_LOCAL = 3, C_INDEPENDENT = 4, C_CALCULATED = 5
+} var_causality;
 
 /* one variable of a model description: FMI 2 has one per scalar, FMI 3 one per array */
 typedef struct {
@@ -35,8 +41,7 @@ enum { PH_INSTANTIATED = 1, PH_CONFIGURATION = 2, PH_INIT = 4, PH_STEP = 8, PH_T
 typedef struct {
     double v[N_STORE];                    /* variable values by storage offset */
     char str[FMU_NSTR][FMU_STRLEN];       /* String parameters */
-    double x[BB_NX(N_WHEELS)];                   /* model state, layout of ballbot.h */
-    bb_rng rng;                           /* sensor-noise generator */
+    model_state m;                        /* the model part's run-time state */
     double time, start_time, stop_time;
     int32_t stop_defined, phase, warned, dirty;
 } fmu_data;
@@ -60,9 +65,7 @@ typedef struct fmu_instance {
     void *alloc_env;
     int logging_on;
     fmu_data d;
-    bb_model model;                       /* built from the parameters at initialisation */
-    bb_sensors sensors;
-    double y[BB_N_OUTPUTS(N_WHEELS)];            /* the core's outputs, before mapping to variables */
+    model_cache c;                        /* built from the parameters (model_build) */
 } fmu_instance;
 
 #define FMU_MAGIC 0x42424650u             /* "BBFP" */
@@ -100,12 +103,21 @@ size_t fmu_serialized_size(void);
 int fmu_serialize(fmu_instance *inst, const char *call, const void *state, char *bytes, size_t size);
 int fmu_deserialize(fmu_instance *inst, const char *call, const char *bytes, size_t size, void **state);
 
-/* --- model (plant_fmu.c) ------------------------------------------------------------------ */
-void model_start_values(fmu_data *d);
-int model_build(fmu_instance *inst);       /* check parameters, build model and sensors: 0 on error (logged) */
-int model_initialise(fmu_instance *inst);  /* model_build, initial state, outputs */
-int model_step(fmu_instance *inst, double h);
-void model_outputs(fmu_instance *inst);
-const char *model_state_problem(const double *x);   /* NULL, or why x is not a state of the model */
+/* --- model part (one per component) --------------------------------------------------------- */
+int model_build(fmu_instance *inst);       /* check parameters, fill inst->c: 0 on error (logged) */
+int model_initialise(fmu_instance *inst);  /* model_build, initial state, outputs: 0 on error (logged) */
+int model_step(fmu_instance *inst, double h);   /* one communication step from d.time: 0 on error */
+/* NULL, or why m cannot be this model's state in a phase (a deserialised state is checked) */
+const char *model_state_problem(const model_state *m, int phase);
+
+/* the storage of variable V_name (a macro of config.h) of the instance */
+#define V(name) (inst->d.v[V_##name])
+/* fail (logged, return 0) unless every value of the Real variables from offset, n of them, is
+ * finite: an input the model cannot use */
+int fmu_finite_inputs(fmu_instance *inst, int offset, int n);
+/* the index of String parameter `name` (storage slot offset) in allowed[0..n), or -1 (logged) */
+int fmu_choice(fmu_instance *inst, int offset, const char *name, const char *const *allowed, int n);
+/* 1 if the n Real parameters from offset are > 0, else 0 (logged naming `name`) */
+int fmu_positive(fmu_instance *inst, int offset, int n, const char *name);
 
 #endif

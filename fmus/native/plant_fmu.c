@@ -7,85 +7,47 @@
 #include <math.h>
 #include <string.h>
 
-#define V(name) (inst->d.v[V_##name])
-/* a parameter the model may not declare (Pendulum3D has no tau_max ...): its value or a default */
-#define PV(name, dflt) (V_##name >= 0 ? inst->d.v[V_##name >= 0 ? V_##name : 0] : (dflt))
+#include "ballbot_params.h"
 
 enum { WARN_SATURATED = 1, WARN_FALLEN = 2 };
 
-void model_start_values(fmu_data *d)
-{
-    memcpy(d->v, START_VALUES, sizeof START_VALUES);
-#if N_STRINGS > 0
-    for (int i = 0; i < N_STRINGS; i++) strcpy(d->str[i], START_STRINGS[i]);
-#endif
-}
-
-static void vecn(const fmu_instance *inst, int offset, int n, double *out)
-{
-    for (int i = 0; i < n; i++) out[i] = offset >= 0 ? inst->d.v[offset + i] : 0.0;
-}
-
-static void vec3(const fmu_instance *inst, int offset, double out[3]) { vecn(inst, offset, 3, out); }
+static void vec3(const fmu_instance *inst, int offset, double out[3]) { fmu_vecn(inst, offset, 3, out); }
 
 int model_build(fmu_instance *inst)
 {
     char msg[256];
-    bb_model *m = &inst->model;
-    memset(m, 0, sizeof *m);
-    m->m_s = V(m_s);
-    m->m_b = V(m_b);
-    m->j_s = V(j_s);
-    vec3(inst, V_j_b, m->j_b);
-    m->l = V(l);
-    m->r_s = V(r_s);
-    m->r_w = V(r_w);
-    m->g = V(g);
-    vec3(inst, V_D_c1, m->D_c1);
-    vec3(inst, V_D_v1, m->D_v1);
-    vec3(inst, V_D_c2, m->D_c2);
-    vec3(inst, V_D_v2, m->D_v2);
-    m->coulomb_width = V(coulomb_width);
-    m->ripple_amplitude = PV(ripple_amplitude, 0.0);
-    m->ripple_switches = PV(ripple_switches, 10.0);
-    m->tau_max = PV(tau_max, 0.0);
-    m->fixed_ball = FIXED_BALL;
-    m->n_wheels = N_WHEELS;
-    if (!bb_model_check(m, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
-    double r_hat[3 * N_WHEELS], u_hat[3 * N_WHEELS];
+    const double *r_hat = NULL, *u_hat = NULL;
 #if V_wheel_layout >= 0
     const char *layout = inst->d.str[V_wheel_layout];
     if (strcmp(layout, "custom") == 0) {
-        memcpy(r_hat, &inst->d.v[V_r_hat], sizeof r_hat);
-        memcpy(u_hat, &inst->d.v[V_u_hat], sizeof u_hat);
+        r_hat = &inst->d.v[V_r_hat];
+        u_hat = &inst->d.v[V_u_hat];
     } else if (strcmp(layout, OMNI_LAYOUT) != 0) {
         return fmu_error(inst, "parameter 'wheel_layout' must be " OMNI_LAYOUT " or custom, got '%s'", layout), 0;
-    } else
+    }
 #endif
-    if (!bb_omni_layout(PV(alpha, 0.7853981633974483), N_WHEELS, r_hat, u_hat, msg, sizeof msg))
-        return fmu_error(inst, "%s", msg), 0;
-    if (!bb_wheel_matrix(r_hat, u_hat, N_WHEELS, m->W, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
+    if (!fmu_ballbot_model(inst, &inst->c.model, FIXED_BALL, N_WHEELS, r_hat, u_hat)) return 0;
     double bias[9 + N_WHEELS], sigma[4] = {V(gyro_noise), V(acc_noise), V(mag_noise), V(enc_noise)}, field[3];
     vec3(inst, V_gyro_bias, bias);
     vec3(inst, V_acc_bias, bias + 3);
     vec3(inst, V_mag_bias, bias + 6);
-    vecn(inst, V_enc_bias, N_WHEELS, bias + 9);
+    fmu_vecn(inst, V_enc_bias, N_WHEELS, bias + 9);
     vec3(inst, V_mag_field, field);
     if (!bb_sensors_check(N_WHEELS, bias, sigma, V(enc_quantum), field, msg, sizeof msg))
         return fmu_error(inst, "%s", msg), 0;
     if (!(V(seed) >= 0.0)) return fmu_error(inst, "parameter 'seed' must be >= 0, got %.0f", V(seed)), 0;
     double h_int = V(h_int);
     if (!(h_int > 0.0)) return fmu_error(inst, "parameter 'h_int' must be > 0 and finite, got %g", h_int), 0;
-    bb_sensors_init(&inst->sensors, N_WHEELS, bias, sigma, V(enc_quantum), field);
+    bb_sensors_init(&inst->c.sensors, N_WHEELS, bias, sigma, V(enc_quantum), field);
     return 1;
 }
 
-void model_outputs(fmu_instance *inst)
+static void model_outputs(fmu_instance *inst)
 {
-    bb_fill_outputs(&inst->model, &inst->sensors, &inst->d.rng, inst->d.x, inst->y);
-    for (int k = 0; k < N_REAL_OUTPUTS; k++) inst->d.v[V_OUTPUTS + k] = inst->y[OUTPUT_Y[k]];
+    bb_fill_outputs(&inst->c.model, &inst->c.sensors, &inst->d.m.rng, inst->d.m.x, inst->c.y);
+    for (int k = 0; k < N_REAL_OUTPUTS; k++) inst->d.v[V_OUTPUTS + k] = inst->c.y[OUTPUT_Y[k]];
 #if V_fallen >= 0
-    V(fallen) = inst->d.x[BB_X_RB + 8] < 0.0;
+    V(fallen) = inst->d.m.x[BB_X_RB + 8] < 0.0;
 #endif
 }
 
@@ -100,23 +62,22 @@ int model_initialise(fmu_instance *inst)
     p0[0] = V(p0);
     p0[1] = inst->d.v[V_p0 + 1];
 #endif
-    bb_initial_state(&inst->model, theta0, wb0, ws0, p0, inst->d.x);
-    double e = bb_energy(&inst->model, inst->d.x + BB_X_RB, inst->d.x + BB_X_WS, inst->d.x + BB_X_WB);
+    bb_initial_state(&inst->c.model, theta0, wb0, ws0, p0, inst->d.m.x);
+    double e = bb_energy(&inst->c.model, inst->d.m.x + BB_X_RB, inst->d.m.x + BB_X_WS, inst->d.m.x + BB_X_WB);
     if (!isfinite(e))
         return fmu_error(inst, "the initial state (theta0, omega_b0, omega_s0) gives a non-finite energy %g J", e), 0;
-    bb_rng_seed(&inst->d.rng, (uint64_t)V(seed));
+    bb_rng_seed(&inst->d.m.rng, (uint64_t)V(seed));
     inst->d.warned = 0;
     model_outputs(inst);
-    inst->d.dirty = 0;
     return 1;
 }
 
 int model_step(fmu_instance *inst, double h)
 {
     double tau[N_WHEELS] = {0.0}, tau_dist[3];
-    vecn(inst, V_tau, N_WHEELS, tau);
+    fmu_vecn(inst, V_tau, N_WHEELS, tau);
     vec3(inst, V_tau_dist, tau_dist);
-    int st = bb_advance(&inst->model, inst->d.x, tau, tau_dist, h, V(h_int), MAX_SUBSTEPS);
+    int st = bb_advance(&inst->c.model, inst->d.m.x, tau, tau_dist, h, V(h_int), MAX_SUBSTEPS);
     double t = inst->d.time;
     if (st & (BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE))
         return fmu_error(inst, "input '%s' is not finite at t = %g s", st & BB_ST_TAU_NONFINITE ? "tau" : "tau_dist",
@@ -130,19 +91,23 @@ int model_step(fmu_instance *inst, double h)
     if ((st & BB_ST_SATURATED) && !(inst->d.warned & WARN_SATURATED)) {
         inst->d.warned |= WARN_SATURATED;
         fmu_log(inst, ST_WARNING, "motor torque [%g, %g, %g] N.m saturated at tau_max = %g N.m (t = %g s; warned "
-                "once)", tau[0], tau[1], tau[2], inst->model.tau_max, t);
+                "once)", tau[0], tau[1], tau[2], inst->c.model.tau_max, t);
     }
     model_outputs(inst);
-    if (inst->d.x[BB_X_RB + 8] < 0.0 && !(inst->d.warned & WARN_FALLEN)) {
+    if (inst->d.m.x[BB_X_RB + 8] < 0.0 && !(inst->d.warned & WARN_FALLEN)) {
         inst->d.warned |= WARN_FALLEN;
-        fmu_log(inst, ST_WARNING, "the body is below horizontal (b3z = %.3f) at t = %g s", inst->d.x[BB_X_RB + 8],
+        fmu_log(inst, ST_WARNING, "the body is below horizontal (b3z = %.3f) at t = %g s", inst->d.m.x[BB_X_RB + 8],
                 t + h);
     }
     return 1;
 }
 
-const char *model_state_problem(const double *x)
+const char *model_state_problem(const model_state *m, int phase)
 {
+    const double *x = m->x;
+    for (int i = 0; i < BB_NX(N_WHEELS); i++)
+        if (!isfinite(x[i])) return "a non-finite model state";
+    if (!(phase & (PH_STEP | PH_TERMINATED))) return NULL;
     /* R_s and R_b must be rotations: R^T R = I to 1e-6 and det R > 0 */
     for (int k = 0; k < 2; k++) {
         const double *R = x + (k ? BB_X_RB : BB_X_RS);

@@ -95,3 +95,53 @@ void bb_observer_correct(const bb_observer_params *g, double *x, const double R_
               + 0.5 * (e_phi[0] * e_phi[0] + e_phi[1] * e_phi[1] + e_phi[2] * e_phi[2]);
     diag[10] = atan2(norm(e_R), 1.0 - phi_R);          /* angle of R_e: sin and cos from e_R and phi */
 }
+
+static int inverse3(const double A[9], double out[9])
+{
+    /* columns of A^-1 by solving A x = e_j */
+    double x[3];
+    for (int j = 0; j < 3; j++) {
+        double e[3] = {j == 0, j == 1, j == 2};
+        if (!bb_solve3(A, e, x)) return 0;
+        for (int i = 0; i < 3; i++) out[3 * i + j] = x[i];
+    }
+    for (int i = 0; i < 9; i++)
+        if (!isfinite(out[i])) return 0;
+    return 1;
+}
+
+int bb_observer_setup(const bb_model *m, const double acc_cal[3], const double mag_cal[3], bb_observer_params *g)
+{
+    double k = m->r_s / m->r_w;
+    for (int j = 0; j < 3; j++)
+        for (int i = 0; i < 3; i++) g->C[3 * j + i] = k * m->W[3 * i + j];       /* C = (r_s/r_w) W^T (errata to 6-9) */
+    if (!inverse3(g->C, g->C_inv)) return 0;
+    return bb_triad(acc_cal, mag_cal, g->M0);                                  /* M(0) of (6-16) */
+}
+
+int bb_observer_update(const bb_model *m, const bb_observer_params *g, double *x, double R_y[9],
+                       int32_t flags[BB_OBS_NFLAGS], const double gyro[3], const double acc[3], const double mag[3],
+                       const double enc[3], const double tau[3], const double tau_dist[3], double h,
+                       double diag[BB_OBS_DIAG])
+{
+    if (flags[BB_OBS_STARTED]) {                                      /* prediction with the observer's model */
+        int st = bb_advance(m, x, tau, tau_dist, h, g->h_int, g->max_substeps);
+        if (st & (BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE | BB_ST_STATE_NONFINITE | BB_ST_TOO_MANY_SUBSTEPS))
+            return st;
+    }
+    flags[BB_OBS_STARTED] = 1;
+    double R[9];
+    int ok = bb_measured_attitude(g->M0, acc, mag, R), first = !flags[BB_OBS_CORRECTING];
+    flags[BB_OBS_CORRECTING] = 1;
+    flags[BB_OBS_FALLBACK] = !ok;
+    if (ok) {
+        memcpy(R_y, R, sizeof R);
+        if (first && g->init_from_measurement) {
+            memcpy(x + BB_X_RB, R, sizeof R);
+            mat_vec(R, gyro, x + BB_X_WB);                            /* (6-17) */
+            if (g->kind == 0) memcpy(x + BB_X_PHI, enc, 3 * sizeof(double));
+        }
+    }
+    bb_observer_correct(g, x, R_y, gyro, enc, h, diag);
+    return 0;
+}
