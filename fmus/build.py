@@ -14,6 +14,7 @@ import argparse
 import hashlib
 import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -63,8 +64,9 @@ def compile_shim(out_dir):
 
 def variable_table(model_description, packages=()):
     """``resources/fmi_variables.txt`` for the shim: the GUID, the state identity (as
-    ``fmus._slave.Slave.state_identity``), the packages the FMU ships (each must be in its
-    resources) and per variable its value reference, type, causality, variability (one letter
+    ``fmus._slave.Slave.state_identity``), the Python version and interpreter of the build (the
+    shim's fallback runtime in a host without Python), the packages the FMU ships (each must be in
+    its resources) and per variable its value reference, type, causality, variability (one letter
     each) and name, from the model description's XML text."""
     root = ElementTree.fromstring(model_description)
     letters = {
@@ -87,6 +89,8 @@ def variable_table(model_description, packages=()):
 
     digest = hashlib.sha256(";".join(layout).encode()).hexdigest()[:16]
     lines.insert(1, f"identity {root.get('modelName')}/{digest}/core{lib.bb_version()}")
+    # the interpreter a host without Python falls back to (fmus/shim: BALLBOT_FMU_PYTHON first)
+    lines.insert(2, f"python {sys.version_info.major}.{sys.version_info.minor} {sys.executable}")
     lines[2:2] = [f"package {p}" for p in packages]
     lines.append(f"end {len(layout)} variables")  # the guard refuses a truncated table
     return "\n".join(lines) + "\n"

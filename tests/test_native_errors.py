@@ -306,3 +306,196 @@ def test_fmi3_errors_name_the_call_and_arrays_are_checked(fmu_dir, tmp_path):
     s.terminate()
     s.freeInstance()
     s.freeLibrary()
+
+
+# --- every other native FMU: the same layer, its own model part ---------------------------------------
+#: the native FMUs over the geometric kernels and the sources, with what makes a first step legal
+COMPONENTS = {
+    "GeometricController": {},
+    "GeometricController4": {},
+    "GeometricObserver": {},
+    "PerfectObserver": {},
+    "ReferenceGenerator": {"kind": "circle"},
+    "DisturbanceSchedule": {"shape": "noise", "amplitude[1]": 0.5, "start": 0.0},
+}
+#: an invalid parameter value per FMU and the message naming it
+INVALID = [
+    ("GeometricController", {"eta": -1.0}, "parameter 'eta' must be > 0"),
+    ("GeometricController", {"K_d[2]": 0.0}, "parameter 'K_d' must be > 0, got element 2"),
+    ("GeometricController", {"law": "pid"}, "parameter 'law' must be one of computed-torque, sliding-mode"),
+    ("GeometricController", {"max_tilt": 2.0}, "parameter 'max_tilt' must lie in (0, pi/2)"),
+    ("GeometricController", {"n_iter": 0}, "parameter 'n_iter' must be >= 1"),
+    ("GeometricController", {"C_i": -1.0}, "parameter 'C_i' must be >= 0"),
+    ("GeometricController", {"heading[1]": 0.0}, "parameter 'heading' must have a horizontal component"),
+    ("GeometricController4", {"m_b": -1.0}, "parameter 'm_b' must be > 0"),
+    ("GeometricObserver", {"L1[3]": -1.0}, "parameter 'L1' must be > 0, got element 3"),
+    ("GeometricObserver", {"kind": "so2"}, "parameter 'kind' must be one of ballbot, so3"),
+    ("GeometricObserver", {"acc_cal[3]": 0.0}, "parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel"),
+    ("GeometricObserver", {"h_int": 0.0}, "parameter 'h_int' must be > 0"),
+    ("GeometricObserver", {"j_b[3]": 5.0}, "'j_b' violates the triangle inequality"),
+    ("ReferenceGenerator", {"kind": "spiral"}, "parameter 'kind' must be one of setpoint, circle, segments"),
+    ("ReferenceGenerator", {"kind": "circle", "radius": 0.0}, "parameter 'radius' must be > 0"),
+    ("ReferenceGenerator", {"n_vertices": 9}, "parameter 'n_vertices' must be 2..8"),
+    ("ReferenceGenerator", {"kind": "segments", "t_delta": -1.0}, "parameter 't_delta' must be > 0"),
+    ("DisturbanceSchedule", {"shape": "pulse", "duration": 0.0}, "parameter 'duration' must be > 0 for a pulse"),
+    ("DisturbanceSchedule", {"period": 0.0}, "parameter 'period' must be > 0"),
+    ("DisturbanceSchedule", {"seed": -1}, "parameter 'seed' must be an integer >= 0"),
+    ("DisturbanceSchedule", {"shape": "noise", "amplitude[2]": -1.0}, "'amplitude' is a standard deviation"),
+]
+
+
+@pytest.fixture
+def component(fmu_dir):
+    """``component(name)``: a fresh instance of a native FMU (FMI 2), freed afterwards."""
+    made = []
+
+    def make(name):
+        f = FmuInstance(fmu_dir / f"{name}.fmu", name.lower())
+        made.append(f)
+        return f
+
+    yield make
+    for f in made:
+        f.slave.freeInstance()
+
+
+def _first(f, kind):
+    """The first variable of a causality (and type Real unless said)."""
+    return next(n for n, v in f.variables.items() if v.causality == kind and v.type == "Real")
+
+
+@pytest.mark.parametrize("name", COMPONENTS)
+def test_every_native_fmu_refuses_calls_out_of_order_and_bad_steps(component, name):
+    f = component(name)
+    s = f.slave
+    out = _first(f, "output")
+    expect_error(f, s.doStep, 0.0, 1e-3, says="fmi2DoStep is not allowed in instantiated mode")
+    expect_error(f, s.getReal, [f.vr(out)], says="fmi2GetReal is not allowed in instantiated mode")
+    expect_error(f, s.exitInitializationMode, says="fmi2ExitInitializationMode is not allowed in instantiated")
+    initialised(f, **COMPONENTS[name])
+    for t, h, says in (
+        (0.0, 0.0, "step size must be > 0"),
+        (float("nan"), 1e-3, "must be finite"),
+        (2e-3, 1e-3, "does not continue"),
+    ):
+        expect_error(f, s.doStep, t, h, says=says)
+    s.doStep(0.0, 1e-3)  # nothing moved
+    s.terminate()
+    expect_error(f, s.doStep, 1e-3, 1e-3, says="fmi2DoStep is not allowed in terminated mode")
+
+
+@pytest.mark.parametrize("name", COMPONENTS)
+def test_every_native_fmu_checks_value_references_types_and_causality(component, name):
+    f = initialised(component(name), **COMPONENTS[name])
+    s = f.slave
+    out, par = _first(f, "output"), _first(f, "parameter")
+    expect_error(f, s.getReal, [99999], says="unknown value reference 99999")
+    expect_error(f, s.setReal, [f.vr(out)], [1.0], says=f"variable '{out}' is an output")
+    expect_error(f, s.setReal, [f.vr(par)], [1.0], says=f"parameter '{par}' is fixed")
+    expect_error(f, s.getInteger, [f.vr(out)], says="is of type Real, not Integer")
+    expect_error(f, s.setBoolean, [f.vr("fmu_error")], [False], says="variable 'fmu_error' is a local variable")
+    if any(v.causality == "input" for v in f.variables.values()):
+        inp = _first(f, "input")
+        expect_error(f, s.setReal, [f.vr(inp)], [float("inf")], says=f"'{inp}' is not finite")
+    s.doStep(0.0, 1e-3)
+    assert f.get(["fmu_error"]) == [False]
+
+
+@pytest.mark.parametrize("name, parameters, says", INVALID)
+def test_invalid_parameters_of_every_native_fmu_are_named(component, name, parameters, says):
+    f = component(name)
+    expect_error(f, f.initialize, 0.0, {**COMPONENTS[name], **parameters}, says=says)
+    expect_error(f, f.slave.doStep, 0.0, 1e-3, says="not allowed in error (after an earlier error) mode")
+    f.slave.reset()
+    initialised(f, **COMPONENTS[name]).slave.doStep(0.0, 1e-3)  # and reset recovers
+
+
+def test_a_controller_calculated_parameter_is_not_settable_and_follows_max_tilt(component):
+    f = component("GeometricController")
+    s = f.slave
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    expect_error(f, s.setReal, [f.vr("omega_s_dot_max")], [1.0], says="'omega_s_dot_max' is a calculated parameter")
+    assert round(f.get(["omega_s_dot_max"])[0], 4) == 54.5510  # (5-76) at pi/4, section 5-5-6
+    f.set({"max_tilt": 0.3})
+    assert f.get(["omega_s_dot_max"])[0] < 54.0
+    s.exitInitializationMode()
+
+
+def test_a_non_finite_output_of_a_native_fmu_is_an_error_of_its_step(component):
+    """The observer's Lyapunov value overflows for a finite gyro reading of 1e300 rad/s: that step
+    is refused, and the outputs keep their last valid values."""
+    f = initialised(component("GeometricObserver"))
+    s = f.slave
+    s.doStep(0.0, 1e-3)
+    before = f.get(["V", "R_b[1,1]"])
+    s.setReal([f.vr("gyro[1]")], [1e300])
+    expect_error(f, s.doStep, 1e-3, 1e-3, says="output 'V' is inf after the step")
+    assert f.get(["V", "R_b[1,1]"]) == before and f.get(["fmu_error"]) == [True]
+
+
+def test_a_controller_input_that_is_no_rotation_gives_no_torque_and_one_warning(component):
+    """R_b = 0 (what a host feeds before its first exchange): torque 0, b_d = e3, out_of_domain,
+    and a single warning however long it lasts."""
+    f = initialised(component("GeometricController"))
+    f.set({f"R_b[{i},{i}]": 0.0 for i in (1, 2, 3)})
+    for k in range(3):
+        f.slave.doStep(k * 1e-3, 1e-3)
+    assert f.get(["tau[1]", "tau[2]", "tau[3]", "b_d[3]", "out_of_domain"]) == [0.0, 0.0, 0.0, 1.0, True]
+    warnings = [m for s, m in f.log if s == "WARNING" and "not a rotation" in m]
+    assert len(warnings) == 1, f.log
+
+
+@pytest.mark.parametrize("name", COMPONENTS)
+def test_the_state_bytes_of_every_native_fmu_are_checked(component, name):
+    f = initialised(component(name), **COMPONENTS[name])
+    s = f.slave
+    s.doStep(0.0, 1e-3)
+    state = s.getFMUstate()
+    blob = bytes(s.serializeFMUstate(state))
+    for data, says in (
+        (b"\x00" * len(blob), "not a ballbot-fmi FMU state"),
+        (blob[:-8], f"a serialized state of this FMU has {len(blob)} bytes"),
+        (blob[:8] + (99).to_bytes(4, "little") + blob[12:], "the state has format 99"),
+        (blob[:40] + b"{0" + blob[42:], "belongs to another FMU"),
+        (blob[:96] + b"\xff" * 8 + blob[104:], "holds"),  # the first variable (fmu_error) NaN
+    ):
+        expect_error(f, s.deSerializeFMUstate, data, says=says)
+    restored = s.deSerializeFMUstate(blob)
+    s.setFMUstate(restored)
+    s.doStep(1e-3, 1e-3)
+    for st in (state, restored):
+        s.freeFMUstate(st)
+
+
+@pytest.mark.parametrize("name", COMPONENTS)
+def test_every_native_fmu_checks_fmi3_calls_and_array_sizes(fmu_dir, tmp_path, name):
+    path = fmu_dir / "fmi3" / f"{name}.fmu"
+    md = read_model_description(str(path))
+    arrays = [v for v in md.modelVariables if v.causality == "input" and v.type == "Float64" and v.dimensions]
+    params = [v for v in md.modelVariables if v.causality == "parameter" and v.type == "Float64"]
+    log = []
+    s = FMU3Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+        modelIdentifier=name,
+        instanceName="c3",
+    )
+    s.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
+
+    def error(call, *args, says):
+        n = len(log)
+        with pytest.raises(FMICallException) as err:
+            call(*args)
+        assert err.value.status == ERROR and says in " | ".join(log[n:]), log[n:]
+
+    error(s.doStep, 0.0, 1e-3, says="fmi3DoStep is not allowed in instantiated mode")
+    s.enterInitializationMode(startTime=0.0)
+    if arrays:
+        error(s.setFloat64, [arrays[0].valueReference], [0.0], says="1 values for variables holding")
+    s.exitInitializationMode()
+    error(s.setFloat64, [params[0].valueReference], [1.0], says="is fixed")
+    s.doStep(0.0, 1e-3)
+    s.terminate()
+    s.freeInstance()
+    s.freeLibrary()

@@ -8,6 +8,14 @@
  *
  *  - at instantiation: the resources folder, the GUID and the variable table
  *    (resources/fmi_variables.txt, written by fmus/build.py from the model description);
+ *  - in a host without Python (a C program, libcosim's C API, a modelling tool): it loads the
+ *    Python runtime itself, with global symbols, before pythonfmu's binary (which does not link
+ *    libpython), from the interpreter named by BALLBOT_FMU_PYTHON (an interpreter or a libpython;
+ *    when set, the only candidate), else the interpreter recorded at build time, else python3 on
+ *    PATH; the version must be the build's and the FMU's requirements (resources/requirements.txt)
+ *    must import, else fmi2Instantiate returns NULL with one message saying what was looked for,
+ *    what was found and how to fix it. The interpreter is started as that interpreter (its venv
+ *    and site-packages), without signal handlers, and is never finalised;
  *  - the FMI 2.0 co-simulation state machine, value references, types, causality and
  *    variability, finiteness of Real values, doStep arguments (h > 0, the communication point
  *    continues from the last one): an illegal call is fmi2Error with a log message naming the
@@ -99,6 +107,173 @@ static void *sym(const char *name)
 {
     pthread_once(&once, load_inner);
     return inner_lib ? dlsym(inner_lib, name) : NULL;
+}
+
+/* --- the Python runtime, for a host without one ----------------------------------------------- */
+#define PYTHON_ENV "BALLBOT_FMU_PYTHON"
+static pthread_mutex_t runtime_lock = PTHREAD_MUTEX_INITIALIZER;
+static int runtime_state;                                 /* 0 not tried, 1 ready, -1 failed */
+static char runtime_problem[3072];
+
+/* shell-quote s into out ('...' with ' as '\'') */
+static void quote(const char *s, char *out, size_t len)
+{
+    size_t j = 0;
+    if (len < 3) return;
+    out[j++] = '\'';
+    for (; *s && j + 6 < len; s++) {
+        if (*s == '\'') {
+            memcpy(out + j, "'\\''", 4);
+            j += 4;
+        } else
+            out[j++] = *s;
+    }
+    out[j++] = '\'';
+    out[j] = 0;
+}
+
+/* the import names of resources/requirements.txt ("numpy>=1.26" -> numpy), space-separated */
+static void requirements(const char *dir, char *out, size_t len)
+{
+    char path[4200], line[256];
+    out[0] = 0;
+    snprintf(path, sizeof path, "%s/requirements.txt", dir);
+    FILE *f = fopen(path, "r");
+    if (!f) return;
+    while (fgets(line, sizeof line, f)) {
+        line[strcspn(line, "<>=!~;[ \t\r\n#")] = 0;
+        for (char *c = line; *c; c++)
+            if (*c == '-') *c = '_';
+        if (line[0] && strlen(out) + strlen(line) + 2 < len) {
+            if (out[0]) strcat(out, " ");
+            strcat(out, line);
+        }
+    }
+    fclose(f);
+}
+
+/* libpython loaded with global symbols: start it as `program` (NULL: its compiled-in prefix),
+ * without signal handlers, check version and imports; 1, or 0 with why in `why` */
+static int start_python(void *lib, const char *program, const char *version, const char *mods, char *why, size_t len)
+{
+    const char *(*get_version)(void) = (const char *(*)(void))dlsym(lib, "Py_GetVersion");
+    void *(*decode)(const char *, size_t *) = (void *(*)(const char *, size_t *))dlsym(lib, "Py_DecodeLocale");
+    void (*set_program)(const void *) = (void (*)(const void *))dlsym(lib, "Py_SetProgramName");
+    void (*init)(int) = (void (*)(int))dlsym(lib, "Py_InitializeEx");
+    void *(*import)(const char *) = (void *(*)(const char *))dlsym(lib, "PyImport_ImportModule");
+    void (*decref)(void *) = (void (*)(void *))dlsym(lib, "Py_DecRef");
+    void (*err_clear)(void) = (void (*)(void))dlsym(lib, "PyErr_Clear");
+    void *(*save_thread)(void) = (void *(*)(void))dlsym(lib, "PyEval_SaveThread");
+    if (!get_version || !decode || !set_program || !init || !import || !decref || !err_clear || !save_thread)
+        return snprintf(why, len, "not a Python runtime (no Py_InitializeEx ...)"), 0;
+    char v[16];
+    snprintf(v, sizeof v, "%s.", version);
+    if (strncmp(get_version(), v, strlen(v)) != 0)
+        return snprintf(why, len, "Python %.20s, not the %s the FMU was built for", get_version(), version), 0;
+    if (program) {
+        void *wide = decode(program, NULL);               /* kept: Python holds the pointer */
+        if (wide) set_program(wide);
+    }
+    init(0);
+    char missing[256] = "", list[512];
+    snprintf(list, sizeof list, "%s", mods);
+    for (char *m = strtok(list, " "); m; m = strtok(NULL, " ")) {
+        void *mod = import(m);
+        if (mod) decref(mod);
+        else if (strlen(missing) + strlen(m) + 2 < sizeof missing) strcat(strcat(missing, missing[0] ? " " : ""), m);
+        err_clear();
+    }
+    save_thread();                                        /* pythonfmu takes the GIL per call */
+    if (missing[0]) return snprintf(why, len, "Python %s without the FMU's requirement(s) %s", version, missing), 0;
+    return 1;
+}
+
+/* one candidate: an interpreter (asked for its version, libpython and requirements) or a
+ * libpython; 1 when Python runs, else 0 with what was found in `why` */
+static int try_python(const char *candidate, const char *version, const char *mods, char *why, size_t len)
+{
+    char q[4300], cmd[6000], v[32] = "", exe[4096] = "", lib[4096] = "", missing[512] = "";
+    const char *base = strrchr(candidate, '/');
+    base = base ? base + 1 : candidate;
+    if (strstr(base, "libpython")) {                      /* a runtime: load and check in-process */
+        void *h = dlopen(candidate, RTLD_NOW | RTLD_GLOBAL);
+        if (!h) return snprintf(why, len, "cannot load it (%s)", dlerror()), 0;
+        return start_python(h, NULL, version, mods, why, len);
+    }
+    quote(candidate, q, sizeof q);
+    snprintf(cmd, sizeof cmd,
+             "%s -c 'import importlib, os, sys, sysconfig\n"
+             "print(\"%%d.%%d\" %% sys.version_info[:2]); print(sys.executable)\n"
+             "d, n = sysconfig.get_config_var(\"LIBDIR\"), sysconfig.get_config_var(\"INSTSONAME\")\n"
+             "print(os.path.join(d, n) if d and n and os.path.exists(os.path.join(d, n)) else \"\")\n"
+             "m = []\n"
+             "for x in sys.argv[1:]:\n"
+             "    try: importlib.import_module(x)\n"
+             "    except Exception: m.append(x)\n"
+             "print(\" \".join(m))' %s 2>/dev/null",
+             q, mods);
+    FILE *p = popen(cmd, "r");
+    if (!p) return snprintf(why, len, "cannot be started"), 0;
+    char *lines[4] = {v, exe, lib, missing};
+    size_t sizes[4] = {sizeof v, sizeof exe, sizeof lib, sizeof missing};
+    for (int k = 0; k < 4; k++)
+        if (fgets(lines[k], (int)sizes[k], p)) lines[k][strcspn(lines[k], "\r\n")] = 0;
+    int rc = pclose(p);
+    if (rc != 0 || !v[0]) return snprintf(why, len, "not found or not a working Python"), 0;
+    if (strcmp(v, version) != 0) return snprintf(why, len, "Python %s, not the %s the FMU was built for", v, version), 0;
+    if (missing[0]) return snprintf(why, len, "Python %s without the FMU's requirement(s) %s", v, missing), 0;
+    if (!lib[0]) return snprintf(why, len, "Python %s built without a shared libpython", v), 0;
+    void *h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
+    if (!h) return snprintf(why, len, "its runtime %s cannot be loaded (%s)", lib, dlerror()), 0;
+    return start_python(h, exe, version, mods, why, len);
+}
+
+/* Python in the process, loaded here if the host has none (see the header); 1, or 0 with the
+ * message in runtime_problem */
+static int ensure_python(const char *dir, const char *version, const char *built_with)
+{
+    pthread_mutex_lock(&runtime_lock);
+    if (runtime_state == 0 && dlsym(RTLD_DEFAULT, "Py_IsInitialized")) runtime_state = 1;   /* the host's own */
+    if (runtime_state == 0) {
+        char mods[512], why[1024], tried[2600] = "", path_py[4096] = "";
+        requirements(dir, mods, sizeof mods);
+        const char *env = getenv(PYTHON_ENV);
+        const char *cands[3] = {NULL, NULL, NULL}, *what[3] = {PYTHON_ENV, "the interpreter the FMU was built with",
+                                                               "python3 on PATH"};
+        if (env && env[0]) cands[0] = env;
+        else {
+            cands[1] = built_with[0] ? built_with : NULL;
+            FILE *p = popen("command -v python3 2>/dev/null", "r");
+            if (p) {
+                if (fgets(path_py, sizeof path_py, p)) path_py[strcspn(path_py, "\r\n")] = 0;
+                pclose(p);
+            }
+            cands[2] = path_py[0] ? path_py : NULL;
+        }
+        runtime_state = -1;
+        for (int k = 0; k < 3 && runtime_state < 0; k++) {
+            if (!cands[k]) {
+                if (k > 0 && !(env && env[0]))
+                    snprintf(tried + strlen(tried), sizeof tried - strlen(tried), "%s%s: none", tried[0] ? "; " : "",
+                             what[k]);
+                continue;
+            }
+            if (try_python(cands[k], version, mods, why, sizeof why)) runtime_state = 1;
+            else
+                snprintf(tried + strlen(tried), sizeof tried - strlen(tried), "%s%s %s: %s", tried[0] ? "; " : "",
+                         what[k], cands[k], why);
+        }
+        if (runtime_state < 0)
+            snprintf(runtime_problem, sizeof runtime_problem,
+                     "fmi2Instantiate: this FMU's law is Python and the host has no Python in its process; looked "
+                     "for a Python %s with %s: %s. Set %s to such an interpreter (a venv's bin/python, or a "
+                     "libpython%s.so), e.g. after 'pip install %s'",
+                     version, mods[0] ? mods : "no requirements", tried[0] ? tried : "nothing found", PYTHON_ENV,
+                     version, mods);
+    }
+    int ok = runtime_state > 0;
+    pthread_mutex_unlock(&runtime_lock);
+    return ok;
 }
 
 /* --- one instantiation at a time in the process ---------------------------------------------- */
@@ -193,6 +368,7 @@ typedef struct {
     void *env;
     char name[128];
     char identity[128];
+    char python_version[16], python[4096];                /* the build's interpreter (fmi_variables.txt) */
     size_t n_vars;
     var *vars;                                            /* indexed by value reference */
 } wrapper;
@@ -276,12 +452,19 @@ static fmi2Status flagged(wrapper *w, fmi2Status s)
 #define INNER(ret, name, params) static ret(*f) params; if (!f) f = (ret(*) params)sym(#name); if (!f) return fmi2Fatal
 
 /* --- variable table --------------------------------------------------------------------------- */
-static int load_table(wrapper *w, const char *resources, const char *guid)
+/* the folder of a resource location (a file:// URI or a path) */
+static const char *resource_dir(const char *resources)
 {
-    char path[4200], line[512], file_guid[128] = "";
     const char *dir = resources;
     if (strncmp(dir, "file://", 7) == 0) dir += 7;
     if (strncmp(dir, "localhost/", 10) == 0) dir += 9;
+    return dir;
+}
+
+static int load_table(wrapper *w, const char *resources, const char *guid)
+{
+    char path[4200], line[512], file_guid[128] = "";
+    const char *dir = resource_dir(resources);
     snprintf(path, sizeof path, "%s/fmi_variables.txt", dir);
     FILE *f = fopen(path, "r");
     if (!f) return fail(w, "fmi2Instantiate: the FMU's resources are missing (no %s)", path), 0;
@@ -305,6 +488,7 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
             continue;
         }
         if (sscanf(line, "identity %127s", w->identity) == 1) continue;
+        if (sscanf(line, "python %15s %4095[^\n]", w->python_version, w->python) >= 1) continue;
         if (sscanf(line, "var %u %c %c %c %63s", &vr, &t, &c, &v, vname) != 5) continue;
         if (vr >= cap) {
             size_t ncap = (vr + 1) * 2;
@@ -428,7 +612,11 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     else if (type != 1) fail(w, "fmi2Instantiate: this FMU supports co-simulation only");
     else if (!cb || !cb->logger || !cb->allocateMemory || !cb->freeMemory) fail(w, "fmi2Instantiate: the callbacks logger, allocateMemory and freeMemory are required");
     else if (!resources) fail(w, "fmi2Instantiate: no resource location");
-    else if (load_table(w, resources, guid)) {
+    else if (!load_table(w, resources, guid)) {
+        /* logged by load_table */
+    } else if (!ensure_python(resource_dir(resources), w->python_version, w->python)) {
+        fail(w, "%s", runtime_problem);
+    } else {
         fmi2Component (*f)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *, fmi2Boolean,
                            fmi2Boolean) = (fmi2Component(*)(fmi2String, fmi2Type, fmi2String, fmi2String,
                                                             const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))sym("fmi2Instantiate");
