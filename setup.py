@@ -26,8 +26,8 @@ class BuildSharedLibrary(build_ext):
         return "/".join(package.split(".") + [name]) if package else name
 
 
-#: the model core and the control and observer kernels that use it, in one library
-KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc"]
+#: the model core, the control and observer kernels that use it and the master's stepping loop, in one library
+KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc", "scenarios/csrc"]
 SOURCES = [f"{d}/{f.name}" for d in KERNELS for f in sorted(Path(__file__).parent.joinpath(d).glob("*.c"))]
 
 setup(

@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plant._core import lib as _lib
+
 from .fmu import STATUS, FMICallException, FmuInstance
 
 #: set to a signal number by :func:`request_stop` (the CLI's SIGINT/SIGTERM handler): the run ends
@@ -88,51 +90,83 @@ class _Port:
         return (self.rval if kind == "r" else self.bval), i
 
 
+class _CStepper(ctypes.Structure):
+    """``bb_stepper`` of scenarios/csrc/master_steps.c."""
+
+    _fields_ = [
+        ("c", ctypes.c_void_p),
+        *((f, ctypes.c_void_p) for f in ("get_real", "get_bool", "set_real", "set_bool", "do_step")),
+        *((f, ctypes.c_void_p) for f in ("out_rvr", "out_bvr", "in_rvr", "in_bvr", "out_r", "in_r", "out_b", "in_b")),
+        *((f, ctypes.c_int32) for f in ("n_out_r", "n_out_b", "n_in_r", "n_in_b")),
+        ("copies", ctypes.c_void_p),
+        ("n_copies", ctypes.c_int32),
+        ("period", ctypes.c_int32),
+    ]
+
+
+class _CFailure(ctypes.Structure):
+    """``bb_step_failure``: the component, the call and its status."""
+
+    _fields_ = [("component", ctypes.c_int32), ("call", ctypes.c_int32), ("status", ctypes.c_int32)]
+
+
+#: the calls of bb_step_failure.call
+_CALLS = ("fmi2SetReal", "fmi2SetBoolean", "fmi2DoStep", "fmi2GetReal", "fmi2GetBoolean")
+_STEPS_FAILED, _STEPS_STOPPED = 1, 2
+_lib.bb_master_steps.restype = ctypes.c_int
+_lib.bb_master_steps.argtypes = [ctypes.c_void_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int64, ctypes.c_int64]
+_lib.bb_master_steps.argtypes += [ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int32]
+_lib.bb_master_steps.argtypes += [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int32, ctypes.c_void_p, ctypes.c_void_p]
+
+
 class _Stepper:
-    """One component at run time: its FMU instance, output and input buffers, input plan."""
+    """One component at run time: its FMU instance, output and input buffers, input plan
+    (``(dst kind, dst index, src component, src kind, src index)`` per connected input)."""
 
     def __init__(self, comp, inst, out_names, in_names):
         self.comp, self.inst = comp, inst
         self.out = _Port(inst, out_names)
         self.inp = _Port(inst, in_names)
-        self.plan = []  # (dst array, dst indices, src array, src indices), one per source port
+        self.plan = []
         self.m = comp.period_steps
 
-        # fmpy's raw ctypes functions (argument types set by fmpy), without its per-call Python
-        # wrapper: the status is checked here, as fmpy does (FMICallException above fmi2Warning)
-        dll = inst.slave.dll
-        self.c = inst.slave.component
-        self._get_real, self._get_bool = dll.fmi2GetReal, dll.fmi2GetBoolean
-        self._set_real, self._set_bool, self._do_step = dll.fmi2SetReal, dll.fmi2SetBoolean, dll.fmi2DoStep
+    def c_struct(self, index_of):
+        """The ``bb_stepper`` of this component (``index_of``: component name -> its position):
+        fmpy's raw fmi2 functions, without its per-call Python wrapper."""
+        dll, o, p = self.inst.slave.dll, self.out, self.inp
+        fn = lambda name: ctypes.cast(getattr(dll, name), ctypes.c_void_p).value  # noqa: E731
+        addr = lambda a: ctypes.addressof(a) if len(a) else None  # noqa: E731
+        flat = [x for dk, j, src, sk, i in self.plan for x in (dk, j, index_of[src], sk, i)]
+        self._copies = (ctypes.c_int32 * len(flat))(*flat)  # kept alive with the stepper
+        return _CStepper(
+            self.inst.slave.component,
+            *map(fn, ("fmi2GetReal", "fmi2GetBoolean", "fmi2SetReal", "fmi2SetBoolean", "fmi2DoStep")),
+            *map(addr, (o.rvr, o.bvr, p.rvr, p.bvr, o.rval, p.rval, o.bval, p.bval)),
+            len(o.real),
+            len(o.bool),
+            len(p.real),
+            len(p.bool),
+            addr(self._copies),
+            len(self.plan),
+            self.m,
+        )
 
     def read(self):
+        """The outputs into the buffers (before the first step: the outputs after initialisation)."""
         o = self.out
-        if o.real:
-            status = self._get_real(self.c, o.rvr, len(o.real), o.rval)
-            if status > 1:
-                raise FMICallException(function="fmi2GetReal", status=status)
-        if o.bool:
-            status = self._get_bool(self.c, o.bvr, len(o.bool), o.bval)
-            if status > 1:
-                raise FMICallException(function="fmi2GetBoolean", status=status)
+        for vr, val, n, name in ((o.rvr, o.rval, len(o.real), "Real"), (o.bvr, o.bval, len(o.bool), "Boolean")):
+            if n:
+                getattr(self.inst.slave, f"fmi2Get{name}")(self.inst.slave.component, vr, n, val)
 
     def write(self):
-        for dst, j, src, i in self.plan:
-            dst[j] = src[i]  # numpy views of the ctypes buffers, one copy per source
+        """The inputs from the buffers of their sources (the initial values, before the first step)."""
+        for dk, j, src, sk, i in self.plan:
+            value = (src.out.rval if sk == 0 else src.out.bval)[i]
+            (self.inp.rval if dk == 0 else self.inp.bval)[j] = value if dk == 0 else int(value)
         p = self.inp
-        if p.real:
-            status = self._set_real(self.c, p.rvr, len(p.real), p.rval)
-            if status > 1:
-                raise FMICallException(function="fmi2SetReal", status=status)
-        if p.bool:
-            status = self._set_bool(self.c, p.bvr, len(p.bool), p.bval)
-            if status > 1:
-                raise FMICallException(function="fmi2SetBoolean", status=status)
-
-    def step(self, t, h):
-        status = self._do_step(self.c, t, h, 1)
-        if status > 1:
-            raise FMICallException(function="fmi2DoStep", status=status)
+        for vr, val, n, name in ((p.rvr, p.rval, len(p.real), "Real"), (p.bvr, p.bval, len(p.bool), "Boolean")):
+            if n:
+                getattr(self.inst.slave, f"fmi2Set{name}")(self.inst.slave.component, vr, n, val)
 
 
 def _progress(scenario, k, n, t0_wall, last):
@@ -167,10 +201,6 @@ class _Recorder:
         self.samp = np.array([j for j, p in enumerate(self.plan) if p[0]], dtype=int)
         self.cont_plan = [self.plan[j][1:] for j in self.cont]
         self.samp_plan = [self.plan[j][1:] for j in self.samp]
-
-    def continuous(self):
-        """The continuous outputs now (before the components step)."""
-        return [buf[i] for buf, i in self.cont_plan]
 
     def take(self, t, pre):
         """A row at ``t``: ``pre`` for the continuous outputs, the sampled ones as they are now."""
@@ -220,24 +250,12 @@ def _instantiate(sc, where, steppers):
 
 
 def _wire(sc, by_name):
-    """Each destination's copy plan: one (dst array, indices, src array, indices) per source port."""
-    groups = {}
+    """Each destination's input plan: ``(dst kind, dst index, source, src kind, src index)`` per
+    connected input scalar (kind 0 a Real, 1 a Boolean buffer)."""
     for src, sv, dc, d in sc.connections:
         dkind, j = by_name[dc].inp.index[d]
         skind, i = by_name[src].out.index[sv]
-        g = groups.setdefault((dc, dkind, src, skind), ([], []))
-        g[0].append(j)
-        g[1].append(i)
-    for (dc, dkind, src, skind), (js, is_) in groups.items():
-        dport, sport = by_name[dc].inp, by_name[src].out
-        by_name[dc].plan.append(
-            (
-                dport.rnp if dkind == "r" else dport.bnp,
-                np.array(js),
-                sport.rnp if skind == "r" else sport.bnp,
-                np.array(is_),
-            )
-        )
+        by_name[dc].plan.append((int(dkind != "r"), j, by_name[src], int(skind != "r"), i))
 
 
 def _exchange(steppers, where, method):
@@ -246,38 +264,68 @@ def _exchange(steppers, where, method):
         getattr(st, method)()
 
 
+class _Steps:
+    """The run's steppers as the C loop's arrays (scenarios/csrc/master_steps.c), the recorder's
+    continuous outputs as its pre-step capture, the stop condition's flag."""
+
+    def __init__(self, sc, steppers, recorder):
+        index_of = {st: i for i, st in enumerate(steppers)}
+        self.steppers = steppers
+        self.array = (_CStepper * len(steppers))(*(st.c_struct(index_of) for st in steppers))
+        plan = recorder.cont_plan
+        size = {ctypes.c_double: 8, ctypes.c_int: 4}
+        self.pre_src = (ctypes.c_void_p * len(plan))(*(ctypes.addressof(buf) + i * size[buf._type_] for buf, i in plan))
+        self.pre_kind = (ctypes.c_int32 * len(plan))(*(int(buf._type_ is not ctypes.c_double) for buf, _ in plan))
+        self.pre = (ctypes.c_double * len(plan))()
+        self.stop, self.stop_kind = None, 0
+        if sc.stop_when:
+            buf, i = {st.comp.name: st for st in steppers}[sc.stop_when[0]].out.buffer(sc.stop_when[1])
+            self.stop = ctypes.addressof(buf) + i * size[buf._type_]
+            self.stop_kind = int(buf._type_ is not ctypes.c_double)
+        self.gauss_seidel = int(sc.algorithm == "gauss-seidel")
+        self.done, self.failure = ctypes.c_int64(), _CFailure()
+        self._args = (self.array, len(steppers), self.gauss_seidel)
+        self._tail = (self.pre_src, self.pre_kind, len(plan), self.pre, self.stop, self.stop_kind)
+        self._out = (ctypes.byref(self.done), ctypes.byref(self.failure))
+
+    def run(self, k0, count, start, h, where):
+        """Steps k0 .. k0 + count - 1; returns ``(steps done, stopped)`` or raises the FMI error of
+        the component that failed (``where`` then names it, its step's time and continuous outputs)."""
+        code = _lib.bb_master_steps(*self._args, k0, count, start, h, *self._tail, *self._out)
+        done = self.done.value
+        if code == _STEPS_FAILED:
+            f = self.failure
+            where.t, where.component, where.pre = (
+                start + (k0 + done) * h,
+                self.steppers[f.component].comp.name,
+                list(self.pre),
+            )
+            raise FMICallException(function=_CALLS[f.call], status=f.status)
+        return done, code == _STEPS_STOPPED
+
+
 def _loop(sc, steppers, recorder, where, progress, wall0):
-    """The master's steps (Gauss-Seidel or Jacobi, multirate); returns ``(status, message)``."""
+    """The master's steps (Gauss-Seidel or Jacobi, multirate) in C between the recorded rows;
+    returns ``(status, message)``."""
     import signal
 
-    stop_buf = (
-        {st.comp.name: st for st in steppers}[sc.stop_when[0]].out.buffer(sc.stop_when[1]) if sc.stop_when else None
-    )
-    gauss_seidel, h, n, last = sc.algorithm == "gauss-seidel", sc.step, sc.n_steps, wall0
-    cycle = math.lcm(*(st.m for st in steppers))
-    schedule = [[st for st in steppers if r % st.m == 0] for r in range(cycle)]
-    for k in range(n):
+    steps, h, n, last, rs = _Steps(sc, steppers, recorder), sc.step, sc.n_steps, wall0, sc.record_steps
+    k = 0
+    while k < n:
         where.t = t = sc.start + k * h
-        where.pre = recorder.continuous()  # the continuous outputs at t_k
-        active = schedule[k % cycle]
-        if not gauss_seidel:
-            _exchange(active, where, "write")
-        for st in active:
-            where.component = st.comp.name
-            if gauss_seidel:
-                st.write()
-            st.step(t, st.m * h)
-            st.read()
-        if k % sc.record_steps == 0:
-            recorder.take(t, where.pre)
-        t_done = sc.start + (k + 1) * h
-        if stop_buf is not None and stop_buf[0][stop_buf[1]]:
+        count = 1 if k % rs == 0 else min(rs - k % rs, n - k)  # a recorded row alone: its sample is taken next
+        done, stopped = steps.run(k, count, sc.start, h, where)
+        if k % rs == 0:
+            recorder.take(t, list(steps.pre))
+        k += done
+        t_done = sc.start + k * h
+        if stopped:
             recorder.final(t_done)
             return "stopped", f"stopped at t = {t_done:.6g} s: {sc.stop_when[0]}.{sc.stop_when[1]} is true"
         if STOP[0]:
             return "interrupted", f"interrupted at t = {t_done:.6g} s ({signal.Signals(STOP[0]).name})"
         if progress:
-            last = _progress(sc, k + 1, n, wall0, last)
+            last = _progress(sc, k, n, wall0, last)
     return "ok", ""
 
 

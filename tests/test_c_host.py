@@ -108,7 +108,7 @@ def test_the_native_pipeline_runs_without_python_and_matches_the_master(cosim, f
     assert mapped == ["no"]
     ours = ours_in_jacobi(sc, sc.step)
     assert theirs.shape == (round(sc.stop / sc.step), len(PLANT))
-    assert np.max(np.abs(ours[1:] - theirs)) < 1e-12
+    assert np.max(np.abs(ours[1:] - theirs[:-1])) < 1e-12  # our row k is at t_k, theirs after step k + 1
     assert theirs[0, 4] < 0.999 and np.abs(theirs[:, :2]).max() > 0.01  # the tilted start and the motion
 
 

@@ -360,8 +360,8 @@ def component(fmu_dir):
 
 
 def _first(f, kind):
-    """The first variable of a causality (and type Real unless said)."""
-    return next(n for n, v in f.variables.items() if v.causality == kind and v.type == "Real")
+    """The first Real variable of a causality, or None."""
+    return next((n for n, v in f.variables.items() if v.causality == kind and v.type == "Real"), None)
 
 
 @pytest.mark.parametrize("name", COMPONENTS)
@@ -391,14 +391,15 @@ def test_every_native_fmu_checks_value_references_types_and_causality(component,
     out, par = _first(f, "output"), _first(f, "parameter")
     expect_error(f, s.getReal, [99999], says="unknown value reference 99999")
     expect_error(f, s.setReal, [f.vr(out)], [1.0], says=f"variable '{out}' is an output")
-    expect_error(f, s.setReal, [f.vr(par)], [1.0], says=f"parameter '{par}' is fixed")
+    if par:  # the PerfectObserver has none
+        expect_error(f, s.setReal, [f.vr(par)], [1.0], says=f"parameter '{par}' is fixed")
     expect_error(f, s.getInteger, [f.vr(out)], says="is of type Real, not Integer")
     expect_error(f, s.setBoolean, [f.vr("fmu_error")], [False], says="variable 'fmu_error' is a local variable")
-    if any(v.causality == "input" for v in f.variables.values()):
-        inp = _first(f, "input")
+    inp = _first(f, "input")
+    if inp:
         expect_error(f, s.setReal, [f.vr(inp)], [float("inf")], says=f"'{inp}' is not finite")
-    s.doStep(0.0, 1e-3)
-    assert f.get(["fmu_error"]) == [False]
+    s.doStep(0.0, 1e-3)  # the instance goes on; its flag tells that it reported errors
+    assert f.get(["fmu_error"]) == [True]
 
 
 @pytest.mark.parametrize("name, parameters, says", INVALID)
@@ -494,7 +495,8 @@ def test_every_native_fmu_checks_fmi3_calls_and_array_sizes(fmu_dir, tmp_path, n
     if arrays:
         error(s.setFloat64, [arrays[0].valueReference], [0.0], says="1 values for variables holding")
     s.exitInitializationMode()
-    error(s.setFloat64, [params[0].valueReference], [1.0], says="is fixed")
+    if params:
+        error(s.setFloat64, [params[0].valueReference], [1.0], says="is fixed")
     s.doStep(0.0, 1e-3)
     s.terminate()
     s.freeInstance()

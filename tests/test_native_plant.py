@@ -94,7 +94,7 @@ def test_the_native_fmus_hold_no_python_and_binaries_for_every_platform(fmu_dir)
         md = read_model_description(str(path))
         assert float(md.defaultExperiment.stepSize) == 1e-3
         files = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-        assert {f"fmi{fmi}.c", "ballbot_model.c", "plant_fmu.c"} <= set(files)
+        assert {f"fmi{fmi}.c", "ballbot_model.c", "fmu.c", f"{MODELS[path.stem].part}.c"} <= set(files)
         assert all(f"sources/{f}" in names for f in files)
 
 

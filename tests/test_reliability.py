@@ -134,7 +134,7 @@ def _run_and_signal(tmp_path, fmu_dir, signum, out="r"):
     import time
 
     p = subprocess.Popen(
-        cli_args(str(fmu_dir), str(tmp_path / out), "run", "position-drift", "push"),
+        cli_args(str(fmu_dir), str(tmp_path / out), "run", "station-ekf-noisy", "push"),  # 10 s at ~2x real time
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -157,10 +157,10 @@ def test_ctrl_c_and_sigterm_stop_the_batch_and_keep_the_partial_results(tmp_path
         assert rc == code, (rc, stderr[-2000:])
         assert "interrupted at t = " in stdout and f"({name})" in stdout
         assert "Traceback" not in stderr and "FATAL" not in stdout + stderr
-        summary = json.loads((tmp_path / name / "position-drift.json").read_text())
+        summary = json.loads((tmp_path / name / "station-ekf-noisy.json").read_text())
         assert summary["status"] == "interrupted" and not summary["passed"]
         assert all(not c["evaluated"] for c in summary["expectations"].values())
-        assert 0 < summary["end_time"] < 30.0
+        assert 0 < summary["end_time"] < 10.0
         assert not (tmp_path / name / "push.json").exists()  # the batch stopped
 
 

@@ -377,7 +377,8 @@ int fmu_set(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
             default: snprintf(inst->d.str[v->offset + e], FMU_STRLEN, "%s", ((const char *const *)values)[j]);
             }
         }
-        if (v->causality == C_PARAMETER) inst->d.dirty = 1;
+        /* the initial outputs follow the parameters, and in initialization mode the inputs too */
+        if (v->causality == C_PARAMETER || inst->d.phase == PH_INIT) inst->d.dirty = 1;
     }
     return ST_OK;
 }
