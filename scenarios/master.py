@@ -25,7 +25,6 @@ Semantics (see README, "Master semantics"):
 from __future__ import annotations
 
 import ctypes
-import math
 import sys
 import time
 from dataclasses import dataclass, field
