@@ -33,6 +33,9 @@ FMUS = {
 }
 
 
+#: the model names of the pythonfmu FMUs (the rest are native)
+PYTHON_FMUS = tuple("".join(w.capitalize() for w in Path(s).stem.split("_")) for s in FMUS)
+
 SHIM_SOURCE = ROOT / "fmus" / "shim" / "fmi2_status_shim.c"
 
 

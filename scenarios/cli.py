@@ -88,9 +88,17 @@ def cmd_validate(args):
 
 
 def cmd_list(args):
+    from fmus.build import PYTHON_FMUS
+
     data = {f.stem: tomllib.loads(f.read_text()) for f in scenario_files()}
-    rows = [(name, str(d.get("thesis", "")), d.get("description", "")) for name, d in data.items()]
-    print(_table(("scenario", "thesis", "description"), rows))
+
+    def python(d):
+        """The scenario's pythonfmu components (a host then needs Python: docs/other-tools.md)."""
+        used = sorted({c["fmu"] for c in d.get("components", {}).values()} & set(PYTHON_FMUS))
+        return ", ".join(used) or "none"
+
+    rows = [(name, str(d.get("thesis", "")), python(d), d.get("description", "")) for name, d in data.items()]
+    print(_table(("scenario", "thesis", "python-fmus", "description"), rows))
     return 0
 
 

@@ -31,7 +31,7 @@ from fmpy.fmi2 import (
 __all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing", "parameter_classes"]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-#: live instances by instance name, for the log messages (see FmuInstance._on_log)
+#: live instances by instance name, for the log messages (see _on_log)
 _INSTANCES = weakref.WeakValueDictionary()
 _log = logging.getLogger("ballbot.fmu")
 
@@ -79,6 +79,41 @@ def output_timing(path):
     return node.get("outputs", "continuous") if node is not None else "continuous"
 
 
+def _on_log(env, instance, status, category, message):
+    """The process's one FMU logger: a message is filed under the live instance it names (or only
+    logged, for an FMU that another fmpy user instantiated)."""
+    name = instance.decode("utf-8", "replace") if instance else "?"
+    text = message.decode("utf-8", "replace")
+    target = _INSTANCES.get(name)
+    if target is not None:
+        target.log.append((STATUS[status], text))
+    level = logging.WARNING if status in (1, 2) else logging.ERROR if status >= 3 else logging.DEBUG
+    _log.log(level, "%s: %s", name, text)
+
+
+_CALLBACKS = []
+
+
+def _callbacks():
+    """The callbacks every instance gets, made once per process: fmpy's logger proxy (which turns
+    the FMU's printf-style message into a string) keeps a single target for the whole process, the
+    last one added, so that target must live as long as the process (a closure per instance was
+    freed with its instance while the proxy still called it: a crash at the next FMU message)."""
+    if not _CALLBACKS:
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_on_log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except ImportError:  # pragma: no cover - fmpy without its logging proxy
+            pass
+        _CALLBACKS.append(cb)
+    return _CALLBACKS[0]
+
+
 class FmuInstance:
     """An instantiated co-simulation FMU.
 
@@ -105,16 +140,7 @@ class FmuInstance:
         #: in the error state), and after initialize() succeeded only
         self.failed = False
         self.initialized = False
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._on_log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(self._callbacks))
-        except ImportError:  # pragma: no cover - fmpy without its logging proxy
-            pass
+        self._callbacks = _callbacks()
         self.slave = FMU2Slave(
             guid=self.md.guid,
             unzipDirectory=str(extracted_dir(self.path)),
@@ -129,16 +155,6 @@ class FmuInstance:
             if str(e) != "Failed to instantiate model":
                 raise
             raise FMICallException(function="fmi2Instantiate", status=4) from None
-
-    def _on_log(self, env, instance, status, category, message):
-        # fmpy's logger proxy keeps one callback for the whole process (the last one added), so
-        # a message is filed under the instance it names
-        name = instance.decode("utf-8", "replace") if instance else self.name
-        target = _INSTANCES.get(name, self)
-        text = message.decode("utf-8", "replace")
-        target.log.append((STATUS[status], text))
-        level = logging.WARNING if status in (1, 2) else logging.ERROR if status >= 3 else logging.DEBUG
-        _log.log(level, "%s: %s", target.name, text)
 
     def vr(self, name):
         """Value reference of a variable, or ``KeyError`` naming the FMU and variable."""

@@ -1,7 +1,9 @@
-"""Exported scenarios in a co-simulation host that is not a Python process: docs/examples/run_ssp.c
-over libcosim's C API (libcosimc, from the libcosimpy wheel). The native pipeline runs with no
-Python in the process; the pythonfmu FMUs bring up their own interpreter (fmus/shim); valgrind
-watches both, and a Python without the FMU's requirements is refused with one message."""
+"""Scenarios in co-simulation hosts that are not a Python process: docs/examples/run_ssp.c over
+libcosim's C API (libcosimc, from the libcosimpy wheel) and the plain C master of
+docs/examples/run_loop.c, on Linux and, cross-compiled with zig, under wine. The native pipeline
+runs with no Python in the process; the pythonfmu FMUs bring up their own interpreter
+(fmus/shim); valgrind watches both, and a Python without the FMU's requirements is refused with
+one message."""
 
 import json
 import os
@@ -12,15 +14,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from test_native_plant import isolated_venv  # noqa: F401  (the fixture: a venv with only the named packages)
+from test_native_plant import _wine, isolated_venv  # noqa: F401  (the fixture: a venv with only the named packages)
 from test_ssp import LIBCOSIM_RUN, PLANT, ours_in_jacobi
 
+from scenarios.c_loop import loop_job
+from scenarios.master import run
 from scenarios.scenario import SCENARIO_DIR, load_scenario
 from scenarios.ssp import export_ssp
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
 HOST = Path(__file__).resolve().parents[1] / "docs" / "examples" / "run_ssp.c"
+LOOP = HOST.with_name("run_loop.c")
 IN_CI = bool(os.environ.get("CI"))
 #: glibc's dynamic loader compares rpath tokens with an SSE2 strncmp that reads whole words past the
 #: end of a string (inside its allocation); valgrind 3.19 reports it when a library with an
@@ -167,8 +172,9 @@ def test_python_fmus_in_the_c_host_read_and_write_nothing_invalid(cosim, fmu_dir
 
 def test_a_python_without_the_requirements_is_refused_with_one_message(cosim, fmu_dir, tmp_path, isolated_venv):  # noqa: F811
     """BALLBOT_FMU_PYTHON naming a Python with numpy but no scipy: instantiation fails with the
-    message that names the variable, the interpreter, what it lacks and the fix; the host ends with
-    its own failure code, and valgrind finds nothing."""
+    message that names the variable, the interpreter, what it lacks and the fix (what libcosim
+    reports as the package's load error); the host ends with its own failure code, and valgrind
+    finds nothing."""
     host, _ = cosim
     bare = isolated_venv("numpy")
     sc, package = _package("linear-balance", fmu_dir, tmp_path)
@@ -176,7 +182,60 @@ def test_a_python_without_the_requirements_is_refused_with_one_message(cosim, fm
         host, package, sc, 1.0, 1000, _env(BALLBOT_FMU_PYTHON=str(bare)), _valgrind("--error-exitcode=99")
     )
     assert r.returncode == 3, r.stderr[-3000:]  # run_ssp: the package cannot be loaded (not valgrind's 99)
-    messages = [line for line in r.stderr.splitlines() if "logStatusError" in line]
-    assert len(messages) == 1, r.stderr[-3000:]
+    # the FMU logs it once (libcosim may relay the log line), and libcosim's error repeats it
+    messages = [line for line in r.stderr.splitlines() if "this FMU's law is Python" in line]
+    assert 1 <= len(messages) <= 2 and "run_ssp: cannot load" in messages[-1], r.stderr[:3000]
     for part in ("BALLBOT_FMU_PYTHON", str(bare), "without the FMU's requirement(s) scipy", "Set BALLBOT_FMU_PYTHON"):
-        assert part in messages[0], messages[0]
+        assert part in messages[-1], messages[-1]
+
+
+def _loop_rows(stdout):
+    return np.array([[float(x) for x in line.split()[1:]] for line in stdout.splitlines() if line[:1].isdigit()])
+
+
+def test_the_win64_pipeline_under_wine_reproduces_linux(fmu_dir, tmp_path):
+    """The win64 DLLs of all four station-smc-s2 components in run_loop.exe (zig) under wine, a
+    closed loop for 2 s: the plant's trajectory equals the Linux binaries' in the same host to
+    1e-9, and that one equals our master's (Gauss-Seidel, the same order) bit for bit."""
+    import copy
+    import sys
+
+    wine = _wine()
+    if wine is None:
+        if IN_CI:
+            pytest.fail("wine is missing: .ci/run installs it")
+        pytest.skip("needs wine (Debian package wine)")
+    sc = load_scenario(SCENARIO_DIR / "station-smc-s2.toml", fmu_dir)
+    record = [("plant", n) for n in PLANT]
+    linux, windows = tmp_path / "run_loop", tmp_path / "run_loop.exe"
+    subprocess.run(["cc", "-O2", "-Wall", "-Werror", "-o", str(linux), str(LOOP), "-ldl"], check=True)
+    subprocess.run(
+        [sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-O2", "-o", str(windows), str(LOOP)],
+        check=True,
+        cwd=tmp_path,
+    )
+    (tmp_path / "linux.job").write_text(loop_job(sc, record))
+    (tmp_path / "windows.job").write_text(loop_job(sc, record, lambda p: "Z:" + str(p).replace("/", "\\")))
+    lin = subprocess.run(
+        [str(linux), str(tmp_path / "linux.job"), "0.001", "2", "1"], capture_output=True, text=True, timeout=300
+    )
+    assert lin.returncode == 0, lin.stderr[-3000:]
+    env = dict(_env(), WINEDEBUG="-all", WINEPREFIX=str(tmp_path / "wineprefix"))
+    win = subprocess.run(
+        [wine, str(windows), "Z:" + str(tmp_path / "windows.job").replace("/", "\\"), "0.001", "2", "1"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert win.returncode == 0, win.stderr[-3000:]
+    w, x = _loop_rows(win.stdout), _loop_rows(lin.stdout)
+    assert w.shape == x.shape == (2000, len(PLANT))
+    assert np.max(np.abs(w - x)) < 1e-9
+    ours = copy.deepcopy(sc)
+    ours.stop, ours.record, ours.record_steps, ours.stop_when = 2.0, record, 1, None
+    r = run(ours)
+    assert r.status == "ok", r.message
+    master = np.array([r.data[f"plant.{n}"] for n in PLANT]).T
+    assert np.array_equal(master[1:], x[:-1])  # our row k is at t_k, the host's after step k + 1
+    assert x[0, 4] < 0.999 and np.abs(x[:, :2]).max() > 0.01  # the tilted start and the motion

@@ -97,11 +97,16 @@ def test_any_working_folder_finds_the_scenarios_and_the_fmus(tmp_path, fmu_dir):
 
 
 def test_list_columns_are_aligned(tmp_path):
-    """Every row's thesis and description start where the header's do, however long the names."""
+    """Every row's thesis, Python FMUs and description start where the header's do, however long
+    the names; a scenario of native FMUs only says none."""
     r = ballbot("list", cwd=tmp_path)
     header, *rows = r.stdout.splitlines()
-    thesis, description = header.index("thesis"), header.index("description")
-    assert r.returncode == 0 and header.split() == ["scenario", "thesis", "description"] and len(rows) >= 30
+    thesis, python, description = header.index("thesis"), header.index("python-fmus"), header.index("description")
+    assert r.returncode == 0 and header.split() == ["scenario", "thesis", "python-fmus", "description"]
+    assert len(rows) >= 30
     for row in rows:
-        assert row[thesis - 2 : thesis] == "  " and row[description - 2 : description] == "  ", row
-        assert row[description] != " " and row.split()[0] == row[:thesis].strip(), row
+        for col in (thesis, python, description):
+            assert row[col - 2 : col] == "  " and row[col] != " ", row
+        assert row.split()[0] == row[:thesis].strip(), row
+    by_name = {row.split()[0]: row[python:description].strip() for row in rows}
+    assert by_name["station-smc-s2"] == "none" and by_name["linear-balance"] == "KalmanObserver, LqrController"

@@ -90,9 +90,9 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     path = fmu_dir / "AdaptiveController.fmu"
     md = read_model_description(str(path))
     d = extract(str(path), unzipdir=str(tmp_path / "ok"))
-    f = FmuInstance(path, "probe")  # for its logger callbacks
+    f = FmuInstance(path, "probe")  # the raw instances below share its name, so their messages are filed here
     bad = FMU2Slave(
-        guid="{wrong}", unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="wrong-guid"
+        guid="{wrong}", unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe"
     )
     with pytest.raises(Exception, match="Failed to instantiate"):
         bad.instantiate(callbacks=f._callbacks)
@@ -100,7 +100,7 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     d2 = extract(str(path), unzipdir=str(tmp_path / "noresources"))
     shutil.rmtree(f"{d2}/resources")
     bare = FMU2Slave(
-        guid=md.guid, unzipDirectory=d2, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-resources"
+        guid=md.guid, unzipDirectory=d2, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe"
     )
     with pytest.raises(Exception, match="Failed to instantiate"):  # no segfault inside pythonfmu
         bare.instantiate(callbacks=f._callbacks)
@@ -108,7 +108,7 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     d3 = extract(str(path), unzipdir=str(tmp_path / "noslave"))
     (Path(d3) / "resources" / "adaptive_controller.py").unlink()  # pythonfmu would segfault here
     slave = FMU2Slave(
-        guid=md.guid, unzipDirectory=d3, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-slave"
+        guid=md.guid, unzipDirectory=d3, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe"
     )
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(callbacks=f._callbacks)
@@ -116,7 +116,7 @@ def test_guid_and_resources_are_checked_at_instantiation(fmu_dir, tmp_path):
     d4 = extract(str(path), unzipdir=str(tmp_path / "nopackage"))
     shutil.rmtree(Path(d4) / "resources" / "controller")  # the host's copy would be used
     slave = FMU2Slave(
-        guid=md.guid, unzipDirectory=d4, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="no-package"
+        guid=md.guid, unzipDirectory=d4, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="probe"
     )
     with pytest.raises(Exception, match="Failed to instantiate"):
         slave.instantiate(callbacks=f._callbacks)

@@ -50,6 +50,29 @@ def test_metrics_equal_the_record_from_before_the_c_core(path, scenario_result):
         assert math.isclose(now, before, rel_tol=1e-9, abs_tol=1e-10), (name, before, now)
 
 
+BEFORE_NATIVE = json.loads((Path(__file__).parent / "data" / "metrics_before_native.json").read_text())["metrics"]
+#: its DisturbanceSchedule's random torque was numpy's PCG64 in the pythonfmu FMU and is the C core's
+#: xoshiro256** (seeded by splitmix64 of seed and sample) in the native one: other draws, other metrics
+NEW_DRAWS = {"station-ekf-noisy"}
+
+
+@pytest.mark.parametrize("name", sorted(set(BEFORE_NATIVE) - NEW_DRAWS))
+def test_metrics_equal_the_record_from_before_the_native_components(name, scenario_result):
+    """The native controller, observer and source FMUs changed no result: every metric of every
+    scenario equals the one recorded with their pythonfmu FMUs to 1e-9 relative, or 1e-10 absolute
+    at the rounding floor (the geometric observer's C^-1 now comes from the C kernel, one entry an
+    ulp from LAPACK's, which moves observer-ballbot's sphere-rate error at 10 s, of order 1e-11
+    rad/s, by as much). station-ekf-noisy draws its random torque anew (NEW_DRAWS) and is held to its
+    expectations above."""
+    values, _ = evaluate(scenario_result(name))
+    for metric, before in BEFORE_NATIVE[name].items():
+        now = values[metric]
+        if isinstance(before, float):
+            assert math.isclose(now, before, rel_tol=1e-9, abs_tol=1e-10), (metric, before, now)
+        else:
+            assert now == before, (metric, before, now)
+
+
 def ballbot(*args, cwd):
     return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], cwd=cwd, capture_output=True, text=True)
 
