@@ -70,7 +70,8 @@ def cmd_build(args):
 def cmd_validate(args):
     from fmpy.validation import validate_fmu
 
-    fmus = sorted(Path(args.fmus).glob("*.fmu"))
+    root = Path(args.fmus)
+    fmus = sorted(root.glob("*.fmu")) + sorted(root.glob("fmi3/*.fmu"))  # FMI 2, then the FMI 3 builds
     if not fmus:
         print(f"no FMUs in {args.fmus}: run 'ballbot build' first", file=sys.stderr)
         return 1
@@ -80,7 +81,7 @@ def cmd_validate(args):
             problems = validate_fmu(str(f))
         except Exception as e:  # not even a zip file
             problems = [f"cannot read the FMU: {type(e).__name__}: {e}"]
-        print(f"{f.name}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
+        print(f"{f.relative_to(root)}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
         for p in problems:
             print(f"  - {p}")
         bad += bool(problems)

@@ -418,9 +418,10 @@ def test_fmpy_validation_is_clean_for_fmi2_and_fmi3(fmu_dir):
 
 
 def test_fmutool_check_is_clean(fmu_dir, isolated_venv):
+    """fmu-manipulation-toolbox's checks on every FMU of the project: native and pythonfmu, FMI 2 and 3."""
     py = isolated_venv("fmu-manipulation-toolbox")
     fmutool = py.parent / "fmutool"
-    for path in native_fmus(fmu_dir):
+    for path in sorted(fmu_dir.glob("*.fmu")) + sorted(fmu_dir.glob("fmi3/*.fmu")):
         out = subprocess.run(
             [str(fmutool), "-input", str(path), "-check"], capture_output=True, text=True, timeout=300, cwd=path.parent
         )

@@ -213,7 +213,7 @@ def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_di
 
 def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, fmu_dir):
     spec = tmp_path / "long.toml"
-    spec.write_text(LONG)
+    spec.write_text(LONG.replace("stop = 8.0", "stop = 200.0"))  # no run can be done within 0.05 s (4000x real time)
     rows, _ = run_sweep(load_sweep(spec, fmu_dir), fmu_dir, workers=2, timeout=0.05)
     assert len(rows) == 8 and all(r["status"] == "failed" and r["message"].startswith("timeout") for r in rows)
 
