@@ -273,16 +273,17 @@ def test_a_wrong_guid_or_model_exchange_is_refused_at_instantiation(fmu_dir, tmp
 
 
 # --- FMI 3 ------------------------------------------------------------------------------------------
-def test_fmi3_errors_name_the_call_and_arrays_are_checked(fmu_dir, tmp_path):
-    path = fmu_dir / "fmi3" / "BallbotPlant.fmu"
+def fmi3_instance(fmu_dir, tmp_path, name):
+    """``(model description, FMU3Slave instantiated, error)`` for the FMI 3 build of ``name``;
+    ``error(call, *args, says=...)`` asserts an error status and a log message containing ``says``."""
+    path = fmu_dir / "fmi3" / f"{name}.fmu"
     md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
     log = []
     s = FMU3Slave(
         guid=md.guid,
         unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
-        modelIdentifier="BallbotPlant",
-        instanceName="p3",
+        modelIdentifier=name,
+        instanceName="fmi3",
     )
     s.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
 
@@ -292,6 +293,12 @@ def test_fmi3_errors_name_the_call_and_arrays_are_checked(fmu_dir, tmp_path):
             call(*args)
         assert err.value.status == ERROR and says in " | ".join(log[n:]), log[n:]
 
+    return md, s, error
+
+
+def test_fmi3_errors_name_the_call_and_arrays_are_checked(fmu_dir, tmp_path):
+    md, s, error = fmi3_instance(fmu_dir, tmp_path, "BallbotPlant")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
     error(s.doStep, 0.0, 1e-3, says="fmi3DoStep is not allowed in instantiated mode")
     s.enterInitializationMode(startTime=0.0)
     error(s.setFloat64, [vr["theta0"]], [0.1, 0.2], says="2 values for variables holding 3")
@@ -471,25 +478,9 @@ def test_the_state_bytes_of_every_native_fmu_are_checked(component, name):
 
 @pytest.mark.parametrize("name", COMPONENTS)
 def test_every_native_fmu_checks_fmi3_calls_and_array_sizes(fmu_dir, tmp_path, name):
-    path = fmu_dir / "fmi3" / f"{name}.fmu"
-    md = read_model_description(str(path))
+    md, s, error = fmi3_instance(fmu_dir, tmp_path, name)
     arrays = [v for v in md.modelVariables if v.causality == "input" and v.type == "Float64" and v.dimensions]
     params = [v for v in md.modelVariables if v.causality == "parameter" and v.type == "Float64"]
-    log = []
-    s = FMU3Slave(
-        guid=md.guid,
-        unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
-        modelIdentifier=name,
-        instanceName="c3",
-    )
-    s.instantiate(logMessage=lambda env, status, cat, msg: log.append(msg.decode()))
-
-    def error(call, *args, says):
-        n = len(log)
-        with pytest.raises(FMICallException) as err:
-            call(*args)
-        assert err.value.status == ERROR and says in " | ".join(log[n:]), log[n:]
-
     error(s.doStep, 0.0, 1e-3, says="fmi3DoStep is not allowed in instantiated mode")
     s.enterInitializationMode(startTime=0.0)
     if arrays:
