@@ -89,7 +89,7 @@ def main():
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         fmu_dir = Path(tmp) / "fmus"
-        build_all(fmu_dir, names=["BallbotPlant", "disturbance_schedule"])
+        build_all(fmu_dir, names=["BallbotPlant", "DisturbanceSchedule"])
         bench_library(0.01)
         master = bench_master(fmu_dir, args.seconds, tmp)
         raw = bench_raw(fmu_dir, args.seconds)

@@ -89,7 +89,7 @@ def test_the_native_fmus_hold_no_python_and_binaries_for_every_platform(fmu_dir)
         assert not [n for n in names if n.endswith((".py", ".pyc")) or n.startswith("resources/")], path
         assert "documentation/index.html" in names and "sources/config.h" in names
         for platform in PLATFORMS[fmi]:
-            ext = ".dll" if "win" in platform else (".dylib" if "darwin" in platform else ".so")
+            ext = ".dylib" if "darwin" in platform else (".dll" if "win" in platform else ".so")
             assert f"binaries/{platform}/{path.stem}{ext}" in names, (path, platform)
         md = read_model_description(str(path))
         assert float(md.defaultExperiment.stepSize) == 1e-3

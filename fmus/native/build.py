@@ -495,12 +495,12 @@ def compiler(target):
 
 def compile_binary(src_dir, model_name, fmi_version, platform, target, out_dir):
     """Compile ``src_dir/*.c`` into the FMU binary for ``platform``; returns its path."""
-    system = "windows" if "win" in platform else ("darwin" if "darwin" in platform else "linux")
+    system = "darwin" if "darwin" in platform else ("windows" if "win" in platform else "linux")  # "darwin" holds "win"
     out = Path(out_dir) / platform / (model_name + EXT[system])
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = (
         compiler(target)
-        + ["-shared"]
+        + ["-shared", "-s"]  # stripped: no symbol table beyond the exports (a smaller FMU to extract)
         + (["-fPIC"] if system != "windows" else [])
         + CFLAGS
         + [
