@@ -154,6 +154,12 @@ def cmd_run(args):
             if result.status == "interrupted":
                 print(f"stopped: {result.message}; the results so far are written", file=sys.stderr)
                 return 128 + STOP[0]
+            if STOP[0]:  # the signal came after the run's last step, while its results were written
+                print(
+                    f"stopped ({signal.Signals(STOP[0]).name}) after {sc.name}; its results are written",
+                    file=sys.stderr,
+                )
+                return 128 + STOP[0]
     return 1 if failed else 0
 
 

@@ -192,7 +192,10 @@ def test_an_fmu_without_its_binary_for_this_platform_is_refused_before_the_run(t
         text=True,
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr  # refused before anything runs
-    assert "[components.plant.fmu] BallbotPlant.fmu has no binary for linux64 (it has: c-code, win64)" in r.stderr
+    assert (
+        "[components.plant.fmu] BallbotPlant.fmu has no binary for linux64 (it has: c-code, darwin64, win64)"
+        in r.stderr
+    )
 
 
 def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path, fmu_dir):
@@ -220,7 +223,7 @@ def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path
     for signum in (signal.SIGINT, signal.SIGTERM):
         for delay in (0.0, 0.03, 0.08, 0.13, 0.23, 0.43):
             p = subprocess.Popen(
-                [str(exe), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "position-drift"],
+                [str(exe), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"), "run", "station-ekf-noisy"],
                 cwd=tmp_path,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
@@ -231,7 +234,7 @@ def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path
             p.send_signal(signum)
             stdout, stderr = p.communicate(timeout=120)
             assert p.returncode == 128 + signum and "Traceback" not in stderr, (signum, delay, p.returncode, stderr)
-            summary = tmp_path / "r" / "position-drift.json"
+            summary = tmp_path / "r" / "station-ekf-noisy.json"  # 10 s at ~3x real time: still running
             if summary.exists():  # the signal came once the run had started
                 assert json.loads(summary.read_text())["status"] == "interrupted"
                 summary.unlink()
