@@ -1,10 +1,12 @@
-"""Build the native (Python-free) plant FMUs from one C source: FMI 2.0 and FMI 3.0.
+"""Build the native (Python-free) FMUs, each from one C source: FMI 2.0 and FMI 3.0.
 
-One declaration of the variables (:mod:`fmus.native.components`, from the library's parameter
-dataclasses and signal tables, which carry units and descriptions) gives ``config.h`` (value references,
-storage offsets, start values), both model descriptions and ``documentation/index.html``. The
-C sources are the model core (``plant/csrc``), the FMI layer (``fmu.c``), the model part
-(``plant_fmu.c``) and one file per FMI version (``fmi2.c``, ``fmi3.c``).
+One declaration of each FMU's variables (:mod:`fmus.native.components`, from the library's
+parameter dataclasses and signal tables, which carry units and descriptions) gives ``config.h``
+(value references, storage offsets, start values), both model descriptions and
+``documentation/index.html``. The C sources are the model core (``plant/csrc``), the kernels
+the model part calls (``controller/csrc``, ``observer/csrc``), the FMI layer (``fmu.c``), the
+model part (``plant_fmu.c``, ``controller_fmu.c``, ...) and one file per FMI version
+(``fmi2.c``, ``fmi3.c``).
 
 Binaries: the host's C compiler for Linux; Windows and macOS cross-compiled with zig
 (``python -m ziglang cc``, the ``ziglang`` package from PyPI). The FMU also ships

@@ -1,4 +1,4 @@
-/* FMI 2.0 co-simulation interface of the native plant FMUs: argument unpacking over fmu.c. */
+/* FMI 2.0 co-simulation interface of every native FMU: argument unpacking over fmu.c. */
 #include <stdio.h>
 #include <string.h>
 
@@ -45,7 +45,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     (void)visible;
-    (void)fmuResourceLocation;            /* the plant needs no resources */
+    (void)fmuResourceLocation;            /* a native FMU needs no resources */
     if (!functions || !functions->allocateMemory || !functions->freeMemory) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName ? instanceName : "?", fmi2Error,

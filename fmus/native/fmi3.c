@@ -1,4 +1,4 @@
-/* FMI 3.0 co-simulation interface of the native plant FMUs: argument unpacking over fmu.c.
+/* FMI 3.0 co-simulation interface of every native FMU: argument unpacking over fmu.c.
  * Vectors and matrices are arrays (R_b is one 3x3 Float64); types this model has no variables of,
  * model-exchange, scheduled execution, clocks and event mode return fmi3Error with a message. */
 #include <stdio.h>
