@@ -175,14 +175,14 @@ def _requirements(packages, tmp):
 def _stage(package, tmp, windows_lib=None):
     """The folder to ship for ``package``: its Python files; for ``plant`` also the compiled model
     library of each platform (``windows_lib``: the win64 DLL); of ``fmus`` only the shared adapter
-    bases (the slave, its state format, the geometric controllers' adapter), so that every FMU
+    bases (the slave, its state format, the variable tables), so that every FMU
     ships byte-identical copies (fmus/_slave.py checks)."""
     staged = Path(tmp) / "stage" / package
     if staged.exists():
         return staged
     staged.mkdir(parents=True)
     names = (
-        ("__init__.py", "_slave.py", "_state.py", "_geometric_controller.py", "variables.py")
+        ("__init__.py", "_slave.py", "_state.py", "variables.py")
         if package == "fmus"
         else [p.name for p in (ROOT / package).glob("*.py")]
     )

@@ -71,6 +71,7 @@ lib.bb_triad.restype, lib.bb_triad.argtypes = c_int, [P, P, P]
 lib.bb_measured_attitude.restype, lib.bb_measured_attitude.argtypes = c_int, [P, P, P, P]
 lib.bb_observer_correct.restype, lib.bb_observer_correct.argtypes = None, [P, P, P, P, P, c_double, P]
 lib.bb_observer_setup.restype, lib.bb_observer_setup.argtypes = c_int, [P, P, P, P]
+lib.bb_observer_reset.restype, lib.bb_observer_reset.argtypes = None, [P, P, P, P]
 lib.bb_observer_update.restype = c_int
 lib.bb_observer_update.argtypes = [P, P, P, P, P, P, P, P, P, P, P, c_double, P]
 lib.bb_ekf_predict.restype = c_int

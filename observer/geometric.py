@@ -43,7 +43,6 @@ from plant import BallbotParams
 from plant._core import as_c, state_layout
 from plant.params import check_finite, check_one_of, check_positive, param
 from plant.signals import Layout, Signal
-from plant.so3 import rot_from_theta
 from plant.system import DEFAULT_H_INT, MAX_SUBSTEPS
 from plant.warn import WarnsOnce
 
@@ -121,7 +120,6 @@ class GeometricObserver(WarnsOnce):
         self.model = prediction_model(model, use_friction, fixed_ball=gains.kind == "so3")
         self.h_int = float(h_int)
         self.init_warnings(warn, "ballbot.observer")
-        calibration_triad(gains.acc_cal, gains.mag_cal)  # names the calibration parameters
         g = self.gains
         self._c = CObserverParams(
             kind=KINDS.index(g.kind),
@@ -135,20 +133,38 @@ class GeometricObserver(WarnsOnce):
             init_from_measurement=int(g.init_from_measurement),
             max_substeps=MAX_SUBSTEPS,
         )
-        if not lib.bb_observer_setup(
-            self.model.ref, as_c(g.acc_cal).ctypes, as_c(g.mag_cal).ctypes, ctypes.byref(self._c)
+        # the calibration readings were checked by gains.validate() (calibration_triad): 1 or a singular C
+        if (
+            lib.bb_observer_setup(self.model.ref, as_c(g.acc_cal).ctypes, as_c(g.mag_cal).ctypes, ctypes.byref(self._c))
+            != 1
         ):
             raise ValueError("the observer model's encoder map C = (r_s/r_w) W^T is singular")
-        #: the encoder map C = (r_s/r_w) W^T (errata to (6-9)), its inverse, the calibration triad M(0)
-        self.C, self.C_inv, self.M0 = (np.array(getattr(self._c, n)).reshape(3, 3) for n in ("C", "C_inv", "M0"))
         self.reset()
+
+    def _matrix(self, name) -> np.ndarray:
+        return np.array(getattr(self._c, name)).reshape(3, 3)
+
+    @property
+    def C(self) -> np.ndarray:
+        """The encoder map C = (r_s/r_w) W^T (errata to (6-9)), (3, 3)."""
+        return self._matrix("C")
+
+    @property
+    def C_inv(self) -> np.ndarray:
+        """C^-1, (3, 3)."""
+        return self._matrix("C_inv")
+
+    @property
+    def M0(self) -> np.ndarray:
+        """The calibration triad M(0) of (6-16), (3, 3)."""
+        return self._matrix("M0")
 
     def reset(self) -> None:
         """Back to the initial estimate (R_hat from ``theta_hat0``, zero rates and angles)."""
-        self.x = STATE.pack(R_s=np.eye(3), R_b=rot_from_theta(np.asarray(self.gains.theta_hat0, float)))
-        self.R_y = np.eye(3)
+        self.x, self.R_y = np.empty(STATE.size), np.empty((3, 3))
         #: started (a first sample was taken), correcting, attitude fallback this sample (BB_OBS_*)
-        self.flags = np.zeros(3, dtype=np.int32)
+        self.flags = np.empty(3, dtype=np.int32)
+        lib.bb_observer_reset(as_c(self.gains.theta_hat0).ctypes, self.x.ctypes, self.R_y.ctypes, self.flags.ctypes)
         self.warned = set()
         self.diag = np.zeros(OBSERVER_DIAGNOSTICS.size)
 

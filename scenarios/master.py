@@ -116,6 +116,8 @@ _lib.bb_master_steps.restype = ctypes.c_int
 _lib.bb_master_steps.argtypes = [ctypes.c_void_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int64, ctypes.c_int64]
 _lib.bb_master_steps.argtypes += [ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int32]
 _lib.bb_master_steps.argtypes += [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int32, ctypes.c_void_p, ctypes.c_void_p]
+_lib.bb_master_exchange.restype = ctypes.c_int
+_lib.bb_master_exchange.argtypes = [ctypes.c_void_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_void_p]
 
 
 class _Stepper:
@@ -149,23 +151,6 @@ class _Stepper:
             len(self.plan),
             self.m,
         )
-
-    def read(self):
-        """The outputs into the buffers (before the first step: the outputs after initialisation)."""
-        o = self.out
-        for vr, val, n, name in ((o.rvr, o.rval, len(o.real), "Real"), (o.bvr, o.bval, len(o.bool), "Boolean")):
-            if n:
-                getattr(self.inst.slave, f"fmi2Get{name}")(self.inst.slave.component, vr, n, val)
-
-    def write(self):
-        """The inputs from the buffers of their sources (the initial values, before the first step)."""
-        for dk, j, src, sk, i in self.plan:
-            value = (src.out.rval if sk == 0 else src.out.bval)[i]
-            (self.inp.rval if dk == 0 else self.inp.bval)[j] = value if dk == 0 else int(value)
-        p = self.inp
-        for vr, val, n, name in ((p.rvr, p.rval, len(p.real), "Real"), (p.bvr, p.bval, len(p.bool), "Boolean")):
-            if n:
-                getattr(self.inst.slave, f"fmi2Set{name}")(self.inst.slave.component, vr, n, val)
 
 
 def _progress(scenario, k, n, t0_wall, last):
@@ -257,12 +242,6 @@ def _wire(sc, by_name):
         by_name[dc].plan.append((int(dkind != "r"), j, by_name[src], int(skind != "r"), i))
 
 
-def _exchange(steppers, where, method):
-    for st in steppers:
-        where.component = st.comp.name
-        getattr(st, method)()
-
-
 class _Steps:
     """The run's steppers as the C loop's arrays (scenarios/csrc/master_steps.c), the recorder's
     continuous outputs as its pre-step capture, the stop condition's flag."""
@@ -293,22 +272,28 @@ class _Steps:
         code = _lib.bb_master_steps(*self._args, k0, count, start, h, *self._tail, *self._out)
         done = self.done.value
         if code == _STEPS_FAILED:
-            f = self.failure
-            where.t, where.component, where.pre = (
-                start + (k0 + done) * h,
-                self.steppers[f.component].comp.name,
-                list(self.pre),
-            )
-            raise FMICallException(function=_CALLS[f.call], status=f.status)
+            where.t, where.pre = start + (k0 + done) * h, list(self.pre)
+            self._fail(where)
         return done, code == _STEPS_STOPPED
 
+    def exchange(self, write, where):
+        """Before the first step: every component's outputs read (its values after initialisation),
+        or (``write``) every component's inputs set from them; raises as :meth:`run`."""
+        if _lib.bb_master_exchange(*self._args[:2], int(write), ctypes.byref(self.failure)) == _STEPS_FAILED:
+            self._fail(where)
 
-def _loop(sc, steppers, recorder, where, progress, wall0):
+    def _fail(self, where):
+        f = self.failure
+        where.component = self.steppers[f.component].comp.name
+        raise FMICallException(function=_CALLS[f.call], status=f.status)
+
+
+def _loop(sc, steps, recorder, where, progress, wall0):
     """The master's steps (Gauss-Seidel or Jacobi, multirate) in C between the recorded rows;
     returns ``(status, message)``."""
     import signal
 
-    steps, h, n, last, rs = _Steps(sc, steppers, recorder), sc.step, sc.n_steps, wall0, sc.record_steps
+    h, n, last, rs = sc.step, sc.n_steps, wall0, sc.record_steps
     k = 0
     while k < n:
         where.t = t = sc.start + k * h
@@ -367,9 +352,10 @@ def run(scenario, progress=False):
         _wire(sc, by_name)
         recorder = _Recorder(sc, by_name)
         where.phase = "step"
-        _exchange(steppers, where, "read")
-        _exchange(steppers, where, "write")  # initial values of the inputs (outputs at t0)
-        status, message = _loop(sc, steppers, recorder, where, progress, wall0)
+        steps = _Steps(sc, steppers, recorder)
+        steps.exchange(False, where)
+        steps.exchange(True, where)  # initial values of the inputs (outputs at t0)
+        status, message = _loop(sc, steps, recorder, where, progress, wall0)
     except Exception as e:  # an FMU that cannot even be loaded (no binary ...) included
         status, message = "error", _failure(e, where, steppers)
         if where.phase == "step" and where.pre is not None:

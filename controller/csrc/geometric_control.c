@@ -135,20 +135,10 @@ void bb_plan(const bb_model *m, const bb_geometric_params *g, const double p[2],
     bb_invert_static_relation(m, wd, g->n_iter, b3d);                             /* (5-73)-(5-75) */
 }
 
-static int is_rotation(const double R[9])
-{
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            double s = R[i] * R[j] + R[3 + i] * R[3 + j] + R[6 + i] * R[6 + j];
-            if (!(fabs(s - (i == j ? 1.0 : 0.0)) <= 1e-6)) return 0;
-        }
-    return R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) + R[2] * (R[3] * R[7] - R[4] * R[6]) > 0.0;
-}
-
 int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],
                         double integral[2], double *y)
 {
-    if (!is_rotation(in)) return -1;
+    if (bb_rotation_problem(in)) return -1;
     const double *Rb = in, *ws = in + 9, *wb = in + 12, *p = in + 15, *v = in + 17, *p_ref = in + 19,
                  *v_ref = in + 21, *a_ref = in + 23;
     double bd[3] = {0.0, 0.0, 1.0}, wd_s[2] = {0.0, 0.0}, Rd[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};

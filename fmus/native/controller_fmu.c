@@ -87,7 +87,7 @@ static void warn_once(fmu_instance *inst, int which, const char *fmt, ...)
 int model_step(fmu_instance *inst, double h)
 {
     /* kernel inputs: R_b, omega_s, omega_b, p, v, p_ref, v_ref, a_ref, dt (BB_GC_IN) */
-    double *in = inst->c.in, *y = &V(tau);
+    double in[BB_GC_IN], *y = &V(tau);
     memcpy(in, &V(R_b), 9 * sizeof(double));
     memcpy(in + 9, &V(omega_s), 3 * sizeof(double));
     memcpy(in + 12, &V(omega_b), 3 * sizeof(double));
@@ -95,9 +95,13 @@ int model_step(fmu_instance *inst, double h)
     memcpy(in + 17, &V(v), 2 * sizeof(double));
     memcpy(in + 19, &V(p_ref), 6 * sizeof(double));
     in[25] = h;
-    if (!fmu_finite_inputs(inst, V_R_b, 9 + 3 + 3 + 2 + 2) || !fmu_finite_inputs(inst, V_p_ref, 6)) return 0;
     double t = inst->d.time, tau_sat = V(tau_sat);
     int flags = bb_geometric_sample(&inst->c.model, &inst->c.g, tau_sat, in, inst->d.m.integral, y);
+    if (flags & BB_GC_INPUT_NONFINITE) {   /* the kernel refused: name the input (nothing was computed) */
+        if (fmu_finite_inputs(inst, V_R_b, 9 + 3 + 3 + 2 + 2) && fmu_finite_inputs(inst, V_p_ref, 6))
+            fmu_error(inst, "a non-finite input at t = %g s", t);   /* not reached: dt = h is checked */
+        return 0;
+    }
     if (flags & BB_GC_OVERFLOW)
         return fmu_error(inst, "the attitude law overflowed at t = %g s: an input is beyond the range of the model", t), 0;
     V(out_of_domain) = (flags & BB_GC_OUT_OF_DOMAIN) != 0;

@@ -12,7 +12,6 @@ typedef struct {
 typedef struct {
     bb_model model;                       /* the controller's own model of the robot */
     bb_geometric_params g;
-    double in[BB_GC_IN];                  /* the kernel's inputs of one sample */
 } model_cache;
 
 #endif

@@ -46,10 +46,9 @@ int model_build(fmu_instance *inst)
     double acc[3], mag[3];
     fmu_vecn(inst, V_acc_cal, 3, acc);
     fmu_vecn(inst, V_mag_cal, 3, mag);
-    if (!bb_triad(acc, mag, g->M0))
-        return fmu_error(inst, "parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel"), 0;
-    if (!bb_observer_setup(m, acc, mag, g))
-        return fmu_error(inst, "the observer model's encoder map C = (r_s/r_w) W^T is singular"), 0;
+    int ok = bb_observer_setup(m, acc, mag, g);
+    if (ok < 0) return fmu_error(inst, "parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel"), 0;
+    if (!ok) return fmu_error(inst, "the observer model's encoder map C = (r_s/r_w) W^T is singular"), 0;
     return 1;
 }
 
@@ -71,10 +70,8 @@ int model_initialise(fmu_instance *inst)
     if (!model_build(inst)) return 0;
     model_state *s = &inst->d.m;
     double theta[3];
-    memset(s, 0, sizeof *s);
     fmu_vecn(inst, V_theta_hat0, 3, theta);
-    for (int i = 0; i < 3; i++) s->x[BB_X_RS + 4 * i] = s->R_y[4 * i] = 1.0;   /* R_s = R_y = I */
-    bb_rot_from_theta(theta, s->x + BB_X_RB);
+    bb_observer_reset(theta, s->x, s->R_y, s->flags);
     memset(&V(e_R), 0, BB_OBS_DIAG * sizeof(double));
     inst->d.warned = 0;
     publish(inst);
@@ -110,12 +107,7 @@ const char *model_state_problem(const model_state *m, int phase)
         if (!isfinite(m->R_y[i])) return "a non-finite measured attitude";
     for (int i = 0; i < BB_OBS_NFLAGS; i++)
         if (m->flags[i] != 0 && m->flags[i] != 1) return "an observer flag that is neither 0 nor 1";
-    if (!(phase & (PH_STEP | PH_TERMINATED))) return NULL;
-    const double *R = m->x + BB_X_RB;
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            double s = R[i] * R[j] + R[3 + i] * R[3 + j] + R[6 + i] * R[6 + j];
-            if (fabs(s - (i == j ? 1.0 : 0.0)) > 1e-6) return "an estimate R_hat that is not a rotation";
-        }
+    if ((phase & (PH_STEP | PH_TERMINATED)) && bb_rotation_problem(m->x + BB_X_RB))
+        return "an estimate R_hat that is not a rotation";
     return NULL;
 }

@@ -109,15 +109,11 @@ const char *model_state_problem(const model_state *m, int phase)
         if (!isfinite(x[i])) return "a non-finite model state";
     if (!(phase & (PH_STEP | PH_TERMINATED))) return NULL;
     /* R_s and R_b must be rotations: R^T R = I to 1e-6 and det R > 0 */
+    static const char *const why[2][3] = {{NULL, "an R_s that is not a rotation", "an R_s with det <= 0"},
+                                          {NULL, "an R_b that is not a rotation", "an R_b with det <= 0"}};
     for (int k = 0; k < 2; k++) {
-        const double *R = x + (k ? BB_X_RB : BB_X_RS);
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) {
-                double s = R[i] * R[j] + R[3 + i] * R[3 + j] + R[6 + i] * R[6 + j];
-                if (fabs(s - (i == j ? 1.0 : 0.0)) > 1e-6) return k ? "an R_b that is not a rotation" : "an R_s that is not a rotation";
-            }
-        double det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) + R[2] * (R[3] * R[7] - R[4] * R[6]);
-        if (!(det > 0.0)) return k ? "an R_b with det <= 0" : "an R_s with det <= 0";
+        int problem = bb_rotation_problem(x + (k ? BB_X_RB : BB_X_RS));
+        if (problem) return why[k][problem];
     }
     return NULL;
 }

@@ -115,8 +115,17 @@ int bb_observer_setup(const bb_model *m, const double acc_cal[3], const double m
     double k = m->r_s / m->r_w;
     for (int j = 0; j < 3; j++)
         for (int i = 0; i < 3; i++) g->C[3 * j + i] = k * m->W[3 * i + j];       /* C = (r_s/r_w) W^T (errata to 6-9) */
-    if (!inverse3(g->C, g->C_inv)) return 0;
-    return bb_triad(acc_cal, mag_cal, g->M0);                                  /* M(0) of (6-16) */
+    if (!bb_triad(acc_cal, mag_cal, g->M0)) return -1;                         /* M(0) of (6-16) */
+    return inverse3(g->C, g->C_inv);
+}
+
+void bb_observer_reset(const double theta_hat0[3], double *x, double R_y[9], int32_t flags[BB_OBS_NFLAGS])
+{
+    memset(x, 0, BB_NX(3) * sizeof(double));
+    memcpy(x + BB_X_RS, EYE, sizeof EYE);
+    bb_rot_from_theta(theta_hat0, x + BB_X_RB);
+    memcpy(R_y, EYE, sizeof EYE);
+    for (int i = 0; i < BB_OBS_NFLAGS; i++) flags[i] = 0;
 }
 
 int bb_observer_update(const bb_model *m, const bb_observer_params *g, double *x, double R_y[9],

@@ -27,10 +27,13 @@ enum { BB_OBS_STARTED = 0, BB_OBS_CORRECTING = 1, BB_OBS_FALLBACK = 2, BB_OBS_NF
 
 BB_API int bb_triad(const double v_a[3], const double v_m[3], double M[9]);
 BB_API int bb_measured_attitude(const double M0[9], const double acc[3], const double mag[3], double R_y[9]);
-/* complete g for the prediction model m: C, C_inv and M0 from the calibration readings; 0 if the
- * readings are zero or parallel (M0 undefined) or C is singular */
+/* complete g for the prediction model m: C, C_inv and M0 from the calibration readings; 1, or
+ * -1 if the readings are zero or parallel (no M0), 0 if C is singular */
 BB_API int bb_observer_setup(const bb_model *m, const double acc_cal[3], const double mag_cal[3],
                              bb_observer_params *g);
+/* the initial estimate: x (three wheels) zero but R_s = I, R_b = Rz Ry Rx of theta_hat0; R_y = I;
+ * no flag raised */
+BB_API void bb_observer_reset(const double theta_hat0[3], double *x, double R_y[9], int32_t flags[BB_OBS_NFLAGS]);
 /* one sample: predict x (layout of ballbot.h, three wheels) over the last period h with the held
  * tau (per wheel) and tau_dist (inertial) by the model core's integrator (not at the first sample),
  * take R_y from acc/mag (the last good one if they are unusable: flag BB_OBS_FALLBACK), then

@@ -82,6 +82,8 @@ BB_API void bb_exp_so3(const double w[3], double R[9]);
 BB_API void bb_dexpinv_so3(const double w[3], const double v[3], double out[3]);
 BB_API void bb_rot_from_theta(const double theta[3], double R[9]);
 BB_API int bb_solve3(const double A[9], const double b[3], double x[3]);
+/* 0 if R is a rotation (R^T R = I to 1e-6, det R > 0), 1 if R^T R != I (or not finite), 2 if det R <= 0 */
+BB_API int bb_rotation_problem(const double R[9]);
 BB_API void bb_so3_errors(const double R[9], const double Rd[9], double *phi, double e_R[3]);
 BB_API void bb_so3_error_rate(const double R[9], const double Rd[9], const double e_w[3], double out[3]);
 BB_API void bb_s2_errors(const double b3[3], const double bd[3], double *phi, double e_b3[3]);

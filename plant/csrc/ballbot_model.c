@@ -74,6 +74,17 @@ static void w_t_vec(const bb_model *m, const double v[3], double *out)
         for (int i = 0; i < n; i++) out[i] += m->W[j * n + i] * v[j];
 }
 
+int bb_rotation_problem(const double R[9])
+{
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) {
+            double s = R[i] * R[j] + R[3 + i] * R[3 + j] + R[6 + i] * R[6 + j];
+            if (!(fabs(s - (i == j ? 1.0 : 0.0)) <= 1e-6)) return 1;
+        }
+    double det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) + R[2] * (R[3] * R[7] - R[4] * R[6]);
+    return det > 0.0 ? 0 : 2;
+}
+
 int bb_solve3(const double A[9], const double b[3], double x[3])
 {
     /* cofactors; a singular A gives inf/nan (checked by the callers), never a trap */

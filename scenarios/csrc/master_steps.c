@@ -58,13 +58,29 @@ static int write_inputs(bb_stepper *all, bb_stepper *s)
     return 0;
 }
 
-static int step_and_read(bb_stepper *s, double t, double h)
+static int read_outputs(bb_stepper *s)
 {
-    int st = s->do_step(s->c, t, s->period * h, 1);
-    if (st > 1) return (st << 3) | 2;
+    int st;
     if (s->n_out_r && (st = s->get_real(s->c, s->out_rvr, (size_t)s->n_out_r, s->out_r)) > 1) return (st << 3) | 3;
     if (s->n_out_b && (st = s->get_bool(s->c, s->out_bvr, (size_t)s->n_out_b, s->out_b)) > 1) return (st << 3) | 4;
     return 0;
+}
+
+static int step_and_read(bb_stepper *s, double t, double h)
+{
+    int st = s->do_step(s->c, t, s->period * h, 1);
+    return st > 1 ? (st << 3) | 2 : read_outputs(s);
+}
+
+/* before the first step: every component's outputs read (write = 0: the values after
+ * initialisation), or every component's inputs written from them (write = 1) */
+BB_API int bb_master_exchange(bb_stepper *st, int32_t n, int32_t write, bb_step_failure *failure)
+{
+    for (int32_t i = 0; i < n; i++) {
+        int r = write ? write_inputs(st, &st[i]) : read_outputs(&st[i]);
+        if (r) return *failure = (bb_step_failure){i, r & 7, r >> 3}, BB_STEPS_FAILED;
+    }
+    return BB_STEPS_DONE;
 }
 
 /* steps k0 .. k0 + count - 1 (t_k = start + k h); before each, the n_pre values at pre_src
