@@ -3,8 +3,10 @@
 The handlers are installed when this module is imported, before anything heavy loads. While
 the command's modules load they only note the signal (a handler that raised could be swallowed
 by an extension module's import); once loaded, a noted signal ends the command before it does
-anything, and later ones raise :class:`Interrupted`, which ends it with a one-line message. During
-a run the master's handlers take over (scenarios.master.request_stop).
+anything, and later ones raise :class:`Interrupted`, which ends it with a one-line message. Such
+a signal is also noted in scenarios.master.STOP, so that one a library wraps into an error of its
+own (ctypes turns an exception during argument conversion into ``ArgumentError``) still ends the
+command as a signal. During a run the master's handlers take over (scenarios.master.request_stop).
 """
 
 import signal
@@ -24,10 +26,6 @@ def _note(signum, frame):
     PENDING.append(signum)
 
 
-def _raise(signum, frame):
-    raise Interrupted(signum)
-
-
 for _s in SIGNALS:
     signal.signal(_s, _note)
 
@@ -36,9 +34,15 @@ def main():
     from fmpy import model_description  # noqa: F401  (loads lxml now: validation imports it)
 
     from .cli import main as cli_main
+    from .master import request_stop
 
     if PENDING:
         return 128 + PENDING[0]
+
+    def _raise(signum, frame):
+        request_stop(signum)
+        raise Interrupted(signum)
+
     try:
         for s in SIGNALS:
             signal.signal(s, _raise)

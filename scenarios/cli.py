@@ -176,8 +176,8 @@ def _unwritable(folder):
 
 @contextlib.contextmanager
 def _interrupts():
-    """SIGINT, SIGTERM and SIGHUP end the run in progress after its step (scenarios.master.STOP)."""
-    STOP[0] = 0
+    """SIGINT, SIGTERM and SIGHUP end the run in progress after its step (scenarios.master.STOP;
+    one noted before, during validation, ends the run at its first step)."""
     old = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
@@ -393,6 +393,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     args.fmus = getattr(args, "fmus", None) or default_fmus()
     args.out = getattr(args, "out", None) or str(DEFAULT_OUT)
+    STOP[0] = 0
     try:
         return args.fn(args)
     except KeyboardInterrupt:
@@ -402,6 +403,9 @@ def main(argv=None):
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception as e:  # a message, never a traceback
+        if STOP[0]:  # a signal that a library wrapped into an error of its own (scenarios._entry)
+            print(f"interrupted ({signal.Signals(STOP[0]).name})", file=sys.stderr)
+            return 128 + STOP[0]
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 1
 

@@ -238,3 +238,29 @@ def test_a_signal_while_the_command_starts_or_validates_ends_it_quietly(tmp_path
             if summary.exists():  # the signal came once the run had started
                 assert json.loads(summary.read_text())["status"] == "interrupted"
                 summary.unlink()
+
+
+def test_a_signal_that_a_library_wraps_into_its_own_error_still_ends_the_command_as_a_signal():
+    """The signal lands in Python code that ctypes runs while it converts an argument (as numpy's
+    ndpointer does when the scenario validates through the C kernels): ctypes reports it as
+    ``ArgumentError: argument 1: Interrupted: 2``, an ordinary error. The command still ends
+    with 130 and "interrupted (SIGINT)", not with exit 1 and that error."""
+    code = """
+import ctypes, os, signal, sys
+import scenarios._entry as entry
+import scenarios.cli as cli
+
+class Arg:
+    @classmethod
+    def from_param(cls, value):
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode, in here
+        return ctypes.c_double(value)
+
+libm = ctypes.CDLL(None)
+libm.cos.argtypes, libm.cos.restype = [Arg], ctypes.c_double
+cli.cmd_list = lambda args: libm.cos(1.0) and 0
+sys.argv = ["ballbot", "list"]
+sys.exit(entry.main())
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (r.returncode, r.stderr.strip()) == (130, "interrupted (SIGINT)"), (r.returncode, r.stderr)
