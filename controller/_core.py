@@ -74,3 +74,44 @@ lib.bb_geometric_sample.argtypes = [P, P, c_double, P, P, P]
 lib.bb_reference_value.restype, lib.bb_reference_value.argtypes = None, [P, c_double, P]
 lib.bb_sgn.restype, lib.bb_sgn.argtypes = c_double, [c_double]
 lib.bb_sat.restype, lib.bb_sat.argtypes = c_double, [c_double, c_double]
+
+
+class CTrajParams(ctypes.Structure):
+    """``bb_traj_params`` of ``trajectory.h``."""
+
+    _fields_ = [
+        ("path", CReference),
+        ("lead_in", c_double),
+        ("h", c_double),
+        ("h_int", c_double),
+        ("n", c_int32),
+        ("jacobian_stride", c_int32),
+        ("max_iter", c_int32),
+        ("tol", c_double),
+        ("q_p", c_double),
+        ("q_v", c_double),
+        ("q_w", c_double),
+        ("r", c_double),
+        ("max_tilt", c_double),
+        ("max_torque", c_double),
+        ("w_limit", c_double),
+        ("k_theta", c_double),
+        ("k_omega_b", c_double),
+        ("k_omega_s", c_double),
+        ("k_p", c_double),
+        ("k_i", c_double),
+        ("k_u", c_double),
+        ("v_min", c_double),
+    ]
+
+
+#: sizes of trajectory.h: error state, with the integral, one planned sample, the plan's diagnostics
+TRAJ_ND, TRAJ_NA, TRAJ_NS, TRAJ_INFO = 11, 13, 17, 8
+#: status bits of bb_traj_plan
+TRAJ_NOT_CONVERGED, TRAJ_TILT, TRAJ_TORQUE, TRAJ_FAILED = 1, 2, 4, 8
+lib.bb_traj_workspace.restype, lib.bb_traj_workspace.argtypes = ctypes.c_size_t, [ctypes.c_int, ctypes.c_int]
+lib.bb_traj_check.restype, lib.bb_traj_check.argtypes = ctypes.c_int, [P, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]
+lib.bb_traj_reference.restype, lib.bb_traj_reference.argtypes = None, [P, P, c_double, P]
+lib.bb_traj_plan.restype, lib.bb_traj_plan.argtypes = ctypes.c_int, [P, P, P, P, P, P, P, P, P]
+lib.bb_traj_track.restype = ctypes.c_int
+lib.bb_traj_track.argtypes = [P, ctypes.c_int, P, P, P, P, c_double, P, P, P]

@@ -1,4 +1,5 @@
-r"""Position references for the shape-space planner (section 5-5): set point, circle, segments.
+r"""Position references for the shape-space planner (section 5-5) and the trajectory planner
+(docs/trajectory.md): set point, circle, segments, figure-eight.
 
 Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, inertial x-y).
 
@@ -7,7 +8,10 @@ Each gives the desired ball position, velocity and acceleration (m, m/s, m/s^2, 
   :math:`\dot v = -ac^2[\sin(ct), \cos(ct)]`;
 - segments (5-5-6, errata form): between vertices :math:`p_i \to p_j` in :math:`t_\delta`,
   :math:`p = p_i + (p_j - p_i)\,\tfrac12\,(1 - \cos(\pi\tau/t_\delta))`, cycling through the
-  vertices (after the last comes the first).
+  vertices (after the last comes the first);
+- figure-eight (a lemniscate of Gerono through the centre, docs/trajectory.md):
+  :math:`p = c_0 + a[\sin(ct), \tfrac12\sin(2ct)]`, :math:`v = ac[\cos(ct), \cos(2ct)]`,
+  :math:`\dot v = -ac^2[\sin(ct), 2\sin(2ct)]`.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from ._core import REF_MAX_VERTICES, CReference, lib
 
 __all__ = ["Reference", "REFERENCE", "KINDS", "MAX_VERTICES"]
 
-KINDS = ("setpoint", "circle", "segments")
+KINDS = ("setpoint", "circle", "segments", "figure8")
 #: the position reference a controller reads (the outputs of :meth:`Reference.value`, inertial x-y)
 REFERENCE = Layout(
     Signal("p_ref", (2,), "m", "reference position"),
@@ -38,11 +42,11 @@ MAX_VERTICES = REF_MAX_VERTICES
 class Reference:
     """Parameters of a position reference (see module docstring)."""
 
-    kind: str = param("setpoint", "-", "setpoint, circle or segments")
+    kind: str = param("setpoint", "-", "setpoint, circle, segments or figure8")
     p_d: tuple = param((0.0, 0.0), "m", "set point (x, y)")
-    center: tuple = param((0.0, 0.0), "m", "centre of the circle")
-    radius: float = param(2.0, "m", "radius a of the circle (5-78)")
-    rate: float = param(2 * math.pi / 5, "rad/s", "angular frequency c of the circle (5-78)")
+    center: tuple = param((0.0, 0.0), "m", "centre of the circle or figure-eight")
+    radius: float = param(2.0, "m", "radius a of the circle (5-78), half-width of the figure-eight")
+    rate: float = param(2 * math.pi / 5, "rad/s", "angular frequency c of the circle (5-78) and figure-eight")
     vertices: tuple = param(((0.0, 0.0), (3.0, 1.5), (0.0, 3.0)), "m", "vertices of the segments")
     t_delta: float = param(3.0, "s", "time between two vertices")
 
@@ -63,7 +67,7 @@ class Reference:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
         check_one_of(self, "kind", KINDS)
         check_finite(self)
-        if self.kind == "circle" and not self.radius > 0:
+        if self.kind in ("circle", "figure8") and not self.radius > 0:
             raise ValueError(f"parameter 'radius' must be > 0, got {self.radius!r}")
         if self.kind == "segments":
             if not 2 <= len(self.vertices) <= MAX_VERTICES:

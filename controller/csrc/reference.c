@@ -21,6 +21,16 @@ void bb_reference_value(const bb_reference *r, double t, double out[BB_REF_OUT])
         out[5] = -a * c * c * co;
         return;
     }
+    if (r->kind == 3) {                                    /* figure-eight (lemniscate of Gerono) */
+        double a = r->radius, c = r->rate, s1 = sin(c * t), c1 = cos(c * t), s2 = sin(2 * c * t), c2 = cos(2 * c * t);
+        out[0] = r->center[0] + a * s1;                    /* p = c_0 + a [sin ct, sin(2ct) / 2] */
+        out[1] = r->center[1] + 0.5 * a * s2;
+        out[2] = a * c * c1;                               /* v = a c [cos ct, cos 2ct] */
+        out[3] = a * c * c2;
+        out[4] = -a * c * c * s1;                          /* a = -a c^2 [sin ct, 2 sin 2ct] */
+        out[5] = -2.0 * a * c * c * s2;
+        return;
+    }
     /* segments p_i -> p_j in t_delta: p = p_i + (p_j - p_i) (1 - cos(pi tau / t_delta)) / 2 (5-5-6, errata) */
     int n = r->n_vertices;
     double kf = floor(t / r->t_delta), tau = t - kf * r->t_delta;

@@ -54,7 +54,7 @@ CORE_CFLAGS = (CORE / "cflags.txt").read_text().split()
 CFLAGS = CORE_CFLAGS + ["-DBB_API="]
 #: the model core and the FMI layer, in every native FMU
 CORE_SOURCES = sorted(CORE.glob("*.[ch]"))
-LAYER_SOURCES = [HERE / "fmu.h", HERE / "fmu.c", HERE / "ballbot_params.h"]
+LAYER_SOURCES = [HERE / "fmu.h", HERE / "fmu.c", HERE / "ballbot_params.h", HERE / "reference_params.h"]
 #: binaries folder -> zig target (None: the host compiler), per FMI version
 PLATFORMS = {
     2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},

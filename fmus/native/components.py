@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from controller.geometric import AttitudeGains, PlannerParams, controller_outputs
 from controller.reference import MAX_VERTICES, REFERENCE, Reference
+from controller.trajectory import TRAJECTORY_OUTPUTS, PlanParams, TrackingWeights
 from observer.geometric import OBSERVER_DIAGNOSTICS, ObserverGains
 from plant import BallbotParams, InitialState, SensorParams, omni_wheel_layout
 from plant.disturbance import DisturbanceSchedule
@@ -216,6 +217,12 @@ def observer_variables() -> list[Var]:
 
 def reference_variables() -> list[Var]:
     """ReferenceGenerator: the reference's parameters, its vertex table, p_ref, v_ref, a_ref out."""
+    return [*reference_parameters(), *signal_vars(REFERENCE, "output")]
+
+
+def reference_parameters() -> list[Var]:
+    """The reference's parameters and its vertex table (the ReferenceGenerator's, the
+    TrajectoryController's path)."""
     default = Reference()
     vertices = [
         Var(f"vertices[{i + 1},{j + 1}]", "Real", "parameter", "m", f"vertex {i + 1}, {'xy'[j]}", xy[j])
@@ -234,7 +241,22 @@ def reference_variables() -> list[Var]:
             len(default.vertices),
         ),
         *vertices,
-        *signal_vars(REFERENCE, "output"),
+    ]
+
+
+def trajectory_variables() -> list[Var]:
+    """TrajectoryController: the path, the planner's and the tracker's parameters, the controller's
+    own model, the state in, the torques, the planned sample and the errors out."""
+    return [
+        *reference_parameters(),
+        *dataclass_vars(PlanParams()),
+        *dataclass_vars(TrackingWeights()),
+        *dataclass_vars(BallbotParams(), NOT_MODEL),
+        Var("use_friction", "Boolean", "parameter", None, "plan with the model's friction (known friction)", False),
+        Var("sample_period", "Real", "parameter", "s", "the plan's sample period: the communication step", 1e-3),
+        Var("h_int", "Real", "parameter", "s", "integrator step of the plan inside a sample (the plant's)", DEFAULT_H_INT),
+        *signal_vars(CONTROLLER_STATE, "input"),
+        *signal_vars(TRAJECTORY_OUTPUTS, "output"),
     ]
 
 
@@ -321,7 +343,23 @@ MODELS = {
         (Reference,),
         [("set point; circle", "(5-78)"), ("sinusoidal segments through the vertices", "section 5-5-6, errata")],
         kernels=("controller/csrc",),
-        defines={"MAX_VERTICES": MAX_VERTICES},
+    ),
+    "TrajectoryController": Model(
+        "TrajectoryController",
+        "Exact trajectory tracking: a plan with the full dynamics (iLQR over the model core's step) made at the "
+        "first step from the robot's state, tracked by one time-varying LQR for position and attitude with a "
+        "path-frame integral (docs/trajectory.md); native C, no Python",
+        trajectory_variables(),
+        "trajectory_fmu",
+        (Reference, PlanParams, TrackingWeights, BallbotParams),
+        [
+            ("the path: set point, circle (5-78), segments (5-5-6), figure-eight, blended from the start", "docs/trajectory.md"),
+            ("iLQR on the Lie-algebra error over the model core's RKMK4 step (thesis 8-1, recommendation 2)", "chapter 4"),
+            ("TVLQR for position and attitude with a path-frame integral (recommendation 3)", "docs/trajectory.md"),
+        ],
+        kernels=("controller/csrc",),
+        optional=MODEL_OPTIONAL,
+        warnings="a plan beyond max_tilt or max_torque or not converged, the plan's horizon passed",
     ),
     "DisturbanceSchedule": Model(
         "DisturbanceSchedule",

@@ -161,6 +161,9 @@ fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *tok
 
 void fmu_free(fmu_instance *inst)
 {
+#ifdef MODEL_RELEASE
+    model_release(inst);
+#endif
     inst->magic = 0;
     inst->release(inst->alloc_env, inst);
 }

@@ -109,6 +109,11 @@ int model_initialise(fmu_instance *inst);  /* model_build, initial state, output
 int model_step(fmu_instance *inst, double h);   /* one communication step from d.time: 0 on error */
 /* NULL, or why m cannot be this model's state in a phase (a deserialised state is checked) */
 const char *model_state_problem(const model_state *m, int phase);
+#ifdef MODEL_RELEASE
+/* a model part whose cache holds memory from inst->alloc defines MODEL_RELEASE in its header and
+ * frees that memory here (called by fmu_free) */
+void model_release(fmu_instance *inst);
+#endif
 
 /* the storage of variable V_name (a macro of config.h) of the instance */
 #define V(name) (inst->d.v[V_##name])

@@ -4,38 +4,13 @@
 #include <math.h>
 #include <string.h>
 
+#include "matn.h"
 #include "vec3.h"
 
 #define N BB_EKF_N
 #define NX BB_NX(3)
 #define MAX_M 12 /* measurement rows: gyro, acc, mag, enc */
 #define DIST_STEP 1e-3 /* N.m, step of the central difference in the body torque (f is nearly affine in it) */
-
-static void hat(const double w[3], double W[9])
-{
-    W[0] = 0.0;   W[1] = -w[2]; W[2] = w[1];
-    W[3] = w[2];  W[4] = 0.0;   W[5] = -w[0];
-    W[6] = -w[1]; W[7] = w[0];  W[8] = 0.0;
-}
-
-static void mul3(const double A[9], const double B[9], double C[9])
-{
-    double r[9];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) r[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
-    memcpy(C, r, sizeof r);
-}
-
-/* C (n x m) = op(A) op(B), op(A) n x k; ta, tb: the operand is stored transposed */
-static void mul(const double *A, int ta, const double *B, int tb, int n, int k, int m, double *C)
-{
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < m; j++) {
-            double s = 0.0;
-            for (int l = 0; l < k; l++) s += (ta ? A[l * n + i] : A[i * k + l]) * (tb ? B[j * k + l] : B[l * m + j]);
-            C[i * m + j] = s;
-        }
-}
 
 /* G (n x n) = X diag(d) X^T for X n x k (tx: X is stored transposed, k x n) */
 static void weighted_gram(const double *X, int tx, const double *d, int n, int k, double *G)
@@ -49,60 +24,6 @@ static void weighted_gram(const double *X, int tx, const double *d, int n, int k
             }
             G[i * n + j] = s;
         }
-}
-
-/* lower Cholesky factor L of the symmetric n x n A (L L^T = A); 0 if A is not positive definite */
-static int cholesky(const double *A, int n, double *L)
-{
-    memset(L, 0, sizeof(double) * (size_t)(n * n));
-    for (int j = 0; j < n; j++) {
-        double d = A[j * n + j];
-        for (int l = 0; l < j; l++) d -= L[j * n + l] * L[j * n + l];
-        if (!(d > 0.0) || !isfinite(d)) return 0;
-        L[j * n + j] = sqrt(d);
-        for (int i = j + 1; i < n; i++) {
-            double s = A[i * n + j];
-            for (int l = 0; l < j; l++) s -= L[i * n + l] * L[j * n + l];
-            L[i * n + j] = s / L[j * n + j];
-        }
-    }
-    return 1;
-}
-
-/* B (n x r) <- (L L^T)^-1 B */
-static void chol_solve(const double *L, int n, double *B, int r)
-{
-    for (int c = 0; c < r; c++) {
-        for (int i = 0; i < n; i++) {
-            double s = B[i * r + c];
-            for (int l = 0; l < i; l++) s -= L[i * n + l] * B[l * r + c];
-            B[i * r + c] = s / L[i * n + i];
-        }
-        for (int i = n - 1; i >= 0; i--) {
-            double s = B[i * r + c];
-            for (int l = i + 1; l < n; l++) s -= L[l * n + i] * B[l * r + c];
-            B[i * r + c] = s / L[i * n + i];
-        }
-    }
-}
-
-/* w = log(R)^vee, the rotation vector of R in SO(3), |w| <= pi */
-static void log_so3(const double R[9], double w[3])
-{
-    double v[3] = {0.5 * (R[7] - R[5]), 0.5 * (R[2] - R[6]), 0.5 * (R[3] - R[1])};
-    double s = norm(v), c = 0.5 * (R[0] + R[4] + R[8] - 1.0);
-    double th = atan2(s, c);
-    if (c > -0.99) { /* theta / sin(theta) times the skew part */
-        double f = s > 1e-12 ? th / s : 1.0 + s * s / 6.0;
-        for (int i = 0; i < 3; i++) w[i] = f * v[i];
-        return;
-    }
-    /* near pi: the axis from the symmetric part R + R^T = 2 cos I + 2 (1 - cos) a a^T */
-    int k = (R[0] >= R[4] && R[0] >= R[8]) ? 0 : (R[4] >= R[8] ? 1 : 2);
-    double a[3];
-    for (int i = 0; i < 3; i++) a[i] = 0.5 * (R[3 * i + k] + R[3 * k + i]) - (i == k ? c : 0.0);
-    double na = norm(a), sgn = dot(a, v) < 0.0 ? -1.0 : 1.0;
-    for (int i = 0; i < 3; i++) w[i] = sgn * th * a[i] / na;
 }
 
 /* out = x (+) s d: R_b <- exp(s theta~) R_b, the rates and wheel angles shifted by s d */
@@ -126,18 +47,12 @@ static void difference(const double *a, const double *b, double d[N])
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) Rt[3 * i + j] = b[BB_X_RB + 3 * j + i];
     mul3(a + BB_X_RB, Rt, E);
-    log_so3(E, d);
+    bb_log_so3(E, d);
     for (int i = 0; i < 3; i++) {
         d[3 + i] = a[BB_X_WB + i] - b[BB_X_WB + i];
         d[6 + i] = a[BB_X_WS + i] - b[BB_X_WS + i];
         d[9 + i] = a[BB_X_PHI + i] - b[BB_X_PHI + i];
     }
-}
-
-static void symmetrize(double *P, int n)
-{
-    for (int i = 0; i < n; i++)
-        for (int j = i + 1; j < n; j++) P[i * n + j] = P[j * n + i] = 0.5 * (P[i * n + j] + P[j * n + i]);
 }
 
 /* column j (of n) of a central-difference Jacobian: (f(xp, tdp) (-) f(xm, tdm)) / (2 eps), xp and xm the

@@ -79,6 +79,8 @@ BB_API int bb_omni_layout(double alpha, int n, double *r_hat, double *u_hat, cha
 BB_API int bb_wheel_matrix(const double *r_hat, const double *u_hat, int n, double *W, char *msg, size_t len);
 
 BB_API void bb_exp_so3(const double w[3], double R[9]);
+/* w = log(R)^vee, the rotation vector of R (|w| <= pi) */
+BB_API void bb_log_so3(const double R[9], double w[3]);
 BB_API void bb_dexpinv_so3(const double w[3], const double v[3], double out[3]);
 BB_API void bb_rot_from_theta(const double theta[3], double R[9]);
 BB_API int bb_solve3(const double A[9], const double b[3], double x[3]);

@@ -129,6 +129,26 @@ void bb_exp_so3(const double w[3], double R[9])
     R[7] = b * y * z + a * x;
 }
 
+void bb_log_so3(const double R[9], double w[3])
+{
+    /* w = log(R)^vee, |w| <= pi: theta / sin(theta) times the skew part, and near pi the axis
+     * from the symmetric part R + R^T = 2 cos(theta) I + 2 (1 - cos(theta)) a a^T */
+    double v[3] = {0.5 * (R[7] - R[5]), 0.5 * (R[2] - R[6]), 0.5 * (R[3] - R[1])};
+    double s = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), c = 0.5 * (R[0] + R[4] + R[8] - 1.0);
+    double th = atan2(s, c);
+    if (c > -0.99) {
+        double f = s > 1e-12 ? th / s : 1.0 + s * s / 6.0;
+        for (int i = 0; i < 3; i++) w[i] = f * v[i];
+        return;
+    }
+    int k = (R[0] >= R[4] && R[0] >= R[8]) ? 0 : (R[4] >= R[8] ? 1 : 2);
+    double a[3];
+    for (int i = 0; i < 3; i++) a[i] = 0.5 * (R[3 * i + k] + R[3 * k + i]) - (i == k ? c : 0.0);
+    double na = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    double sgn = a[0] * v[0] + a[1] * v[1] + a[2] * v[2] < 0.0 ? -1.0 : 1.0;
+    for (int i = 0; i < 3; i++) w[i] = sgn * th * a[i] / na;
+}
+
 void bb_dexpinv_so3(const double w[3], const double v[3], double out[3])
 {
     /* dexp^-1_Theta = I - Theta~/2 + (1 - (t/2) cot(t/2)) / t^2 Theta~^2, exact for t < 2 pi */

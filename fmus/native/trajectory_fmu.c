@@ -1,0 +1,149 @@
+/* The model part of the native TrajectoryController: the path, the planner's and the tracker's
+ * parameters and the model as the kernel's bb_traj_params and bb_model (checked by
+ * bb_traj_check and the core), the plan made at the first step from the inputs (the robot's
+ * state then) and kept in the cache, one bb_traj_track per step (controller/csrc/trajectory.c). */
+#define CONFIG_MODEL_DATA
+#include "fmu.h"
+
+#include <math.h>
+#include <string.h>
+#include <time.h>
+
+#include "ballbot_params.h"
+#include "reference_params.h"
+
+#define NU 3
+
+static size_t plan_doubles(int n) { return (size_t)(n + 1) * BB_TRAJ_NS + (size_t)n * (NU + NU * BB_TRAJ_NA + 1); }
+
+void model_release(fmu_instance *inst)
+{
+    if (inst->c.plan) inst->release(inst->alloc_env, inst->c.plan);
+    inst->c.plan = NULL;
+}
+
+static int params(fmu_instance *inst, bb_traj_params *tp)
+{
+    char msg[256];
+    memset(tp, 0, sizeof *tp);
+    if (!fmu_reference(inst, &tp->path)) return 0;
+    tp->lead_in = V(lead_in);
+    tp->h = V(sample_period);
+    tp->h_int = V(h_int);
+    double n = V(horizon) / V(sample_period);
+    tp->n = n >= 1.0 && n < 2e9 ? (int32_t)floor(n + 0.5) : 0;
+    if (tp->n > 0 && V(horizon) > 0.0 && !(n < 1e7))
+        return fmu_error(inst, "parameter 'horizon' gives %g samples: at most 1e7", n), 0;
+    tp->jacobian_stride = (int32_t)V(jacobian_stride);
+    tp->max_iter = (int32_t)V(max_iter);
+    tp->tol = V(tol);
+    tp->q_p = V(q_p), tp->q_v = V(q_v), tp->q_w = V(q_w), tp->r = V(r);
+    tp->max_tilt = V(max_tilt), tp->max_torque = V(max_torque), tp->w_limit = V(w_limit);
+    tp->k_theta = V(k_theta), tp->k_omega_b = V(k_omega_b), tp->k_omega_s = V(k_omega_s);
+    tp->k_p = V(k_p), tp->k_i = V(k_i), tp->k_u = V(k_u), tp->v_min = V(v_min);
+    if (bb_traj_check(tp, NU, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
+    return 1;
+}
+
+/* plan from inst->d.m.x0 into the cache (kept when the cache already holds that plan) */
+static int make_plan(fmu_instance *inst)
+{
+    model_cache *c = &inst->c;
+    if (c->plan && !memcmp(c->from, inst->d.m.x0, sizeof c->from) && !memcmp(&c->from_model, &c->model, sizeof c->model) &&
+        !memcmp(&c->from_tp, &c->tp, sizeof c->tp))
+        return 1;
+    model_release(inst);
+    int n = c->tp.n;
+    size_t nw = bb_traj_workspace(n, NU);
+    double *plan = (double *)inst->alloc(inst->alloc_env, plan_doubles(n), sizeof(double));
+    double *work = plan ? (double *)inst->alloc(inst->alloc_env, nw, sizeof(double)) : NULL;
+    if (!work) {
+        if (plan) inst->release(inst->alloc_env, plan);
+        return fmu_error(inst, "out of memory for a plan of %d samples (parameter 'horizon')", n), 0;
+    }
+    double x[BB_NX(NU)], info[BB_TRAJ_INFO];
+    const double *s = inst->d.m.x0;
+    memset(x, 0, sizeof x);
+    x[BB_X_RS] = x[BB_X_RS + 4] = x[BB_X_RS + 8] = 1.0;
+    memcpy(x + BB_X_RB, s, 9 * sizeof(double));
+    memcpy(x + BB_X_WB, s + 9, 3 * sizeof(double));
+    memcpy(x + BB_X_WS, s + 12, 3 * sizeof(double));
+    memcpy(x + BB_X_P, s + 15, 2 * sizeof(double));
+    double *xs = plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU, *psi = K + (size_t)n * NU * BB_TRAJ_NA;
+    clock_t t0 = clock();
+    int st = bb_traj_plan(&c->model, &c->tp, x, work, xs, us, K, psi, info);
+    double secs = (double)(clock() - t0) / CLOCKS_PER_SEC;
+    inst->release(inst->alloc_env, work);
+    if (st & BB_TRAJ_FAILED) {
+        inst->release(inst->alloc_env, plan);
+        return fmu_error(inst, "the planner found no rollout that stays upright from the state at t = %g s: the path "
+                         "is beyond the limits (max_tilt %g rad, max_torque %g N.m)", inst->d.time, c->tp.max_tilt,
+                         c->tp.max_torque), 0;
+    }
+    c->plan = plan;
+    memcpy(c->from, s, sizeof c->from);
+    c->from_model = c->model;
+    c->from_tp = c->tp;
+    fmu_log(inst, st & (BB_TRAJ_TILT | BB_TRAJ_TORQUE | BB_TRAJ_NOT_CONVERGED) ? ST_WARNING : ST_OK,
+            "planned %g s in %.2f s CPU: %.0f iterations%s%s%s, max tilt %.2f deg, max torque %.3g N.m, plan against "
+            "the path after the lead-in %.3g m RMS", n * c->tp.h, secs, info[0],
+            st & BB_TRAJ_NOT_CONVERGED ? ", not converged" : "", st & BB_TRAJ_TILT ? ", beyond max_tilt" : "",
+            st & BB_TRAJ_TORQUE ? ", beyond max_torque" : "", info[2] * 57.29577951308232, info[3], info[4]);
+    return 1;
+}
+
+int model_build(fmu_instance *inst)
+{
+    if (!params(inst, &inst->c.tp) || !fmu_ballbot_model(inst, &inst->c.model, 0, NU, NULL, NULL)) return 0;
+    if (V(use_friction) == 0.0) {                       /* the planner does not know the friction */
+        bb_model *m = &inst->c.model;
+        memset(m->D_c1, 0, sizeof m->D_c1), memset(m->D_v1, 0, sizeof m->D_v1);
+        memset(m->D_c2, 0, sizeof m->D_c2), memset(m->D_v2, 0, sizeof m->D_v2);
+    }
+    return inst->d.m.planned ? make_plan(inst) : 1;    /* a restored state after the first step */
+}
+
+int model_initialise(fmu_instance *inst)
+{
+    memset(&inst->d.m, 0, sizeof inst->d.m);
+    if (!model_build(inst)) return 0;
+    inst->d.warned = 0;
+    memset(&V(tau), 0, BB_TRAJ_OUT(NU) * sizeof(double));
+    double *R = &V(R_b_plan);
+    R[0] = R[4] = R[8] = 1.0;                           /* before the first sample: no torque */
+    return 1;
+}
+
+int model_step(fmu_instance *inst, double h)
+{
+    double t = inst->d.time - inst->d.start_time;
+    if (fabs(h - inst->c.tp.h) > 1e-9 * inst->c.tp.h)
+        return fmu_error(inst, "the communication step %g s is not the plan's sample period %g s (parameter "
+                         "'sample_period')", h, inst->c.tp.h), 0;
+    if (!fmu_finite_inputs(inst, V_R_b, BB_TRAJ_NS)) return 0;   /* R_b, omega_b, omega_s, p */
+    if (!inst->d.m.planned) {
+        memcpy(inst->d.m.x0, &V(R_b), sizeof inst->d.m.x0);
+        if (bb_rotation_problem(inst->d.m.x0))
+            return fmu_error(inst, "input 'R_b' at the first step is not a rotation: no plan"), 0;
+        inst->d.m.planned = 1;
+        if (!make_plan(inst)) return inst->d.m.planned = 0, 0;
+    }
+    const bb_traj_params *tp = &inst->c.tp;
+    int n = tp->n;
+    double *xs = inst->c.plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU,
+           *psi = K + (size_t)n * NU * BB_TRAJ_NA;
+    if (bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau)) && !(inst->d.warned & 1)) {
+        inst->d.warned |= 1;
+        fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s: its last sample is held (warned once)",
+                t, n * tp->h);
+    }
+    return 1;
+}
+
+const char *model_state_problem(const model_state *m, int phase)
+{
+    (void)phase;
+    if (!(isfinite(m->z[0]) && isfinite(m->z[1]))) return "a non-finite integral state";
+    if (m->planned && bb_rotation_problem(m->x0)) return "a planning state whose R_b is not a rotation";
+    return NULL;
+}
