@@ -152,7 +152,8 @@ class Plan:
 def traj_struct(path: Reference, plan: PlanParams, tracking: TrackingWeights, h: float, h_int: float) -> CTrajParams:
     """The C kernel's ``bb_traj_params``; raises ``ValueError`` naming a parameter at fault."""
     path.validate(), plan.validate(), tracking.validate()
-    c = CTrajParams(path=_c_struct(path), h=float(h), h_int=float(h_int), n=int(round(plan.horizon / h)))
+    n = plan.horizon / h if h > 0 else 0.0
+    c = CTrajParams(path=_c_struct(path), h=float(h), h_int=float(h_int), n=int(round(n)) if n <= 2**31 - 1 else -1)
     for name in (*PlanParams.__dataclass_fields__, *TrackingWeights.__dataclass_fields__):
         if name != "horizon":
             setattr(c, name, getattr(plan if name in PlanParams.__dataclass_fields__ else tracking, name))

@@ -324,6 +324,7 @@ COMPONENTS = {
     "PerfectObserver": {},
     "ReferenceGenerator": {"kind": "circle"},
     "DisturbanceSchedule": {"shape": "noise", "amplitude[1]": 0.5, "start": 0.0},
+    "TrajectoryController": {"horizon": 0.05, "max_iter": 2},
 }
 #: an invalid parameter value per FMU and the message naming it
 INVALID = [
@@ -340,7 +341,7 @@ INVALID = [
     ("GeometricObserver", {"acc_cal[3]": 0.0}, "parameters 'acc_cal' and 'mag_cal' must be non-zero and not parallel"),
     ("GeometricObserver", {"h_int": 0.0}, "parameter 'h_int' must be > 0"),
     ("GeometricObserver", {"j_b[3]": 5.0}, "'j_b' violates the triangle inequality"),
-    ("ReferenceGenerator", {"kind": "spiral"}, "parameter 'kind' must be one of setpoint, circle, segments"),
+    ("ReferenceGenerator", {"kind": "spiral"}, "parameter 'kind' must be one of setpoint, circle, segments, figure8"),
     ("ReferenceGenerator", {"kind": "circle", "radius": 0.0}, "parameter 'radius' must be > 0"),
     ("ReferenceGenerator", {"n_vertices": 9}, "parameter 'n_vertices' must be 2..8"),
     ("ReferenceGenerator", {"kind": "segments", "t_delta": -1.0}, "parameter 't_delta' must be > 0"),
@@ -348,6 +349,13 @@ INVALID = [
     ("DisturbanceSchedule", {"period": 0.0}, "parameter 'period' must be > 0"),
     ("DisturbanceSchedule", {"seed": -1}, "parameter 'seed' must be an integer >= 0"),
     ("DisturbanceSchedule", {"shape": "noise", "amplitude[2]": -1.0}, "'amplitude' is a standard deviation"),
+    ("TrajectoryController", {"kind": "figure8", "radius": -1.0}, "parameter 'radius' must be > 0"),
+    ("TrajectoryController", {"max_tilt": 1.6}, "parameter 'max_tilt' must lie in (0, pi/2) rad"),
+    ("TrajectoryController", {"horizon": 0.0}, "parameter 'horizon' must give 1 to 10000000 samples"),
+    ("TrajectoryController", {"jacobian_stride": 0}, "parameter 'jacobian_stride' must be >= 1"),
+    ("TrajectoryController", {"k_u": 0.0}, "parameter 'k_u' must be > 0"),
+    ("TrajectoryController", {"sample_period": -1e-3}, "parameter 'sample_period' (the plan's step) must be > 0"),
+    ("TrajectoryController", {"l": 0.0}, "parameter 'l' must be > 0"),
 ]
 
 
@@ -440,6 +448,22 @@ def test_a_non_finite_output_of_a_native_fmu_is_an_error_of_its_step(component):
     s.setReal([f.vr("gyro[1]")], [1e300])
     expect_error(f, s.doStep, 1e-3, 1e-3, says="output 'V' is inf after the step")
     assert f.get(["V", "R_b[1,1]"]) == before and f.get(["fmu_error"]) == [True]
+
+
+def test_the_trajectory_controller_plans_at_its_first_rotation_and_refuses_a_wrong_step(component):
+    """R_b = 0 before the host's first exchange: no torque, one warning, no plan; the plan is made
+    at the first sample with a rotation. A communication step that is not the plan's sample
+    period is an error naming the parameter."""
+    f = initialised(component("TrajectoryController"), horizon=0.05, max_iter=2)
+    f.set({f"R_b[{i},{i}]": 0.0 for i in (1, 2, 3)})
+    for k in range(3):
+        f.slave.doStep(k * 1e-3, 1e-3)
+    assert f.get(["tau[1]", "tau[2]", "tau[3]", "R_b_plan[3,3]"]) == [0.0, 0.0, 0.0, 1.0]
+    assert len([m for s, m in f.log if s == "WARNING" and "not a rotation" in m]) == 1, f.log
+    f.set({f"R_b[{i},{i}]": 1.0 for i in (1, 2, 3)} | {"p[1]": 0.25})
+    f.slave.doStep(3e-3, 1e-3)
+    assert f.get(["p_plan[1]", "e_p[1]"]) == [0.25, 0.0]  # planned from the state at t = 3 ms
+    expect_error(f, f.slave.doStep, 4e-3, 2e-3, says="the communication step 0.002 s is not the plan's sample period")
 
 
 def test_a_controller_input_that_is_no_rotation_gives_no_torque_and_one_warning(component):

@@ -72,9 +72,10 @@ int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
 {
 #define BAD(...) return snprintf(msg, len, __VA_ARGS__), 1
     if (nu < 3 || nu > BB_MAX_WHEELS) BAD("the plan needs 3 to %d wheels, got %d", BB_MAX_WHEELS, nu);
-    if (!(pp->h > 0.0) || !isfinite(pp->h)) BAD("parameter 'h' (the plan's sample period) must be > 0, got %g", pp->h);
+    if (!(pp->h > 0.0) || !isfinite(pp->h)) BAD("parameter 'sample_period' (the plan's step) must be > 0, got %g", pp->h);
     if (!(pp->h_int > 0.0) || !isfinite(pp->h_int)) BAD("parameter 'h_int' must be > 0, got %g", pp->h_int);
-    if (pp->n < 1) BAD("the plan needs at least one sample (horizon >= h), got %d", pp->n);
+    if (pp->n < 1 || pp->n > BB_TRAJ_MAX_N)
+        BAD("parameter 'horizon' must give 1 to %d samples of sample_period, got %d", BB_TRAJ_MAX_N, pp->n);
     if (!(pp->lead_in >= 0.0) || !isfinite(pp->lead_in)) BAD("parameter 'lead_in' must be >= 0, got %g", pp->lead_in);
     if (pp->jacobian_stride < 1) BAD("parameter 'jacobian_stride' must be >= 1, got %d", pp->jacobian_stride);
     if (pp->max_iter < 1) BAD("parameter 'max_iter' must be >= 1, got %d", pp->max_iter);
@@ -366,11 +367,19 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
     double Jv[6], p0[2] = {x0[BB_X_P], x0[BB_X_P + 1]}, mu = 1e-6, J = INFINITY, d1, d2;
     long columns = 0;
     velocity_map(m, Jv);
-    /* the first backward pass is about the start held (x_k = x0, u_k = 0): a time-varying LQR
-     * about upright that brings the first rollout near the path; later ones about the rollouts */
-    for (int k = 0; k <= n; k++) memcpy(w.X + (size_t)k * nx, x0, (size_t)nx * sizeof(double));
+    /* the first backward pass is about the robot upright at rest at the start (its heading kept,
+     * u = 0): a time-varying LQR about that equilibrium brings the first rollout from x0 near the
+     * path; later passes are about the rollouts */
+    double up[BB_NX(BB_MAX_WHEELS)], yaw = atan2(x0[BB_X_RB + 3], x0[BB_X_RB]);
+    memcpy(up, x0, (size_t)nx * sizeof(double));
+    memset(up + BB_X_RB, 0, 9 * sizeof(double));
+    up[BB_X_RB] = up[BB_X_RB + 4] = cos(yaw);
+    up[BB_X_RB + 1] = -sin(yaw), up[BB_X_RB + 3] = sin(yaw);
+    up[BB_X_RB + 8] = 1.0;
+    memset(up + BB_X_WS, 0, 6 * sizeof(double));        /* omega_s, omega_b */
+    for (int k = 0; k <= n; k++) memcpy(w.X + (size_t)k * nx, up, (size_t)nx * sizeof(double));
     memset(w.U, 0, (size_t)n * nu * sizeof(double));
-    if (jacobians(m, pp, x0, w.U, w.AB, w.AB + ND * ND)) return BB_TRAJ_FAILED;
+    if (jacobians(m, pp, up, w.U, w.AB, w.AB + ND * ND)) return BB_TRAJ_FAILED;
     columns += ND + nu;
     for (int k = 1; k < n; k++)
         memcpy(w.AB + (size_t)k * (ND * ND + ND * nu), w.AB, (ND * ND + ND * nu) * sizeof(double));
@@ -380,6 +389,10 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
         fresh = 1;
         while (!backward(m, pp, Jv, p0, &w, mu, &d1, &d2))
             if ((mu *= 10.0) > MU_MAX) return BB_TRAJ_FAILED;
+        if (iter > 0 && -(d1 + d2) <= pp->tol * J) {      /* the full step's expected decrease is below tol */
+            converged = 1;
+            break;
+        }
         double alpha = 1.0, Jn = INFINITY;
         int accepted = 0;
         for (int ls = 0; ls < LINE_SEARCH && !accepted; ls++, alpha *= 0.5) {
@@ -395,7 +408,7 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
             continue;
         }
         if (getenv("TRAJ_DEBUG") && *getenv("TRAJ_DEBUG")) fprintf(stderr, "iter %d J %g -> %g alpha %g mu %g d1 %g\n", iter, J, Jn, alpha * 2, mu, d1);
-        if (iter > 0 && (J - Jn) < pp->tol * J) converged = 1;
+        if (iter > 0 && (J - Jn) <= pp->tol * J) converged = 1;
         J = Jn;
         fresh = 0;
         double *t;

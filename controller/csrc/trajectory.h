@@ -27,6 +27,7 @@
 #define BB_TRAJ_ND 11           /* error state: theta_b (3), omega_b (3), omega_s (3), p (2) */
 #define BB_TRAJ_NA 13           /* with the path-frame integral of the position error (2) */
 #define BB_TRAJ_NS 17           /* a planned sample: R_b (9), omega_b (3), omega_s (3), p (2) */
+#define BB_TRAJ_MAX_N 10000000  /* samples in a plan at most */
 #define BB_TRAJ_INFO 8          /* iterations, cost, max tilt (rad), max |tau| (N m), RMS position
                                    error after the lead-in (m), final error (m), Jacobian columns, 0 */
 

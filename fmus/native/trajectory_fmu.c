@@ -1,7 +1,8 @@
 /* The model part of the native TrajectoryController: the path, the planner's and the tracker's
  * parameters and the model as the kernel's bb_traj_params and bb_model (checked by
  * bb_traj_check and the core), the plan made at the first step from the inputs (the robot's
- * state then) and kept in the cache, one bb_traj_track per step (controller/csrc/trajectory.c). */
+ * state then; a host's R_b that is no rotation yet defers it, with no torque) and kept in the
+ * cache, one bb_traj_track per step (controller/csrc/trajectory.c). */
 #define CONFIG_MODEL_DATA
 #include "fmu.h"
 
@@ -30,10 +31,8 @@ static int params(fmu_instance *inst, bb_traj_params *tp)
     tp->lead_in = V(lead_in);
     tp->h = V(sample_period);
     tp->h_int = V(h_int);
-    double n = V(horizon) / V(sample_period);
-    tp->n = n >= 1.0 && n < 2e9 ? (int32_t)floor(n + 0.5) : 0;
-    if (tp->n > 0 && V(horizon) > 0.0 && !(n < 1e7))
-        return fmu_error(inst, "parameter 'horizon' gives %g samples: at most 1e7", n), 0;
+    double n = floor(V(horizon) / V(sample_period) + 0.5);
+    tp->n = n >= 0.0 && n <= BB_TRAJ_MAX_N ? (int32_t)n : -1;     /* outside: refused by bb_traj_check */
     tp->jacobian_stride = (int32_t)V(jacobian_stride);
     tp->max_iter = (int32_t)V(max_iter);
     tp->tol = V(tol);
@@ -114,28 +113,35 @@ int model_initialise(fmu_instance *inst)
     return 1;
 }
 
+enum { WARN_HORIZON = 1, WARN_NOT_ROTATION = 2 };
+
 int model_step(fmu_instance *inst, double h)
 {
-    double t = inst->d.time - inst->d.start_time;
     if (fabs(h - inst->c.tp.h) > 1e-9 * inst->c.tp.h)
         return fmu_error(inst, "the communication step %g s is not the plan's sample period %g s (parameter "
                          "'sample_period')", h, inst->c.tp.h), 0;
     if (!fmu_finite_inputs(inst, V_R_b, BB_TRAJ_NS)) return 0;   /* R_b, omega_b, omega_s, p */
     if (!inst->d.m.planned) {
+        if (bb_rotation_problem(&V(R_b))) {               /* a host's inputs before its first exchange */
+            if (!(inst->d.warned & WARN_NOT_ROTATION))
+                fmu_log(inst, ST_WARNING, "input 'R_b' is not a rotation at t = %g s: no torque, and the plan is made "
+                        "at the first sample whose R_b is one", inst->d.time);
+            inst->d.warned |= WARN_NOT_ROTATION;
+            return 1;
+        }
         memcpy(inst->d.m.x0, &V(R_b), sizeof inst->d.m.x0);
-        if (bb_rotation_problem(inst->d.m.x0))
-            return fmu_error(inst, "input 'R_b' at the first step is not a rotation: no plan"), 0;
+        inst->d.m.t0 = inst->d.time;
         inst->d.m.planned = 1;
         if (!make_plan(inst)) return inst->d.m.planned = 0, 0;
     }
     const bb_traj_params *tp = &inst->c.tp;
     int n = tp->n;
     double *xs = inst->c.plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU,
-           *psi = K + (size_t)n * NU * BB_TRAJ_NA;
-    if (bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau)) && !(inst->d.warned & 1)) {
-        inst->d.warned |= 1;
-        fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s: its last sample is held (warned once)",
-                t, n * tp->h);
+           *psi = K + (size_t)n * NU * BB_TRAJ_NA, t = inst->d.time - inst->d.m.t0;
+    if (bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau)) && !(inst->d.warned & WARN_HORIZON)) {
+        inst->d.warned |= WARN_HORIZON;
+        fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
+                "held (warned once)", inst->d.time, n * tp->h);
     }
     return 1;
 }
@@ -143,7 +149,7 @@ int model_step(fmu_instance *inst, double h)
 const char *model_state_problem(const model_state *m, int phase)
 {
     (void)phase;
-    if (!(isfinite(m->z[0]) && isfinite(m->z[1]))) return "a non-finite integral state";
+    if (!(isfinite(m->z[0]) && isfinite(m->z[1]) && isfinite(m->t0))) return "a non-finite integral state or plan time";
     if (m->planned && bb_rotation_problem(m->x0)) return "a planning state whose R_b is not a rotation";
     return NULL;
 }
