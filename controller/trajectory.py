@@ -42,6 +42,8 @@ from plant.system import DEFAULT_H_INT
 from plant.warn import WarnsOnce
 
 from ._core import (
+    TRAJ_BEYOND,
+    TRAJ_CLIPPED,
     TRAJ_FAILED,
     TRAJ_INFO,
     TRAJ_NA,
@@ -225,7 +227,8 @@ class TrajectoryController(WarnsOnce):
     sample_period, h_int : float
         The controller's sample period (the plan's step, s) and the integrator step inside it.
     warn : callable, optional
-        Receives one-time warnings (a plan beyond its limits, the horizon passed).
+        Receives one-time warnings (a plan beyond its limits, the horizon passed, a torque
+        clipped at ``plan.max_torque``).
     """
 
     def __init__(
@@ -280,7 +283,7 @@ class TrajectoryController(WarnsOnce):
         if not np.all(np.isfinite(self._in)):
             raise ValueError(f"an input of the controller is not finite: {self._in.tolist()}")
         pl = self.plan
-        beyond = lib.bb_traj_track(
+        st = lib.bb_traj_track(
             ctypes.byref(self.c),
             3,
             pl.samples.ctypes.data,
@@ -292,10 +295,12 @@ class TrajectoryController(WarnsOnce):
             self.z.ctypes.data,
             self.y.ctypes.data,
         )
-        if beyond:
+        if st & TRAJ_BEYOND:
             self.warn_once(
                 "horizon", f"t = {t:g} s is beyond the plan's horizon {self.c.n * self.c.h:g} s: its last sample is held"
             )
+        if st & TRAJ_CLIPPED:
+            self.warn_once("clipped", f"torque clipped at max_torque = {self.c.max_torque:g} N.m (warned once)")
         return self.y[:3].copy()
 
 

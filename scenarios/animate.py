@@ -16,7 +16,10 @@ script (``viewer.js``) applies exactly this to each frame; the video applies it 
 The page is plotly (plotly.js inline, from the plotly package): the 3D scene with the floor
 and its grid, each robot (the sphere with an octant pattern that shows its rotation, the body
 with a nose on its x axis, the heading), the ball's trace, the reference (``*.p_ref`` when
-recorded: a set point or a path); beside it the key signals (tilt, position, the recorded
+recorded: a set point or a path), and the planned robot where a controller's ``*.p_plan`` and
+``*.R_b_plan`` are recorded (the TrajectoryController, docs/trajectory.md: its planned ball
+position and body pose, drawn translucent beside the actual robot; the plan has no sphere
+attitude, so its ball is drawn unturned); beside it the key signals (tilt, position, the recorded
 torques ``*.tau``) with a time cursor; play/pause, a time slider, the playback speed and a
 follow camera; the scene orbits with the mouse. It references nothing on the network.
 """
@@ -127,6 +130,20 @@ def _robots(name, result, summary, rows, prefix=""):
     return [_robot(name, result, summary, c, rows, f"{prefix}{c}") for c in summary["robots"]]
 
 
+def _planned(result, rows, like, prefix=""):
+    """The planned robot of every controller whose ``p_plan`` and ``R_b_plan`` are recorded, with
+    the geometry of the robot ``like`` and an unturned ball."""
+    planners = dict.fromkeys(n.split(".")[0] for n in result.data if n.split("[")[0].endswith(".p_plan"))
+    out = []
+    for c in planners:
+        if not result.expand(f"{c}.R_b_plan"):
+            continue
+        p, R_b = _matrix(result, f"{c}.p_plan")[rows], _matrix(result, f"{c}.R_b_plan")[rows]
+        R_s = np.tile(np.eye(3).ravel(), (len(rows), 1))
+        out.append(Robot(f"{prefix}{c} plan", like.r_s, like.l, like.t, p, R_b, R_s))
+    return out
+
+
 def _read(out_dir, name):
     try:
         result, summary = read_results(out_dir, name)
@@ -164,6 +181,7 @@ def animation(name, result, summary, overlays=(), fps=FPS):
         rows2 = nearest_rows(res2.t, result.t[rows])
         robots += _robots(other, res2, sum2, rows2, f"{other}: ")
         torques |= _torques(res2, rows2, f"{other}: ")
+    robots += _planned(result, rows, robots[0], prefix)
     refs = [n.split("[")[0] for n in result.data if n.split("[")[0].endswith(".p_ref")]
     ref = _matrix(result, refs[0])[rows] if refs else None
     title = f"{name}{''.join(f' + {o[0]}' for o in overlays)}: {summary['description']}"

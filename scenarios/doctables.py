@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from controller.trajectory import TrackingWeights
 from plant import PARAMETER_SETS
 
 from .master import run
@@ -267,6 +268,43 @@ TABLES = {
             ("final position [m]", _if_balanced("final_position", ".3f"), ""),
             ("position estimate error [m]", _if_balanced("position_estimate_error_final", ".3f"), ""),
             ("effort [(N.m)2.s]", _if_balanced("effort", ".3g"), ""),
+        ),
+    ),
+    "trajectory": Table(
+        "trajectory.md",
+        "path, planner (scenario)",
+        (
+            ("circle, unknown friction: thesis planner (circle)", "circle", {}),
+            ("circle, unknown friction: planned (circle-planned)", "circle-planned", {}),
+            ("circle, no friction: thesis planner (circle-frictionless)", "circle-frictionless", {}),
+            ("circle, no friction: planned (circle-planned-frictionless)", "circle-planned-frictionless", {}),
+            ("figure-eight, no friction: thesis planner (figure8)", "figure8", {}),
+            ("figure-eight, no friction: planned (figure8-planned)", "figure8-planned", {}),
+            ("triangle, unknown friction: thesis planner (triangle)", "triangle", {}),
+            ("triangle, unknown friction: planned (triangle-planned)", "triangle-planned", {}),
+            ("to (1, 1) m, unknown friction: thesis planner (p2p-1-1-upright)", "p2p-1-1-upright", {}),
+            ("to (1, 1) m, known friction: planned (p2p-1-1-planned)", "p2p-1-1-planned", {}),
+            (
+                "to (1, 1) m, unknown friction: planned (p2p-1-1-planned, ctrl.use_friction = false)",
+                "p2p-1-1-planned",
+                {"ctrl.use_friction": False},
+            ),
+            ("circle, m_b and l 20 % high: planned (circle-planned-mismatch)", "circle-planned-mismatch", {}),
+            ("circle, alternative robot: planned, robust tuning (circle-planned-uncertain)", "circle-planned-uncertain", {}),
+            (
+                "circle, alternative robot: planned, default tuning (circle-planned-uncertain, ctrl.k_* = TrackingWeights())",
+                "circle-planned-uncertain",
+                {f"ctrl.{k}": v for k, v in asdict(TrackingWeights()).items()},
+            ),
+            ("circle, noisy sensors, geometric observer: planned (circle-planned-observer-noisy)", "circle-planned-observer-noisy", {}),
+        ),
+        (
+            ("upright", lambda status, values: "yes" if status != "error" and values["max_tilt"] < 90.0 else "**no**", ""),
+            ("RMS error [m]", _or_dash("rms_error", ".3g"), ""),
+            ("RMS error after 5 s [m]", _or_dash("rms_error_after_5s", ".3g"), ""),
+            ("max error from 3 s on, to (1, 1) m [m]", _or_dash("arrival_error", ".3g"), ""),
+            ("max tilt [deg]", _or_dash("max_tilt", ".1f"), ""),
+            ("torque chatter [N.m]", _or_dash("chatter", ".3f"), ""),
         ),
     ),
 }

@@ -353,3 +353,25 @@ def test_the_command_writes_the_page_and_the_video(results, tmp_path, capsys):
     assert capsys.readouterr().out.split() == [str(page), str(video)]
     labels = [r["label"] for r in _embedded(page.read_text())["robots"]]
     assert labels == [f"{STATION}: plant", "station-short: plant"]
+
+
+@pytest.mark.slow
+def test_a_planned_run_shows_the_planned_robot_beside_the_actual_one(browser, scenario_result, tmp_path):
+    """docs/trajectory.md: the TrajectoryController's recorded plan (p_plan, R_b_plan) is a second,
+    translucent robot of the page, frame by frame the recorded values, its ball unturned; the page
+    has no console error."""
+    name = "circle-planned-frictionless"
+    write_results(scenario_result(name), tmp_path, figures=False)
+    path = write_page(load_animation(tmp_path, name), tmp_path / "planned.html")
+    data = _embedded(path.read_text())
+    plant, plan = data["robots"]
+    assert (plant["label"], plan["label"]) == ("plant", "ctrl plan")
+    result, _ = read_results(tmp_path, name)
+    for k, t in enumerate(data["t"]):
+        (row,) = np.flatnonzero(np.abs(result.t - t) < 1e-9)
+        R = [result.data[f"ctrl.R_b_plan[{i},{j}]"][row] for i in (1, 2, 3) for j in (1, 2, 3)]
+        assert np.allclose(plan["R_b"][k], R, atol=5e-7) and plan["R_s"][k] == [1, 0, 0, 0, 1, 0, 0, 0, 1]
+        assert np.allclose(plan["p"][k], [result.data[f"ctrl.p_plan[{i}]"][row] for i in (1, 2)], atol=5e-7)
+    visit = Visit(browser, path)
+    visit.page.wait_for_function("Object.keys(window.ballbotViewers).length > 0")
+    visit.check_clean()

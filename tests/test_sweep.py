@@ -143,7 +143,7 @@ def test_sweep_spec_errors(tmp_path, fmu_dir, text, pattern):
 def test_shipped_sweeps_validate(fmu_dir):
     assert len(load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir).samples) == 18 * 12 * 2
     mc = load_sweep(SWEEP_DIR / "mc-uncertainty.toml", fmu_dir)
-    assert len(mc.samples) == 200 and len(mc.pipelines) == 4
+    assert len(mc.samples) == 200 and len(mc.pipelines) == 5
     j = [(s["plant.j_b[1]"], s["plant.j_b[2]"], s["plant.j_b[3]"]) for s in mc.samples]
     assert all(a <= b + c and b <= a + c for a, b, c in j)  # one factor keeps them physical
 

@@ -175,3 +175,27 @@ def test_a_plan_replayed_open_loop_on_the_plant_fmu_follows_it_to_1e_6_over_half
     slave.terminate()
     slave.freeInstance()
     assert worst <= 1e-6, worst
+
+
+@pytest.mark.slow
+def test_the_planned_pipeline_balances_every_draw_the_sliding_mode_balances(tmp_path, fmu_dir):
+    """Must-show 4: in mc-uncertainty (200 robots: masses and inertias +-30 %, l +-20 %, friction
+    +-50 %), the planned pipeline (station-planned) balances at least as many draws as the thesis'
+    sliding mode on S^2 (station-smc-s2), on the same draws: the shipped spec with only those two
+    pipelines (the first pipeline's values are the draws' base, so its draws are the shipped ones)."""
+    import re
+    from pathlib import Path
+
+    from scenarios.sweep import load_sweep, run_sweep
+
+    shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
+    text = shipped.read_text()
+    two = re.sub(r"pipelines = \{[^}]*\}", 'pipelines = { smc-s2-station = "station-smc-s2", planned = "station-planned" }', text)
+    (tmp_path / "mc-two.toml").write_text(two)
+    sweep = load_sweep(tmp_path / "mc-two.toml", fmu_dir)
+    assert sweep.samples == load_sweep(shipped, fmu_dir).samples
+    rows, _ = run_sweep(sweep, fmu_dir, workers=2)
+    balanced = {p: sum(bool(r["success"]) for r in rows if r["pipeline"] == p) for p in sweep.pipelines}
+    print(balanced)
+    assert balanced["planned"] >= balanced["smc-s2-station"], balanced
+    assert not [r for r in rows if r["status"] not in ("ok", "stopped")], "a run failed"

@@ -5,7 +5,6 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
-#include <stdlib.h>
 
 #include "matn.h"
 #include "vec3.h"
@@ -306,6 +305,7 @@ static double rollout(const bb_model *m, const bb_traj_params *pp, const double 
         for (int i = 0; i < nu; i++) {
             u[i] = w->U[(size_t)k * nu + i] + alpha * w->kff[(size_t)k * nu + i];
             for (int j = 0; j < ND; j++) u[i] += w->Kfb[((size_t)k * nu + i) * ND + j] * d[j];
+            u[i] = fmax(-pp->max_torque, fmin(pp->max_torque, u[i]));   /* the plan keeps the limit exactly */
         }
         bb_traj_reference(pp, p0, k * pp->h, ref);
         J += cost(m, pp, Jv, x, u, nu, ref, NULL, NULL, NULL, NULL);
@@ -383,35 +383,45 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
     columns += ND + nu;
     for (int k = 1; k < n; k++)
         memcpy(w.AB + (size_t)k * (ND * ND + ND * nu), w.AB, (ND * ND + ND * nu) * sizeof(double));
-    int converged = 0, fresh = 1;          /* fresh: A_k, B_k are about the current (X, U) */
-    for (iter = 0; iter < pp->max_iter && !converged; iter++) {
-        if (!fresh && linearise(m, pp, &w, &columns)) return BB_TRAJ_FAILED;
-        fresh = 1;
-        while (!backward(m, pp, Jv, p0, &w, mu, &d1, &d2))
+    /* iteration 0, the first policy: that time-varying LQR, from x0 through the core's step. From a
+     * start far from upright (a large tilt) its position weight is softened (q_p / 10, / 100, ...)
+     * until the rollout stays upright; its cost, and every later one, is with the full weights */
+    bb_traj_params soft = *pp;
+    for (int s = 0; s < 4 && !isfinite(J); s++, soft.q_p *= 0.1) {
+        while (!backward(m, &soft, Jv, p0, &w, mu, &d1, &d2))
             if ((mu *= 10.0) > MU_MAX) return BB_TRAJ_FAILED;
-        if (iter > 0 && -(d1 + d2) <= pp->tol * J) {      /* the full step's expected decrease is below tol */
+        for (int ls = 0; ls < LINE_SEARCH && !isfinite(J); ls++) {
+            memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
+            J = rollout(m, pp, Jv, p0, &w, ldexp(1.0, -ls));
+        }
+    }
+    if (!isfinite(J)) return BB_TRAJ_FAILED;
+    double *t;
+    t = w.X, w.X = w.Xn, w.Xn = t;
+    t = w.U, w.U = w.Un, w.Un = t;
+    int converged = 0;
+    for (iter = 1; iter < pp->max_iter && !converged; iter++) {
+        if (linearise(m, pp, &w, &columns)) return BB_TRAJ_FAILED;
+        int accepted = 0;
+        double Jn = INFINITY;
+        while (!accepted) {                 /* a refused step: the same A_k, B_k, a larger mu */
+            while (!backward(m, pp, Jv, p0, &w, mu, &d1, &d2))
+                if ((mu *= 10.0) > MU_MAX) return BB_TRAJ_FAILED;
+            if (-(d1 + d2) <= pp->tol * J) break;            /* the full step's expected decrease is below tol */
+            double alpha = 1.0;
+            for (int ls = 0; ls < LINE_SEARCH && !accepted; ls++, alpha *= 0.5) {
+                memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
+                Jn = rollout(m, pp, Jv, p0, &w, alpha);
+                accepted = Jn < J && (J - Jn) >= 1e-4 * -(alpha * d1 + alpha * alpha * d2);
+            }
+            if (!accepted && (mu *= 10.0) > MU_MAX) break;    /* no step lowers the cost: a local minimum */
+        }
+        if (!accepted) {
             converged = 1;
             break;
         }
-        double alpha = 1.0, Jn = INFINITY;
-        int accepted = 0;
-        for (int ls = 0; ls < LINE_SEARCH && !accepted; ls++, alpha *= 0.5) {
-            memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
-            Jn = rollout(m, pp, Jv, p0, &w, alpha);
-            double expected = -(alpha * d1 + alpha * alpha * d2);
-            accepted = iter == 0 ? isfinite(Jn) : (Jn < J && (J - Jn) >= 1e-4 * expected);
-        }
-        if (!accepted) {
-            if (iter == 0) return BB_TRAJ_FAILED;
-            if (getenv("TRAJ_DEBUG") && *getenv("TRAJ_DEBUG")) fprintf(stderr, "iter %d rejected mu %g d1 %g\n", iter, mu, d1);
-            if ((mu *= 10.0) > MU_MAX) break;      /* no step lowers the cost: a local minimum */
-            continue;
-        }
-        if (getenv("TRAJ_DEBUG") && *getenv("TRAJ_DEBUG")) fprintf(stderr, "iter %d J %g -> %g alpha %g mu %g d1 %g\n", iter, J, Jn, alpha * 2, mu, d1);
-        if (iter > 0 && (J - Jn) <= pp->tol * J) converged = 1;
+        if ((J - Jn) <= pp->tol * J) converged = 1;
         J = Jn;
-        fresh = 0;
-        double *t;
         t = w.X, w.X = w.Xn, w.Xn = t;
         t = w.U, w.U = w.Un, w.Un = t;
         mu = fmax(mu * 0.3, MU_MIN);
@@ -465,10 +475,12 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     double a[NA];
     difference(in, plan, a);
     a[11] = z[0], a[12] = z[1];
-    for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z] */
+    int clipped = 0;
+    for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z], within max_torque */
         double u = us[(size_t)k * nu + i];
         for (int j = 0; j < NA; j++) u -= Kk[i * NA + j] * a[j];
-        out[i] = u;
+        clipped |= fabs(u) > pp->max_torque;
+        out[i] = fmax(-pp->max_torque, fmin(pp->max_torque, u));
     }
     double c = cos(psi[k]), sn = sin(psi[k]);            /* z += h Rot(psi_k)^T (p - p_k) */
     z[0] += pp->h * (c * a[9] + sn * a[10]);
@@ -479,5 +491,5 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     memcpy(o + 11, a, 3 * sizeof(double));               /* e_att */
     memcpy(o + 14, a + 9, 2 * sizeof(double));           /* e_p */
     memcpy(o + 16, z, 2 * sizeof(double));               /* z */
-    return beyond;
+    return (beyond ? BB_TRAJ_BEYOND : 0) | (clipped ? BB_TRAJ_CLIPPED : 0);
 }

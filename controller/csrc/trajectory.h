@@ -68,8 +68,11 @@ BB_API int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const doubl
 /* The tracker at time t from the plan's start: in = R_b (9), omega_b (3), omega_s (3), p (2) (the
  * controller's standard inputs, a sample's layout), z the integral (2, advanced by h); out =
  * tau (nu), p_plan (2), R_b_plan (9), e_att (3), e_p (2), z (2) (BB_TRAJ_OUT(nu)). Beyond the
- * horizon the last sample and gains are held. Returns 1 if t is beyond it. */
+ * horizon the last sample and gains are held; a torque beyond max_torque is clipped to it.
+ * Returns BB_TRAJ_BEYOND and BB_TRAJ_CLIPPED bits. */
 #define BB_TRAJ_OUT(nu) ((nu) + 18)
+#define BB_TRAJ_BEYOND 1
+#define BB_TRAJ_CLIPPED 2
 BB_API int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const double *us, const double *K,
                          const double *psi, double t, const double *in, double z[2], double *out);
 

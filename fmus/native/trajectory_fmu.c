@@ -113,7 +113,7 @@ int model_initialise(fmu_instance *inst)
     return 1;
 }
 
-enum { WARN_HORIZON = 1, WARN_NOT_ROTATION = 2 };
+enum { WARN_HORIZON = 1, WARN_NOT_ROTATION = 2, WARN_CLIPPED = 4 };
 
 int model_step(fmu_instance *inst, double h)
 {
@@ -138,11 +138,14 @@ int model_step(fmu_instance *inst, double h)
     int n = tp->n;
     double *xs = inst->c.plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU,
            *psi = K + (size_t)n * NU * BB_TRAJ_NA, t = inst->d.time - inst->d.m.t0;
-    if (bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau)) && !(inst->d.warned & WARN_HORIZON)) {
-        inst->d.warned |= WARN_HORIZON;
+    int st = bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau));
+    if ((st & BB_TRAJ_BEYOND) && !(inst->d.warned & WARN_HORIZON))
         fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
                 "held (warned once)", inst->d.time, n * tp->h);
-    }
+    if ((st & BB_TRAJ_CLIPPED) && !(inst->d.warned & WARN_CLIPPED))
+        fmu_log(inst, ST_WARNING, "torque clipped at max_torque = %g N.m (t = %g s; warned once)", tp->max_torque,
+                inst->d.time);
+    inst->d.warned |= (st & BB_TRAJ_BEYOND ? WARN_HORIZON : 0) | (st & BB_TRAJ_CLIPPED ? WARN_CLIPPED : 0);
     return 1;
 }
 
