@@ -102,6 +102,7 @@ class CTrajParams(ctypes.Structure):
         ("k_i", c_double),
         ("k_u", c_double),
         ("v_min", c_double),
+        ("tau_sat", c_double),
     ]
 
 
@@ -109,7 +110,7 @@ class CTrajParams(ctypes.Structure):
 TRAJ_ND, TRAJ_NA, TRAJ_NS, TRAJ_INFO = 11, 13, 17, 8
 #: status bits of bb_traj_plan
 TRAJ_NOT_CONVERGED, TRAJ_TILT, TRAJ_TORQUE, TRAJ_FAILED = 1, 2, 4, 8
-#: bits of bb_traj_track: beyond the horizon, torque clipped at max_torque
+#: bits of bb_traj_track: beyond the horizon, torque clipped at tau_sat
 TRAJ_BEYOND, TRAJ_CLIPPED = 1, 2
 lib.bb_traj_workspace.restype, lib.bb_traj_workspace.argtypes = ctypes.c_size_t, [ctypes.c_int, ctypes.c_int]
 lib.bb_traj_check.restype, lib.bb_traj_check.argtypes = ctypes.c_int, [P, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]

@@ -87,7 +87,8 @@ class PlanParams:
 @dataclass(frozen=True)
 class TrackingWeights:
     """Weights of the tracker's time-varying LQR (the diagonal Q over the error state and the
-    integral, R = k_u I) and the speed below which the path frame keeps its heading."""
+    integral, R = k_u I), the speed below which the path frame keeps its heading and the torque
+    limit of the output (the plan keeps its own max_torque below it, as headroom for the feedback)."""
 
     k_theta: float = param(100.0, "1/rad2", "attitude error theta_b")
     k_omega_b: float = param(1.0, "s2/rad2", "body rate error")
@@ -96,6 +97,7 @@ class TrackingWeights:
     k_i: float = param(1e4, "1/(m.s)2", "integral of the position error in the path frame; 0 = no integral")
     k_u: float = param(1.0, "1/(N.m)2", "torque")
     v_min: float = param(0.05, "m/s", "planned speed below which the path frame keeps its heading")
+    tau_sat: float = param(100.0, "N.m", "torque limit of the controller output (clipped, warned once); >= max_torque")
 
     def validate(self) -> TrackingWeights:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self``."""
@@ -228,7 +230,7 @@ class TrajectoryController(WarnsOnce):
         The controller's sample period (the plan's step, s) and the integrator step inside it.
     warn : callable, optional
         Receives one-time warnings (a plan beyond its limits, the horizon passed, a torque
-        clipped at ``plan.max_torque``).
+        clipped at ``tracking.tau_sat``).
     """
 
     def __init__(
@@ -300,7 +302,7 @@ class TrajectoryController(WarnsOnce):
                 "horizon", f"t = {t:g} s is beyond the plan's horizon {self.c.n * self.c.h:g} s: its last sample is held"
             )
         if st & TRAJ_CLIPPED:
-            self.warn_once("clipped", f"torque clipped at max_torque = {self.c.max_torque:g} N.m (warned once)")
+            self.warn_once("clipped", f"torque clipped at tau_sat = {self.c.tau_sat:g} N.m (warned once)")
         return self.y[:3].copy()
 
 

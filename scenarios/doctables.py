@@ -77,8 +77,8 @@ ROBOT = {
 
 def _or_dash(metric, fmt):
     """A column of ``metric`` that shows a dash for a run without it (a scenario that falls
-    states no settling metrics)."""
-    return lambda status, values: format(values[metric], fmt) if metric in values else "—"
+    states no settling metrics) or where it has no value (a window the run did not reach)."""
+    return lambda status, values: format(values[metric], fmt) if math.isfinite(values.get(metric, math.nan)) else "—"
 
 
 def _if_balanced(metric, fmt):

@@ -354,6 +354,7 @@ INVALID = [
     ("TrajectoryController", {"horizon": 0.0}, "parameter 'horizon' must give 1 to 10000000 samples"),
     ("TrajectoryController", {"jacobian_stride": 0}, "parameter 'jacobian_stride' must be >= 1"),
     ("TrajectoryController", {"k_u": 0.0}, "parameter 'k_u' must be > 0"),
+    ("TrajectoryController", {"tau_sat": 1.0}, "parameter 'tau_sat' must be finite and >= max_torque (10 N.m)"),
     ("TrajectoryController", {"sample_period": -1e-3}, "parameter 'sample_period' (the plan's step) must be > 0"),
     ("TrajectoryController", {"l": 0.0}, "parameter 'l' must be > 0"),
 ]

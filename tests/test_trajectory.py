@@ -129,6 +129,7 @@ def test_the_controller_plans_at_its_first_sample_from_the_state_it_is_given():
         (PlanParams(q_p=-1.0), TrackingWeights(), 1e-3, "parameter 'q_p' must be >= 0"),
         (PlanParams(), TrackingWeights(k_i=math.nan), 1e-3, "parameter 'k_i' must be finite"),
         (PlanParams(), TrackingWeights(k_u=0.0), 1e-3, "parameter 'k_u' must be > 0"),
+        (PlanParams(), TrackingWeights(tau_sat=5.0), 1e-3, "parameter 'tau_sat' must be finite and >= max_torque"),
         (PlanParams(), TrackingWeights(), 0.0, "parameter 'sample_period' (the plan's step) must be > 0"),
         (PlanParams(horizon=1e5), TrackingWeights(), 1e-3, "parameter 'horizon' must give 1 to 10000000 samples"),
     ],

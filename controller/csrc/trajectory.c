@@ -89,6 +89,8 @@ int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
         if (!(vals[i] >= 0.0) || !isfinite(vals[i])) BAD("parameter '%s' must be >= 0, got %g", names[i], vals[i]);
     if (!(pp->r > 0.0) || !isfinite(pp->r)) BAD("parameter 'r' must be > 0, got %g", pp->r);
     if (!(pp->k_u > 0.0) || !isfinite(pp->k_u)) BAD("parameter 'k_u' must be > 0, got %g", pp->k_u);
+    if (!(pp->tau_sat >= pp->max_torque) || !isfinite(pp->tau_sat))
+        BAD("parameter 'tau_sat' must be finite and >= max_torque (%g N.m), got %g", pp->max_torque, pp->tau_sat);
 #undef BAD
     return 0;
 }
@@ -476,11 +478,11 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     difference(in, plan, a);
     a[11] = z[0], a[12] = z[1];
     int clipped = 0;
-    for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z], within max_torque */
+    for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z], within tau_sat */
         double u = us[(size_t)k * nu + i];
         for (int j = 0; j < NA; j++) u -= Kk[i * NA + j] * a[j];
-        clipped |= fabs(u) > pp->max_torque;
-        out[i] = fmax(-pp->max_torque, fmin(pp->max_torque, u));
+        clipped |= fabs(u) > pp->tau_sat;
+        out[i] = fmax(-pp->tau_sat, fmin(pp->tau_sat, u));
     }
     double c = cos(psi[k]), sn = sin(psi[k]);            /* z += h Rot(psi_k)^T (p - p_k) */
     z[0] += pp->h * (c * a[9] + sn * a[10]);

@@ -52,6 +52,7 @@ typedef struct {
     double w_limit;             /* weight of the penalties beyond the limits */
     double k_theta, k_omega_b, k_omega_s, k_p, k_i, k_u;   /* tracking weights of the TVLQR */
     double v_min;               /* m/s: slower than this the path frame keeps its heading */
+    double tau_sat;             /* N m: the tracker's torque limit (the plan keeps max_torque below it) */
 } bb_traj_params;
 
 /* doubles of workspace bb_traj_plan needs for n samples and nu wheels */
@@ -68,7 +69,7 @@ BB_API int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const doubl
 /* The tracker at time t from the plan's start: in = R_b (9), omega_b (3), omega_s (3), p (2) (the
  * controller's standard inputs, a sample's layout), z the integral (2, advanced by h); out =
  * tau (nu), p_plan (2), R_b_plan (9), e_att (3), e_p (2), z (2) (BB_TRAJ_OUT(nu)). Beyond the
- * horizon the last sample and gains are held; a torque beyond max_torque is clipped to it.
+ * horizon the last sample and gains are held; a torque beyond tau_sat is clipped to it.
  * Returns BB_TRAJ_BEYOND and BB_TRAJ_CLIPPED bits. */
 #define BB_TRAJ_OUT(nu) ((nu) + 18)
 #define BB_TRAJ_BEYOND 1

@@ -359,7 +359,7 @@ MODELS = {
         ],
         kernels=("controller/csrc",),
         optional=MODEL_OPTIONAL,
-        warnings="a plan beyond max_tilt or max_torque or not converged, the plan's horizon passed, a torque clipped at max_torque",
+        warnings="a plan beyond max_tilt or max_torque or not converged, the plan's horizon passed, a torque clipped at tau_sat",
     ),
     "DisturbanceSchedule": Model(
         "DisturbanceSchedule",

@@ -39,7 +39,7 @@ static int params(fmu_instance *inst, bb_traj_params *tp)
     tp->q_p = V(q_p), tp->q_v = V(q_v), tp->q_w = V(q_w), tp->r = V(r);
     tp->max_tilt = V(max_tilt), tp->max_torque = V(max_torque), tp->w_limit = V(w_limit);
     tp->k_theta = V(k_theta), tp->k_omega_b = V(k_omega_b), tp->k_omega_s = V(k_omega_s);
-    tp->k_p = V(k_p), tp->k_i = V(k_i), tp->k_u = V(k_u), tp->v_min = V(v_min);
+    tp->k_p = V(k_p), tp->k_i = V(k_i), tp->k_u = V(k_u), tp->v_min = V(v_min), tp->tau_sat = V(tau_sat);
     if (bb_traj_check(tp, NU, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
     return 1;
 }
@@ -143,7 +143,7 @@ int model_step(fmu_instance *inst, double h)
         fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
                 "held (warned once)", inst->d.time, n * tp->h);
     if ((st & BB_TRAJ_CLIPPED) && !(inst->d.warned & WARN_CLIPPED))
-        fmu_log(inst, ST_WARNING, "torque clipped at max_torque = %g N.m (t = %g s; warned once)", tp->max_torque,
+        fmu_log(inst, ST_WARNING, "torque clipped at tau_sat = %g N.m (t = %g s; warned once)", tp->tau_sat,
                 inst->d.time);
     inst->d.warned |= (st & BB_TRAJ_BEYOND ? WARN_HORIZON : 0) | (st & BB_TRAJ_CLIPPED ? WARN_CLIPPED : 0);
     return 1;
