@@ -21,10 +21,11 @@ PARAMETERS = {
     "GeometricController": {"position_control": True, "C_i": 1.0},
     "GeometricController4": {"position_control": True, "C_i": 1.0},
     "AdaptiveController": {"manifold": "SO3"},
+    "TrajectoryController": {"kind": "circle", "horizon": 0.05, "max_iter": 2},
     "GeometricObserver": {"init_from_measurement": True},
     "EkfObserver": {"init_from_measurement": True},
 }
-PERIOD = {"LqrController": 0.005, "KalmanObserver": 0.005}
+PERIOD = {"LqrController": 0.005, "KalmanObserver": 0.005, "TrajectoryController": 1e-3}  # their one step
 #: the model identifiers of the FMUs built from fmus/build.py's FMUS (checked below)
 NAMES = [
     "BallbotPlant",
@@ -40,6 +41,7 @@ NAMES = [
     "Pendulum3D",
     "LqrController",
     "KalmanObserver",
+    "TrajectoryController",
 ]
 
 

@@ -62,7 +62,8 @@ class Model:
     ``kernels``: csrc folders beside the model core (plant/csrc) whose files it needs;
     ``defines``: further macros of its config.h; ``optional``: names the model part looks up
     that this FMU may not declare (their ``V_`` macro is -1); ``timing``: outputs ``sampled``
-    (doStep(t, h) publishes the sample at t) or ``continuous`` (the state at t + h)."""
+    (doStep(t, h) publishes the sample at t) or ``continuous`` (the state at t + h);
+    ``variable_step``: canHandleVariableCommunicationStepSize (False: one step, a parameter)."""
 
     name: str
     description: str
@@ -75,6 +76,7 @@ class Model:
     defines: dict = field(default_factory=dict)
     optional: tuple = ()
     warnings: str = ""
+    variable_step: bool = True
 
     def __post_init__(self):
         fmu_error = Var(
@@ -360,6 +362,7 @@ MODELS = {
         kernels=("controller/csrc",),
         optional=MODEL_OPTIONAL,
         warnings="a plan beyond max_tilt or max_torque or not converged, the plan's horizon passed, a torque clipped at tau_sat",
+        variable_step=False,
     ),
     "DisturbanceSchedule": Model(
         "DisturbanceSchedule",
