@@ -16,10 +16,10 @@ import argparse
 import statistics
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from controller.reference import Reference
 from controller.trajectory import PlanParams, TrackingWeights, plan_trajectory, traj_struct
@@ -45,7 +45,10 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     base = plan(5)
-    print("| Jacobian stride | planning time [s] (median, min-max) | iterations | plan RMS error after the lead-in [m] | max |p - p(stride 5)| [m] |")
+    print(
+        "| Jacobian stride | planning time [s] (median, min-max) | iterations "
+        "| plan RMS error after the lead-in [m] | max |p - p(stride 5)| [m] |"
+    )
     print("|---|---|---|---|---|")
     for stride in (1, 5, 10):
         plans = [plan(stride) for _ in range(args.repeat)]

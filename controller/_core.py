@@ -109,11 +109,15 @@ class CTrajParams(ctypes.Structure):
 #: sizes of trajectory.h: error state, with the integral, one planned sample, the plan's diagnostics
 TRAJ_ND, TRAJ_NA, TRAJ_NS, TRAJ_INFO = 11, 13, 17, 8
 #: status bits of bb_traj_plan
-TRAJ_NOT_CONVERGED, TRAJ_TILT, TRAJ_TORQUE, TRAJ_FAILED = 1, 2, 4, 8
-#: bits of bb_traj_track: beyond the horizon, torque clipped at tau_sat
-TRAJ_BEYOND, TRAJ_CLIPPED = 1, 2
+TRAJ_NOT_CONVERGED, TRAJ_TILT, TRAJ_FAILED = 1, 2, 8
+#: bits of bb_traj_track: beyond the horizon, torque clipped at tau_sat, torque not finite
+TRAJ_BEYOND, TRAJ_CLIPPED, TRAJ_NONFINITE = 1, 2, 4
 lib.bb_traj_workspace.restype, lib.bb_traj_workspace.argtypes = ctypes.c_size_t, [ctypes.c_int, ctypes.c_int]
-lib.bb_traj_check.restype, lib.bb_traj_check.argtypes = ctypes.c_int, [P, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]
+lib.bb_traj_params_size.restype, lib.bb_traj_params_size.argtypes = ctypes.c_size_t, []
+lib.bb_traj_check.restype, lib.bb_traj_check.argtypes = (
+    ctypes.c_int,
+    [P, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t],
+)
 lib.bb_traj_reference.restype, lib.bb_traj_reference.argtypes = None, [P, P, c_double, P]
 lib.bb_traj_plan.restype, lib.bb_traj_plan.argtypes = ctypes.c_int, [P, P, P, P, P, P, P, P, P]
 lib.bb_traj_track.restype = ctypes.c_int

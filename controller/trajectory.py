@@ -10,10 +10,11 @@ state :math:`\delta = (\theta_b, \delta\omega_b, \delta\omega_s, \delta p)`,
 
     J = \sum_k \tfrac12\big[q_p\lVert p_k - r_k\rVert^2 + q_v\lVert v_k - \dot r_k\rVert^2
         + q_w\lVert\omega_{b,k}\rVert^2 + r\lVert u_k\rVert^2
-        + w(\sin\vartheta_k - \sin\vartheta_{max})_+^2 + w\textstyle\sum_j(|u_{k,j}| - u_{max})_+^2\big]
+        + w(\sin\vartheta_k - \sin\vartheta_{max})_+^2\big]
 
 with :math:`r(t)` the path blended from the start position over the lead-in. Every planned state
-is a rollout of the plant's step, so the plan is dynamically feasible by construction.
+is a rollout of the plant's step with the torque clipped at ``max_torque``, so the plan is
+dynamically feasible by construction.
 
 The tracker is the time-varying LQR of the same Jacobians, with the integral of the position
 error in the frame that turns with the planned velocity (heading :math:`\psi_k`):
@@ -47,10 +48,10 @@ from ._core import (
     TRAJ_FAILED,
     TRAJ_INFO,
     TRAJ_NA,
+    TRAJ_NONFINITE,
     TRAJ_NOT_CONVERGED,
     TRAJ_NS,
     TRAJ_TILT,
-    TRAJ_TORQUE,
     CTrajParams,
     lib,
 )
@@ -71,16 +72,19 @@ class PlanParams:
     q_v: float = param(1.0, "s2/m2", "planning weight of the velocity error")
     q_w: float = param(0.1, "s2/rad2", "planning weight of the body rate")
     r: float = param(1e-2, "1/(N.m)2", "planning weight of the torque")
-    w_limit: float = param(1e4, "1", "weight of the penalties beyond max_tilt and max_torque")
+    w_limit: float = param(1e4, "1", "weight of the penalty beyond max_tilt")
     jacobian_stride: int = param(5, "1", "the step's Jacobians are computed every this many samples and held")
     max_iter: int = param(40, "1", "iLQR iterations at most")
     tol: float = param(1e-4, "1", "stop once an iteration lowers the cost by less than this fraction")
 
     def validate(self) -> PlanParams:
         """Raise ``ValueError`` naming the first invalid parameter; return ``self`` (the C
-        kernel's bb_traj_check does the full check at planning)."""
+        kernel's bb_traj_check does the rest)."""
         check_finite(self)
         check_positive(self, "horizon", "max_torque", "r", "tol")
+        for name in ("jacobian_stride", "max_iter"):
+            if not isinstance(getattr(self, name), int) or isinstance(getattr(self, name), bool):
+                raise ValueError(f"parameter '{name}' must be an integer, got {getattr(self, name)!r}")
         return self
 
 
@@ -107,7 +111,7 @@ class TrackingWeights:
 
 
 #: status bits of a plan, by name
-PLAN_STATUS = {"not converged": TRAJ_NOT_CONVERGED, "tilt": TRAJ_TILT, "torque": TRAJ_TORQUE, "failed": TRAJ_FAILED}
+PLAN_STATUS = {"not converged": TRAJ_NOT_CONVERGED, "tilt": TRAJ_TILT, "failed": TRAJ_FAILED}
 
 
 @dataclass
@@ -133,18 +137,22 @@ class Plan:
 
     @property
     def R_b(self) -> np.ndarray:
+        """Planned body attitudes (n+1, 3, 3)."""
         return self.samples[:, :9].reshape(-1, 3, 3)
 
     @property
     def omega_b(self) -> np.ndarray:
+        """Planned body rates (n+1, 3), rad/s, inertial."""
         return self.samples[:, 9:12]
 
     @property
     def omega_s(self) -> np.ndarray:
+        """Planned sphere rates (n+1, 3), rad/s, inertial."""
         return self.samples[:, 12:15]
 
     @property
     def p(self) -> np.ndarray:
+        """Planned ball positions (n+1, 2), m."""
         return self.samples[:, 15:17]
 
     @property
@@ -156,8 +164,8 @@ class Plan:
 def traj_struct(path: Reference, plan: PlanParams, tracking: TrackingWeights, h: float, h_int: float) -> CTrajParams:
     """The C kernel's ``bb_traj_params``; raises ``ValueError`` naming a parameter at fault."""
     path.validate(), plan.validate(), tracking.validate()
-    n = plan.horizon / h if h > 0 else 0.0
-    c = CTrajParams(path=_c_struct(path), h=float(h), h_int=float(h_int), n=int(round(n)) if n <= 2**31 - 1 else -1)
+    n = math.floor(plan.horizon / h + 0.5) if h > 0 else 0  # as the FMU rounds
+    c = CTrajParams(path=_c_struct(path), h=float(h), h_int=float(h_int), n=n if n <= 2**31 - 1 else -1)
     for name in (*PlanParams.__dataclass_fields__, *TrackingWeights.__dataclass_fields__):
         if name != "horizon":
             setattr(c, name, getattr(plan if name in PlanParams.__dataclass_fields__ else tracking, name))
@@ -252,7 +260,8 @@ class TrajectoryController(WarnsOnce):
 
     def reset(self) -> None:
         """Forget the plan, the integral and the one-time warnings."""
-        self.plan = None
+        self.plan: Plan | None = None
+        self.t0 = 0.0
         self.z = np.zeros(2)
         self.y = np.zeros(TRAJECTORY_OUTPUTS.size)
         self.warned = set()
@@ -263,28 +272,39 @@ class TrajectoryController(WarnsOnce):
         x0 = self.model.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), omega_s, p)
         x0[9:18] = np.asarray(R_b, dtype=float).ravel()
         x0[23:26] = omega_b
-        self.plan = plan_trajectory(self.model, self.c, x0)
-        if self.plan.status & (TRAJ_TILT | TRAJ_TORQUE | TRAJ_NOT_CONVERGED):
-            info = self.plan.info
+        plan = plan_trajectory(self.model, self.c, x0)
+        if plan.status & (TRAJ_TILT | TRAJ_NOT_CONVERGED):
+            info = plan.info
             self.warn_once(
                 "plan",
-                f"the plan is {', '.join(self.plan.problems)}: max tilt {math.degrees(info['max_tilt']):.1f} deg, "
+                f"the plan is {', '.join(plan.problems)}: max tilt {math.degrees(info['max_tilt']):.1f} deg, "
                 f"max torque {info['max_torque']:.2f} N.m after {info['iterations']:.0f} iterations",
             )
-        return self.plan
+        self.plan = plan
+        return plan
 
     def update(self, t, R_b, omega_b, omega_s, p, v=(0.0, 0.0)) -> np.ndarray:
-        """One sample at ``t`` (s from the plan's start): the torques (N m); :attr:`y` holds the
-        outputs of :data:`TRAJECTORY_OUTPUTS`. The first call plans. ``v`` is not used (the
-        ball's velocity is a function of omega_s)."""
+        """One sample at time ``t`` (s): the torques (N m); :attr:`y` holds the outputs of
+        :data:`TRAJECTORY_OUTPUTS`. The first call plans from the state it is given and makes its
+        ``t`` the plan's start. ``v`` is not used (the ball's velocity is a function of omega_s).
+        A non-finite input, or an R_b that is no rotation, is a ``ValueError`` naming it."""
         del v
-        if self.plan is None:
-            self.make_plan(R_b, omega_b, omega_s, p)
         self._in[:9] = np.asarray(R_b, dtype=float).ravel()
         self._in[9:12], self._in[12:15], self._in[15:17] = omega_b, omega_s, p
-        if not np.all(np.isfinite(self._in)):
-            raise ValueError(f"an input of the controller is not finite: {self._in.tolist()}")
+        for name, sl in (
+            ("R_b", slice(0, 9)),
+            ("omega_b", slice(9, 12)),
+            ("omega_s", slice(12, 15)),
+            ("p", slice(15, 17)),
+        ):
+            if not np.all(np.isfinite(self._in[sl])):
+                raise ValueError(f"input '{name}' of the controller is not finite: {self._in[sl].tolist()}")
+        if lib.bb_rotation_problem(self._in.ctypes.data):
+            raise ValueError(f"input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): {self._in[:9].tolist()}")
         pl = self.plan
+        if pl is None:
+            pl = self.make_plan(R_b, omega_b, omega_s, p)
+            self.t0 = float(t)
         st = lib.bb_traj_track(
             ctypes.byref(self.c),
             3,
@@ -292,14 +312,18 @@ class TrajectoryController(WarnsOnce):
             pl.tau.ctypes.data,
             pl.K.ctypes.data,
             pl.psi.ctypes.data,
-            float(t),
+            float(t) - self.t0,
             self._in.ctypes.data,
             self.z.ctypes.data,
             self.y.ctypes.data,
         )
+        if st & TRAJ_NONFINITE:
+            raise ValueError(f"the torque is not finite at t = {t:g} s: an input is beyond the range of the model")
         if st & TRAJ_BEYOND:
             self.warn_once(
-                "horizon", f"t = {t:g} s is beyond the plan's horizon {self.c.n * self.c.h:g} s: its last sample is held"
+                "horizon",
+                f"t = {t:g} s is beyond the plan's horizon {self.c.n * self.c.h:g} s from its start: its last sample "
+                "is held",
             )
         if st & TRAJ_CLIPPED:
             self.warn_once("clipped", f"torque clipped at tau_sat = {self.c.tau_sat:g} N.m (warned once)")

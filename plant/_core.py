@@ -137,6 +137,7 @@ def _load():
         "bb_dexpinv_so3": (None, [P, P, P]),
         "bb_rot_from_theta": (None, [P, P]),
         "bb_solve3": (c_int, [P, P, P]),
+        "bb_rotation_problem": (c_int, [P]),
         "bb_so3_errors": (None, [P, P, P, P]),
         "bb_so3_error_rate": (None, [P, P, P, P]),
         "bb_s2_errors": (None, [P, P, P, P]),

@@ -19,6 +19,8 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import tomllib
+
 from controller.trajectory import TrackingWeights
 from plant import PARAMETER_SETS
 
@@ -78,13 +80,19 @@ ROBOT = {
 def _or_dash(metric, fmt):
     """A column of ``metric`` that shows a dash for a run without it (a scenario that falls
     states no settling metrics) or where it has no value (a window the run did not reach)."""
-    return lambda status, values: format(values[metric], fmt) if math.isfinite(values.get(metric, math.nan)) else "—"
+    return lambda status, values: format(values[metric], fmt) if not math.isnan(values.get(metric, math.nan)) else "—"
 
 
 def _if_balanced(metric, fmt):
     """A column of ``metric`` that shows a dash for a run that falls: after the fall the body
     lies on the floor and its numbers amplify differences of one rounding step."""
     return lambda status, values: format(values[metric], fmt) if _balances(status, values) == "yes" else "—"
+
+
+def _robust_tuning():
+    """The tracking weights of circle-planned-uncertain, as overrides (read from the scenario)."""
+    ctrl = tomllib.loads((SCENARIO_DIR / "circle-planned-uncertain.toml").read_text())["components"]["ctrl"]
+    return {f"ctrl.{k}": v for k, v in ctrl["parameters"].items() if k in TrackingWeights.__dataclass_fields__}
 
 
 #: the plant of uncertain-adaptive-* set back to the Table 5-1 nominal robot
@@ -276,6 +284,11 @@ TABLES = {
         (
             ("circle, unknown friction: thesis planner (circle)", "circle", {}),
             ("circle, unknown friction: planned (circle-planned)", "circle-planned", {}),
+            (
+                "circle, unknown friction: planned, robust tuning (circle-planned, k_* of circle-planned-uncertain)",
+                "circle-planned",
+                _robust_tuning(),
+            ),
             ("circle, no friction: thesis planner (circle-frictionless)", "circle-frictionless", {}),
             ("circle, no friction: planned (circle-planned-frictionless)", "circle-planned-frictionless", {}),
             ("figure-eight, no friction: thesis planner (figure8)", "figure8", {}),
@@ -290,16 +303,28 @@ TABLES = {
                 {"ctrl.use_friction": False},
             ),
             ("circle, m_b and l 20 % high: planned (circle-planned-mismatch)", "circle-planned-mismatch", {}),
-            ("circle, alternative robot: planned, robust tuning (circle-planned-uncertain)", "circle-planned-uncertain", {}),
             (
-                "circle, alternative robot: planned, default tuning (circle-planned-uncertain, ctrl.k_* = TrackingWeights())",
+                "circle, alternative robot: planned, robust tuning (circle-planned-uncertain)",
+                "circle-planned-uncertain",
+                {},
+            ),
+            (
+                "circle, alternative robot: planned, default tuning (circle-planned-uncertain, TrackingWeights())",
                 "circle-planned-uncertain",
                 {f"ctrl.{k}": v for k, v in asdict(TrackingWeights()).items()},
             ),
-            ("circle, noisy sensors, geometric observer: planned (circle-planned-observer-noisy)", "circle-planned-observer-noisy", {}),
+            (
+                "circle, noisy sensors, geometric observer: planned (circle-planned-observer-noisy)",
+                "circle-planned-observer-noisy",
+                {},
+            ),
         ),
         (
-            ("upright", lambda status, values: "yes" if status != "error" and values["max_tilt"] < 90.0 else "**no**", ""),
+            (
+                "upright",
+                lambda status, values: "yes" if status != "error" and values["max_tilt"] < 90.0 else "**no**",
+                "",
+            ),
             ("RMS error [m]", _or_dash("rms_error", ".3g"), ""),
             ("RMS error after 5 s [m]", _or_dash("rms_error_after_5s", ".3g"), ""),
             ("max error from 3 s on, to (1, 1) m [m]", _or_dash("arrival_error", ".3g"), ""),

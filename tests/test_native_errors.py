@@ -357,6 +357,7 @@ INVALID = [
     ("TrajectoryController", {"tau_sat": 1.0}, "parameter 'tau_sat' must be finite and >= max_torque (10 N.m)"),
     ("TrajectoryController", {"sample_period": -1e-3}, "parameter 'sample_period' (the plan's step) must be > 0"),
     ("TrajectoryController", {"l": 0.0}, "parameter 'l' must be > 0"),
+    ("TrajectoryController", {"h_int": 1e-9}, "parameter 'h_int' (1e-09 s) needs more than 100000 steps per sample"),
 ]
 
 

@@ -37,12 +37,12 @@ def test_the_plan_is_a_rollout_of_the_model_cores_step_bit_for_bit(circle_plan):
 
 
 def test_the_plan_converges_onto_the_circle_within_its_limits(circle_plan):
-    """The planner converged, stays within max_tilt and max_torque and follows the circle after
+    """The planner converged, stays within max_tilt and follows the circle after
     the lead-in to well below the 1 mm the tracker is asked for (the end of the horizon relaxes,
     so the check stops 1 s before it)."""
     _, c, _, plan = circle_plan
     assert plan.problems == []
-    assert plan.info["max_tilt"] <= math.pi / 4 and plan.info["max_torque"] <= 10.0
+    assert plan.info["max_tilt"] <= math.pi / 4
     after = (plan.t >= 5.0) & (plan.t <= 7.0)
     ref = np.array([CIRCLE.value(t)[0] for t in plan.t[after]])
     assert np.sqrt(np.mean(np.sum((plan.p[after] - ref) ** 2, axis=1))) < 2e-4
@@ -98,7 +98,9 @@ def test_on_the_plan_the_tracker_gives_the_planned_torque_and_its_gains_act_on_t
         return y.copy()
 
     out = track(plan.samples[k], z)
-    assert np.array_equal(out[:3], plan.tau[k]) and np.all(out[3:] == np.concatenate([plan.p[k], plan.R_b[k].ravel(), np.zeros(7)]))
+    assert np.array_equal(out[:3], plan.tau[k]) and np.all(
+        out[3:] == np.concatenate([plan.p[k], plan.R_b[k].ravel(), np.zeros(7)])
+    )
     dp = np.array([1e-3, -2e-3])
     off = plan.samples[k].copy()
     off[15:17] += dp
@@ -111,12 +113,13 @@ def test_on_the_plan_the_tracker_gives_the_planned_torque_and_its_gains_act_on_t
 
 
 def test_the_controller_plans_at_its_first_sample_from_the_state_it_is_given():
-    """The library controller's first update plans from the given state: the plan's first sample
-    is that state."""
+    """The library controller's first update plans from the given state and time: the plan's first
+    sample is that state, and a sample there gives the planned torque and zero error."""
     ctl = TrajectoryController(CIRCLE, PlanParams(lead_in=1.0, horizon=1.0, max_iter=3), warn=lambda m: None)
     R = np.eye(3)
-    ctl.update(0.0, R, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.4, 0.1))
+    tau = ctl.update(2.5, R, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.4, 0.1))
     assert np.array_equal(ctl.plan.samples[0], np.concatenate([R.ravel(), np.zeros(6), [0.4, 0.1]]))
+    assert ctl.t0 == 2.5 and np.array_equal(tau, ctl.plan.tau[0]) and not np.any(ctl.y[14:19])
 
 
 @pytest.mark.parametrize(
@@ -130,6 +133,7 @@ def test_the_controller_plans_at_its_first_sample_from_the_state_it_is_given():
         (PlanParams(), TrackingWeights(k_i=math.nan), 1e-3, "parameter 'k_i' must be finite"),
         (PlanParams(), TrackingWeights(k_u=0.0), 1e-3, "parameter 'k_u' must be > 0"),
         (PlanParams(), TrackingWeights(tau_sat=5.0), 1e-3, "parameter 'tau_sat' must be finite and >= max_torque"),
+        (PlanParams(max_iter=2.0), TrackingWeights(), 1e-3, "parameter 'max_iter' must be an integer"),
         (PlanParams(), TrackingWeights(), 0.0, "parameter 'sample_period' (the plan's step) must be > 0"),
         (PlanParams(horizon=1e5), TrackingWeights(), 1e-3, "parameter 'horizon' must give 1 to 10000000 samples"),
     ],
@@ -140,11 +144,22 @@ def test_bad_parameters_are_refused_naming_them(plan, tracking, h, message):
 
 
 def test_the_kernel_struct_and_the_parameter_classes_name_the_same_fields():
-    """Every PlanParams and TrackingWeights field (but the horizon, which becomes n) is a field of
-    bb_traj_params: a renamed field cannot silently stay at zero."""
+    """CTrajParams has the C struct's size, and every PlanParams and TrackingWeights field (but the
+    horizon, which becomes n) is one of its fields: a field added on one side only, or renamed,
+    cannot silently stay at zero."""
+    assert ctypes.sizeof(CTrajParams) == lib.bb_traj_params_size()
     c_fields = {f[0] for f in CTrajParams._fields_}
     py_fields = set(PlanParams.__dataclass_fields__) | set(TrackingWeights.__dataclass_fields__)
     assert py_fields - {"horizon"} <= c_fields
+
+
+def test_the_controller_refuses_bad_inputs_naming_them_before_it_plans():
+    ctl = TrajectoryController(CIRCLE, PlanParams(lead_in=1.0, horizon=1.0, max_iter=3), warn=lambda m: None)
+    with pytest.raises(ValueError, match="input 'omega_s' of the controller is not finite"):
+        ctl.update(0.0, np.eye(3), (0.0, 0.0, 0.0), (0.0, math.nan, 0.0), (0.0, 0.0))
+    with pytest.raises(ValueError, match="input 'R_b' is not a rotation"):
+        ctl.update(0.0, 2 * np.eye(3), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0))
+    assert ctl.plan is None
 
 
 @pytest.mark.slow
@@ -191,7 +206,9 @@ def test_the_planned_pipeline_balances_every_draw_the_sliding_mode_balances(tmp_
 
     shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
     text = shipped.read_text()
-    two = re.sub(r"pipelines = \{[^}]*\}", 'pipelines = { smc-s2-station = "station-smc-s2", planned = "station-planned" }', text)
+    two = re.sub(
+        r"pipelines = \{[^}]*\}", 'pipelines = { smc-s2-station = "station-smc-s2", planned = "station-planned" }', text
+    )
     (tmp_path / "mc-two.toml").write_text(two)
     sweep = load_sweep(tmp_path / "mc-two.toml", fmu_dir)
     assert sweep.samples == load_sweep(shipped, fmu_dir).samples

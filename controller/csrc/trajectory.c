@@ -62,9 +62,8 @@ static int step(const bb_model *m, const bb_traj_params *pp, double *x, const do
 
 size_t bb_traj_workspace(int n, int nu)
 {
-    int nx = BB_NX(nu);
-    return (size_t)(2 * (n + 1) * nx + 2 * n * nu + n * nu + n * nu * ND) +
-           (size_t)(n + 1) * (ND * ND + ND * nu);
+    size_t N = (size_t)n, U = (size_t)nu, nx = (size_t)BB_NX(nu);
+    return 2 * (N + 1) * nx + 3 * N * U + N * U * ND + (N + 1) * (size_t)(ND * ND + ND * nu);
 }
 
 int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
@@ -73,6 +72,8 @@ int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
     if (nu < 3 || nu > BB_MAX_WHEELS) BAD("the plan needs 3 to %d wheels, got %d", BB_MAX_WHEELS, nu);
     if (!(pp->h > 0.0) || !isfinite(pp->h)) BAD("parameter 'sample_period' (the plan's step) must be > 0, got %g", pp->h);
     if (!(pp->h_int > 0.0) || !isfinite(pp->h_int)) BAD("parameter 'h_int' must be > 0, got %g", pp->h_int);
+    if (!(ceil(pp->h / pp->h_int - 1e-9) <= (double)MAX_SUB))
+        BAD("parameter 'h_int' (%g s) needs more than %ld steps per sample of %g s", pp->h_int, MAX_SUB, pp->h);
     if (pp->n < 1 || pp->n > BB_TRAJ_MAX_N)
         BAD("parameter 'horizon' must give 1 to %d samples of sample_period, got %d", BB_TRAJ_MAX_N, pp->n);
     if (!(pp->lead_in >= 0.0) || !isfinite(pp->lead_in)) BAD("parameter 'lead_in' must be >= 0, got %g", pp->lead_in);
@@ -125,9 +126,8 @@ static void velocity_map(const bb_model *m, double Jv[6])
 
 /* The planning cost of a sample and its Gauss-Newton derivatives in (delta, u) (lx, lxx, lu,
  * luu diagonal; NULL for the value only):
- *   l = 1/2 [q_p |p - p_r|^2 + q_v |v - v_r|^2 + q_w |omega_b|^2 + r |u|^2
- *            + w (sin(tilt) - sin(max_tilt))_+^2 + w sum_j (|u_j| - max_torque)_+^2],
- * with sin(tilt) = |b3_xy| and d b3 = theta x b3. */
+ *   l = 1/2 [q_p |p - p_r|^2 + q_v |v - v_r|^2 + q_w |omega_b|^2 + r |u|^2 + w (sin(tilt) - sin(max_tilt))_+^2],
+ * with sin(tilt) = |b3_xy| and d b3 = theta x b3 (the torque limit is kept by the rollouts' clipping). */
 static double cost(const bb_model *m, const bb_traj_params *pp, const double *Jv, const double *x, const double *u,
                    int nu, const double ref[4], double *lx, double *lxx, double *lu, double *luu)
 {
@@ -139,12 +139,8 @@ static double cost(const bb_model *m, const bb_traj_params *pp, const double *Jv
     double c = pp->q_p * (ep[0] * ep[0] + ep[1] * ep[1]) + pp->q_v * (ev[0] * ev[0] + ev[1] * ev[1]) +
                pp->q_w * dot(wb, wb) + (over > 0.0 ? pp->w_limit * over * over : 0.0);
     for (int j = 0; u && j < nu; j++) {
-        double ex = fabs(u[j]) - pp->max_torque;
-        c += pp->r * u[j] * u[j] + (ex > 0.0 ? pp->w_limit * ex * ex : 0.0);
-        if (lu) {
-            lu[j] = pp->r * u[j] + (ex > 0.0 ? pp->w_limit * ex * (u[j] > 0.0 ? 1.0 : -1.0) : 0.0);
-            luu[j] = pp->r + (ex > 0.0 ? pp->w_limit : 0.0);
-        }
+        c += pp->r * u[j] * u[j];
+        if (lu) lu[j] = pp->r * u[j], luu[j] = pp->r;
     }
     if (!lx) return 0.5 * c;
     memset(lx, 0, ND * sizeof(double));
@@ -402,14 +398,17 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
     t = w.X, w.X = w.Xn, w.Xn = t;
     t = w.U, w.U = w.Un, w.Un = t;
     int converged = 0;
-    for (iter = 1; iter < pp->max_iter && !converged; iter++) {
-        if (linearise(m, pp, &w, &columns)) return BB_TRAJ_FAILED;
+    int stuck = 0;                          /* no linearisation or no positive-definite Q_uu: keep the last plan */
+    for (iter = 1; iter < pp->max_iter && !converged && !stuck; iter++) {
+        if (linearise(m, pp, &w, &columns)) {
+            stuck = 1;
+            break;
+        }
         int accepted = 0;
         double Jn = INFINITY;
-        while (!accepted) {                 /* a refused step: the same A_k, B_k, a larger mu */
-            while (!backward(m, pp, Jv, p0, &w, mu, &d1, &d2))
-                if ((mu *= 10.0) > MU_MAX) return BB_TRAJ_FAILED;
-            if (-(d1 + d2) <= pp->tol * J) break;            /* the full step's expected decrease is below tol */
+        while (!accepted && !stuck) {       /* a refused step: the same A_k, B_k, a larger mu */
+            while (!stuck && !backward(m, pp, Jv, p0, &w, mu, &d1, &d2)) stuck = (mu *= 10.0) > MU_MAX;
+            if (stuck || -(d1 + d2) <= pp->tol * J) break;   /* the full step's expected decrease is below tol */
             double alpha = 1.0;
             for (int ls = 0; ls < LINE_SEARCH && !accepted; ls++, alpha *= 0.5) {
                 memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
@@ -418,6 +417,7 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
             }
             if (!accepted && (mu *= 10.0) > MU_MAX) break;    /* no step lowers the cost: a local minimum */
         }
+        if (stuck) break;
         if (!accepted) {
             converged = 1;
             break;
@@ -454,7 +454,6 @@ int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, 
         }
     }
     if (max_tilt > pp->max_tilt * (1.0 + 1e-3)) status |= BB_TRAJ_TILT;
-    if (max_tau > pp->max_torque * (1.0 + 1e-3)) status |= BB_TRAJ_TORQUE;
     if (!tracking_gains(m, pp, &w, psi, K)) return status | BB_TRAJ_FAILED;
     info[0] = iter;
     info[1] = J;
@@ -478,11 +477,15 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     difference(in, plan, a);
     a[11] = z[0], a[12] = z[1];
     int clipped = 0;
-    for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z], within tau_sat */
-        double u = us[(size_t)k * nu + i];
-        for (int j = 0; j < NA; j++) u -= Kk[i * NA + j] * a[j];
-        clipped |= fabs(u) > pp->tau_sat;
-        out[i] = fmax(-pp->tau_sat, fmin(pp->tau_sat, u));
+    double u[BB_MAX_WHEELS];
+    for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z] */
+        u[i] = us[(size_t)k * nu + i];
+        for (int j = 0; j < NA; j++) u[i] -= Kk[i * NA + j] * a[j];
+        if (!isfinite(u[i])) return BB_TRAJ_NONFINITE;   /* an input beyond the range of the model: nothing written */
+    }
+    for (int i = 0; i < nu; i++) {                       /* within tau_sat */
+        clipped |= fabs(u[i]) > pp->tau_sat;
+        out[i] = fmax(-pp->tau_sat, fmin(pp->tau_sat, u[i]));
     }
     double c = cos(psi[k]), sn = sin(psi[k]);            /* z += h Rot(psi_k)^T (p - p_k) */
     z[0] += pp->h * (c * a[9] + sn * a[10]);
@@ -495,3 +498,5 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     memcpy(o + 16, z, 2 * sizeof(double));               /* z */
     return (beyond ? BB_TRAJ_BEYOND : 0) | (clipped ? BB_TRAJ_CLIPPED : 0);
 }
+
+size_t bb_traj_params_size(void) { return sizeof(bb_traj_params); }

@@ -15,8 +15,8 @@
  *
  *   u = u_k - K_k [delta(x, x_k); z],  z_{k+1} = z_k + h Rot(psi_k)^T (p - p_k).
  *
- * Compiled into the model library (plant/libballbot, bound by controller/planned.py) and into
- * the PlannedController FMU. Pure C99: the caller owns every buffer.
+ * Compiled into the model library (plant/libballbot, bound by controller/trajectory.py) and into
+ * the TrajectoryController FMU. Pure C99: the caller owns every buffer.
  */
 #ifndef BB_TRAJECTORY_H
 #define BB_TRAJECTORY_H
@@ -32,9 +32,10 @@
                                    error after the lead-in (m), final error (m), Jacobian columns, 0 */
 
 /* status bits of bb_traj_plan */
-#define BB_TRAJ_NOT_CONVERGED 1 /* max_iter reached before the cost settled (the plan is still feasible) */
-#define BB_TRAJ_TILT 2          /* the plan leans beyond max_tilt */
-#define BB_TRAJ_TORQUE 4        /* the plan needs more than max_torque on a wheel */
+#define BB_TRAJ_NOT_CONVERGED 1 /* the cost had not settled at max_iter, or the iteration got stuck (a failed
+                                   step in a linearisation, no positive-definite Q_uu): the last plan is kept,
+                                   still a rollout of the step */
+#define BB_TRAJ_TILT 2          /* the plan leans beyond max_tilt (a penalty, not a constraint) */
 #define BB_TRAJ_FAILED 8        /* no rollout stayed finite and upright: there is no plan */
 
 typedef struct {
@@ -57,6 +58,8 @@ typedef struct {
 
 /* doubles of workspace bb_traj_plan needs for n samples and nu wheels */
 BB_API size_t bb_traj_workspace(int n, int nu);
+/* sizeof(bb_traj_params): the Python binding checks its struct against it */
+BB_API size_t bb_traj_params_size(void);
 /* 0 if the parameters can make a plan, else 1 with msg naming the parameter at fault */
 BB_API int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len);
 /* The desired ball position and velocity at sample k of the plan from start position p0: the
@@ -74,6 +77,7 @@ BB_API int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const doubl
 #define BB_TRAJ_OUT(nu) ((nu) + 18)
 #define BB_TRAJ_BEYOND 1
 #define BB_TRAJ_CLIPPED 2
+#define BB_TRAJ_NONFINITE 4     /* the torque is not finite (an input beyond the model's range): out not written */
 BB_API int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const double *us, const double *K,
                          const double *psi, double t, const double *in, double z[2], double *out);
 

@@ -256,7 +256,14 @@ def trajectory_variables() -> list[Var]:
         *dataclass_vars(BallbotParams(), NOT_MODEL),
         Var("use_friction", "Boolean", "parameter", None, "plan with the model's friction (known friction)", False),
         Var("sample_period", "Real", "parameter", "s", "the plan's sample period: the communication step", 1e-3),
-        Var("h_int", "Real", "parameter", "s", "integrator step of the plan inside a sample (the plant's)", DEFAULT_H_INT),
+        Var(
+            "h_int",
+            "Real",
+            "parameter",
+            "s",
+            "integrator step of the plan inside a sample (the plant's)",
+            DEFAULT_H_INT,
+        ),
         *signal_vars(CONTROLLER_STATE, "input"),
         *signal_vars(TRAJECTORY_OUTPUTS, "output"),
     ]
@@ -355,13 +362,19 @@ MODELS = {
         "trajectory_fmu",
         (Reference, PlanParams, TrackingWeights, BallbotParams),
         [
-            ("the path: set point, circle (5-78), segments (5-5-6), figure-eight, blended from the start", "docs/trajectory.md"),
-            ("iLQR on the Lie-algebra error over the model core's RKMK4 step (thesis 8-1, recommendation 2)", "chapter 4"),
+            (
+                "the path: set point, circle (5-78), segments (5-5-6), figure-eight, blended from the start",
+                "docs/trajectory.md",
+            ),
+            (
+                "iLQR on the Lie-algebra error over the model core's RKMK4 step (thesis 8-1, recommendation 2)",
+                "chapter 4",
+            ),
             ("TVLQR for position and attitude with a path-frame integral (recommendation 3)", "docs/trajectory.md"),
         ],
         kernels=("controller/csrc",),
         optional=MODEL_OPTIONAL,
-        warnings="a plan beyond max_tilt or max_torque or not converged, the plan's horizon passed, a torque clipped at tau_sat",
+        warnings="a plan beyond max_tilt or not converged, the plan's horizon passed, a torque clipped at tau_sat",
         variable_step=False,
     ),
     "DisturbanceSchedule": Model(

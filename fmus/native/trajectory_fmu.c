@@ -44,62 +44,67 @@ static int params(fmu_instance *inst, bb_traj_params *tp)
     return 1;
 }
 
-/* plan from inst->d.m.x0 into the cache (kept when the cache already holds that plan) */
-static int make_plan(fmu_instance *inst)
+/* the plan of (tp, m) from the state x0 in the cache: kept when the cache already holds it, else
+ * made anew; on failure (logged) the cache is left as it was */
+static int make_plan(fmu_instance *inst, const bb_traj_params *tp, const bb_model *m, const double *x0)
 {
     model_cache *c = &inst->c;
-    if (c->plan && !memcmp(c->from, inst->d.m.x0, sizeof c->from) && !memcmp(&c->from_model, &c->model, sizeof c->model) &&
-        !memcmp(&c->from_tp, &c->tp, sizeof c->tp))
+    if (c->plan && !memcmp(c->from, x0, sizeof c->from) && !memcmp(&c->from_model, m, sizeof *m) &&
+        !memcmp(&c->from_tp, tp, sizeof *tp))
         return 1;
-    model_release(inst);
-    int n = c->tp.n;
-    size_t nw = bb_traj_workspace(n, NU);
+    int n = tp->n;
     double *plan = (double *)inst->alloc(inst->alloc_env, plan_doubles(n), sizeof(double));
-    double *work = plan ? (double *)inst->alloc(inst->alloc_env, nw, sizeof(double)) : NULL;
+    double *work = plan ? (double *)inst->alloc(inst->alloc_env, bb_traj_workspace(n, NU), sizeof(double)) : NULL;
     if (!work) {
         if (plan) inst->release(inst->alloc_env, plan);
         return fmu_error(inst, "out of memory for a plan of %d samples (parameter 'horizon')", n), 0;
     }
     double x[BB_NX(NU)], info[BB_TRAJ_INFO];
-    const double *s = inst->d.m.x0;
     memset(x, 0, sizeof x);
     x[BB_X_RS] = x[BB_X_RS + 4] = x[BB_X_RS + 8] = 1.0;
-    memcpy(x + BB_X_RB, s, 9 * sizeof(double));
-    memcpy(x + BB_X_WB, s + 9, 3 * sizeof(double));
-    memcpy(x + BB_X_WS, s + 12, 3 * sizeof(double));
-    memcpy(x + BB_X_P, s + 15, 2 * sizeof(double));
+    memcpy(x + BB_X_RB, x0, 9 * sizeof(double));
+    memcpy(x + BB_X_WB, x0 + 9, 3 * sizeof(double));
+    memcpy(x + BB_X_WS, x0 + 12, 3 * sizeof(double));
+    memcpy(x + BB_X_P, x0 + 15, 2 * sizeof(double));
     double *xs = plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU, *psi = K + (size_t)n * NU * BB_TRAJ_NA;
     clock_t t0 = clock();
-    int st = bb_traj_plan(&c->model, &c->tp, x, work, xs, us, K, psi, info);
+    int st = bb_traj_plan(m, tp, x, work, xs, us, K, psi, info);
     double secs = (double)(clock() - t0) / CLOCKS_PER_SEC;
     inst->release(inst->alloc_env, work);
     if (st & BB_TRAJ_FAILED) {
         inst->release(inst->alloc_env, plan);
         return fmu_error(inst, "the planner found no rollout that stays upright from the state at t = %g s: the path "
-                         "is beyond the limits (max_tilt %g rad, max_torque %g N.m)", inst->d.time, c->tp.max_tilt,
-                         c->tp.max_torque), 0;
+                         "is beyond the limits (max_tilt %g rad, max_torque %g N.m)", inst->d.time, tp->max_tilt,
+                         tp->max_torque), 0;
     }
+    model_release(inst);
     c->plan = plan;
-    memcpy(c->from, s, sizeof c->from);
-    c->from_model = c->model;
-    c->from_tp = c->tp;
-    fmu_log(inst, st & (BB_TRAJ_TILT | BB_TRAJ_TORQUE | BB_TRAJ_NOT_CONVERGED) ? ST_WARNING : ST_OK,
-            "planned %g s in %.2f s CPU: %.0f iterations%s%s%s, max tilt %.2f deg, max torque %.3g N.m, plan against "
-            "the path after the lead-in %.3g m RMS", n * c->tp.h, secs, info[0],
+    memcpy(c->from, x0, sizeof c->from);
+    c->from_model = *m;
+    c->from_tp = *tp;
+    fmu_log(inst, st & (BB_TRAJ_TILT | BB_TRAJ_NOT_CONVERGED) ? ST_WARNING : ST_OK,
+            "planned %g s in %.2f s CPU: %.0f iterations%s%s, max tilt %.2f deg, max torque %.3g N.m, plan against "
+            "the path after the lead-in %.3g m RMS", n * tp->h, secs, info[0],
             st & BB_TRAJ_NOT_CONVERGED ? ", not converged" : "", st & BB_TRAJ_TILT ? ", beyond max_tilt" : "",
-            st & BB_TRAJ_TORQUE ? ", beyond max_torque" : "", info[2] * 57.29577951308232, info[3], info[4]);
+            info[2] * 57.29577951308232, info[3], info[4]);
     return 1;
 }
 
+/* the parameters and the model into the cache, and for a state that has planned (a restored one)
+ * its plan; nothing in the cache changes on failure (logged) */
 int model_build(fmu_instance *inst)
 {
-    if (!params(inst, &inst->c.tp) || !fmu_ballbot_model(inst, &inst->c.model, 0, NU, NULL, NULL)) return 0;
+    bb_traj_params tp;
+    bb_model m;
+    if (!params(inst, &tp) || !fmu_ballbot_model(inst, &m, 0, NU, NULL, NULL)) return 0;
     if (V(use_friction) == 0.0) {                       /* the planner does not know the friction */
-        bb_model *m = &inst->c.model;
-        memset(m->D_c1, 0, sizeof m->D_c1), memset(m->D_v1, 0, sizeof m->D_v1);
-        memset(m->D_c2, 0, sizeof m->D_c2), memset(m->D_v2, 0, sizeof m->D_v2);
+        memset(m.D_c1, 0, sizeof m.D_c1), memset(m.D_v1, 0, sizeof m.D_v1);
+        memset(m.D_c2, 0, sizeof m.D_c2), memset(m.D_v2, 0, sizeof m.D_v2);
     }
-    return inst->d.m.planned ? make_plan(inst) : 1;    /* a restored state after the first step */
+    if (inst->d.m.planned && !make_plan(inst, &tp, &m, inst->d.m.x0)) return 0;
+    inst->c.tp = tp;
+    inst->c.model = m;
+    return 1;
 }
 
 int model_initialise(fmu_instance *inst)
@@ -129,16 +134,20 @@ int model_step(fmu_instance *inst, double h)
             inst->d.warned |= WARN_NOT_ROTATION;
             return 1;
         }
+        if (!make_plan(inst, &inst->c.tp, &inst->c.model, &V(R_b))) return 0;
         memcpy(inst->d.m.x0, &V(R_b), sizeof inst->d.m.x0);
         inst->d.m.t0 = inst->d.time;
         inst->d.m.planned = 1;
-        if (!make_plan(inst)) return inst->d.m.planned = 0, 0;
     }
+    if (!inst->c.plan) return fmu_error(inst, "no plan (an earlier planning failed)"), 0;
     const bb_traj_params *tp = &inst->c.tp;
     int n = tp->n;
     double *xs = inst->c.plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU,
            *psi = K + (size_t)n * NU * BB_TRAJ_NA, t = inst->d.time - inst->d.m.t0;
     int st = bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau));
+    if (st & BB_TRAJ_NONFINITE)
+        return fmu_error(inst, "the torque is not finite at t = %g s: an input is beyond the range of the model",
+                         inst->d.time), 0;
     if ((st & BB_TRAJ_BEYOND) && !(inst->d.warned & WARN_HORIZON))
         fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
                 "held (warned once)", inst->d.time, n * tp->h);
