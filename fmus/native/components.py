@@ -255,7 +255,14 @@ def trajectory_variables() -> list[Var]:
         *dataclass_vars(TrackingWeights()),
         *dataclass_vars(BallbotParams(), NOT_MODEL),
         Var("use_friction", "Boolean", "parameter", None, "plan with the model's friction (known friction)", False),
-        Var("sample_period", "Real", "parameter", "s", "the plan's sample period: the communication step", 1e-3),
+        Var(
+            "sample_period",
+            "Real",
+            "parameter",
+            "s",
+            "the plan's sample period, which the communication step must be; 0: the first communication step",
+            0.0,
+        ),
         Var(
             "h_int",
             "Real",

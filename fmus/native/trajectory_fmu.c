@@ -23,15 +23,22 @@ void model_release(fmu_instance *inst)
     inst->c.plan = NULL;
 }
 
-static int params(fmu_instance *inst, bb_traj_params *tp)
+/* the plan's step: the parameter sample_period, or (0) the communication step h of the first
+ * step, the plan's own once it is made; before that (h = 0) the default step, to check the rest */
+static double plan_step(fmu_instance *inst, double h)
+{
+    return V(sample_period) != 0.0 ? V(sample_period) : inst->d.m.h > 0.0 ? inst->d.m.h : h > 0.0 ? h : 1e-3;
+}
+
+static int params(fmu_instance *inst, double h, bb_traj_params *tp)
 {
     char msg[256];
     memset(tp, 0, sizeof *tp);
     if (!fmu_reference(inst, &tp->path)) return 0;
     tp->lead_in = V(lead_in);
-    tp->h = V(sample_period);
+    tp->h = plan_step(inst, h);
     tp->h_int = V(h_int);
-    double n = floor(V(horizon) / V(sample_period) + 0.5);
+    double n = floor(V(horizon) / tp->h + 0.5);
     tp->n = n >= 0.0 && n <= BB_TRAJ_MAX_N ? (int32_t)n : -1;     /* outside: refused by bb_traj_check */
     tp->jacobian_stride = (int32_t)V(jacobian_stride);
     tp->max_iter = (int32_t)V(max_iter);
@@ -96,7 +103,7 @@ int model_build(fmu_instance *inst)
 {
     bb_traj_params tp;
     bb_model m;
-    if (!params(inst, &tp) || !fmu_ballbot_model(inst, &m, 0, NU, NULL, NULL)) return 0;
+    if (!params(inst, 0.0, &tp) || !fmu_ballbot_model(inst, &m, 0, NU, NULL, NULL)) return 0;
     if (V(use_friction) == 0.0) {                       /* the planner does not know the friction */
         memset(m.D_c1, 0, sizeof m.D_c1), memset(m.D_v1, 0, sizeof m.D_v1);
         memset(m.D_c2, 0, sizeof m.D_c2), memset(m.D_v2, 0, sizeof m.D_v2);
@@ -122,9 +129,6 @@ enum { WARN_HORIZON = 1, WARN_NOT_ROTATION = 2, WARN_CLIPPED = 4 };
 
 int model_step(fmu_instance *inst, double h)
 {
-    if (fabs(h - inst->c.tp.h) > 1e-9 * inst->c.tp.h)
-        return fmu_error(inst, "the communication step %g s is not the plan's sample period %g s (parameter "
-                         "'sample_period')", h, inst->c.tp.h), 0;
     if (!fmu_finite_inputs(inst, V_R_b, BB_TRAJ_NS)) return 0;   /* R_b, omega_b, omega_s, p */
     if (!inst->d.m.planned) {
         if (bb_rotation_problem(&V(R_b))) {               /* a host's inputs before its first exchange */
@@ -134,12 +138,18 @@ int model_step(fmu_instance *inst, double h)
             inst->d.warned |= WARN_NOT_ROTATION;
             return 1;
         }
-        if (!make_plan(inst, &inst->c.tp, &inst->c.model, &V(R_b))) return 0;
+        bb_traj_params tp;                                /* with the plan's step known now */
+        if (!params(inst, h, &tp) || !make_plan(inst, &tp, &inst->c.model, &V(R_b))) return 0;
+        inst->c.tp = tp;
         memcpy(inst->d.m.x0, &V(R_b), sizeof inst->d.m.x0);
         inst->d.m.t0 = inst->d.time;
+        inst->d.m.h = tp.h;
         inst->d.m.planned = 1;
     }
     if (!inst->c.plan) return fmu_error(inst, "no plan (an earlier planning failed)"), 0;
+    if (fabs(h - inst->c.tp.h) > 1e-9 * inst->c.tp.h)
+        return fmu_error(inst, "the communication step %g s is not the plan's sample period %g s (parameter "
+                         "'sample_period', 0: the first communication step)", h, inst->c.tp.h), 0;
     const bb_traj_params *tp = &inst->c.tp;
     int n = tp->n;
     double *xs = inst->c.plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU,
@@ -161,7 +171,8 @@ int model_step(fmu_instance *inst, double h)
 const char *model_state_problem(const model_state *m, int phase)
 {
     (void)phase;
-    if (!(isfinite(m->z[0]) && isfinite(m->z[1]) && isfinite(m->t0))) return "a non-finite integral state or plan time";
+    if (!(isfinite(m->z[0]) && isfinite(m->z[1]) && isfinite(m->t0) && isfinite(m->h) && m->h >= 0.0))
+        return "a non-finite integral state, plan time or step";
     if (m->planned && bb_rotation_problem(m->x0)) return "a planning state whose R_b is not a rotation";
     return NULL;
 }

@@ -7,6 +7,7 @@
 typedef struct {
     int32_t planned;                      /* the plan was made (at the first step whose R_b is a rotation) */
     double t0;                            /* when (s): the plan's time origin */
+    double h;                             /* its step (s); 0 before the plan */
     double x0[BB_TRAJ_NS];                /* the state it was made from: R_b, omega_b, omega_s, p */
     double z[2];                          /* the path-frame integral of the position error (m.s) */
 } model_state;
