@@ -36,8 +36,8 @@ def plan(stride):
     path = Reference(kind=ctrl["kind"], radius=ctrl["radius"], rate=ctrl["rate"])
     pp = PlanParams(lead_in=ctrl["lead_in"], horizon=ctrl["horizon"], jacobian_stride=stride)
     model = BallbotModel(BallbotParams())
-    x0 = model.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0))
-    return plan_trajectory(model, traj_struct(path, pp, TrackingWeights(), 1e-3, 1e-3), x0)
+    start = np.concatenate([np.eye(3).ravel(), np.zeros(8)])  # upright at rest at the origin
+    return plan_trajectory(model, traj_struct(path, pp, TrackingWeights(), 1e-3, 1e-3), start)
 
 
 def main():

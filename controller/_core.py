@@ -87,6 +87,7 @@ class CTrajParams(ctypes.Structure):
         ("n", c_int32),
         ("jacobian_stride", c_int32),
         ("max_iter", c_int32),
+        ("use_friction", c_int32),
         ("tol", c_double),
         ("q_p", c_double),
         ("q_v", c_double),

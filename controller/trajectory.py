@@ -161,11 +161,19 @@ class Plan:
         return [n for n, bit in PLAN_STATUS.items() if self.status & bit]
 
 
-def traj_struct(path: Reference, plan: PlanParams, tracking: TrackingWeights, h: float, h_int: float) -> CTrajParams:
+def traj_struct(
+    path: Reference, plan: PlanParams, tracking: TrackingWeights, h: float, h_int: float, use_friction: bool = False
+) -> CTrajParams:
     """The C kernel's ``bb_traj_params``; raises ``ValueError`` naming a parameter at fault."""
     path.validate(), plan.validate(), tracking.validate()
     n = math.floor(plan.horizon / h + 0.5) if h > 0 else 0  # as the FMU rounds
-    c = CTrajParams(path=_c_struct(path), h=float(h), h_int=float(h_int), n=n if n <= 2**31 - 1 else -1)
+    c = CTrajParams(
+        path=_c_struct(path),
+        h=float(h),
+        h_int=float(h_int),
+        n=n if n <= 2**31 - 1 else -1,
+        use_friction=int(bool(use_friction)),
+    )
     for name in (*PlanParams.__dataclass_fields__, *TrackingWeights.__dataclass_fields__):
         if name != "horizon":
             setattr(c, name, getattr(plan if name in PlanParams.__dataclass_fields__ else tracking, name))
@@ -175,14 +183,17 @@ def traj_struct(path: Reference, plan: PlanParams, tracking: TrackingWeights, h:
     return c
 
 
-def plan_trajectory(model: BallbotModel, c: CTrajParams, x0) -> Plan:
-    """Plan from the model-core state ``x0`` (:meth:`plant.BallbotModel.initial_state`) with the
-    kernel parameters ``c`` (:func:`traj_struct`); raises ``RuntimeError`` if no rollout stays
-    upright (status bit "failed")."""
+def plan_trajectory(model: BallbotModel, c: CTrajParams, start) -> Plan:
+    """Plan from the robot's state ``start`` (R_b (9, row by row), omega_b, omega_s, p: the layout of
+    a plan's sample) with the model and the kernel parameters ``c`` (:func:`traj_struct`; the
+    model's friction is left out unless ``use_friction``); raises ``RuntimeError`` if no rollout
+    stays upright (status bit "failed")."""
     n, nu = c.n, model.n_wheels
     if nu != 3:
         raise ValueError(f"the trajectory planner is built for three wheels, got {nu}")
-    x0 = np.ascontiguousarray(x0, dtype=float)
+    start = np.ascontiguousarray(start, dtype=float)
+    if start.shape != (TRAJ_NS,):
+        raise ValueError(f"the start state needs {TRAJ_NS} values (R_b, omega_b, omega_s, p), got shape {start.shape}")
     work = np.zeros(lib.bb_traj_workspace(n, nu))
     xs, us = np.zeros((n + 1, TRAJ_NS)), np.zeros((n, nu))
     K, psi, info = np.zeros((n, nu, TRAJ_NA)), np.zeros(n), np.zeros(TRAJ_INFO)
@@ -190,7 +201,7 @@ def plan_trajectory(model: BallbotModel, c: CTrajParams, x0) -> Plan:
     status = lib.bb_traj_plan(
         model.ref,
         ctypes.byref(c),
-        x0.ctypes.data,
+        start.ctypes.data,
         work.ctypes.data,
         xs.ctypes.data,
         us.ctypes.data,
@@ -252,9 +263,8 @@ class TrajectoryController(WarnsOnce):
         h_int=DEFAULT_H_INT,
         warn=None,
     ):
-        p = model if use_friction else _frictionless(model)
-        self.model = BallbotModel(p)
-        self.c = traj_struct(path, plan, tracking, sample_period, h_int)
+        self.model = BallbotModel(model)
+        self.c = traj_struct(path, plan, tracking, sample_period, h_int, use_friction)
         self.init_warnings(warn, "ballbot.controller")
         self.reset()
 
@@ -268,11 +278,9 @@ class TrajectoryController(WarnsOnce):
         self._in = np.zeros(TRAJ_NS)
 
     def make_plan(self, R_b, omega_b, omega_s, p) -> Plan:
-        """Plan from the state (R_b, omega_b, omega_s, p) at rest wheels; warn if it leaves its limits."""
-        x0 = self.model.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), omega_s, p)
-        x0[9:18] = np.asarray(R_b, dtype=float).ravel()
-        x0[23:26] = omega_b
-        plan = plan_trajectory(self.model, self.c, x0)
+        """Plan from the state (R_b, omega_b, omega_s, p); warn if it leaves its limits."""
+        start = np.concatenate([np.asarray(R_b, dtype=float).ravel(), omega_b, omega_s, p])
+        plan = plan_trajectory(self.model, self.c, start)
         if plan.status & (TRAJ_TILT | TRAJ_NOT_CONVERGED):
             info = plan.info
             self.warn_once(
@@ -328,11 +336,3 @@ class TrajectoryController(WarnsOnce):
         if st & TRAJ_CLIPPED:
             self.warn_once("clipped", f"torque clipped at tau_sat = {self.c.tau_sat:g} N.m (warned once)")
         return self.y[:3].copy()
-
-
-def _frictionless(p: BallbotParams) -> BallbotParams:
-    """``p`` without its friction (the planner does not know it)."""
-    from dataclasses import replace
-
-    zero = (0.0, 0.0, 0.0)
-    return replace(p, D_c1=zero, D_v1=zero, D_c2=zero, D_v2=zero)

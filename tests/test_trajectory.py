@@ -21,8 +21,9 @@ def circle_plan():
     """An 8 s plan onto the circle from upright at rest at the origin (5 s lead-in)."""
     model = BallbotModel(BallbotParams())
     c = traj_struct(CIRCLE, PlanParams(lead_in=5.0, horizon=8.0), TrackingWeights(), 1e-3, 1e-3)
-    x0 = model.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0))
-    return model, c, x0, plan_trajectory(model, c, x0)
+    x0 = model.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0))  # the core's state
+    start = np.concatenate([x0[9:18], x0[23:26], x0[20:23], x0[18:20]])  # R_b, omega_b, omega_s, p
+    return model, c, x0, plan_trajectory(model, c, start)
 
 
 def test_the_plan_is_a_rollout_of_the_model_cores_step_bit_for_bit(circle_plan):

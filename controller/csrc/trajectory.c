@@ -357,9 +357,22 @@ static int tracking_gains(const bb_model *m, const bb_traj_params *pp, const wor
     return 1;
 }
 
-int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, double *work, double *xs, double *us,
-            double *K, double *psi, double *info)
+int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *start, double *work, double *xs,
+                 double *us, double *K, double *psi, double *info)
 {
+    bb_model mf = *model;                /* the planner's model: without its friction unless use_friction */
+    if (!pp->use_friction) {
+        memset(mf.D_c1, 0, sizeof mf.D_c1), memset(mf.D_v1, 0, sizeof mf.D_v1);
+        memset(mf.D_c2, 0, sizeof mf.D_c2), memset(mf.D_v2, 0, sizeof mf.D_v2);
+    }
+    const bb_model *m = &mf;
+    double x0[BB_NX(BB_MAX_WHEELS)];     /* the core's state of the start: R_s = I and the wheel angles 0 (neither enters the dynamics) */
+    memset(x0, 0, sizeof x0);
+    x0[BB_X_RS] = x0[BB_X_RS + 4] = x0[BB_X_RS + 8] = 1.0;
+    memcpy(x0 + BB_X_RB, start, 9 * sizeof(double));
+    memcpy(x0 + BB_X_WB, start + 9, 3 * sizeof(double));
+    memcpy(x0 + BB_X_WS, start + 12, 3 * sizeof(double));
+    memcpy(x0 + BB_X_P, start + 15, 2 * sizeof(double));
     int nu = m->n_wheels, nx = BB_NX(nu), n = pp->n, status = 0, iter = 0;
     workspace w = carve(work, n, nu);
     double Jv[6], p0[2] = {x0[BB_X_P], x0[BB_X_P + 1]}, mu = 1e-6, J = INFINITY, d1, d2;

@@ -46,6 +46,7 @@ typedef struct {
     int32_t n;                  /* samples in the plan: horizon n h */
     int32_t jacobian_stride;    /* A_k, B_k computed every stride samples and held in between */
     int32_t max_iter;           /* iLQR iterations at most */
+    int32_t use_friction;       /* plan with the model's friction (0: the model without it) */
     double tol;                 /* stop once an iteration lowers the cost by less than tol (relative) */
     double q_p, q_v, q_w, r;    /* planning cost: position (1/m2), velocity (s2/m2), body rate (s2/rad2),
                                    torque (1/N2m2) */
@@ -65,10 +66,11 @@ BB_API int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len
 /* The desired ball position and velocity at sample k of the plan from start position p0: the
  * path, blended from p0 over the lead-in by the quintic s(t/T) = 10s^3 - 15s^4 + 6s^5. */
 BB_API void bb_traj_reference(const bb_traj_params *pp, const double p0[2], double t, double out[4]);
-/* Plan from x0 (the model core's state, BB_NX(nu)): xs ((n+1) x BB_TRAJ_NS), us (n x nu),
+/* Plan from the robot's state `start` (a sample: R_b, omega_b, omega_s, p; BB_TRAJ_NS) with the
+ * model m (its friction left out unless use_friction): xs ((n+1) x BB_TRAJ_NS), us (n x nu),
  * K (n x nu x BB_TRAJ_NA), psi (n), info (BB_TRAJ_INFO). Returns BB_TRAJ_* bits. */
-BB_API int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *x0, double *work, double *xs,
-                   double *us, double *K, double *psi, double *info);
+BB_API int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const double *start, double *work, double *xs,
+                        double *us, double *K, double *psi, double *info);
 /* The tracker at time t from the plan's start: in = R_b (9), omega_b (3), omega_s (3), p (2) (the
  * controller's standard inputs, a sample's layout), z the integral (2, advanced by h); out =
  * tau (nu), p_plan (2), R_b_plan (9), e_att (3), e_p (2), z (2) (BB_TRAJ_OUT(nu)). Beyond the

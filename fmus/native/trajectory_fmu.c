@@ -17,6 +17,18 @@
 
 static size_t plan_doubles(int n) { return (size_t)(n + 1) * BB_TRAJ_NS + (size_t)n * (NU + NU * BB_TRAJ_NA + 1); }
 
+/* the plan's arrays in its block of plan_doubles(n): samples xs, torques us, gains K, headings psi */
+typedef struct { double *xs, *us, *K, *psi; } plan_arrays;
+
+static plan_arrays arrays_of(double *plan, int n)
+{
+    plan_arrays a = {plan, NULL, NULL, NULL};
+    a.us = a.xs + (size_t)(n + 1) * BB_TRAJ_NS;
+    a.K = a.us + (size_t)n * NU;
+    a.psi = a.K + (size_t)n * NU * BB_TRAJ_NA;
+    return a;
+}
+
 void model_release(fmu_instance *inst)
 {
     if (inst->c.plan) inst->release(inst->alloc_env, inst->c.plan);
@@ -42,6 +54,7 @@ static int params(fmu_instance *inst, double h, bb_traj_params *tp)
     tp->n = n >= 0.0 && n <= BB_TRAJ_MAX_N ? (int32_t)n : -1;     /* outside: refused by bb_traj_check */
     tp->jacobian_stride = (int32_t)V(jacobian_stride);
     tp->max_iter = (int32_t)V(max_iter);
+    tp->use_friction = V(use_friction) != 0.0;
     tp->tol = V(tol);
     tp->q_p = V(q_p), tp->q_v = V(q_v), tp->q_w = V(q_w), tp->r = V(r);
     tp->max_tilt = V(max_tilt), tp->max_torque = V(max_torque), tp->w_limit = V(w_limit);
@@ -66,16 +79,10 @@ static int make_plan(fmu_instance *inst, const bb_traj_params *tp, const bb_mode
         if (plan) inst->release(inst->alloc_env, plan);
         return fmu_error(inst, "out of memory for a plan of %d samples (parameter 'horizon')", n), 0;
     }
-    double x[BB_NX(NU)], info[BB_TRAJ_INFO];
-    memset(x, 0, sizeof x);
-    x[BB_X_RS] = x[BB_X_RS + 4] = x[BB_X_RS + 8] = 1.0;
-    memcpy(x + BB_X_RB, x0, 9 * sizeof(double));
-    memcpy(x + BB_X_WB, x0 + 9, 3 * sizeof(double));
-    memcpy(x + BB_X_WS, x0 + 12, 3 * sizeof(double));
-    memcpy(x + BB_X_P, x0 + 15, 2 * sizeof(double));
-    double *xs = plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU, *psi = K + (size_t)n * NU * BB_TRAJ_NA;
+    double info[BB_TRAJ_INFO];
+    plan_arrays a = arrays_of(plan, n);
     clock_t t0 = clock();
-    int st = bb_traj_plan(m, tp, x, work, xs, us, K, psi, info);
+    int st = bb_traj_plan(m, tp, x0, work, a.xs, a.us, a.K, a.psi, info);
     double secs = (double)(clock() - t0) / CLOCKS_PER_SEC;
     inst->release(inst->alloc_env, work);
     if (st & BB_TRAJ_FAILED) {
@@ -104,10 +111,6 @@ int model_build(fmu_instance *inst)
     bb_traj_params tp;
     bb_model m;
     if (!params(inst, 0.0, &tp) || !fmu_ballbot_model(inst, &m, 0, NU, NULL, NULL)) return 0;
-    if (V(use_friction) == 0.0) {                       /* the planner does not know the friction */
-        memset(m.D_c1, 0, sizeof m.D_c1), memset(m.D_v1, 0, sizeof m.D_v1);
-        memset(m.D_c2, 0, sizeof m.D_c2), memset(m.D_v2, 0, sizeof m.D_v2);
-    }
     if (inst->d.m.planned && !make_plan(inst, &tp, &m, inst->d.m.x0)) return 0;
     inst->c.tp = tp;
     inst->c.model = m;
@@ -152,9 +155,9 @@ int model_step(fmu_instance *inst, double h)
                          "'sample_period', 0: the first communication step)", h, inst->c.tp.h), 0;
     const bb_traj_params *tp = &inst->c.tp;
     int n = tp->n;
-    double *xs = inst->c.plan, *us = xs + (size_t)(n + 1) * BB_TRAJ_NS, *K = us + (size_t)n * NU,
-           *psi = K + (size_t)n * NU * BB_TRAJ_NA, t = inst->d.time - inst->d.m.t0;
-    int st = bb_traj_track(tp, NU, xs, us, K, psi, t, &V(R_b), inst->d.m.z, &V(tau));
+    plan_arrays a = arrays_of(inst->c.plan, n);
+    double t = inst->d.time - inst->d.m.t0;
+    int st = bb_traj_track(tp, NU, a.xs, a.us, a.K, a.psi, t, &V(R_b), inst->d.m.z, &V(tau));
     if (st & BB_TRAJ_NONFINITE)
         return fmu_error(inst, "the torque is not finite at t = %g s: an input is beyond the range of the model",
                          inst->d.time), 0;
