@@ -123,3 +123,31 @@ lib.bb_traj_reference.restype, lib.bb_traj_reference.argtypes = None, [P, P, c_d
 lib.bb_traj_plan.restype, lib.bb_traj_plan.argtypes = ctypes.c_int, [P, P, P, P, P, P, P, P, P]
 lib.bb_traj_track.restype = ctypes.c_int
 lib.bb_traj_track.argtypes = [P, ctypes.c_int, P, P, P, P, c_double, P, P, P]
+
+
+class CRippleParams(ctypes.Structure):
+    """``bb_ripple_params`` of ``ripple.h``."""
+
+    _fields_ = [
+        ("switches", c_double),
+        ("harmonics", c_int32),
+        ("span", c_int32),
+        ("amplitude_prior", c_double),
+        ("memory", c_double),
+        ("highpass", c_double),
+        ("residual_noise", c_double),
+        ("tau_max", c_double),
+        ("cancel", c_int32),
+    ]
+
+
+#: sizes and status bits of ripple.h
+RIP_MAX_HARMONICS, RIP_OUT_PER_WHEEL = 2, 5
+RIP_INPUT_NONFINITE, RIP_NOT_ROTATION, RIP_NONFINITE = 1, 2, 4
+lib.bb_ripple_check.restype = ctypes.c_int
+lib.bb_ripple_check.argtypes = [P, ctypes.c_char_p, ctypes.c_size_t]
+lib.bb_ripple_coefficients.restype, lib.bb_ripple_coefficients.argtypes = ctypes.c_int, [P, ctypes.c_int]
+lib.bb_ripple_state_size.restype, lib.bb_ripple_state_size.argtypes = ctypes.c_size_t, [P, ctypes.c_int]
+lib.bb_ripple_reset.restype, lib.bb_ripple_reset.argtypes = None, [P, ctypes.c_int, P]
+lib.bb_ripple_update.restype = ctypes.c_int
+lib.bb_ripple_update.argtypes = [P, P, P, P, P, P, P, P, c_double, P, P]

@@ -10,11 +10,11 @@ from controller.geometric import AttitudeGains, PlannerParams, controller_output
 from controller.reference import REFERENCE
 from fmus._slave import Slave
 from plant import BallbotParams
+from plant.params import ACTUATOR_FIELDS
 from plant.system import CONTROLLER_STATE
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 #: plant parameters that are not part of the controller's model
-NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 
 
 class AdaptiveController(Slave):
@@ -28,7 +28,7 @@ class AdaptiveController(Slave):
         super().__init__(**kwargs)
         self.dataclass_parameters(AttitudeGains())
         self.dataclass_parameters(PlannerParams())
-        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.dataclass_parameters(BallbotParams(), exclude=ACTUATOR_FIELDS)
         self.boolean("use_friction", PAR, "include the model's friction in f2 (known friction)")
         self._max = self.real(
             "omega_s_dot_max",

@@ -5,12 +5,12 @@ from pythonfmu import Fmi2Causality, Fmi2Variability
 from fmus._slave import Slave
 from observer.ekf import COVARIANCE_OUTPUTS, EkfNoise, EkfStart, ErrorStateEkf
 from plant import BallbotParams
+from plant.params import ACTUATOR_FIELDS
 from plant.signals import Layout, Signal
 from plant.system import DEFAULT_H_INT, INPUTS, STATE_SIGNALS, sensor_layout
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 SENSORS = sensor_layout()
-NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 #: the true state, for the consistency check only (a simulation connects the plant's state)
 TRUTH = Layout(
     Signal("R_b_true", (3, 3), "1", "true body attitude, for the NEES only"),
@@ -30,7 +30,7 @@ class EkfObserver(Slave):
         super().__init__(**kwargs)
         self.dataclass_parameters(EkfNoise())
         self.dataclass_parameters(EkfStart())
-        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.dataclass_parameters(BallbotParams(), exclude=ACTUATOR_FIELDS)
         self.boolean("use_friction", PAR, "keep the model's friction in the prediction")
         self.real("h_int", PAR, "s", "internal step of the prediction", DEFAULT_H_INT)
         self.boolean("evaluate_nees", PAR, "compute nees from the inputs *_true (else nees = 0)")

@@ -6,10 +6,10 @@ from fmus._slave import Slave
 from observer.kalman import KalmanDesign, KalmanNoise
 from observer.kalman import KalmanObserver as Filter
 from plant import BallbotParams
+from plant.params import ACTUATOR_FIELDS
 from plant.system import INPUTS, STATE_SIGNALS, sensor_layout
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
-NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 SENSORS = sensor_layout()
 #: the motor torques applied since the last sample (the plant's input)
 TORQUES = INPUTS.select("tau")
@@ -24,7 +24,7 @@ class KalmanObserver(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.dataclass_parameters(KalmanNoise())
-        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.dataclass_parameters(BallbotParams(), exclude=ACTUATOR_FIELDS)
         self.real("period", PAR, "s", "sampling period of the design (the scenario's period for this FMU)", 0.005)
         self.vector("acc_cal", 3, PAR, "1", "accelerometer reading at R_b = I (calibration)", (0.0, 0.0, 1.0))
         self.vector("mag_cal", 3, PAR, "1", "magnetometer reading at R_b = I (calibration)", (0.39, 0.0, -0.92))

@@ -7,10 +7,10 @@ from controller.linear import LqrDesign, LqrOutput, LqrWeights
 from controller.reference import REFERENCE
 from fmus._slave import Slave
 from plant import BallbotParams
+from plant.params import ACTUATOR_FIELDS
 from plant.system import CONTROLLER_STATE, INPUTS
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
-NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 #: the LQR tracks position and velocity; it has no acceleration feedforward
 POSITION_REFERENCE = REFERENCE.select("p_ref", "v_ref")
 OUTPUT = INPUTS.select("tau")
@@ -25,7 +25,7 @@ class LqrController(Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.dataclass_parameters(LqrWeights())
-        self.dataclass_parameters(BallbotParams(), exclude=NOT_MODEL)
+        self.dataclass_parameters(BallbotParams(), exclude=ACTUATOR_FIELDS)
         self.real("period", PAR, "s", "sampling period of the design (the scenario's period for this FMU)", 0.005)
         self.dataclass_parameters(LqrOutput())
         self._x = self.signals(CONTROLLER_STATE, IN)

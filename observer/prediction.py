@@ -21,7 +21,9 @@ def prediction_model(params: BallbotParams, use_friction: bool, fixed_ball: bool
     if not use_friction:
         z = (0.0, 0.0, 0.0)
         params = replace(params, D_c1=z, D_v1=z, D_c2=z, D_v2=z)
-    return BallbotModel(replace(params, ripple_amplitude=0.0, tau_max=0.0), fixed_ball=fixed_ball)
+    return BallbotModel(
+        replace(params, ripple_amplitude=0.0, ripple_amplitude2=0.0, tau_max=0.0), fixed_ball=fixed_ball
+    )
 
 
 def check_prediction(status: int, tau, tau_dist, h_int: float, h: float) -> None:

@@ -73,6 +73,9 @@ class CModel(ctypes.Structure):
         ("coulomb_width", c_double),
         ("ripple_amplitude", c_double),
         ("ripple_switches", c_double),
+        ("ripple_phase", c_double * MAX_WHEELS),
+        ("ripple_amplitude2", c_double),
+        ("ripple_phase2", c_double * MAX_WHEELS),
         ("tau_max", c_double),
         ("fixed_ball", c_int32),
         ("n_wheels", c_int32),
@@ -149,6 +152,7 @@ def _load():
         "bb_ball_velocity": (None, [P, P, P]),
         "bb_static_acceleration": (None, [P, P, P]),
         "bb_invert_static_relation": (None, [P, P, c_int, P]),
+        "bb_ripple_torque": (None, [P, P, P]),
         "bb_accelerations": (None, [P, P, P, P, P, P, P, P, P]),
         "bb_pendulum_acceleration": (None, [P, P, P, P, P]),
         "bb_partition": (None, [P, P, P, P, c_int, P, P, P, P]),
@@ -196,6 +200,7 @@ def model_struct(p, W=None, fixed_ball=False) -> CModel:
 
     Raises ``ValueError`` naming the first non-physical parameter.
     """
+    given = W is not None
     W = np.zeros((3, 3)) if W is None else np.ascontiguousarray(W, dtype=float)
     m = CModel(
         m_s=p.m_s,
@@ -208,12 +213,17 @@ def model_struct(p, W=None, fixed_ball=False) -> CModel:
         coulomb_width=p.coulomb_width,
         ripple_amplitude=p.ripple_amplitude,
         ripple_switches=p.ripple_switches,
+        ripple_amplitude2=p.ripple_amplitude2,
         tau_max=p.tau_max,
         fixed_ball=int(fixed_ball),
         n_wheels=W.shape[1],
     )
     for name in ("j_b", "D_c1", "D_v1", "D_c2", "D_v2"):
         getattr(m, name)[:] = [float(v) for v in getattr(p, name)]
+    if given:  # the per-wheel ripple phases for these wheels (without W: as many as there are)
+        p = p.for_wheels(W.shape[1])
+    for name in ("ripple_phase", "ripple_phase2"):
+        getattr(m, name)[: len(getattr(p, name))] = [float(v) for v in getattr(p, name)]
     m.W[: W.size] = W.ravel().tolist()
     msg = ctypes.create_string_buffer(256)
     check(lib.bb_model_check(ctypes.byref(m), msg, 256), msg)

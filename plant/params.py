@@ -143,6 +143,13 @@ def check_squares_representable(obj, names, what) -> None:
             )
 
 
+#: the fields of :class:`BallbotParams` with one entry per wheel
+PER_WHEEL = ("ripple_phase", "ripple_phase2")
+#: the fields of :class:`BallbotParams` that describe the actuators, not the model a controller or
+#: an observer designs with (their FMUs do not declare them)
+ACTUATOR_FIELDS = ("tau_max", "ripple_amplitude", "ripple_switches", *PER_WHEEL, "ripple_amplitude2")
+
+
 @dataclass(frozen=True)
 class BallbotParams:
     """Physical parameters of the ballbot and its actuators.
@@ -168,6 +175,9 @@ class BallbotParams:
     tau_max: float = param(0.0, "N.m", "motor torque limit per wheel; 0 disables the limit")
     ripple_amplitude: float = param(0.0, "N.m", "amplitude of the double-row omni-wheel torque ripple; 0 = off")
     ripple_switches: float = param(10.0, "1", "contact-row switches per wheel revolution (2 x rollers per row)")
+    ripple_phase: tuple = param(ZERO3, "rad", "phase psi_j of each wheel's ripple A sin(n phi_j + psi_j)")
+    ripple_amplitude2: float = param(0.0, "N.m", "amplitude of the ripple's second harmonic A2 sin(2 n phi_j + psi2_j)")
+    ripple_phase2: tuple = param(ZERO3, "rad", "phase psi2_j of each wheel's second ripple harmonic")
 
     def validate(self) -> BallbotParams:
         """Raise ``ValueError`` naming the first non-physical parameter; return ``self``.
@@ -179,6 +189,11 @@ class BallbotParams:
         check_finite(self)
         for n in ("j_b", "D_c1", "D_v1", "D_c2", "D_v2"):
             check_length(self, n, 3)
+        for n in PER_WHEEL:
+            if np.ndim(getattr(self, n)) != 1 or not 3 <= len(getattr(self, n)) <= _core.MAX_WHEELS:
+                raise ValueError(
+                    f"parameter '{n}' must have one entry per wheel (3 to {_core.MAX_WHEELS}), got {getattr(self, n)!r}"
+                )
         _core.model_struct(self)
         omni_wheel_layout(self.alpha)
         return self
@@ -186,6 +201,18 @@ class BallbotParams:
     def wheels(self) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(r_hat, u_hat)`` of the three-omni-wheel layout at ``alpha``."""
         return omni_wheel_layout(self.alpha)
+
+    def for_wheels(self, n: int) -> BallbotParams:
+        """These parameters on a robot with ``n`` wheels: the per-wheel ripple phases, left at
+        their default (zero), sized to ``n``; ``ValueError`` if they were set for another number."""
+        changes: dict[str, Any] = {}
+        for name in PER_WHEEL:
+            v = getattr(self, name)
+            if len(v) != n:
+                if any(v):
+                    raise ValueError(f"parameter '{name}' has {len(v)} entries but the robot has {n} wheels")
+                changes[name] = (0.0,) * n
+        return replace(self, **changes) if changes else self
 
     def with_(self, **changes) -> BallbotParams:
         """Copy with changes, validated (``params.with_(m_b=20.0)``)."""

@@ -269,6 +269,18 @@ TABLES = {
             _robot("fix: the same with filter and LQR at 1 kHz", {**HARSH, "obs.period": 0.001, "ctrl.period": 0.001}),
             _robot("fix: the same with a 3 N.m motor limit", {**HARSH, "plant.tau_max": 3.0}),
             _robot("fix: the same with single-row wheels (no ripple)", {**HARSH, "plant.ripple_amplitude": 0.0}),
+            (
+                "all of the above, ripple 1.5 N.m, a phase per wheel, not cancelled (linear-robot-like-ripple, "
+                "canc.cancel = false)",
+                "linear-robot-like-ripple",
+                {"canc.cancel": False},
+            ),
+            ("fix: the same, the ripple cancelled (linear-robot-like-ripple)", "linear-robot-like-ripple", {}),
+            (
+                "the same without ripple, the canceller on",
+                "linear-robot-like-ripple",
+                {"plant.ripple_amplitude": 0.0},
+            ),
         ),
         (
             ("balances", _balances, ""),
@@ -276,6 +288,28 @@ TABLES = {
             ("final position [m]", _if_balanced("final_position", ".3f"), ""),
             ("position estimate error [m]", _if_balanced("position_estimate_error_final", ".3f"), ""),
             ("effort [(N.m)2.s]", _if_balanced("effort", ".3g"), ""),
+        ),
+    ),
+    "ripple": Table(
+        "ripple.md",
+        "scenario, ripple, canceller",
+        tuple(
+            (f"{name}: {label}", name, overrides)
+            for name in ("station-smc-s2-ripple", "circle-ripple", "linear-robot-like-ripple")
+            for label, overrides in (
+                (
+                    "no ripple, estimating only (the plant without the canceller)",
+                    {"plant.ripple_amplitude": 0.0, "canc.cancel": False},
+                ),
+                ("no ripple, cancelling", {"plant.ripple_amplitude": 0.0}),
+                ("1.5 N.m, estimating only", {"canc.cancel": False}),
+                ("1.5 N.m, cancelling", {}),
+            )
+        ),
+        (
+            ("balances", _balances, ""),
+            ("max tilt [deg]", _if_balanced("max_tilt", ".2f"), ""),
+            ("effort [(N.m)2.s]", _if_balanced("effort", ".4g"), ""),
         ),
     ),
     "trajectory": Table(

@@ -13,7 +13,15 @@ from scenarios.fmu import FmuInstance
 ENC_QUANTUM = 2 * math.pi / 2048
 NOISY = {"gyro_noise": 0.01, "acc_noise": 0.01, "mag_noise": 0.01, "enc_noise": 0.001, "seed": 3}
 PARAMETERS = {
-    "BallbotPlant": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
+    "BallbotPlant": {
+        **NOISY,
+        "theta0[1]": 0.2,
+        "omega_b0[2]": 0.3,
+        "ripple_amplitude": 0.1,
+        "ripple_phase[2]": 1.0,
+        "ripple_amplitude2": 0.05,
+        "tau_max": 0.15,
+    },
     "Pendulum3D": {**NOISY, "theta0[1]": 1.0},
     "BallbotPlant4": {**NOISY, "theta0[1]": 0.2, "omega_b0[2]": 0.3, "ripple_amplitude": 0.1, "tau_max": 0.15},
     "DisturbanceSchedule": {"shape": "noise", "start": 0.003, "amplitude[1]": 1.0, "amplitude[2]": 0.5, "seed": 5},
@@ -22,6 +30,8 @@ PARAMETERS = {
     "GeometricController4": {"position_control": True, "C_i": 1.0},
     "AdaptiveController": {"manifold": "SO3"},
     "TrajectoryController": {"kind": "circle", "horizon": 0.05, "max_iter": 2},
+    "RippleCanceller": {"harmonics": 2, "span": 2, "tau_max": 3.0},
+    "RippleCanceller4": {"harmonics": 2},
     "GeometricObserver": {"init_from_measurement": True},
     "EkfObserver": {"init_from_measurement": True},
 }
@@ -42,6 +52,8 @@ NAMES = [
     "LqrController",
     "KalmanObserver",
     "TrajectoryController",
+    "RippleCanceller",
+    "RippleCanceller4",
 ]
 
 

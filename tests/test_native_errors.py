@@ -325,6 +325,8 @@ COMPONENTS = {
     "ReferenceGenerator": {"kind": "circle"},
     "DisturbanceSchedule": {"shape": "noise", "amplitude[1]": 0.5, "start": 0.0},
     "TrajectoryController": {"horizon": 0.05, "max_iter": 2},
+    "RippleCanceller": {},
+    "RippleCanceller4": {},
 }
 #: an invalid parameter value per FMU and the message naming it
 INVALID = [
@@ -348,6 +350,12 @@ INVALID = [
     ("DisturbanceSchedule", {"shape": "pulse", "duration": 0.0}, "parameter 'duration' must be > 0 for a pulse"),
     ("DisturbanceSchedule", {"period": 0.0}, "parameter 'period' must be > 0"),
     ("DisturbanceSchedule", {"seed": -1}, "parameter 'seed' must be an integer >= 0"),
+    ("RippleCanceller", {"harmonics": 3}, "parameter 'harmonics' must be 1 or 2"),
+    ("RippleCanceller", {"span": 17}, "parameter 'span' must be an integer in [1, 16]"),
+    ("RippleCanceller", {"switches": 0.0}, "parameter 'switches' must be > 0 and finite"),
+    ("RippleCanceller", {"residual_noise": -1.0}, "parameter 'residual_noise' must be > 0 and finite"),
+    ("RippleCanceller4", {"tau_max": -1.0}, "parameter 'tau_max' must be >= 0 and finite"),
+    ("RippleCanceller", {"m_b": -1.0}, "parameter 'm_b' must be > 0"),
     ("DisturbanceSchedule", {"shape": "noise", "amplitude[2]": -1.0}, "'amplitude' is a standard deviation"),
     ("TrajectoryController", {"kind": "figure8", "radius": -1.0}, "parameter 'radius' must be > 0"),
     ("TrajectoryController", {"max_tilt": 1.6}, "parameter 'max_tilt' must lie in (0, pi/2) rad"),

@@ -39,6 +39,9 @@ static inline int fmu_ballbot_model(fmu_instance *inst, bb_model *m, int fixed_b
     m->coulomb_width = V(coulomb_width);
     m->ripple_amplitude = PV(ripple_amplitude, 0.0);
     m->ripple_switches = PV(ripple_switches, 10.0);
+    m->ripple_amplitude2 = PV(ripple_amplitude2, 0.0);
+    fmu_vecn(inst, V_ripple_phase, n_wheels, m->ripple_phase);
+    fmu_vecn(inst, V_ripple_phase2, n_wheels, m->ripple_phase2);
     m->tau_max = PV(tau_max, 0.0);
     m->fixed_ball = fixed_ball;
     m->n_wheels = n_wheels;

@@ -13,10 +13,12 @@ from dataclasses import dataclass, field
 
 from controller.geometric import AttitudeGains, PlannerParams, controller_outputs
 from controller.reference import MAX_VERTICES, REFERENCE, Reference
+from controller.ripple import RippleParams, ripple_outputs
 from controller.trajectory import TRAJECTORY_OUTPUTS, PlanParams, TrackingWeights
 from observer.geometric import OBSERVER_DIAGNOSTICS, ObserverGains
 from plant import BallbotParams, InitialState, SensorParams, omni_wheel_layout
 from plant.disturbance import DisturbanceSchedule
+from plant.params import ACTUATOR_FIELDS
 from plant.system import (
     CONTROLLER_STATE,
     DEFAULT_H_INT,
@@ -34,10 +36,8 @@ __all__ = ["Model", "MODELS", "PLANT_CLASSES"]
 
 #: the plant FMUs' parameter classes (checked at scenario load, scenarios/fmu.py)
 PLANT_CLASSES = (BallbotParams, SensorParams, InitialState)
-#: plant parameters that are not part of a controller's or observer's model
-NOT_MODEL = ("tau_max", "ripple_amplitude", "ripple_switches")
 #: what fmus/native/ballbot_params.h looks up beyond the model parameters every such FMU declares
-MODEL_OPTIONAL = (*NOT_MODEL, "alpha")
+MODEL_OPTIONAL = (*ACTUATOR_FIELDS, "alpha")
 #: thesis equations each model part implements (documentation/index.html)
 PLANT_EQUATIONS = [
     ("reduced equations of motion, mass-matrix blocks M11, M12, M21, M22, bias h = C q̇", "(4-55)"),
@@ -93,9 +93,7 @@ class Model:
 # --- plants -----------------------------------------------------------------------------------
 def plant_variables(pendulum, n_wheels=3) -> list[Var]:
     """The variables of BallbotPlant (``pendulum`` False; ``n_wheels`` omni-wheels) or Pendulum3D."""
-    out = dataclass_vars(
-        BallbotParams(), ("tau_max", "ripple_amplitude", "ripple_switches", "alpha") if pendulum else ()
-    )
+    out = dataclass_vars(BallbotParams().for_wheels(n_wheels), (*ACTUATOR_FIELDS, "alpha") if pendulum else ())
     out += dataclass_vars(SensorParams().for_wheels(n_wheels))
     out += dataclass_vars(InitialState(), ("omega_s0", "p0") if pendulum else ())
     out.append(Var("h_int", "Real", "parameter", "s", "maximum internal integration step (RKMK4)", DEFAULT_H_INT))
@@ -153,9 +151,7 @@ def _plant(name, description, pendulum, n_wheels=3):
             "MAX_SUBSTEPS": f"{MAX_SUBSTEPS}L",
         },
         optional=(
-            "tau_max",
-            "ripple_amplitude",
-            "ripple_switches",
+            *ACTUATOR_FIELDS,
             "alpha",
             "p0",
             "omega_s0",
@@ -176,7 +172,7 @@ def controller_variables(n_wheels) -> list[Var]:
     return [
         *dataclass_vars(AttitudeGains()),
         *dataclass_vars(PlannerParams()),
-        *dataclass_vars(BallbotParams(), NOT_MODEL),
+        *dataclass_vars(BallbotParams(), ACTUATOR_FIELDS),
         Var("use_friction", "Boolean", "parameter", None, "include the model's friction in f2 (known friction)", False),
         Var(
             "omega_s_dot_max",
@@ -199,7 +195,7 @@ def observer_variables() -> list[Var]:
     state estimate and diagnostics out."""
     return [
         *dataclass_vars(ObserverGains()),
-        *dataclass_vars(BallbotParams(), NOT_MODEL),
+        *dataclass_vars(BallbotParams(), ACTUATOR_FIELDS),
         Var("use_friction", "Boolean", "parameter", None, "keep the model's friction in the prediction", False),
         Var("h_int", "Real", "parameter", "s", "internal step of the prediction", DEFAULT_H_INT),
         *signal_vars(sensor_layout(), "input"),
@@ -253,7 +249,7 @@ def trajectory_variables() -> list[Var]:
         *reference_parameters(),
         *dataclass_vars(PlanParams()),
         *dataclass_vars(TrackingWeights()),
-        *dataclass_vars(BallbotParams(), NOT_MODEL),
+        *dataclass_vars(BallbotParams(), ACTUATOR_FIELDS),
         Var("use_friction", "Boolean", "parameter", None, "plan with the model's friction (known friction)", False),
         Var(
             "sample_period",
@@ -276,6 +272,51 @@ def trajectory_variables() -> list[Var]:
     ]
 
 
+def ripple_variables(n_wheels) -> list[Var]:
+    """RippleCanceller (three wheels) or RippleCanceller4: the canceller's parameters and its own
+    model, the commanded torque (``cmd.tau``), the encoders and the state estimate (``est.``) in,
+    the torque for the plant and the estimates out."""
+    tau = plant_inputs(n_wheels).select("tau")
+    return [
+        *dataclass_vars(RippleParams()),
+        *dataclass_vars(BallbotParams(), ACTUATOR_FIELDS),
+        Var("use_friction", "Boolean", "parameter", None, "keep the model's friction (known friction)", False),
+        *signal_vars(tau, "input", "cmd."),
+        *signal_vars(sensor_layout(n_wheels).select("enc"), "input"),
+        *signal_vars(CONTROLLER_STATE.select("R_b", "omega_b", "omega_s"), "input", "est."),
+        *signal_vars(tau, "output"),
+        *signal_vars(ripple_outputs(n_wheels), "output"),
+    ]
+
+
+def _for_wheels(base, n_wheels):
+    """The model name of FMU ``base`` for ``n_wheels`` wheels (``base4`` for four) and what its
+    description adds."""
+    if n_wheels == 3:
+        return base, ""
+    return f"{base}{n_wheels}", f" for the {n_wheels}-wheel ballbot (BallbotPlant{n_wheels})"
+
+
+def _ripple(n_wheels):
+    name, what = _for_wheels("RippleCanceller", n_wheels)
+    return Model(
+        name,
+        f"Omni-wheel ripple canceller{what}: estimates each wheel's ripple A sin(n phi + psi) from the encoders "
+        "and subtracts it from the commanded torque, between any controller and the plant (docs/ripple.md); "
+        "native C, no Python",
+        ripple_variables(n_wheels),
+        "ripple_fmu",
+        (RippleParams, BallbotParams),
+        [
+            ("the wheel accelerations of the model, the derivative of the encoder rates", "(4-55), errata to (6-9)"),
+            ("Kalman filter of the ripple's Fourier coefficients on the measured wheel angles", "docs/ripple.md"),
+        ],
+        kernels=("controller/csrc",),
+        defines={"N_WHEELS": n_wheels},
+        optional=MODEL_OPTIONAL,
+    )
+
+
 CONTROLLER_EQUATIONS = [
     ("error functions on SO(3) and S², their rates", "(3-34)–(3-36), (5-2), (5-5)"),
     ("computed torque on SO(3) and S²", "(5-11), (5-12), (5-19)"),
@@ -287,8 +328,7 @@ CONTROLLER_EQUATIONS = [
 
 
 def _controller(n_wheels):
-    name = "GeometricController" + ("" if n_wheels == 3 else str(n_wheels))
-    what = "" if n_wheels == 3 else f" for the {n_wheels}-wheel ballbot (BallbotPlant{n_wheels})"
+    name, what = _for_wheels("GeometricController", n_wheels)
     return Model(
         name,
         f"Geometric attitude control (computed torque / sliding mode, SO(3) / S2) with position planner{what}; "
@@ -384,6 +424,8 @@ MODELS = {
         warnings="a plan beyond max_tilt or not converged, the plan's horizon passed, a torque clipped at tau_sat",
         variable_step=False,
     ),
+    "RippleCanceller": _ripple(3),
+    "RippleCanceller4": _ripple(4),
     "DisturbanceSchedule": Model(
         "DisturbanceSchedule",
         "Disturbance torque schedule (step, pulse, white noise) on the ballbot body, thesis 5-5-5; native C, no Python",
@@ -414,6 +456,7 @@ BOUNDS = {
             "coulomb_width",
             "tau_max",
             "ripple_amplitude",
+            "ripple_amplitude2",
             "ripple_switches",
             "gyro_noise",
             "acc_noise",

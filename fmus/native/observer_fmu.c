@@ -25,7 +25,7 @@ int model_build(fmu_instance *inst)
     if (!(V(h_int) > 0.0)) return fmu_error(inst, "parameter 'h_int' must be > 0 and finite, got %g", V(h_int)), 0;
     bb_model *m = &inst->c.model;
     if (!fmu_ballbot_model(inst, m, kind == 1, 3, NULL, NULL)) return 0;
-    m->tau_max = m->ripple_amplitude = 0.0;          /* the observer knows the torque it is told */
+    m->tau_max = m->ripple_amplitude = m->ripple_amplitude2 = 0.0;          /* the observer knows the torque it is told */
     if (V(use_friction) == 0.0) {
         memset(m->D_c1, 0, sizeof m->D_c1);
         memset(m->D_v1, 0, sizeof m->D_v1);

@@ -29,7 +29,7 @@ extern "C" {
 #  endif
 #endif
 
-#define BB_VERSION 1           /* bumped whenever the model's equations or layouts change */
+#define BB_VERSION 2           /* bumped whenever the model's equations or layouts change */
 #define BB_MAX_WHEELS 8
 
 /* state layout */
@@ -53,7 +53,10 @@ typedef struct {
     double m_s, m_b, j_s, j_b[3], l, r_s, r_w, g;       /* kg, kg, kg m2, kg m2, m, m, m, m/s2 */
     double D_c1[3], D_v1[3], D_c2[3], D_v2[3];          /* friction (4-52)-(4-54) */
     double coulomb_width;                               /* rad/s */
-    double ripple_amplitude, ripple_switches;           /* N m, 1 */
+    double ripple_amplitude, ripple_switches;           /* N m, 1: A sin(n phi_j + psi_j) on wheel j */
+    double ripple_phase[BB_MAX_WHEELS];                 /* rad: psi_j, one per wheel */
+    double ripple_amplitude2;                           /* N m: second harmonic A2 sin(2 n phi_j + psi2_j) */
+    double ripple_phase2[BB_MAX_WHEELS];                /* rad: psi2_j */
     double tau_max;                                     /* N m per wheel, 0 = no limit */
     int32_t fixed_ball;                                 /* 1: the 3D pendulum of (6-31) */
     int32_t n_wheels;
@@ -102,6 +105,8 @@ BB_API void bb_input_matrix(const bb_model *m, const double Rb[9], double *B);
 BB_API void bb_ball_velocity(const bb_model *m, const double ws[3], double v[2]);
 BB_API void bb_static_acceleration(const bb_model *m, const double b3[3], double out[3]);
 BB_API void bb_invert_static_relation(const bb_model *m, const double wd[2], int n_iter, double b3[3]);
+/* the omni-wheel ripple torque of each wheel at the wheel angles phi (n of them) */
+BB_API void bb_ripple_torque(const bb_model *m, const double *phi, double *out);
 BB_API void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
                              const double *phi, const double *tau, const double tau_dist[3],
                              double ws_dot[3], double wb_dot[3]);

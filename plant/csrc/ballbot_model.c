@@ -244,7 +244,7 @@ int bb_model_check(const bb_model *m, char *msg, size_t len)
         {"m_s", m->m_s, 1}, {"m_b", m->m_b, 1}, {"j_s", m->j_s, 1}, {"l", m->l, 1}, {"r_s", m->r_s, 1},
         {"r_w", m->r_w, 1}, {"g", m->g, 1}, {"coulomb_width", m->coulomb_width, 1},
         {"ripple_switches", m->ripple_switches, 1}, {"tau_max", m->tau_max, 0},
-        {"ripple_amplitude", m->ripple_amplitude, 0}};
+        {"ripple_amplitude", m->ripple_amplitude, 0}, {"ripple_amplitude2", m->ripple_amplitude2, 0}};
     for (size_t k = 0; k < sizeof s / sizeof s[0]; k++) {
         if (!isfinite(s[k].v)) {
             snprintf(buf, sizeof buf, "parameter '%s' must be finite, got %g", s[k].name, s[k].v);
@@ -277,6 +277,13 @@ int bb_model_check(const bb_model *m, char *msg, size_t len)
         snprintf(buf, sizeof buf, "the number of wheels must lie in [3, %d], got %d", BB_MAX_WHEELS, m->n_wheels);
         return fail(msg, len, buf);
     }
+    for (int j = 0; j < m->n_wheels; j++)
+        if (!isfinite(m->ripple_phase[j]) || !isfinite(m->ripple_phase2[j])) {
+            snprintf(buf, sizeof buf, "parameter '%s' must be finite, got %g for wheel %d",
+                     isfinite(m->ripple_phase[j]) ? "ripple_phase2" : "ripple_phase",
+                     isfinite(m->ripple_phase[j]) ? m->ripple_phase2[j] : m->ripple_phase[j], j + 1);
+            return fail(msg, len, buf);
+        }
     return 1;
 }
 
@@ -582,14 +589,27 @@ void bb_invert_static_relation(const bb_model *m, const double wd[2], int n_iter
     b3[2] = sqrt(fmax(0.0, 1.0 - b[0] * b[0] - b[1] * b[1]));          /* (5-75) */
 }
 
+void bb_ripple_torque(const bb_model *m, const double *phi, double *out)
+{
+    /* the double-row omni-wheel ripple (section 8-1, docs/ripple.md): the contact switches rows n
+     * times a wheel turn, so wheel j adds A sin(n phi_j + psi_j) + A2 sin(2 n phi_j + psi2_j) */
+    double n = m->ripple_switches;
+    for (int j = 0; j < m->n_wheels; j++) {
+        out[j] = 0.0;
+        if (m->ripple_amplitude != 0.0) out[j] = m->ripple_amplitude * sin(n * phi[j] + m->ripple_phase[j]);
+        if (m->ripple_amplitude2 != 0.0) out[j] += m->ripple_amplitude2 * sin(2.0 * n * phi[j] + m->ripple_phase2[j]);
+    }
+}
+
 void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
                       const double *phi, const double *tau, const double tau_dist[3], double ws_dot[3],
                       double wb_dot[3])
 {
-    /* (4-55) with friction and the omni-wheel ripple A sin(n_sw phi_j) added to each motor torque */
+    /* (4-55) with friction and the omni-wheel ripple (bb_ripple_torque) added to each motor torque */
     int n = m->n_wheels;
     double u[BB_MAX_WHEELS], tw[3], h1[3], h2[3], Ds[3], Db[3], G2[3], rs_[3], rb_[3];
-    for (int j = 0; j < n; j++) u[j] = tau[j] + m->ripple_amplitude * sin(m->ripple_switches * phi[j]);
+    bb_ripple_torque(m, phi, u);
+    for (int j = 0; j < n; j++) u[j] += tau[j];
     wheel_torque_on_sphere(m, Rb, u, tw);
     bb_bias(m, Rb, ws, wb, h1, h2);
     bb_friction(m, ws, wb, Ds, Db);

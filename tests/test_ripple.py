@@ -1,0 +1,135 @@
+"""The omni-wheel ripple (plant) and its canceller (controller/ripple.py, docs/ripple.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.ripple import RippleCanceller, RippleParams
+from plant import BallbotModel, BallbotParams
+from plant._core import lib
+from scenarios.spectrum import peak_frequencies, spectrogram, wheel_frequencies
+
+#: the ripple of circle-ripple, station-smc-s2-ripple and linear-robot-like-ripple
+AMPLITUDE, PHASE = 1.5, np.array([0.4, 2.1, -1.3])
+
+
+def _ripple(model, phi):
+    out = np.empty(model.n_wheels)
+    lib.bb_ripple_torque(model.ref, np.ascontiguousarray(phi, float).ctypes.data, out.ctypes.data)
+    return out
+
+
+def test_each_wheel_adds_its_own_phase_and_second_harmonic():
+    p = BallbotParams(ripple_amplitude=0.3, ripple_switches=10.0, ripple_phase=(0.1, -2.0, 3.0))
+    p = p.with_(ripple_amplitude2=0.05, ripple_phase2=(0.5, 0.0, -1.0))
+    phi = np.array([0.37, -1.2, 5.5])
+    expected = 0.3 * np.sin(10 * phi + np.array(p.ripple_phase)) + 0.05 * np.sin(20 * phi + np.array(p.ripple_phase2))
+    np.testing.assert_allclose(_ripple(BallbotModel(p), phi), expected, rtol=0, atol=1e-15)
+    # the torque acts like a motor torque: the accelerations with tau = -ripple are those of no torque
+    m, R, w = BallbotModel(p), np.eye(3), np.array([0.1, -0.2, 0.3])
+    a = m.accelerations(R, w, 0.5 * w, tau=-expected, phi=phi)
+    b = BallbotModel(BallbotParams()).accelerations(R, w, 0.5 * w, tau=np.zeros(3), phi=phi)
+    np.testing.assert_allclose(np.concatenate(a), np.concatenate(b), rtol=0, atol=1e-13)
+
+
+def test_by_default_there_is_no_ripple_whatever_the_wheel_angles():
+    m = BallbotModel(BallbotParams())
+    assert np.all(_ripple(m, [0.3, 1.7, -4.0]) == 0.0)
+
+
+def test_a_phase_vector_of_the_wrong_length_is_refused_naming_it():
+    with pytest.raises(ValueError, match="parameter 'ripple_phase' must have one entry per wheel"):
+        BallbotParams(ripple_phase=(0.1, 0.2)).validate()
+    r_hat, u_hat = BallbotParams().wheels()
+    with pytest.raises(ValueError, match="'ripple_phase2' has 3 entries but the robot has 4 wheels"):
+        from plant import omni_wheel_layout
+
+        BallbotModel(BallbotParams(ripple_phase2=(0.1, 0.2, 0.3)), *omni_wheel_layout(math.pi / 4, 4))
+    assert BallbotParams().for_wheels(4).ripple_phase == (0.0,) * 4  # the default resizes
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"switches": 0.0}, "parameter 'switches' must be > 0"),
+        ({"harmonics": 3}, "parameter 'harmonics' must be 1 or 2"),
+        ({"harmonics": 1.5}, "parameter 'harmonics' must be an integer"),
+        ({"span": 0}, "parameter 'span' must be an integer in"),
+        ({"amplitude_prior": -1.0}, "parameter 'amplitude_prior' must be > 0"),
+        ({"memory": math.inf}, "parameter 'memory' must be finite"),
+        ({"highpass": 0.0}, "parameter 'highpass' must be > 0"),
+        ({"residual_noise": 0.0}, "parameter 'residual_noise' must be > 0"),
+        ({"tau_max": -3.0}, "parameter 'tau_max' must be >= 0"),
+    ],
+)
+def test_bad_canceller_parameters_are_refused_naming_them(change, message):
+    with pytest.raises(ValueError, match=message):
+        RippleCanceller(RippleParams(**{**RippleParams().__dict__, **change}))
+
+
+def test_the_canceller_refuses_bad_inputs_naming_them():
+    c = RippleCanceller()
+    good = dict(tau_cmd=np.zeros(3), enc=np.zeros(3), R_b=np.eye(3), omega_b=np.zeros(3), omega_s=np.zeros(3))
+    with pytest.raises(ValueError, match="input 'enc' of the ripple canceller is not finite"):
+        c.update(**{**good, "enc": [0.0, math.nan, 0.0]}, h=1e-3)
+    with pytest.raises(ValueError, match="input 'R_b' is not a rotation"):
+        c.update(**{**good, "R_b": 2 * np.eye(3)}, h=1e-3)
+    with pytest.raises(ValueError, match="input 'tau_cmd' of the ripple canceller needs 3 values"):
+        c.update(**{**good, "tau_cmd": np.zeros(4)}, h=1e-3)
+    np.testing.assert_array_equal(c.update(**good, h=1e-3), np.zeros(3))  # no history yet: the command
+
+
+def _phasor_error(result):
+    """Relative error |A_hat e^(i psi_hat) - A e^(i psi)| / A per sample and wheel."""
+    A = np.column_stack([result.data[f"canc.ripple_amplitude[{j}]"] for j in (1, 2, 3)])
+    psi = np.column_stack([result.data[f"canc.ripple_phase[{j}]"] for j in (1, 2, 3)])
+    return np.abs(A * np.exp(1j * psi) - AMPLITUDE * np.exp(1j * PHASE)) / AMPLITUDE
+
+
+def test_on_the_circle_the_amplitude_and_phase_estimates_reach_5_percent_within_2_s_and_stay(scenario_result):
+    r = scenario_result("circle-ripple")
+    err = _phasor_error(r)
+    assert err[r.t >= 2.0].max() < 0.05  # both the amplitude (5 %) and the phase (0.05 rad)
+    assert err[0].min() > 0.9  # it starts from nothing
+
+
+def test_the_library_canceller_replays_the_fmu_run(scenario_result):
+    """The FMU and controller.ripple.RippleCanceller are one kernel: the recorded inputs of
+    circle-ripple through the library give the FMU's torques."""
+    r, d = scenario_result("circle-ripple"), scenario_result("circle-ripple").data
+    c = RippleCanceller(RippleParams(switches=10.0))
+    n = 2000
+    out = np.empty((n, 3))
+    for k in range(n):
+        col = lambda name, m: np.array([d[f"{name}[{i + 1}]"][k] for i in range(m)])  # noqa: E731
+        R = np.array([[d[f"plant.R_b[{i},{j}]"][k] for j in (1, 2, 3)] for i in (1, 2, 3)])
+        out[k] = c.update(
+            col("ctrl.tau", 3), col("plant.enc", 3), R, col("plant.omega_b", 3), col("plant.omega_s", 3), 1e-3
+        )
+    fmu = np.column_stack([d[f"canc.tau[{j}]"][:n] for j in (1, 2, 3)])
+    assert np.abs(out - fmu).max() < 1e-9 * (1 + np.abs(fmu).max()), r.scenario.name
+
+
+def test_without_cancelling_the_gyro_peaks_at_each_wheels_ripple_frequency_as_the_speeds_change(scenario_result):
+    """must show 1: the spectrogram of the gyro peaks within 2 % of n |phi_j'| / 2 pi on every frame
+    where wheel j's line is resolvable: above 5 Hz, 3 bins from the other wheels' and sweeping by less
+    than 20 % over the frame."""
+    r = scenario_result("circle-ripple", {"canc.cancel": False})
+    gyro = np.column_stack([r.data[f"plant.gyro[{i}]"] for i in (1, 2, 3)])
+    enc = np.column_stack([r.data[f"plant.enc[{i}]"] for i in (1, 2, 3)])
+    window = 0.25
+    centres, freqs, power = spectrogram(r.t, gyro, window)
+    f = wheel_frequencies(r.t, enc, 10.0)
+    idx = np.searchsorted(r.t, centres)
+    half = int(round(window / 2 / (r.t[1] - r.t[0])))
+    expected = f[idx]
+    sweep = np.array([np.ptp(f[max(0, i - half) : i + half], axis=0) for i in idx]) / np.maximum(expected, 1e-9)
+    others = np.array([[np.min(np.abs(np.delete(row, j) - row[j])) for j in range(3)] for row in expected])
+    ok = (expected >= 5.0) & (others >= 3 / window) & (sweep < 0.2)
+    peaks = peak_frequencies(freqs, power, expected)
+    rel = np.abs(peaks - expected)[ok] / expected[ok]
+    assert ok.sum() > 100 and np.ptp(expected[ok]) > 20.0  # many frames, over a wide range of frequencies
+    assert rel.max() < 0.02, (rel.max(), ok.sum())
