@@ -138,6 +138,7 @@ class CRippleParams(ctypes.Structure):
         ("residual_noise", c_double),
         ("tau_max", c_double),
         ("cancel", c_int32),
+        ("use_friction", c_int32),
     ]
 
 

@@ -30,12 +30,11 @@ The law is C (controller/csrc/ripple.c), the same in the RippleCanceller FMU.
 from __future__ import annotations
 
 import ctypes
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from observer.prediction import prediction_model
-from plant import BallbotParams
+from plant import BallbotModel, BallbotParams
 from plant.params import check_finite, param
 from plant.signals import Layout, Signal
 
@@ -75,9 +74,9 @@ class RippleParams:
             raise ValueError(msg.value.decode())
         return self
 
-    def c_struct(self) -> CRippleParams:
-        """The kernel's ``bb_ripple_params``."""
-        return CRippleParams(**{f[0]: getattr(self, f[0]) for f in CRippleParams._fields_})  # bool -> int32
+    def c_struct(self, use_friction=False) -> CRippleParams:
+        """The kernel's ``bb_ripple_params`` (``use_friction``: the model's friction is known)."""
+        return CRippleParams(**{f.name: getattr(self, f.name) for f in fields(self)}, use_friction=use_friction)
 
 
 def ripple_outputs(n_wheels: int = 3) -> Layout:
@@ -99,16 +98,16 @@ class RippleCanceller:
     ----------
     params : RippleParams
     model : BallbotParams
-        The canceller's model of the robot (its own parameter set; torque limit and ripple are
-        not part of it).
+        The canceller's model of the robot (its own parameter set; its torque limit and ripple
+        do not enter the accelerations it explains).
     use_friction : bool
         Keep the model's friction in the accelerations it explains (the friction is "known").
     """
 
     def __init__(self, params=RippleParams(), model=BallbotParams(), use_friction=False):
         self.params = params.validate()
-        self.model = prediction_model(model, use_friction)
-        self.c = params.c_struct()
+        self.model = BallbotModel(model)
+        self.c = params.c_struct(use_friction)
         self.n = self.model.n_wheels
         self.state = np.zeros(lib.bb_ripple_state_size(ctypes.byref(self.c), self.n))
         self.outputs = ripple_outputs(self.n)
@@ -153,7 +152,3 @@ class RippleCanceller:
         if st:
             raise FloatingPointError("the ripple canceller's estimate became non-finite")
         return tau
-
-    def estimates(self) -> dict[str, np.ndarray]:
-        """The last outputs by name (:func:`ripple_outputs`)."""
-        return {k: v.copy() for k, v in self.outputs.split(self.y).items()}

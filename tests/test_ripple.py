@@ -99,7 +99,7 @@ def test_on_the_circle_the_amplitude_and_phase_estimates_reach_5_percent_within_
 def test_the_library_canceller_replays_the_fmu_run(scenario_result):
     """The FMU and controller.ripple.RippleCanceller are one kernel: the recorded inputs of
     circle-ripple through the library give the FMU's torques."""
-    r, d = scenario_result("circle-ripple"), scenario_result("circle-ripple").data
+    d = scenario_result("circle-ripple").data
     c = RippleCanceller(RippleParams(switches=10.0))
     n = 2000
     out = np.empty((n, 3))
@@ -110,7 +110,7 @@ def test_the_library_canceller_replays_the_fmu_run(scenario_result):
             col("ctrl.tau", 3), col("plant.enc", 3), R, col("plant.omega_b", 3), col("plant.omega_s", 3), 1e-3
         )
     fmu = np.column_stack([d[f"canc.tau[{j}]"][:n] for j in (1, 2, 3)])
-    assert np.abs(out - fmu).max() < 1e-9 * (1 + np.abs(fmu).max()), r.scenario.name
+    assert np.abs(out - fmu).max() < 1e-9 * (1 + np.abs(fmu).max())
 
 
 def test_without_cancelling_the_gyro_peaks_at_each_wheels_ripple_frequency_as_the_speeds_change(scenario_result):

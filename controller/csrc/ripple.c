@@ -34,9 +34,8 @@ int bb_ripple_coefficients(const bb_ripple_params *p, int n) { return 2 * n * p-
 /* the state: [0] samples seen (up to 2 span + 1), then the encoder history and the torque applied
  * after each reading (2 span + 1 rows of n, oldest first), theta, its covariance P, the low-passed
  * measurement matrix and measurement (n x nc, n) whose differences are the high-passed ones */
-static double *enc_hist(const bb_ripple_params *p, int n, double *s) { (void)p; (void)n; return s + 1; }
-static double *u_hist(const bb_ripple_params *p, int n, double *s) { return s + 1 + (2 * p->span + 1) * n; }
-static double *theta_of(const bb_ripple_params *p, int n, double *s) { return s + 1 + 2 * (2 * p->span + 1) * n; }
+static int u_offset(const bb_ripple_params *p, int n) { return 1 + (2 * p->span + 1) * n; }
+static int theta_offset(const bb_ripple_params *p, int n) { return 1 + 2 * (2 * p->span + 1) * n; }
 
 size_t bb_ripple_state_size(const bb_ripple_params *p, int n)
 {
@@ -53,7 +52,7 @@ void bb_ripple_reset(const bb_ripple_params *p, int n, double *s)
 {
     int nc = bb_ripple_coefficients(p, n);
     memset(s, 0, sizeof(double) * bb_ripple_state_size(p, n));
-    double *P = theta_of(p, n, s) + nc;
+    double *P = s + theta_offset(p, n) + nc;
     for (int c = 0; c < nc; c++) P[c * nc + c] = p->amplitude_prior * p->amplitude_prior;
 }
 
@@ -102,7 +101,7 @@ int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, co
         if (!isfinite(w_b[i]) || !isfinite(w_s[i])) return BB_RIP_INPUT_NONFINITE;
     if (bb_rotation_problem(R_b)) return BB_RIP_NOT_ROTATION;
 
-    double *E = enc_hist(p, n, s), *U = u_hist(p, n, s), *th = theta_of(p, n, s), *P = th + nc;
+    double *E = s + 1, *U = s + u_offset(p, n), *th = s + theta_offset(p, n), *P = th + nc;
     double th1[BB_RIP_MAX_COEF], P1[BB_RIP_MAX_COEF * BB_RIP_MAX_COEF];
     memcpy(th1, th, sizeof(double) * (size_t)nc);
     memcpy(P1, P, sizeof(double) * (size_t)(nc * nc));
@@ -131,19 +130,14 @@ int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, co
                 for (int k = 0; k < nb; k++) Phi[j][k] += w * reg[k];
             }
         }
-        /* the model's wheel accelerations: phi_dd0 at u = 0 and the columns of G */
-        double zero[BB_MAX_WHEELS] = {0.0}, a_s[3], a_b[3], d0[3] = {0.0, 0.0, 0.0}, f0[BB_MAX_WHEELS],
+        /* the model's wheel accelerations phi_dd0 + G u from the partition (5-6) of its dynamics,
+         * omega_s_dot = f1 + g1 u, omega_b_dot = f2 + g2 u (friction only with use_friction) */
+        double f1[3], f2[3], g1[3 * BB_MAX_WHEELS], g2[3 * BB_MAX_WHEELS], f0[BB_MAX_WHEELS],
                G[BB_MAX_WHEELS * BB_MAX_WHEELS], fj[BB_MAX_WHEELS], y[BB_MAX_WHEELS];
-        bb_accelerations(m, R_b, w_s, w_b, Erow[span], zero, d0, a_s, a_b);
-        wheel_accelerations(m, R_b, w_b, w_s, a_s, a_b, 1, f0);
+        bb_partition(m, R_b, w_s, w_b, p->use_friction, f1, f2, g1, g2);
+        wheel_accelerations(m, R_b, w_b, w_s, f1, f2, 1, f0);
         for (int j = 0; j < n; j++) {
-            double e[BB_MAX_WHEELS] = {0.0}, b_s[3], b_b[3];
-            e[j] = 1.0;
-            bb_accelerations(m, R_b, w_s, w_b, Erow[span], e, d0, b_s, b_b);
-            for (int i = 0; i < 3; i++) {
-                b_s[i] -= a_s[i];
-                b_b[i] -= a_b[i];
-            }
+            double b_s[3] = {g1[j], g1[n + j], g1[2 * n + j]}, b_b[3] = {g2[j], g2[n + j], g2[2 * n + j]};
             wheel_accelerations(m, R_b, w_b, w_s, b_s, b_b, 0, fj);
             for (int r = 0; r < n; r++) G[r * n + j] = fj[r];
         }

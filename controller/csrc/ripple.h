@@ -15,7 +15,8 @@
  *
  * D2_m the second difference over m samples either side (a triangle-weighted mean of the wheel
  * acceleration), u_bar and Phi_bar the same triangle's means of the applied torque and of the
- * regressors sin(h n phi), cos(h n phi), phi_dd0 + G u the model's wheel accelerations
+ * regressors sin(h n phi), cos(h n phi), phi_dd0 + G u the model's wheel accelerations (the
+ * partition (5-6) of the model core: its ripple and torque limit do not enter)
  * phi_dd = (r_s / r_w) W^T [R_b^T (omega_s_dot - omega_b_dot) - Omega x R_b^T (omega_s - omega_b)]
  * (the derivative of bb_encoder_rates, Omega = R_b^T omega_b). y and G Phi_bar are high-passed
  * alike (time constant highpass), so that what varies slowly (the model's own error: unknown
@@ -57,6 +58,7 @@ typedef struct {
     double residual_noise;      /* rad/s2: standard deviation of the wheel-acceleration residual */
     double tau_max;             /* N m: the motor limit the plant clips the torque at, 0 = none */
     int32_t cancel;             /* subtract the estimate (0: estimate only, tau = tau_cmd) */
+    int32_t use_friction;       /* the model's friction in the accelerations it explains (known friction) */
 } bb_ripple_params;
 
 /* 1 if the parameters are valid, else 0 and msg naming the parameter */

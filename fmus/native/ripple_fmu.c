@@ -1,6 +1,5 @@
 /* The model part of the native RippleCanceller FMUs: the parameters as the kernel's
- * bb_ripple_params and the canceller's model (as controller.ripple.RippleCanceller builds it: no
- * torque limit, no ripple, friction only with use_friction), checked by the kernel; one
+ * bb_ripple_params and the canceller's own model, checked by the kernel and the model core; one
  * bb_ripple_update per step (controller/csrc/ripple.c). */
 #define CONFIG_MODEL_DATA
 #include "fmu.h"
@@ -24,16 +23,8 @@ int model_build(fmu_instance *inst)
     p->tau_max = V(tau_max);
     p->cancel = V(cancel) != 0.0;
     if (!bb_ripple_check(p, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
-    bb_model *m = &inst->c.model;
-    if (!fmu_ballbot_model(inst, m, 0, N_WHEELS, NULL, NULL)) return 0;
-    m->tau_max = m->ripple_amplitude = m->ripple_amplitude2 = 0.0;   /* the canceller knows neither */
-    if (V(use_friction) == 0.0) {
-        memset(m->D_c1, 0, sizeof m->D_c1);
-        memset(m->D_v1, 0, sizeof m->D_v1);
-        memset(m->D_c2, 0, sizeof m->D_c2);
-        memset(m->D_v2, 0, sizeof m->D_v2);
-    }
-    return 1;
+    p->use_friction = V(use_friction) != 0.0;
+    return fmu_ballbot_model(inst, &inst->c.model, 0, N_WHEELS, NULL, NULL);
 }
 
 int model_initialise(fmu_instance *inst)
