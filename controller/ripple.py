@@ -9,18 +9,18 @@ and each wheel adds a torque periodic in its own angle. The canceller models whe
     r_j(\varphi_j) = \sum_{h=1}^{H} a_{jh}\sin(h n\varphi_j) + b_{jh}\cos(h n\varphi_j)
                    = \sum_h A_{jh}\sin(h n\varphi_j + \psi_{jh}),
 
-knows :math:`n` (the wheel's design), not :math:`A` or :math:`\psi`, and estimates the
-coefficients from the encoders: the second difference of the wheel angles over :math:`m` samples
-either side, less the wheel accelerations the model explains with the applied torque, is
+knows :math:`n` (the wheel's design), not :math:`A` or :math:`\psi`, and measures the ripple in
+the sphere's equation of (4-55), which holds neither gravity nor the disturbance on the body:
 
 .. math::
 
-    y = \frac{\Delta^2_m\hat\varphi}{(m h)^2} - \ddot\varphi_0(x) - G(x)\,\bar u
-      = G(x)\,\bar\Phi\,\theta + \nu,
+    y = M_{11} a_s + M_{12} a_b + h_1 - B_s\bar u = B_s\bar\Phi\,\theta - D_s,
 
-a linear regression in :math:`\theta = (a_{jh}, b_{jh})` that a Kalman filter solves on the
-high-passed measurement (what varies slowly, the model's own error, carries no information), each
-coefficient a mean-reverting random walk.
+with the rates from the gyro and the encoders as triangle-weighted means over ``span`` samples
+either side, :math:`B_s = (r_s/r_w) R_b W` (4-48), :math:`D_s` the sphere's friction, whose 12
+coefficients it estimates beside the ripple's. A Kalman filter solves the high-passed regression
+(what varies slowly carries no information), each coefficient a mean-reverting random walk; an
+estimate within ``threshold`` posterior standard deviations of zero counts as zero.
 It subtracts the estimate from the commanded torque at the wheel angle of the next sample:
 :math:`\tau = \tau_{cmd} - \hat r(\hat\varphi_{next})`. It sits between any controller and the plant.
 
@@ -47,6 +47,9 @@ from ._core import (
 
 __all__ = ["RippleParams", "RippleCanceller", "ripple_outputs"]
 
+#: the canceller's inputs, in the kernel's order
+INPUTS = ("tau_cmd", "enc", "gyro", "R_b")
+
 
 @dataclass(frozen=True)
 class RippleParams:
@@ -55,10 +58,13 @@ class RippleParams:
     switches: float = param(10.0, "1", "contact-row switches per wheel revolution n (the wheel's design)")
     harmonics: int = param(1, "1", "harmonics of n phi estimated: 1 or 2")
     span: int = param(4, "1", "samples either side of the wheel angles' second difference (1..16)")
-    amplitude_prior: float = param(1.0, "N.m", "prior standard deviation of each harmonic coefficient")
+    amplitude_prior: float = param(
+        1.0, "N.m", "prior standard deviation of each coefficient (the friction's in N.m and N.m.s/rad)"
+    )
     memory: float = param(100.0, "s", "mean-reversion time of the harmonic coefficients")
-    highpass: float = param(0.05, "s", "time constant of the high-pass on the residual and its regressors")
-    residual_noise: float = param(100.0, "rad/s2", "standard deviation of the wheel-acceleration residual")
+    highpass: float = param(0.05, "s", "time constant of the high-pass on the measurement and its regressors")
+    residual_noise: float = param(0.3, "N.m", "standard deviation of the residual of the sphere's equation")
+    threshold: float = param(3.0, "1", "an estimate within this many posterior standard deviations of zero is zero")
     tau_max: float = param(0.0, "N.m", "motor limit the plant clips the torque at (the applied torque); 0 = none")
     cancel: bool = param(True, "1", "subtract the estimate from the command (false: estimate only, tau = cmd.tau)")
 
@@ -119,19 +125,13 @@ class RippleCanceller:
         lib.bb_ripple_reset(ctypes.byref(self.c), self.n, self.state.ctypes.data)
         self.y[:] = 0.0
 
-    def update(self, tau_cmd, enc, R_b, omega_b, omega_s, h) -> np.ndarray:
+    def update(self, tau_cmd, enc, gyro, R_b, h) -> np.ndarray:
         """One sample of period ``h`` (s): the torque for the plant (N m, one per wheel) from the
-        commanded torque, the encoder readings (rad) and the state estimate (inertial);
-        :attr:`y` holds :func:`ripple_outputs`. A non-finite input or an ``R_b`` that is no
-        rotation is a ``ValueError`` naming it."""
-        ins = {
-            "tau_cmd": np.ascontiguousarray(tau_cmd, dtype=float),
-            "enc": np.ascontiguousarray(enc, dtype=float),
-            "R_b": np.ascontiguousarray(R_b, dtype=float),
-            "omega_b": np.ascontiguousarray(omega_b, dtype=float),
-            "omega_s": np.ascontiguousarray(omega_s, dtype=float),
-        }
-        for name, size in (("tau_cmd", self.n), ("enc", self.n), ("R_b", 9), ("omega_b", 3), ("omega_s", 3)):
+        commanded torque, the encoder readings (rad), the gyro (rad/s, body frame) and the
+        attitude estimate; :attr:`y` holds :func:`ripple_outputs`. A non-finite input or an
+        ``R_b`` that is no rotation is a ``ValueError`` naming it."""
+        ins = {k: np.ascontiguousarray(v, dtype=float) for k, v in zip(INPUTS, (tau_cmd, enc, gyro, R_b), strict=True)}
+        for name, size in zip(INPUTS, (self.n, self.n, 3, 9), strict=True):
             if ins[name].size != size:
                 raise ValueError(f"input '{name}' of the ripple canceller needs {size} values, got {ins[name].size}")
         tau = np.empty(self.n)
@@ -139,7 +139,7 @@ class RippleCanceller:
             self.model.ref,
             ctypes.byref(self.c),
             self.state.ctypes.data,
-            *(ins[k].ctypes.data for k in ("tau_cmd", "enc", "R_b", "omega_b", "omega_s")),
+            *(ins[k].ctypes.data for k in INPUTS),
             float(h),
             tau.ctypes.data,
             self.y.ctypes.data,

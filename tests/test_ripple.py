@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from controller.ripple import RippleCanceller, RippleParams
-from plant import BallbotModel, BallbotParams
+from controller.ripple import RippleCanceller, RippleParams, ripple_outputs
+from plant import BallbotModel, BallbotParams, InitialState
 from plant._core import lib
+from plant.system import OUTPUTS, BallbotPlant
+from scenarios.results import evaluate
 from scenarios.spectrum import peak_frequencies, spectrogram, wheel_frequencies
 
 #: the ripple of circle-ripple, station-smc-s2-ripple and linear-robot-like-ripple
@@ -72,7 +74,7 @@ def test_bad_canceller_parameters_are_refused_naming_them(change, message):
 
 def test_the_canceller_refuses_bad_inputs_naming_them():
     c = RippleCanceller()
-    good = dict(tau_cmd=np.zeros(3), enc=np.zeros(3), R_b=np.eye(3), omega_b=np.zeros(3), omega_s=np.zeros(3))
+    good = dict(tau_cmd=np.zeros(3), enc=np.zeros(3), gyro=np.zeros(3), R_b=np.eye(3))
     with pytest.raises(ValueError, match="input 'enc' of the ripple canceller is not finite"):
         c.update(**{**good, "enc": [0.0, math.nan, 0.0]}, h=1e-3)
     with pytest.raises(ValueError, match="input 'R_b' is not a rotation"):
@@ -80,6 +82,23 @@ def test_the_canceller_refuses_bad_inputs_naming_them():
     with pytest.raises(ValueError, match="input 'tau_cmd' of the ripple canceller needs 3 values"):
         c.update(**{**good, "tau_cmd": np.zeros(4)}, h=1e-3)
     np.testing.assert_array_equal(c.update(**good, h=1e-3), np.zeros(3))  # no history yet: the command
+
+
+def test_on_a_spinning_ball_with_known_model_the_estimate_is_the_ripple_within_a_fifth_of_a_second():
+    """The sphere's equation holds exactly on the plant: with the model known, the estimates of a
+    ripple with its own phase per wheel come within 1 % in 0.2 s of open-loop torques."""
+    plant = BallbotPlant(
+        BallbotParams(ripple_amplitude=AMPLITUDE, ripple_phase=tuple(PHASE)),
+        initial=InitialState(omega_s0=(3.0, -2.0, 1.0)),
+    )
+    c = RippleCanceller(RippleParams(cancel=False, threshold=0.0))  # the estimate itself, not its significant part
+    for k in range(200):
+        y = OUTPUTS.split(plant.y)
+        tau = c.update(0.5 * np.sin(np.array([3.0, 5.0, 7.0]) * k * 1e-3), y["enc"], y["gyro"], y["R_b"], 1e-3)
+        plant.advance(1e-3, tau)
+    est = ripple_outputs().split(c.y)
+    err = np.abs(est["ripple_amplitude"] * np.exp(1j * est["ripple_phase"]) - AMPLITUDE * np.exp(1j * PHASE))
+    assert err.max() < 0.01 * AMPLITUDE
 
 
 def _phasor_error(result):
@@ -104,13 +123,22 @@ def test_the_library_canceller_replays_the_fmu_run(scenario_result):
     n = 2000
     out = np.empty((n, 3))
     for k in range(n):
-        col = lambda name, m: np.array([d[f"{name}[{i + 1}]"][k] for i in range(m)])  # noqa: E731
+        col = lambda name: np.array([d[f"{name}[{i + 1}]"][k] for i in range(3)])  # noqa: E731
         R = np.array([[d[f"plant.R_b[{i},{j}]"][k] for j in (1, 2, 3)] for i in (1, 2, 3)])
-        out[k] = c.update(
-            col("ctrl.tau", 3), col("plant.enc", 3), R, col("plant.omega_b", 3), col("plant.omega_s", 3), 1e-3
-        )
+        out[k] = c.update(col("ctrl.tau"), col("plant.enc"), col("plant.gyro"), R, 1e-3)
     fmu = np.column_stack([d[f"canc.tau[{j}]"][:n] for j in (1, 2, 3)])
     assert np.abs(out - fmu).max() < 1e-9 * (1 + np.abs(fmu).max())
+
+
+@pytest.mark.parametrize("scenario", ["circle-ripple", "station-smc-s2-ripple", "linear-robot-like-ripple"])
+def test_on_a_plant_without_ripple_the_canceller_is_harmless(scenario, scenario_result):
+    """must show 4: the estimates stay below 1 % of 0.3 N.m and the metrics equal those without it
+    (the canceller estimating only, tau = cmd.tau) to 1 %."""
+    on = scenario_result(scenario, {"plant.ripple_amplitude": 0.0})
+    off = scenario_result(scenario, {"plant.ripple_amplitude": 0.0, "canc.cancel": False})
+    assert max(on.data[f"canc.ripple_amplitude[{j}]"].max() for j in (1, 2, 3)) < 0.003
+    for name, value in evaluate(off)[0].items():
+        assert evaluate(on)[0][name] == pytest.approx(value, rel=0.01, abs=1e-9), name
 
 
 def test_without_cancelling_the_gyro_peaks_at_each_wheels_ripple_frequency_as_the_speeds_change(scenario_result):

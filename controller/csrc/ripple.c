@@ -23,6 +23,8 @@ int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len)
     for (size_t k = 0; k < sizeof pos / sizeof pos[0]; k++)
         if (!(pos[k].v > 0.0) || !isfinite(pos[k].v)) return fail(msg, len, pos[k].name, "> 0 and finite", pos[k].v);
     if (!(p->tau_max >= 0.0) || !isfinite(p->tau_max)) return fail(msg, len, "tau_max", ">= 0 and finite", p->tau_max);
+    if (!(p->threshold >= 0.0) || !isfinite(p->threshold))
+        return fail(msg, len, "threshold", ">= 0 and finite", p->threshold);
     if (p->harmonics < 1 || p->harmonics > BB_RIP_MAX_HARMONICS)
         return fail(msg, len, "harmonics", "1 or 2", p->harmonics);
     if (p->span < 1 || p->span > BB_RIP_MAX_SPAN) return fail(msg, len, "span", "an integer in [1, 16]", p->span);
@@ -31,16 +33,22 @@ int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len)
 
 int bb_ripple_coefficients(const bb_ripple_params *p, int n) { return 2 * n * p->harmonics; }
 
-/* the state: [0] samples seen (up to 2 span + 1), then the encoder history and the torque applied
- * after each reading (2 span + 1 rows of n, oldest first), theta, its covariance P, the low-passed
- * measurement matrix and measurement (n x nc, n) whose differences are the high-passed ones */
-static int u_offset(const bb_ripple_params *p, int n) { return 1 + (2 * p->span + 1) * n; }
-static int theta_offset(const bb_ripple_params *p, int n) { return 1 + 2 * (2 * p->span + 1) * n; }
+/* the ripple's coefficients and, after them, the friction's the model does not know: per inertial
+ * axis i, D_c1 sat(w_s - w_b)_i, D_v1 (w_s - w_b)_i, D_c2 sat(w_s)_i, D_v2 w_s_i (4-53, errata) */
+#define N_FRICTION 12
+static int n_theta(const bb_ripple_params *p, int n) { return bb_ripple_coefficients(p, n) + N_FRICTION; }
+
+/* the state: [0] samples seen (up to 2 span + 1); the readings (encoders, gyro: n + 3 a row) and
+ * the torque applied after each (n a row), 2 span + 1 rows each, oldest first; theta, its
+ * covariance P; the low-passed measurement matrix and measurement (3 x nc, 3) whose differences
+ * are the high-passed ones */
+static int u_offset(const bb_ripple_params *p, int n) { return 1 + (2 * p->span + 1) * (n + 3); }
+static int theta_offset(const bb_ripple_params *p, int n) { return u_offset(p, n) + (2 * p->span + 1) * n; }
 
 size_t bb_ripple_state_size(const bb_ripple_params *p, int n)
 {
-    int nc = bb_ripple_coefficients(p, n);
-    return (size_t)(1 + 2 * (2 * p->span + 1) * n + nc + nc * nc + n * nc + n);
+    int nt = n_theta(p, n);
+    return (size_t)(theta_offset(p, n) + nt + nt * nt + 3 * nt + 3);
 }
 
 /* the decay of each coefficient over one sample h: they revert to zero (Ornstein-Uhlenbeck,
@@ -50,31 +58,29 @@ static double decay(const bb_ripple_params *p, double h) { return exp(-h / p->me
 
 void bb_ripple_reset(const bb_ripple_params *p, int n, double *s)
 {
-    int nc = bb_ripple_coefficients(p, n);
+    int nt = n_theta(p, n);
     memset(s, 0, sizeof(double) * bb_ripple_state_size(p, n));
-    double *P = s + theta_offset(p, n) + nc;
-    for (int c = 0; c < nc; c++) P[c * nc + c] = p->amplitude_prior * p->amplitude_prior;
+    double *P = s + theta_offset(p, n) + nt;
+    for (int c = 0; c < nt; c++) P[c * nt + c] = p->amplitude_prior * p->amplitude_prior;
 }
 
-/* phi_dd = k W^T [R_b^T (a_s - a_b) - Omega x R_b^T (w_s - w_b)], Omega = R_b^T w_b: the wheel
- * accelerations of the reduced velocities (w_s, w_b) and their rates (a_s, a_b), inertial */
-static void wheel_accelerations(const bb_model *m, const double R[9], const double w_b[3], const double w_s[3],
-                                const double a_s[3], const double a_b[3], int transport, double *out)
+/* v = C^+ x, the body-frame rate whose wheel rates are x, C = (r_s / r_w) W^T (least squares for
+ * more than three wheels: (1/k) (W W^T)^-1 W x) */
+static void from_wheel_rates(const bb_model *m, const double *x, double v[3])
 {
-    static const double I[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-    double d[3], db[3], Om[3], c[3], z[3] = {0.0, 0.0, 0.0}, tr[BB_MAX_WHEELS];
-    bb_encoder_rates(m, R, a_s, a_b, out);
-    if (!transport) return;
-    for (int i = 0; i < 3; i++) d[i] = w_s[i] - w_b[i];
-    for (int i = 0; i < 3; i++) {
-        db[i] = R[i] * d[0] + R[3 + i] * d[1] + R[6 + i] * d[2];          /* R_b^T (w_s - w_b) */
-        Om[i] = R[i] * w_b[0] + R[3 + i] * w_b[1] + R[6 + i] * w_b[2];    /* R_b^T w_b */
-    }
-    c[0] = Om[1] * db[2] - Om[2] * db[1];
-    c[1] = Om[2] * db[0] - Om[0] * db[2];
-    c[2] = Om[0] * db[1] - Om[1] * db[0];
-    bb_encoder_rates(m, I, c, z, tr);                                    /* k W^T (Omega x db) */
-    for (int j = 0; j < m->n_wheels; j++) out[j] -= tr[j];
+    int n = m->n_wheels;
+    double WWt[9] = {0.0}, Wx[3] = {0.0, 0.0, 0.0}, k = m->r_s / m->r_w;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < n; j++) {
+            Wx[i] += m->W[i * n + j] * x[j] / k;
+            for (int q = 0; q < 3; q++) WWt[3 * i + q] += m->W[i * n + j] * m->W[q * n + j];
+        }
+    bb_solve3(WWt, Wx, v);
+}
+
+static void rot(const double R[9], const double v[3], double out[3])
+{
+    for (int i = 0; i < 3; i++) out[i] = R[3 * i] * v[0] + R[3 * i + 1] * v[1] + R[3 * i + 2] * v[2];
 }
 
 /* the regressors of wheel angle phi: sin(h n phi), cos(h n phi) for each harmonic h */
@@ -88,128 +94,177 @@ static void regressors(const bb_ripple_params *p, double phi, double *r)
 
 static double clip(double v, double limit) { return limit > 0.0 ? fmin(limit, fmax(-limit, v)) : v; }
 
-int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
-                     const double *enc, const double R_b[9], const double w_b[3], const double w_s[3], double h,
-                     double *tau, double *out)
+/* the residual of the sphere's equation of (4-55) at the middle of the window X (2 span + 1
+ * readings, encoders and gyro) and what explains it, the measurement y = H theta (3 x nc):
+ *   rho = M11 a_s + M12 a_b + h1 [+ D_s] - B_s u_bar = B_s r_bar,   B_s = (r_s / r_w) R_b W (4-48),
+ * the rates a_b = R_b Omega_dot, a_s = R_b [Omega_dot + Omega x C^+ phi_dot + C^+ phi_dd] as the
+ * window's triangle-weighted means (the second difference of the encoders, the difference of the
+ * gyro's half-window means), u_bar and r_bar the same triangle's means of the applied torque and
+ * of the ripple, D_s the friction the model does not know (with its coefficients in theta); the
+ * body's equation, with gravity and the disturbance, is not used */
+static void measurement(const bb_model *m, const bb_ripple_params *p, const double *X, const double *Ur,
+                        const double R_b[9], double h, double y[3], double *H)
 {
-    int n = m->n_wheels, nb = 2 * p->harmonics, nc = n * nb, span = p->span, rows = 2 * span + 1;
+    int n = m->n_wheels, w = n + 3, span = p->span, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION;
+    const double *mid = X + span * w, *last = X + 2 * span * w;
+    double ubar[BB_MAX_WHEELS] = {0.0}, Phi[BB_MAX_WHEELS][2 * BB_RIP_MAX_HARMONICS] = {{0.0}}, reg[4];
+    for (int i = 0; i < 2 * span; i++) {
+        double wt = (span - fabs(i - span + 0.5)) / ((double)span * span);   /* triangle weights, sum 1 */
+        for (int j = 0; j < n; j++) {
+            ubar[j] += wt * Ur[i * n + j];
+            regressors(p, 0.5 * (X[i * w + j] + X[(i + 1) * w + j]), reg);
+            for (int k = 0; k < nb; k++) Phi[j][k] += wt * reg[k];
+        }
+    }
+    double T = span * h, phi_d[BB_MAX_WHEELS], phi_dd[BB_MAX_WHEELS], Om_d[3], Om[3];
+    for (int j = 0; j < n; j++) {
+        phi_d[j] = (last[j] - X[j]) / (2.0 * T);
+        phi_dd[j] = (last[j] - 2.0 * mid[j] + X[j]) / (T * T);
+    }
+    for (int i = 0; i < 3; i++) {
+        double before = 0.0, after = 0.0;                 /* trapezoidal means over each half window */
+        for (int q = 0; q <= span; q++) {
+            double wq = (q == 0 || q == span) ? 0.5 : 1.0;
+            before += wq * X[q * w + n + i];
+            after += wq * X[(span + q) * w + n + i];
+        }
+        Om[i] = mid[n + i];
+        Om_d[i] = (after - before) / (span * T);
+    }
+    double v[3], vd[3], body_s[3], a_s[3], a_b[3], w_b[3], w_s[3], rel[3];
+    from_wheel_rates(m, phi_d, v);
+    from_wheel_rates(m, phi_dd, vd);
+    body_s[0] = Om_d[0] + Om[1] * v[2] - Om[2] * v[1] + vd[0];
+    body_s[1] = Om_d[1] + Om[2] * v[0] - Om[0] * v[2] + vd[1];
+    body_s[2] = Om_d[2] + Om[0] * v[1] - Om[1] * v[0] + vd[2];
+    rot(R_b, body_s, a_s);
+    rot(R_b, Om_d, a_b);
+    rot(R_b, Om, w_b);
+    rot(R_b, v, rel);
+    for (int i = 0; i < 3; i++) w_s[i] = w_b[i] + rel[i];
+    double m11[3], M12[9], M21[9], M22[9], h1[3], h2[3], Ds[3] = {0.0, 0.0, 0.0}, Db[3], B[6 * BB_MAX_WHEELS];
+    bb_mass_blocks(m, R_b, m11, M12, M21, M22);
+    bb_bias(m, R_b, w_s, w_b, h1, h2);
+    if (p->use_friction) bb_friction(m, w_s, w_b, Ds, Db);
+    bb_input_matrix(m, R_b, B);                           /* its first three rows: B_s */
+    for (int r = 0; r < 3; r++) {
+        y[r] = m11[r] * a_s[r] + M12[3 * r] * a_b[0] + M12[3 * r + 1] * a_b[1] + M12[3 * r + 2] * a_b[2] + h1[r] + Ds[r];
+        for (int j = 0; j < n; j++) y[r] -= B[r * n + j] * ubar[j];
+        for (int c = 0; c < nc; c++) H[r * nt + c] = B[r * n + c / nb] * Phi[c / nb][c % nb];
+        double rel_r = w_s[r] - w_b[r], cw = m->coulomb_width, *f = H + r * nt + nc;
+        memset(f, 0, N_FRICTION * sizeof(double));
+        f[4 * r] = -clip(rel_r / cw, 1.0);               /* y = B_s r - D_s: the friction enters with - */
+        f[4 * r + 1] = -rel_r;
+        f[4 * r + 2] = -clip(w_s[r] / cw, 1.0);
+        f[4 * r + 3] = -w_s[r];
+    }
+}
+
+int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
+                     const double *enc, const double gyro[3], const double R_b[9], double h, double *tau,
+                     double *out)
+{
+    int n = m->n_wheels, w = n + 3, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION, rows = 2 * p->span + 1;
     for (int j = 0; j < n; j++)
         if (!isfinite(tau_cmd[j]) || !isfinite(enc[j])) return BB_RIP_INPUT_NONFINITE;
     for (int i = 0; i < 9; i++)
-        if (!isfinite(R_b[i])) return BB_RIP_INPUT_NONFINITE;
-    for (int i = 0; i < 3; i++)
-        if (!isfinite(w_b[i]) || !isfinite(w_s[i])) return BB_RIP_INPUT_NONFINITE;
+        if (!isfinite(R_b[i]) || (i < 3 && !isfinite(gyro[i]))) return BB_RIP_INPUT_NONFINITE;
     if (bb_rotation_problem(R_b)) return BB_RIP_NOT_ROTATION;
 
-    double *E = s + 1, *U = s + u_offset(p, n), *th = s + theta_offset(p, n), *P = th + nc;
-    double th1[BB_RIP_MAX_COEF], P1[BB_RIP_MAX_COEF * BB_RIP_MAX_COEF];
-    memcpy(th1, th, sizeof(double) * (size_t)nc);
-    memcpy(P1, P, sizeof(double) * (size_t)(nc * nc));
+    double *E = s + 1, *U = s + u_offset(p, n), *th = s + theta_offset(p, n), *P = th + nt;
+    double th1[BB_RIP_MAX_COEF + N_FRICTION], P1[(BB_RIP_MAX_COEF + N_FRICTION) * (BB_RIP_MAX_COEF + N_FRICTION)];
+    memcpy(th1, th, sizeof(double) * (size_t)nt);
+    memcpy(P1, P, sizeof(double) * (size_t)(nt * nt));
     int seen = (int)s[0];
 
     /* the coefficients drift: theta <- lambda theta, P <- lambda^2 P + (1 - lambda^2) prior^2 */
     double lam = decay(p, h);
-    for (int c = 0; c < nc; c++) th1[c] *= lam;
-    for (int k = 0; k < nc * nc; k++) P1[k] *= lam * lam;
-    for (int c = 0; c < nc; c++) P1[c * nc + c] += (1.0 - lam * lam) * p->amplitude_prior * p->amplitude_prior;
+    for (int c = 0; c < nt; c++) th1[c] *= lam;
+    for (int k = 0; k < nt * nt; k++) P1[k] *= lam * lam;
+    for (int c = 0; c < nt; c++) P1[c * nt + c] += (1.0 - lam * lam) * p->amplitude_prior * p->amplitude_prior;
 
-    /* the measurement once 2 span + 1 readings are known (the oldest row drops out first) */
-    double Erow[BB_RIP_MAX_SPAN * 2 + 1][BB_MAX_WHEELS];
+    /* the window of readings with this one last (the oldest row drops out once it is full) */
+    double X[(2 * BB_RIP_MAX_SPAN + 1) * (BB_MAX_WHEELS + 3)];
     int have = seen < rows ? seen : rows - 1;           /* rows kept from before */
-    for (int r = 0; r < have; r++) memcpy(Erow[r], E + (seen < rows ? r : r + 1) * n, sizeof(double) * (size_t)n);
-    memcpy(Erow[have], enc, sizeof(double) * (size_t)n);
+    memcpy(X, E + (seen < rows ? 0 : w), sizeof(double) * (size_t)(have * w));
+    memcpy(X + have * w, enc, sizeof(double) * (size_t)n);
+    memcpy(X + have * w + n, gyro, 3 * sizeof(double));
     if (have + 1 == rows) {
-        const double *Ur = U + (seen < rows ? 0 : n);   /* the torque after each of the rows 0 .. 2 span - 1 */
-        double ubar[BB_MAX_WHEELS] = {0.0}, Phi[BB_MAX_WHEELS][2 * BB_RIP_MAX_HARMONICS], reg[4];
-        memset(Phi, 0, sizeof Phi);
-        for (int i = 0; i < 2 * span; i++) {
-            double w = (span - fabs(i - span + 0.5)) / ((double)span * span);   /* triangle weights, sum 1 */
-            for (int j = 0; j < n; j++) {
-                ubar[j] += w * Ur[i * n + j];
-                regressors(p, 0.5 * (Erow[i][j] + Erow[i + 1][j]), reg);
-                for (int k = 0; k < nb; k++) Phi[j][k] += w * reg[k];
-            }
-        }
-        /* the model's wheel accelerations phi_dd0 + G u from the partition (5-6) of its dynamics,
-         * omega_s_dot = f1 + g1 u, omega_b_dot = f2 + g2 u (friction only with use_friction) */
-        double f1[3], f2[3], g1[3 * BB_MAX_WHEELS], g2[3 * BB_MAX_WHEELS], f0[BB_MAX_WHEELS],
-               G[BB_MAX_WHEELS * BB_MAX_WHEELS], fj[BB_MAX_WHEELS], y[BB_MAX_WHEELS];
-        bb_partition(m, R_b, w_s, w_b, p->use_friction, f1, f2, g1, g2);
-        wheel_accelerations(m, R_b, w_b, w_s, f1, f2, 1, f0);
-        for (int j = 0; j < n; j++) {
-            double b_s[3] = {g1[j], g1[n + j], g1[2 * n + j]}, b_b[3] = {g2[j], g2[n + j], g2[2 * n + j]};
-            wheel_accelerations(m, R_b, w_b, w_s, b_s, b_b, 0, fj);
-            for (int r = 0; r < n; r++) G[r * n + j] = fj[r];
-        }
-        double mh2 = (span * h) * (span * h);
-        for (int r = 0; r < n; r++) {
-            y[r] = (Erow[2 * span][r] - 2.0 * Erow[span][r] + Erow[0][r]) / mh2 - f0[r];   /* D2_m / (m h)^2 - phi_dd0 */
-            for (int j = 0; j < n; j++) y[r] -= G[r * n + j] * ubar[j];
-        }
-        /* H = G Phi_bar (n x nc), S = H P H^T + sigma^2 I, K = P H^T S^-1 */
-        double H[BB_MAX_WHEELS * BB_RIP_MAX_COEF], PHt[BB_RIP_MAX_COEF * BB_MAX_WHEELS],
-               S[BB_MAX_WHEELS * BB_MAX_WHEELS], L[BB_MAX_WHEELS * BB_MAX_WHEELS], X[BB_MAX_WHEELS * BB_RIP_MAX_COEF];
-        for (int r = 0; r < n; r++)
-            for (int c = 0; c < nc; c++) H[r * nc + c] = G[r * n + c / nb] * Phi[c / nb][c % nb];
+        double y[3], H[3 * (BB_RIP_MAX_COEF + N_FRICTION)], PHt[(BB_RIP_MAX_COEF + N_FRICTION) * 3], S[9], L[9],
+               X2[3 * (BB_RIP_MAX_COEF + N_FRICTION)];
+        measurement(m, p, X, U + (seen < rows ? 0 : n), R_b, h, y, H);
         /* high-pass y and H alike (y - y_lp = (H - H_lp) theta for constant theta): what varies
          * slowly (the model's error, a wheel at rest) carries no information on theta */
-        double *Hlp = P + nc * nc, *ylp = Hlp + n * nc, a = exp(-h / p->highpass);
+        double *Hlp = P + nt * nt, *ylp = Hlp + 3 * nt, a = exp(-h / p->highpass);
         if (seen < rows) {                              /* the first measurement: nothing high-passed yet */
-            memcpy(Hlp, H, sizeof(double) * (size_t)(n * nc));
-            memcpy(ylp, y, sizeof(double) * (size_t)n);
+            memcpy(Hlp, H, sizeof(double) * (size_t)(3 * nt));
+            memcpy(ylp, y, 3 * sizeof(double));
         }
-        for (int k = 0; k < n * nc; k++) {
+        for (int k = 0; k < 3 * nt; k++) {
             Hlp[k] = a * Hlp[k] + (1.0 - a) * H[k];
             H[k] -= Hlp[k];
         }
-        for (int r = 0; r < n; r++) {
+        for (int r = 0; r < 3; r++) {
             ylp[r] = a * ylp[r] + (1.0 - a) * y[r];
             y[r] -= ylp[r];
         }
-        mul(P1, 0, H, 1, nc, nc, n, PHt);
-        mul(H, 0, PHt, 0, n, nc, n, S);
-        for (int r = 0; r < n; r++) S[r * n + r] += p->residual_noise * p->residual_noise;
-        if (!cholesky(S, n, L)) return BB_RIP_NONFINITE;
-        for (int r = 0; r < n; r++) {                   /* innovation y - H theta */
-            for (int c = 0; c < nc; c++) y[r] -= H[r * nc + c] * th1[c];
-        }
-        for (int r = 0; r < n; r++)                     /* X = S^-1 (P H^T)^T (n x nc) */
-            for (int c = 0; c < nc; c++) X[r * nc + c] = PHt[c * n + r];
-        chol_solve(L, n, X, nc);
-        for (int c = 0; c < nc; c++)
-            for (int r = 0; r < n; r++) th1[c] += X[r * nc + c] * y[r];
-        for (int a = 0; a < nc; a++)                    /* P <- P - P H^T S^-1 H P */
-            for (int b = 0; b < nc; b++) {
+        /* the Kalman update: S = H P H^T + sigma^2 I, K = P H^T S^-1 */
+        mul(P1, 0, H, 1, nt, nt, 3, PHt);
+        mul(H, 0, PHt, 0, 3, nt, 3, S);
+        for (int r = 0; r < 3; r++) S[4 * r] += p->residual_noise * p->residual_noise;
+        if (!cholesky(S, 3, L)) return BB_RIP_NONFINITE;
+        for (int r = 0; r < 3; r++)                     /* innovation y - H theta */
+            for (int c = 0; c < nt; c++) y[r] -= H[r * nt + c] * th1[c];
+        for (int r = 0; r < 3; r++)                     /* X2 = S^-1 (P H^T)^T (3 x nc) */
+            for (int c = 0; c < nt; c++) X2[r * nt + c] = PHt[c * 3 + r];
+        chol_solve(L, 3, X2, nt);
+        for (int c = 0; c < nt; c++)
+            for (int r = 0; r < 3; r++) th1[c] += X2[r * nt + c] * y[r];
+        for (int i = 0; i < nt; i++)                    /* P <- P - P H^T S^-1 H P */
+            for (int k = 0; k < nt; k++) {
                 double v = 0.0;
-                for (int r = 0; r < n; r++) v += PHt[a * n + r] * X[r * nc + b];
-                P1[a * nc + b] -= v;
+                for (int r = 0; r < 3; r++) v += PHt[i * 3 + r] * X2[r * nt + k];
+                P1[i * nt + k] -= v;
             }
-        symmetrize(P1, nc);
+        symmetrize(P1, nt);
     }
-    for (int c = 0; c < nc; c++)
+    for (int c = 0; c < nt; c++)
         if (!isfinite(th1[c])) return BB_RIP_NONFINITE;
+
+    /* the significant part of each harmonic's estimate: (a, b) shrunk by max(0, 1 - k^2 / z^2),
+     * z^2 = (a, b) P_ab^-1 (a, b)^T its squared distance from zero in posterior standard deviations
+     * (k = threshold), so that an estimate within noise of zero is zero */
+    double sig[BB_RIP_MAX_COEF];
+    for (int c = 0; c < nc; c += 2) {
+        double a = th1[c], b = th1[c + 1], p11 = P1[c * nt + c], p12 = P1[c * nt + c + 1],
+               p22 = P1[(c + 1) * nt + c + 1], det = p11 * p22 - p12 * p12;
+        double z2 = det > 0.0 ? (a * a * p22 - 2.0 * a * b * p12 + b * b * p11) / det : 0.0, k2 = p->threshold * p->threshold;
+        double shrink = z2 > k2 ? 1.0 - k2 / z2 : 0.0;
+        sig[c] = shrink * a;
+        sig[c + 1] = shrink * b;
+    }
 
     /* the feedforward at the wheel angle in the middle of the next sample */
     double out_tau[BB_MAX_WHEELS];
     for (int j = 0; j < n; j++) {
-        double phi = have > 0 ? enc[j] + 0.5 * (enc[j] - Erow[have - 1][j]) : enc[j], reg[4], r = 0.0;
+        double phi = have > 0 ? enc[j] + 0.5 * (enc[j] - X[(have - 1) * w + j]) : enc[j], reg[4], r = 0.0;
         regressors(p, phi, reg);
-        for (int k = 0; k < nb; k++) r += th1[j * nb + k] * reg[k];
+        for (int k = 0; k < nb; k++) r += sig[j * nb + k] * reg[k];
         out_tau[j] = p->cancel ? tau_cmd[j] - r : tau_cmd[j];
         out[j] = r;
         for (int hm = 0; hm < BB_RIP_MAX_HARMONICS; hm++) {
-            double a = hm < p->harmonics ? th1[j * nb + 2 * hm] : 0.0, b = hm < p->harmonics ? th1[j * nb + 2 * hm + 1] : 0.0;
+            double a = hm < p->harmonics ? sig[j * nb + 2 * hm] : 0.0, b = hm < p->harmonics ? sig[j * nb + 2 * hm + 1] : 0.0;
             out[(1 + 2 * hm) * n + j] = hypot(a, b);                            /* A_h */
             out[(2 + 2 * hm) * n + j] = atan2(b, a);                            /* psi_h */
         }
     }
 
     /* commit: the history (oldest row dropped once full), theta, P */
-    for (int r = 0; r <= have; r++) memcpy(E + r * n, Erow[r], sizeof(double) * (size_t)n);
+    memcpy(E, X, sizeof(double) * (size_t)((have + 1) * w));
     if (seen >= rows) memmove(U, U + n, sizeof(double) * (size_t)((rows - 1) * n));
     for (int j = 0; j < n; j++) U[have * n + j] = clip(out_tau[j], p->tau_max);
-    memcpy(th, th1, sizeof(double) * (size_t)nc);
-    memcpy(P, P1, sizeof(double) * (size_t)(nc * nc));
+    memcpy(th, th1, sizeof(double) * (size_t)nt);
+    memcpy(P, P1, sizeof(double) * (size_t)(nt * nt));
     s[0] = have + 1;
     memcpy(tau, out_tau, sizeof(double) * (size_t)n);
     return 0;

@@ -7,27 +7,26 @@
  *   r_j(phi_j) = sum_h a_jh sin(h n phi_j) + b_jh cos(h n phi_j),  h = 1 .. harmonics,
  *
  * so that A_jh = |(a_jh, b_jh)| and psi_jh = atan2(b_jh, a_jh) are the amplitude and phase of
- * A sin(h n phi + psi). The encoders measure phi_j (up to their constant offset), the model core
- * gives the wheel accelerations the applied torque explains, and what remains is the measurement
- * of a linear regression in the coefficients theta = (a_j1, b_j1, [a_j2, b_j2])_j:
+ * A sin(h n phi + psi). It is measured in the sphere's equation of (4-55), which has neither
+ * gravity nor the body's disturbance in it:
  *
- *   y = D2_m(enc) / (m h)^2 - phi_dd0(x) - G(x) u_bar = G(x) Phi_bar theta + noise,
+ *   y = M11 a_s + M12 a_b + h1 - B_s u_bar = B_s Phi_bar theta - D_s,   B_s = (r_s / r_w) R_b W,
  *
- * D2_m the second difference over m samples either side (a triangle-weighted mean of the wheel
- * acceleration), u_bar and Phi_bar the same triangle's means of the applied torque and of the
- * regressors sin(h n phi), cos(h n phi), phi_dd0 + G u the model's wheel accelerations (the
- * partition (5-6) of the model core: its ripple and torque limit do not enter)
- * phi_dd = (r_s / r_w) W^T [R_b^T (omega_s_dot - omega_b_dot) - Omega x R_b^T (omega_s - omega_b)]
- * (the derivative of bb_encoder_rates, Omega = R_b^T omega_b). y and G Phi_bar are high-passed
- * alike (time constant highpass), so that what varies slowly (the model's own error: unknown
- * friction, mass, the estimate's lag; a wheel at rest) carries no information on theta. A Kalman
- * filter estimates theta, each coefficient a mean-reverting random walk (prior standard
- * deviation, memory), so that without excitation the estimates return to zero rather than wind
- * up. The canceller's torque is
+ * the rates a_b = R_b Omega_dot (gyro) and a_s = R_b [Omega_dot + Omega x C^+ phi_dot + C^+ phi_dd]
+ * (encoders, C = (r_s / r_w) W^T) as triangle-weighted means over span samples either side, u_bar
+ * and Phi_bar the same means of the applied torque and of the regressors sin(h n phi), cos(h n phi),
+ * D_s the sphere's friction (4-53, errata) with its 12 coefficients estimated beside the ripple's.
+ * y and its regressors are high-passed alike (time constant highpass), so that what varies slowly
+ * (a wheel at rest, the model's error) carries no information. A Kalman filter estimates theta,
+ * each coefficient a mean-reverting random walk (prior standard deviation, memory); the canceller
+ * uses and reports each harmonic's estimate shrunk by max(0, 1 - k^2 / z^2), z its distance from
+ * zero in posterior standard deviations (k = threshold), so that an estimate within noise of zero
+ * is zero. The canceller's torque is
  *
  *   tau = tau_cmd - r_hat(phi_next),  phi_next = enc + (enc - enc_prev) / 2
  *
- * (the wheel angle in the middle of the next sample). Compiled into the model library (bound by
+ * (the wheel angle in the middle of the next sample). Only the attitude comes from an observer.
+ * Compiled into the model library (bound by
  * controller/ripple.py) and into the RippleCanceller FMUs. Pure C99: the caller owns the state.
  */
 #ifndef BB_RIPPLE_H
@@ -39,12 +38,13 @@
 #define BB_RIP_MAX_SPAN 16
 #define BB_RIP_MAX_COEF (BB_MAX_WHEELS * 2 * BB_RIP_MAX_HARMONICS)
 /* doubles of state for n wheels at most (bb_ripple_state_size at the largest span and harmonics) */
-#define BB_RIP_STATE_MAX(n) (1 + 2 * (2 * BB_RIP_MAX_SPAN + 1) * (n) + 4 * (n) + 16 * (n) * (n) + 4 * (n) * (n) + (n))
+#define BB_RIP_STATE_MAX(n) \
+    (1 + (2 * BB_RIP_MAX_SPAN + 1) * (2 * (n) + 3) + (4 * (n) + 12) * (4 * (n) + 16) + 3)
 /* per wheel out: ripple torque subtracted, amplitude and phase of each harmonic */
 #define BB_RIP_OUT_PER_WHEEL (1 + 2 * BB_RIP_MAX_HARMONICS)
 
 /* status bits of bb_ripple_update */
-#define BB_RIP_INPUT_NONFINITE 1   /* an input (torque, encoder, state estimate) is not finite */
+#define BB_RIP_INPUT_NONFINITE 1   /* an input (torque, encoder, gyro, attitude) is not finite */
 #define BB_RIP_NOT_ROTATION 2      /* the attitude estimate R_b is not a rotation */
 #define BB_RIP_NONFINITE 4         /* the filter became non-finite (never with valid inputs) */
 
@@ -55,7 +55,8 @@ typedef struct {
     double amplitude_prior;     /* N m: prior standard deviation of each harmonic coefficient */
     double memory;              /* s: their mean-reversion time */
     double highpass;            /* s: time constant of the high-pass on the measurement and its regressors */
-    double residual_noise;      /* rad/s2: standard deviation of the wheel-acceleration residual */
+    double residual_noise;      /* N m: standard deviation of the residual of the sphere's equation */
+    double threshold;           /* k: an estimate within k posterior standard deviations of zero counts as zero */
     double tau_max;             /* N m: the motor limit the plant clips the torque at, 0 = none */
     int32_t cancel;             /* subtract the estimate (0: estimate only, tau = tau_cmd) */
     int32_t use_friction;       /* the model's friction in the accelerations it explains (known friction) */
@@ -69,12 +70,12 @@ BB_API int bb_ripple_coefficients(const bb_ripple_params *p, int n);
 BB_API size_t bb_ripple_state_size(const bb_ripple_params *p, int n);
 /* the state before the first sample: no history, theta = 0, its covariance the prior */
 BB_API void bb_ripple_reset(const bb_ripple_params *p, int n, double *s);
-/* one sample of period h: the new encoder readings enc (n), the commanded torque tau_cmd (n),
- * the state estimate R_b, omega_b, omega_s (inertial); writes tau (n, to the plant) and out
+/* one sample of period h: the commanded torque tau_cmd (n), the new encoder readings enc (n),
+ * the gyro (3, body frame), the attitude estimate R_b; writes tau (n, to the plant) and out
  * (BB_RIP_OUT_PER_WHEEL blocks of n: ripple torque, A_1, psi_1, A_2, psi_2); returns the
  * status bits (the state is unchanged unless 0) */
 BB_API int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
-                            const double *enc, const double R_b[9], const double w_b[3], const double w_s[3],
-                            double h, double *tau, double *out);
+                            const double *enc, const double gyro[3], const double R_b[9], double h, double *tau,
+                            double *out);
 
 #endif

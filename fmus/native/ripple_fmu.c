@@ -20,6 +20,7 @@ int model_build(fmu_instance *inst)
     p->memory = V(memory);
     p->highpass = V(highpass);
     p->residual_noise = V(residual_noise);
+    p->threshold = V(threshold);
     p->tau_max = V(tau_max);
     p->cancel = V(cancel) != 0.0;
     if (!bb_ripple_check(p, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
@@ -38,11 +39,10 @@ int model_initialise(fmu_instance *inst)
 
 int model_step(fmu_instance *inst, double h)
 {
-    int st = bb_ripple_update(&inst->c.model, &inst->c.p, inst->d.m.s, &V(cmd_tau), &V(enc), &V(est_R_b),
-                              &V(est_omega_b), &V(est_omega_s), h, &V(tau), &V(tau_ripple));
-    if (st & BB_RIP_INPUT_NONFINITE)
-        return fmu_finite_inputs(inst, V_cmd_tau, N_WHEELS) && fmu_finite_inputs(inst, V_enc, N_WHEELS) &&
-               fmu_finite_inputs(inst, V_est_R_b, 15), 0;
+    int st = bb_ripple_update(&inst->c.model, &inst->c.p, inst->d.m.s, &V(cmd_tau), &V(enc), &V(gyro), &V(est_R_b),
+                              h, &V(tau), &V(tau_ripple));
+    if (st & BB_RIP_INPUT_NONFINITE)                    /* the inputs are one block: name the one at fault */
+        return fmu_finite_inputs(inst, V_cmd_tau, 2 * N_WHEELS + 12), 0;
     if (st & BB_RIP_NOT_ROTATION)
         return fmu_error(inst, "input 'est.R_b' is not a rotation (R^T R = I to 1e-6, det > 0) at t = %g s",
                          inst->d.time), 0;
