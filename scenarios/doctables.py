@@ -310,6 +310,8 @@ TABLES = {
             ("balances", _balances, ""),
             ("max tilt [deg]", _if_balanced("max_tilt", ".2f"), ""),
             ("effort [(N.m)2.s]", _if_balanced("effort", ".4g"), ""),
+            ("effort after 1 s [(N.m)2.s]", _if_balanced("effort_after_1s", ".4g"), ""),
+            ("gyro power at the ripple frequencies [dB]", _or_dash("gyro_ripple_power", ".1f"), ""),
         ),
     ),
     "trajectory": Table(

@@ -119,10 +119,24 @@ def rms_error(data, t, signals, reference=None, after=0.0, before=math.inf):
     return float(np.sqrt(np.mean(e))) if e.size else math.nan
 
 
-def control_effort(data, t, signals):
-    """Integral of |u|^2 dt (trapezoidal), e.g. over the motor torques."""
-    u2 = np.sum(_cols(data, signals) ** 2, axis=1)
+def control_effort(data, t, signals, after=0.0):
+    """Integral of |u|^2 dt (trapezoidal) over t >= ``after``, e.g. over the motor torques."""
+    keep = _window(t, after)
+    u2, t = np.sum(_cols(data, signals)[keep] ** 2, axis=1), t[keep]
     return float(np.sum(0.5 * (u2[1:] + u2[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+
+
+def ripple_power(data, t, signals, angles, switches, window=0.25, band=0.05, f_min=2.0):
+    r"""Power (dB re 1 (rad/s)^2) of ``signals`` (the gyro) at the omni-wheel ripple frequencies:
+    the mean over the frames of its spectrogram (:func:`scenarios.spectrum.spectrogram`, Hann
+    frames of ``window`` s) of the power within ``band`` (relative) of each wheel's expected
+    frequency :math:`n|\dot\varphi_j|/2\pi` (``angles``: the encoders, ``switches``: n), frames
+    and wheels below ``f_min`` Hz left out (a wheel at rest has no ripple frequency); NaN if none is left."""
+    from .spectrum import band_power, wheel_frequencies
+
+    x, enc = _cols(data, signals), _cols(data, angles)
+    p = band_power(t, x, wheel_frequencies(t, enc, switches), window, band, f_min)
+    return 10.0 * math.log10(p) if p > 0.0 else math.nan
 
 
 def mean(data, t, signal, after=0.0):
@@ -183,6 +197,7 @@ METRICS = {
     "end_time": (end_time, (), "s"),
     "first_time_below": (first_time_below, ("signal",), "s"),
     "chatter": (chatter, ("signals",), "{u}"),
+    "ripple_power": (ripple_power, ("signals", "angles"), "dB"),
 }
 
 

@@ -20,6 +20,7 @@ from .animate import (
     page_html,
     script_json,
     stacked_layout,
+    typed,
     viewer_html,
 )
 from .results import _fmt, figure_panels, read_results
@@ -56,6 +57,13 @@ def panels_figure(panels, title):
     """A plotly.js figure of scenarios.results panels (SVG line traces: no WebGL context)."""
     data = []
     for row, panel in enumerate(panels, start=1):
+        if panel.image is not None:
+            x, y, z, label = panel.image
+            axes = {} if row == 1 else {"xaxis": f"x{row}", "yaxis": f"y{row}"}
+            data.append(
+                {"type": "heatmap", "x": typed(x), "y": typed(y), "z": np.asarray(z, "<f4").T.round(1).tolist(),
+                 "colorscale": "Viridis", "colorbar": {"title": {"text": escape(label)}}, "name": label, **axes}
+            )  # fmt: skip
         for c in panel.curves:
             colour = {} if c.color is None else {"color": PALETTE[c.color % len(PALETTE)]}
             data.append(line(*decimate(c.x, c.y), c.label, row, dash=DASH[c.dash], width=1.5, **colour))

@@ -155,12 +155,14 @@ class Panel:
     equal: bool = False  # equal scales (a path in the plane)
     logy: bool = False
     ncol: int = 1  # legend columns
+    #: a map drawn under the curves: ``(x (m,), y (k,), z (m, k), its colour-bar label)``
+    image: tuple | None = None
 
 
 def figure_panels(result, spec):
-    """The panels of one figure spec (``xy``, ``difference``, ``rotation_error``, ``overlay`` or
-    ``signals``) from a run's recorded signals, for any renderer (PNG here, the HTML report)."""
-    kind = next((k for k in ("xy", "difference", "rotation_error") if k in spec), None)
+    """The panels of one figure spec (``xy``, ``difference``, ``rotation_error``, ``spectrogram``,
+    ``overlay`` or ``signals``) from a run's recorded signals, for any renderer (PNG here, the HTML report)."""
+    kind = next((k for k in ("xy", "difference", "rotation_error", "spectrogram") if k in spec), None)
     if kind is None:
         kind = "overlay" if spec.get("overlay") else "signals"
     return _FIGURE_KINDS[kind](result, spec)
@@ -191,6 +193,10 @@ def _draw(fig, panels):
     """Matplotlib axes of ``panels``, one above the other, sharing the x axis."""
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
     for ax, panel in zip(axes, panels, strict=True):
+        if panel.image is not None:
+            x, y, z, label = panel.image
+            mesh = ax.pcolormesh(x, y, z.T, shading="nearest", cmap="viridis")
+            fig.colorbar(mesh, ax=ax, label=label)
         for c in panel.curves:
             plot = ax.semilogy if panel.logy else ax.plot
             plot(c.x, c.y, ls=c.dash, color=None if c.color is None else f"C{c.color}", label=c.label)
@@ -235,6 +241,23 @@ def _rotation_error_figure(result, spec):
     return [Panel("time [s]", "rotation angle [rad]", [curve], logy=True)]
 
 
+def _spectrogram_figure(result, spec):
+    """The spectrogram (dB) of a recorded vector (the gyro) with each wheel's expected ripple
+    frequency n |phi_j'| / 2 pi from the recorded wheel angles drawn over it (docs/ripple.md)."""
+    from .spectrum import spectrogram, wheel_frequencies
+
+    ref, angles = spec["spectrogram"], spec["angles"]
+    x = np.column_stack([result.data[n] for n in result.expand(ref)])
+    centres, freqs, power = spectrogram(result.t, x, spec.get("window", 0.25), pad=2)
+    keep = freqs <= spec.get("f_max", 100.0)
+    z = 10.0 * np.log10(np.maximum(power[:, keep], 1e-30))
+    f = wheel_frequencies(result.t, np.column_stack([result.data[n] for n in result.expand(angles)]), spec["switches"])
+    curves = [Curve(result.t, f[:, j], f"n |{n}'| / 2 pi", "--", j) for j, n in enumerate(result.expand(angles))]
+    unit = _unit(result, ref)
+    image = (centres, freqs[keep], z, f"power of {ref} [dB re 1 ({unit})2]")
+    return [Panel("time [s]", "frequency [Hz]", curves, image=image)]
+
+
 def _overlay_figure(result, spec):
     """One axes: the first signal solid, the next ones dashed, colour by element index."""
     curves = [
@@ -262,6 +285,7 @@ _FIGURE_KINDS = {
     "xy": _xy_figure,
     "difference": _difference_figure,
     "rotation_error": _rotation_error_figure,
+    "spectrogram": _spectrogram_figure,
     "overlay": _overlay_figure,
     "signals": _signals_figure,
 }

@@ -419,8 +419,17 @@ def _evaluation(ctx, data, components, record):
         raise ctx.error(f"metrics.{key}", str(e), key) from None
     figures = data.get("figures", [])
     for i, fig in enumerate(figures):
+        spectrum = [fig[k] for k in ("spectrogram", "angles") if k in fig]
+        if "spectrogram" in fig and not ("angles" in fig and _number(fig.get("switches"))):
+            raise ctx.error(
+                f"figures[{i}]", "a spectrogram needs angles (the wheel angles) and switches (a number)", "spectrogram"
+            )
         for ref in (
-            fig.get("signals", []) + fig.get("xy", []) + fig.get("difference", []) + fig.get("rotation_error", [])
+            fig.get("signals", [])
+            + fig.get("xy", [])
+            + fig.get("difference", [])
+            + fig.get("rotation_error", [])
+            + spectrum
         ):
             _recorded(ctx, f"figures[{i}]", ref, components, record)
     return metrics, expect, figures

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wheel_frequencies", "spectrogram", "peak_frequencies"]
+__all__ = ["wheel_frequencies", "spectrogram", "peak_frequencies", "band_power"]
 
 
 def wheel_frequencies(t, enc, switches) -> np.ndarray:
@@ -21,8 +21,9 @@ def wheel_frequencies(t, enc, switches) -> np.ndarray:
 
 def spectrogram(t, x, window, pad=16):
     """Short-time power spectrum of the signals ``x`` (one column each, summed over columns, the
-    mean of each frame removed): ``(centres (s), frequencies (Hz), power (frames x bins))``, Hann
-    frames of ``window`` seconds every quarter window, zero-padded ``pad`` times."""
+    linear trend of each frame removed, so that the body's slow motion does not leak):
+    ``(centres (s), frequencies (Hz), power (frames x bins))``, Hann frames of ``window`` seconds
+    every quarter window, zero-padded ``pad`` times."""
     t, x = np.asarray(t, float), np.asarray(x, float).reshape(len(t), -1)
     h = t[1] - t[0]
     n = int(round(window / h))
@@ -30,8 +31,9 @@ def spectrogram(t, x, window, pad=16):
     starts = np.arange(0, len(t) - n + 1, hop)
     freqs = np.fft.rfftfreq(pad * n, h)
     power = np.empty((len(starts), len(freqs)))
+    ramp = np.column_stack([np.ones(n), np.linspace(-1.0, 1.0, n)])
     for i, s in enumerate(starts):
-        seg = x[s : s + n] - x[s : s + n].mean(axis=0)
+        seg = x[s : s + n] - ramp @ np.linalg.lstsq(ramp, x[s : s + n], rcond=None)[0]  # the frame's trend removed
         power[i] = (np.abs(np.fft.rfft(w[:, None] * seg, pad * n, axis=0)) ** 2).sum(axis=1)
     return t[starts + n // 2], freqs, power
 
@@ -54,3 +56,27 @@ def peak_frequencies(freqs, power, expected, band=0.15):
             a, b, c = np.log(power[i, m - 1 : m + 2])
             out[i, j] = freqs[m] + 0.5 * df * (a - c) / (a - 2 * b + c)
     return out
+
+
+def band_power(t, x, expected, window, band, f_min):
+    """Mean over the frames of the spectrogram of ``x`` of its power (per sample, in the signals'
+    unit squared) within ``band`` (relative) of each of the ``expected`` frequencies (Hz, one column
+    per wheel, at the sample times ``t``), those below ``f_min`` left out; 0 if none is left.
+
+    The power of a frame is normalised so that a sinusoid of amplitude a gives a^2 / 2 (Parseval
+    over the Hann window)."""
+    centres, freqs, power = spectrogram(t, x, window, pad=1)
+    n = int(round(window / (t[1] - t[0])))
+    scale = 2.0 / (n * np.sum(np.hanning(n) ** 2))  # one-sided, per sample
+    f = np.asarray(expected, float)[np.searchsorted(t, centres)]
+    total, frames = 0.0, 0
+    for i, row in enumerate(f):
+        lines = row[row >= f_min]
+        if not lines.size:
+            continue
+        frames += 1
+        near = np.zeros(len(freqs), bool)
+        for fe in lines:
+            near |= np.abs(freqs - fe) <= max(band * fe, 2 * freqs[1])  # at least the Hann main lobe
+        total += scale * float(np.sum(power[i, near]))
+    return total / frames if frames else 0.0

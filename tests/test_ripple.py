@@ -161,3 +161,38 @@ def test_without_cancelling_the_gyro_peaks_at_each_wheels_ripple_frequency_as_th
     rel = np.abs(peaks - expected)[ok] / expected[ok]
     assert ok.sum() > 100 and np.ptp(expected[ok]) > 20.0  # many frames, over a wide range of frequencies
     assert rel.max() < 0.02, (rel.max(), ok.sum())
+
+
+def test_the_ripple_power_of_a_sinusoid_at_a_wheels_frequency_is_half_its_amplitude_squared():
+    """scenarios.metrics.ripple_power: a gyro that oscillates with amplitude a at the ripple
+    frequency of a wheel turning at a changing speed has power a^2 / 2 there; what oscillates
+    elsewhere is not counted."""
+    from scenarios.metrics import ripple_power
+
+    t = np.arange(0.0, 5.0, 1e-3)
+    phi = 2.0 * t + 0.3 * t**2  # rad: 3.2 to 6.2 Hz at n = 10
+    gyro = 0.02 * np.sin(10.0 * phi) + 0.05 * np.sin(2 * np.pi * 60.0 * t)  # the ripple and a 60 Hz line
+    data = {"g[1]": gyro, "g[2]": 0 * t, "g[3]": 0 * t, "e[1]": phi}
+    value = ripple_power(data, t, ["g[1]", "g[2]", "g[3]"], ["e[1]"], 10.0)
+    assert value == pytest.approx(10 * math.log10(0.02**2 / 2), abs=0.7)  # 15 %: a frame sees the chirp move
+
+
+def test_cancelling_lowers_the_gyro_power_at_the_ripple_frequencies_by_20_db_in_the_robot_like_pipeline(
+    scenario_result,
+):
+    """must show 2, its spectral part, on linear-robot-like-ripple."""
+    on = evaluate(scenario_result("linear-robot-like-ripple"))[0]["gyro_ripple_power"]
+    off = evaluate(scenario_result("linear-robot-like-ripple", {"canc.cancel": False}))[0]["gyro_ripple_power"]
+    assert off - on >= 20.0, (off, on)
+
+
+def test_the_spectrogram_figure_draws_the_gyro_and_each_wheels_expected_frequency(scenario_result):
+    from scenarios.results import figure_panels
+
+    r = scenario_result("circle-ripple", {"canc.cancel": False})
+    spec = next(f for f in r.scenario.figures if "spectrogram" in f)
+    (panel,) = figure_panels(r, spec)
+    centres, freqs, z, label = panel.image
+    assert z.shape == (len(centres), len(freqs)) and np.all(np.isfinite(z)) and freqs.max() <= spec["f_max"]
+    assert [c.label for c in panel.curves] == [f"n |plant.enc[{j}]'| / 2 pi" for j in (1, 2, 3)]
+    assert "dB" in label
