@@ -420,10 +420,22 @@ def _evaluation(ctx, data, components, record):
     figures = data.get("figures", [])
     for i, fig in enumerate(figures):
         spectrum = [fig[k] for k in ("spectrogram", "angles") if k in fig]
-        if "spectrogram" in fig and not ("angles" in fig and _number(fig.get("switches"))):
-            raise ctx.error(
-                f"figures[{i}]", "a spectrogram needs angles (the wheel angles) and switches (a number)", "spectrogram"
+        if "spectrogram" in fig:
+            bad = next(
+                (
+                    k
+                    for k in ("switches", "window", "f_max")
+                    if (k in fig or k == "switches") and not _positive(fig.get(k))
+                ),
+                None,
             )
+            if "angles" not in fig or bad:
+                raise ctx.error(
+                    f"figures[{i}]",
+                    "a spectrogram needs angles (the wheel angles) and switches, and takes window (s) and f_max (Hz): "
+                    f"positive numbers{f' (got {bad} = {fig.get(bad)!r})' if bad else ''}",
+                    "spectrogram",
+                )
         for ref in (
             fig.get("signals", [])
             + fig.get("xy", [])
@@ -726,6 +738,10 @@ def _typed(value, typ):
     if typ == "Boolean":
         return value if isinstance(value, bool) else str(value).lower() == "true"
     return str(value)
+
+
+def _positive(x):
+    return _number(x) and x > 0
 
 
 def _number(x):

@@ -196,3 +196,19 @@ def test_the_spectrogram_figure_draws_the_gyro_and_each_wheels_expected_frequenc
     assert z.shape == (len(centres), len(freqs)) and np.all(np.isfinite(z)) and freqs.max() <= spec["f_max"]
     assert [c.label for c in panel.curves] == [f"n |plant.enc[{j}]'| / 2 pi" for j in (1, 2, 3)]
     assert "dB" in label
+
+
+def test_a_spectrogram_figure_without_its_wheel_angles_or_with_a_bad_number_is_refused_at_load(tmp_path, fmu_dir):
+    from scenarios.doctables import SCENARIO_DIR
+    from scenarios.scenario import ScenarioError, load_scenario
+
+    text = (SCENARIO_DIR / "circle-ripple.toml").read_text()
+    for bad, says in (
+        (text.replace("f_max = 80.0", "f_max = -1.0"), "(got f_max = -1.0)"),
+        (text.replace('angles = "plant.enc"\n', ""), "a spectrogram needs angles"),
+    ):
+        path = tmp_path / "case.toml"
+        path.write_text(bad)
+        with pytest.raises(ScenarioError, match=r"case\.toml:\d+: \[figures\[0\]\]") as err:
+            load_scenario(path, fmu_dir)
+        assert says in str(err.value)
