@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "matn.h"
+#include "vec3.h"
 
 static int fail(char *msg, size_t len, const char *name, const char *rule, double v)
 {
@@ -78,11 +79,6 @@ static void from_wheel_rates(const bb_model *m, const double *x, double v[3])
     bb_solve3(WWt, Wx, v);
 }
 
-static void rot(const double R[9], const double v[3], double out[3])
-{
-    for (int i = 0; i < 3; i++) out[i] = R[3 * i] * v[0] + R[3 * i + 1] * v[1] + R[3 * i + 2] * v[2];
-}
-
 /* the regressors of wheel angle phi: sin(h n phi), cos(h n phi) for each harmonic h */
 static void regressors(const bb_ripple_params *p, double phi, double *r)
 {
@@ -134,13 +130,13 @@ static void measurement(const bb_model *m, const bb_ripple_params *p, const doub
     double v[3], vd[3], body_s[3], a_s[3], a_b[3], w_b[3], w_s[3], rel[3];
     from_wheel_rates(m, phi_d, v);
     from_wheel_rates(m, phi_dd, vd);
-    body_s[0] = Om_d[0] + Om[1] * v[2] - Om[2] * v[1] + vd[0];
+    body_s[0] = Om_d[0] + Om[1] * v[2] - Om[2] * v[1] + vd[0];          /* Omega_dot + Omega x v + vd */
     body_s[1] = Om_d[1] + Om[2] * v[0] - Om[0] * v[2] + vd[1];
     body_s[2] = Om_d[2] + Om[0] * v[1] - Om[1] * v[0] + vd[2];
-    rot(R_b, body_s, a_s);
-    rot(R_b, Om_d, a_b);
-    rot(R_b, Om, w_b);
-    rot(R_b, v, rel);
+    mat_vec(R_b, body_s, a_s);
+    mat_vec(R_b, Om_d, a_b);
+    mat_vec(R_b, Om, w_b);
+    mat_vec(R_b, v, rel);
     for (int i = 0; i < 3; i++) w_s[i] = w_b[i] + rel[i];
     double m11[3], M12[9], M21[9], M22[9], h1[3], h2[3], Ds[3] = {0.0, 0.0, 0.0}, Db[3], B[6 * BB_MAX_WHEELS];
     bb_mass_blocks(m, R_b, m11, M12, M21, M22);
