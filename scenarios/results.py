@@ -254,8 +254,8 @@ def _spectrogram_figure(result, spec):
     f = wheel_frequencies(result.t, np.column_stack([result.data[n] for n in result.expand(angles)]), spec["switches"])
     curves = [Curve(result.t, f[:, j], f"n |{n}'| / 2 pi", "--", j) for j, n in enumerate(result.expand(angles))]
     unit = _unit(result, ref)
-    image = (centres, freqs[keep], z, f"power of {ref} [dB re 1 ({unit})2]")
-    return [Panel("time [s]", "frequency [Hz]", curves, image=image)]
+    image = (centres, freqs[keep], z, f"power of {ref} [dB re 1 ({unit})2]") if len(centres) else None  # shorter
+    return [Panel("time [s]", "frequency [Hz]", curves, image=image)]  # than a window: the frequencies alone
 
 
 def _overlay_figure(result, spec):
