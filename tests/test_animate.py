@@ -375,3 +375,21 @@ def test_a_planned_run_shows_the_planned_robot_beside_the_actual_one(browser, sc
     visit = Visit(browser, path)
     visit.page.wait_for_function("Object.keys(window.ballbotViewers).length > 0")
     visit.check_clean()
+
+
+def test_a_spectrogram_figure_is_drawn_as_a_heatmap_in_the_report_with_no_console_error(browser, fmu_dir, tmp_path):
+    """docs/ripple.md: the gyro spectrogram of circle-ripple-uncancelled in report.html, a heatmap
+    with each wheel's expected frequency drawn over it."""
+    from scenarios.cli import main
+
+    assert (
+        main(["--fmus", str(fmu_dir), "--out", str(tmp_path), "run", "circle-ripple-uncancelled", "--stop", "2"]) == 0
+    )
+    visit = Visit(browser, write_report_html(tmp_path))
+    plot = "section#circle-ripple-uncancelled .plot"
+    visit.page.locator(plot).first.scroll_into_view_if_needed()
+    visit.page.wait_for_function(f"document.querySelector('{plot}').data !== undefined")
+    types = visit.page.evaluate(f"document.querySelector('{plot}').data.map((d) => d.type)")
+    assert types[0] == "heatmap" and types[1:] == ["scatter"] * 3, types
+    assert visit.page.locator(f"{plot} .main-svg").count() > 0
+    visit.check_clean()
