@@ -8,7 +8,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from scenarios.sweep import load_sweep, run_sweep
+from scenarios.sweeping import load_sweep, run_sweep
 
 SPEC = """
 description = "throughput"

@@ -558,13 +558,18 @@ def page_html(title, body):
 """
 
 
-def write_page(anim, path):
-    """Write the animation page ``path`` (HTML); returns the path."""
+def page_text(anim):
+    """The animation's whole offline page (HTML)."""
     from html import escape
 
     body = f"<h1>{escape(anim.title)}</h1>\n" + viewer_html(animation_data(anim), "animation")
+    return page_html(anim.title, body)
+
+
+def write_page(anim, path):
+    """Write the animation page ``path`` (HTML); returns the path."""
     path = Path(path)
-    path.write_text(page_html(anim.title, body), encoding="utf-8")
+    path.write_text(page_text(anim), encoding="utf-8")
     return path
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import difflib
 import os
 import signal
 import sys
@@ -13,50 +12,18 @@ from pathlib import Path
 
 import tomllib
 
+from .api import default_fmus, executor_label, fmus_problem
 from .master import STOP, request_stop
-from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, scenario_files
+from .scenario import ScenarioError, scenario_files
 
-#: the project this command belongs to (the source checkout of an editable install)
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = Path("results")
-
-
-def default_fmus():
-    """``$BALLBOT_FMUS``, else the project's ``build/fmus``: the same folder from any working
-    directory, where ``ballbot build`` puts the FMUs."""
-    return os.environ.get("BALLBOT_FMUS") or str(PROJECT_ROOT / "build" / "fmus")
-
-
-def _scenario_path(name):
-    p = Path(name)
-    if p.suffix == ".toml":
-        if not p.is_file():
-            raise ScenarioError(f"no scenario file {p.resolve()}")
-        return p
-    candidate = SCENARIO_DIR / f"{name}.toml"
-    if not candidate.is_file():
-        known = [f.stem for f in scenario_files()]
-        close = difflib.get_close_matches(name, known, n=3)
-        hint = f"; did you mean {' or '.join(close)}?" if close else f" (known: {', '.join(known)})"
-        raise ScenarioError(f"unknown scenario '{name}' in {SCENARIO_DIR}{hint}")
-    return candidate
 
 
 def _load(args, name, overrides=None, stop=None):
     """The validated scenario ``name`` (or .toml file) against the FMUs of ``--fmus``."""
-    path = _scenario_path(name)
-    problem = _load_problem(args)
-    if problem:
-        raise ScenarioError(problem)
-    return load_scenario(path, args.fmus, overrides, stop)
+    from .api import load
 
-
-def _load_problem(args):
-    """Why no scenario can run with the FMUs of ``--fmus``, or ''."""
-    folder = Path(args.fmus)
-    if not folder.is_dir() or not any(folder.glob("*.fmu")):
-        return f"no FMUs in {folder.resolve()}: run 'ballbot build' (it builds into {default_fmus()}), or give --fmus"
-    return ""
+    return load(name, overrides, stop, args.fmus)
 
 
 def cmd_build(args):
@@ -114,8 +81,7 @@ def _table(header, rows):
 
 
 def cmd_run(args):
-    from .master import run
-    from .results import write_results
+    from .api import run
 
     names = [f.stem for f in scenario_files()] if args.all else args.names
     if not names:
@@ -140,7 +106,7 @@ def cmd_run(args):
         for sc in scenarios:
             print(f"running {sc.name} ({sc.stop - sc.start:g} s at h = {sc.step:g} s)", file=sys.stderr)
             result = run(sc, progress=True)
-            summary = write_results(result, args.out, figures=not args.no_figures)
+            summary = result.save(args.out, figures=not args.no_figures)
             verdict = "passed" if summary["passed"] else "FAILED"
             print(f"{sc.name}: {result.status}, expectations {verdict} -> {Path(args.out) / sc.name}.csv")
             for name, c in summary["expectations"].items():
@@ -205,42 +171,39 @@ def cmd_export_ssp(args):
 
 
 def cmd_sweep(args):
-    from .sweep import SWEEP_DIR, SweepInterrupted, load_sweep, run_sweep, write_sweep
+    from .api import load_sweep_spec, sweep
+    from .sweeping import SweepInterrupted
 
-    path = Path(args.spec)
-    if not path.is_file():
-        path = SWEEP_DIR / f"{args.spec}.toml"
     try:
-        sweep = load_sweep(path, args.fmus)
+        spec = load_sweep_spec(args.spec, args.fmus)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    n = len(sweep.samples) * len(sweep.pipelines)
-    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers or 'one per core'} worker(s)"
-    print(f"sweep {sweep.name}: {n} runs on {where}", file=sys.stderr)
+    n = len(spec.samples) * len(spec.pipelines)
+    print(f"sweep {spec.name}: {n} runs on {executor_label(args.workers, args.scheduler)}", file=sys.stderr)
     out = Path(args.out) / "sweeps"
     problem = _unwritable(out)
     if problem:
         print(f"error: results folder {out}: {problem}", file=sys.stderr)
         return 2
-    journal = out / f"{sweep.name}.runs.jsonl"  # one line per finished run
+    journal = out / f"{spec.name}.runs.jsonl"  # one line per finished run
     if not args.resume:
         journal.unlink(missing_ok=True)
     with _interrupts():
         try:
-            rows, seconds = run_sweep(
-                sweep,
-                args.fmus,
+            result = sweep(
+                spec,
                 workers=args.workers,
                 scheduler=args.scheduler,
-                progress=True,
-                journal=journal,
                 timeout=args.timeout,
+                journal=journal,
+                fmus=args.fmus,
+                progress=True,
             )
         except SweepInterrupted as e:
             print(f"stopped: {e}", file=sys.stderr)
             return 128 + STOP[0]
-    summary, figures = write_sweep(sweep, rows, seconds, out, where)
+    summary, seconds = result.save(out), result.seconds
     journal.unlink()
     print(
         f"{n} runs in {seconds:.1f} s ({n / seconds:.2f} runs/s); success rate: "
@@ -253,6 +216,53 @@ def cmd_sweep(args):
         )
     for f in summary["failed_runs"][:10]:
         print(f"  failed: {f['pipeline']} run {f['run']}: {f['status']}: {f['message']}")
+    return 0
+
+
+def cmd_tune(args):
+    """``ballbot tune SPEC``: the study, its outputs in OUT/tune/, the best gains and the held-out check."""
+    from .tuning import TuneInterrupted, load_tune, tune, tune_path
+
+    try:
+        problem = fmus_problem(args.fmus)
+        if problem:
+            raise ScenarioError(problem)
+        spec = load_tune(tune_path(args.spec), args.fmus)
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    problem = _unwritable(Path(args.out) / "tune")
+    if problem:
+        print(f"error: results folder {Path(args.out) / 'tune'}: {problem}", file=sys.stderr)
+        return 2
+    where = executor_label(args.workers, args.scheduler)
+    print(f"tune {spec.name}: {spec.trials} trials of {len(spec.draws.samples)} draws on {where}", file=sys.stderr)
+    with _interrupts():
+        try:
+            result = tune(spec, args.out, args.resume, args.workers, args.scheduler, args.timeout, args.fmus, True)
+        except TuneInterrupted as e:
+            print(f"stopped: {e}; 'ballbot tune {args.spec} --resume' continues it", file=sys.stderr)
+            return 128 + STOP[0]
+        except ScenarioError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+    folder = Path(args.out) / "tune"
+    print(f"{len(result.trials)} trials -> {folder / spec.name}.csv, .json, .md, -convergence.png")
+    if result.best is None:
+        print("no trial kept every draw balanced: no gains written")
+        return 1
+    print(f"best: trial {result.best['number']}, J = {result.best['value']:.4g} -> {folder / spec.name}.toml")
+    held_out = result.improvement("holdout")
+    for m, f in result.improvement("tuning").items():
+        print(f"  {m}: {100 * f:.0f} % lower than with the scenario's own gains ({100 * held_out[m]:.0f} % held out)")
+    if args.docs:  # the table in docs/sweeps.md, the gains where shipped scenarios name them
+        import shutil
+
+        from .doctables import write_block
+        from .scenario import SCENARIO_DIR
+
+        print(write_block(spec.name, folder / f"{spec.name}.md"))
+        print(shutil.copyfile(folder / f"{spec.name}.toml", SCENARIO_DIR / "gains" / f"{spec.name}.toml"))
     return 0
 
 
@@ -285,7 +295,7 @@ def cmd_animate(args):
 def cmd_docs(args):
     from .doctables import TABLES, update
 
-    problem = _load_problem(args)
+    problem = fmus_problem(args.fmus)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -374,6 +384,16 @@ def main(argv=None):
         "--timeout", type=_positive_float, help="seconds a run may take before it is stopped and recorded as failed"
     )
     w.set_defaults(fn=cmd_sweep)
+    t = sub.add_parser(
+        "tune", help="tune gains over Monte Carlo draws (scenarios/tune/NAME.toml or a file)", parents=[common]
+    )
+    t.add_argument("spec")
+    t.add_argument("--workers", type=_positive_int, help="local worker processes per trial (default one per core)")
+    t.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
+    t.add_argument("--resume", action="store_true", help="continue the study in OUT/tune/NAME.db")
+    t.add_argument("--timeout", type=_positive_float, help="seconds a run may take before it is recorded as failed")
+    t.add_argument("--docs", action="store_true", help="also write the result table into docs/sweeps.md")
+    t.set_defaults(fn=cmd_tune)
     d = sub.add_parser("docs", help="write the tables of numbers in docs/ from fresh runs", parents=[common])
     d.add_argument("--check", action="store_true", help="only compare: exit 1 naming the tables that differ")
     d.set_defaults(fn=cmd_docs)

@@ -401,9 +401,11 @@ def render(name, fmu_dir, runner=fresh_run):
     return "\n".join(lines)
 
 
-def _pattern(name):
+def _pattern(name, command="ballbot docs"):
     return re.compile(
-        rf"(<!-- table: {re.escape(name)} \(ballbot docs\) -->\n)(.*?)(\n<!-- end table: {re.escape(name)} -->)", re.S
+        rf"(<!-- table: {re.escape(name)} \({re.escape(command)}\) -->\n)(.*?)"
+        rf"(\n<!-- end table: {re.escape(name)} -->)",
+        re.S,
     )
 
 
@@ -429,3 +431,35 @@ def update(fmu_dir, check=False, names=None, runner=fresh_run):
                 raise ValueError(f"{path} has no markers for table '{name}'")
             path.write_text(_pattern(name).sub(lambda m, text=text: m.group(1) + text + m.group(3), doc))
     return stale
+
+
+#: tables written by a command of their own: name -> (doc, command)
+BLOCKS = {"tune-smc-s2": ("sweeps.md", "ballbot tune tune-smc-s2 --docs")}
+
+
+def current_block(name):
+    """The table ``name`` of :data:`BLOCKS` as it stands in its doc (None without its markers)."""
+    m = _pattern(name, BLOCKS[name][1]).search((DOCS / BLOCKS[name][0]).read_text())
+    return m.group(2) if m else None
+
+
+def write_block(name, source):
+    """Put the table in the file ``source`` (a command's output) into its doc; returns the doc."""
+    path = DOCS / BLOCKS[name][0]
+    text = Path(source).read_text().rstrip("\n")
+    if current_block(name) is None:
+        raise ValueError(f"{path} has no markers for table '{name}' ({BLOCKS[name][1]})")
+    path.write_text(_pattern(name, BLOCKS[name][1]).sub(lambda m: m.group(1) + text + m.group(3), path.read_text()))
+    return path
+
+
+def table_rows(name):
+    """``{first cell: [the other cells]}`` of a table in the docs (a :data:`TABLES` or :data:`BLOCKS`
+    name): the figures the docs state, for a notebook or a test to compare a run with."""
+    text = current_block(name) if name in BLOCKS else current(name)
+    if text is None:
+        raise KeyError(f"no table '{name}' in the docs")
+    rows = [
+        [c.strip() for c in line.strip().strip("|").split("|")] for line in text.splitlines() if line.startswith("|")
+    ]
+    return {r[0]: r[1:] for r in rows if not set(r[0]) <= set("-")}

@@ -12,7 +12,7 @@ import numpy as np
 
 from .metrics import check_expectations, compute_metrics, metric_unit, rotation_angles
 
-__all__ = ["write_results", "write_report", "evaluate", "read_results", "figure_panels", "robots"]
+__all__ = ["write_results", "summarize", "write_report", "evaluate", "read_results", "figure_panels", "draw", "robots"]
 
 
 #: run statuses whose expectations are not evaluated (the run did not reach its end)
@@ -38,8 +38,9 @@ def _json_number(x):
     return None if isinstance(x, float) and (math.isnan(x) or math.isinf(x)) else x
 
 
-def write_results(result, out_dir, figures=True):
-    """Write ``NAME.csv``, ``NAME.json`` and the PNG figures; returns the JSON summary (dict)."""
+def write_results(result, out_dir, figures=True, evaluation=None):
+    """Write ``NAME.csv``, ``NAME.json`` and the PNG figures; returns the JSON summary (dict).
+    ``evaluation``: the run's ``evaluate(result)`` if already computed."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc = result.scenario
@@ -50,9 +51,17 @@ def write_results(result, out_dir, figures=True):
         cols = np.column_stack([result.t] + [result.data[n] for n in names])
         for row in cols:
             w.writerow([repr(float(x)) for x in row])
-    values, checks = evaluate(result)
+    values, checks = evaluation or evaluate(result)
     pngs = _figures(result, out) if figures and len(result.t) > 1 else []
-    summary = {
+    summary = summarize(result, values, checks, pngs)
+    (out / f"{sc.name}.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def summarize(result, values, checks, pngs):
+    """The JSON summary of a run: status, metrics with units, expectations, units, figures, robots."""
+    sc = result.scenario
+    return {
         "scenario": sc.name,
         "description": sc.description,
         "thesis": sc.thesis,
@@ -74,8 +83,6 @@ def write_results(result, out_dir, figures=True):
         "robots": robots(sc),
         "warnings": sorted({f"{c}: {m}" for c, log in result.logs.items() for s, m in log if s == "WARNING"}),
     }
-    (out / f"{sc.name}.json").write_text(json.dumps(summary, indent=2))
-    return summary
 
 
 def robots(sc):
@@ -179,7 +186,7 @@ def _figures(result, out):
     paths = []
     for number, spec in enumerate(figure_specs(result)):
         fig = plt.figure(figsize=(8, 6))
-        _draw(fig, figure_panels(result, spec))
+        draw(fig, figure_panels(result, spec))
         fig.suptitle(spec.get("title", sc.name), fontsize=10)
         fig.tight_layout()
         path = out / f"{sc.name}{'' if number == 0 else f'-{number + 1}'}.png"
@@ -189,7 +196,7 @@ def _figures(result, out):
     return paths
 
 
-def _draw(fig, panels):
+def draw(fig, panels):
     """Matplotlib axes of ``panels``, one above the other, sharing the x axis."""
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
     for ax, panel in zip(axes, panels, strict=True):

@@ -107,6 +107,35 @@ def read_text(path):
         raise ScenarioError(f"{path}: cannot be read ({e.strerror or e})") from None
 
 
+def spec_file(name, folder, what):
+    """The file of ``name``: a ``.toml`` path, or a shipped ``folder/NAME.toml`` (``what``:
+    "scenario", "sweep", "tune spec", in the errors, with the close names)."""
+    p = Path(name)
+    if p.suffix == ".toml":
+        if not p.is_file():
+            raise ScenarioError(f"no {what} file {p.resolve()}")
+        return p
+    candidate = Path(folder) / f"{name}.toml"
+    if not candidate.is_file():
+        known = [f.stem for f in scenario_files(folder)]
+        close = difflib.get_close_matches(str(name), known, n=3)
+        hint = f"; did you mean {' or '.join(close)}?" if close else f" (known: {', '.join(known)})"
+        raise ScenarioError(f"unknown {what} '{name}' in {folder}{hint}")
+    return candidate
+
+
+def read_table(path, keys):
+    """The TOML table of a sweep or tune spec, every top-level key among ``keys``."""
+    try:
+        data = tomllib.loads(read_text(path))
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    for key in data:
+        if key not in keys:
+            raise ScenarioError(f"{path}: [{key}] unknown key '{key}' (allowed: {', '.join(keys)})")
+    return data
+
+
 def scenario_files(directory=SCENARIO_DIR):
     """All scenario files, sorted by name."""
     return sorted(Path(directory).glob("*.toml"))
@@ -485,8 +514,9 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
             raise ctx.error(f"{key}.{k}", f"unknown key '{k}' (allowed: {', '.join(sorted(COMPONENT_KEYS))})", k)
     fmu, md = _fmu_of(ctx, key, spec.get("fmu"), fmu_dir)
     comp = Component(name=name, fmu=fmu, variables={v.name: v for v in md.modelVariables})
-    if "parameter_set" in spec:
-        comp.parameters.update(_parameter_set(ctx, key, spec["parameter_set"], comp))
+    sets = spec.get("parameter_set", [])
+    for set_name in sets if isinstance(sets, list) else [sets]:  # in order: a later set overrides
+        comp.parameters.update(_parameter_set(ctx, key, set_name, comp))
     for table in ("parameters", "inputs"):
         if not isinstance(spec.get(table, {}), dict):
             raise ctx.error(f"{key}.{table}", f"{table} is a table {{ name = value, ... }}, got {spec[table]!r}", table)
@@ -505,7 +535,10 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
 
 
 def _parameter_set(ctx, key, set_name, comp):
-    """The fields of a named parameter set that the component's FMU has (a controller has no tau_max)."""
+    """The fields of a named parameter set that the component's FMU has (a controller has no
+    tau_max), or the values of a parameter-set file ``NAME.toml`` (``ballbot tune`` writes one)."""
+    if isinstance(set_name, str) and set_name.endswith(".toml"):
+        return _parameter_file(ctx, key, set_name, comp)
     if set_name not in PARAMETER_SETS:
         raise ctx.error(
             f"{key}.parameter_set",
@@ -524,6 +557,27 @@ def _parameter_set(ctx, key, set_name, comp):
             f"FMU '{comp.fmu.stem}' has none of the parameters of set '{set_name}'",
             "parameter_set",
         )
+    return chosen
+
+
+def _parameter_file(ctx, key, name, comp):
+    """The values of a parameter-set file: a TOML table ``{parameter = value}`` of the component's
+    parameters, relative to the scenario file; each value checked like the scenario's own."""
+    path = Path(name) if Path(name).is_absolute() else ctx.path.parent / name
+    where = f"{key}.parameter_set"
+    try:
+        values = tomllib.loads(read_text(path))
+    except ScenarioError as e:
+        raise ctx.error(where, f"cannot read the parameter set: {e}", "parameter_set") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ctx.error(where, f"parameter set {path} is not valid TOML: {e}", "parameter_set") from None
+    chosen = {}
+    for token, value in values.items():
+        try:
+            chosen.update(_values(ctx, where, token, value, comp, "parameter"))
+        except ScenarioError as e:  # the same message, at the scenario's parameter_set line
+            message = str(e).split(f"[{where}] ", 1)[-1]
+            raise ctx.error(where, f"{message} (in the parameter set {path})", "parameter_set") from None
     return chosen
 
 

@@ -114,7 +114,7 @@ def results(tmp_path_factory, scenario_result, fmu_dir):
 def _roa_sweep(out, fmu_dir):
     """A region-of-attraction sweep summary (roa-attitude's spec, made-up outcomes: recovered up to
     30 deg towards 0 and 180 deg, up to 10 deg towards 90 and 270 deg)."""
-    from scenarios.sweep import SWEEP_DIR, load_sweep, write_sweep
+    from scenarios.sweeping import SWEEP_DIR, load_sweep, write_sweep
 
     roa = load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir)
     tilts, directions = (10.0, 30.0, 50.0), (0.0, 90.0, 180.0, 270.0)
@@ -393,3 +393,36 @@ def test_a_spectrogram_figure_is_drawn_as_a_heatmap_in_the_report_with_no_consol
     assert types[0] == "heatmap" and types[1:] == ["scatter"] * 3, types
     assert visit.page.locator(f"{plot} .main-svg").count() > 0
     visit.check_clean()
+
+
+@pytest.mark.slow
+def test_the_api_animation_shows_inline_as_a_notebook_would_with_no_console_error(browser, fmu_dir, tmp_path):
+    """Must-show 1 (API): ``Result.animate()``'s ``_repr_html_``, placed in a page as Jupyter places
+    a cell's output, draws the 3D view in its iframe, shows different frames, logs no console error
+    and fetches nothing; ``save`` writes the page ``ballbot animate`` writes."""
+    import scenarios
+
+    result = scenarios.run(STATION, stop=3.0, fmus=fmu_dir)
+    view = result.animate()
+    host = tmp_path / "notebook.html"
+    host.write_text(f"<!DOCTYPE html><html><body><div class='output'>{view._repr_html_()}</div></body></html>")
+    visit = Visit(browser, host)
+    visit.page.wait_for_function("document.querySelector('iframe').contentWindow.ballbotViewers !== undefined")
+    frame = visit.page.frames[1]
+    frame.wait_for_function("Object.keys(window.ballbotViewers).length > 0")
+    show = "(async (k) => { const v = Object.values(window.ballbotViewers)[0]; await v.ready; v.show(k); })"
+    view_locator = visit.page.frame_locator("iframe").locator(".ballbot-anim .view")
+    from io import BytesIO
+
+    from PIL import Image
+
+    shots = []
+    for k in (0, 60):
+        frame.evaluate(show, k)
+        shots.append(np.asarray(Image.open(BytesIO(view_locator.screenshot())).convert("RGB"), dtype=float))
+    assert _drawn(shots[0]) and _drawn(shots[1])
+    assert np.mean(np.any(shots[0] != shots[1], axis=-1)) > 0.002
+    assert not visit.errors, visit.errors
+    assert set(visit.requests) <= {visit.url, "about:srcdoc"}, visit.requests
+    saved = view.save(tmp_path / "station.html")
+    assert saved.read_text(encoding="utf-8") == view.html()

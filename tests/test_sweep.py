@@ -6,7 +6,7 @@ import pytest
 from conftest import cli_args
 
 from scenarios.scenario import ScenarioError
-from scenarios.sweep import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
+from scenarios.sweeping import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 

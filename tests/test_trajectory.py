@@ -203,7 +203,7 @@ def test_the_planned_pipeline_balances_every_draw_the_sliding_mode_balances(tmp_
     import re
     from pathlib import Path
 
-    from scenarios.sweep import load_sweep, run_sweep
+    from scenarios.sweeping import load_sweep, run_sweep
 
     shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
     text = shipped.read_text()

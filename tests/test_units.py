@@ -84,7 +84,7 @@ def test_every_figure_of_every_scenario_labels_its_axes_with_units(fmu_dir, tmp_
 
 
 def test_sweep_figures_and_summary_carry_units(tmp_path, monkeypatch, fmu_dir):
-    from scenarios.sweep import SWEEP_DIR, load_sweep, write_sweep
+    from scenarios.sweeping import SWEEP_DIR, load_sweep, write_sweep
 
     seen = _labels(monkeypatch)
     roa = load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir)

@@ -51,11 +51,10 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-import tomllib
 
 from .master import STOP
 from .metrics import metric_unit, within
-from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, read_text
+from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, read_table
 
 __all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
 
@@ -85,16 +84,21 @@ def _err(path, key, msg):
 def load_sweep(path, fmu_dir):
     """Read and validate a sweep spec; every pipeline and target is checked against the FMUs."""
     path = Path(path)
-    try:
-        data = tomllib.loads(read_text(path))
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
-    for key in data:
-        if key not in ("description", "stop", "pipelines", "success", "sample", "vary"):
-            raise _err(path, key, f"unknown key '{key}'")
+    return sweep_from_data(path, read_table(path, SWEEP_KEYS), fmu_dir)
+
+
+SWEEP_KEYS = ("description", "stop", "pipelines", "success", "sample", "vary")
+
+
+def sweep_from_data(path, data, fmu_dir):
+    """The validated :class:`Sweep` of the spec ``data`` (the keys of :data:`SWEEP_KEYS`) read
+    from ``path`` (named in the errors)."""
     scenarios = _pipelines(path, data.get("pipelines"), fmu_dir)
     stop = _sweep_stop(path, data.get("stop"), scenarios)
     sample = data.get("sample", {"kind": "grid"})
+    if not isinstance(sample, dict) or set(sample) - {"kind", "n", "seed"}:
+        bad = sorted(set(sample) - {"kind", "n", "seed"}) if isinstance(sample, dict) else [repr(sample)]
+        raise _err(path, f"sample.{bad[0]}", "[sample] takes kind, n and seed")
     kind = sample.get("kind", "grid")
     if kind not in ("grid", "random"):
         raise _err(path, "sample.kind", f"kind must be grid or random, got {kind!r}")
@@ -487,6 +491,21 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         w = csv.DictWriter(f, columns)
         w.writeheader()
         w.writerows(rows)
+    summary = summarize(sweep, rows, seconds, workers_label)
+    if "region_of_attraction" in summary:
+        figures = [_roa_figure(sweep, summary["region_of_attraction"], summary[CUT], out)]
+    else:
+        figures = [_distribution_figure(sweep, [r for r in rows if r["status"] not in NO_OUTCOME], out)]
+    (out / f"{sweep.name}.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary, figures
+
+
+CUT = "region_of_attraction_cut_by_runs_without_outcome"
+
+
+def summarize(sweep, rows, seconds, workers_label):
+    """The JSON summary of a sweep: success rates, runs without outcome, failed runs, the region of
+    attraction (when it varies tilt) and the metric statistics per pipeline."""
     judged = [r for r in rows if r["status"] not in NO_OUTCOME]
     failed = [r for r in rows if r["status"] not in ("ok", "stopped")]
     summary = {
@@ -501,17 +520,10 @@ def write_sweep(sweep, rows, seconds, out_dir, workers_label):
         "units": sweep.units,
         "failed_runs": [{k: r[k] for k in ("pipeline", "run", "status", "message")} for r in failed],
     }
-    figures = []
     if any("tilt" in r for r in rows):
-        roa, cut = region_of_attraction(rows, sweep)
-        summary["region_of_attraction"] = roa
-        summary["region_of_attraction_cut_by_runs_without_outcome"] = cut
-        figures.append(_roa_figure(sweep, roa, cut, out))
-    else:
-        figures.append(_distribution_figure(sweep, judged, out))
+        summary["region_of_attraction"], summary[CUT] = region_of_attraction(rows, sweep)
     summary["metrics"] = {p: _metric_stats([r for r in rows if r["pipeline"] == p]) for p in sweep.pipelines}
-    (out / f"{sweep.name}.json").write_text(json.dumps(summary, indent=2, default=float))
-    return summary, figures
+    return summary
 
 
 def _metric_stats(rows):

@@ -1,0 +1,258 @@
+"""Automatic gain tuning (``ballbot tune``, scenarios.tuning): validation, determinism, resume
+after a kill, and tune-smc-s2 finding better gains that hold on held-out draws (issue: from
+Python and Jupyter, must-shows 3 and 4)."""
+
+import csv
+import json
+import signal
+import sqlite3
+import subprocess
+import time
+
+import pytest
+from conftest import cli_args
+
+import scenarios
+from scenarios.doctables import current_block
+from scenarios.scenario import ScenarioError, load_scenario
+from scenarios.tuning import TUNE_DIR, load_tune
+
+#: the gains of station-smc-s2 (thesis section 5-5-4)
+THESIS_GAINS = {
+    "ctrl.alpha_S": 3.0,
+    "ctrl.k": 30.0,
+    "ctrl.eta": 50.0,
+    "ctrl.Delta": 0.05,
+    "ctrl.C_p": 4.0,
+    "ctrl.C_d": 2.0,
+}
+
+SMALL = """description = "two position gains over two robots"
+scenario = "station-smc-s2"
+stop = {stop}
+trials = {trials}
+seed = {seed}
+startup_trials = 3
+holdout = {{ n = 2, seed = 9 }}
+objective = {{ settling = 1.0, effort = 0.5 }}
+constraints = [{{ metric = "min_b3z", min = 0.5 }}, {{ metric = "chatter", max = 2.0 }}]
+[[gains]]
+target = "ctrl.C_p"
+low = 1.0
+high = 16.0
+log = true
+[[gains]]
+target = "ctrl.C_d"
+low = 0.5
+high = 8.0
+[sample]
+kind = "random"
+n = 2
+seed = 1
+[[vary]]
+target = "plant.m_b"
+dist = "uniform"
+spread = 0.3
+"""
+
+
+def small(tmp_path, name="small", stop=5.0, trials=6, seed=3):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(SMALL.format(stop=stop, trials=trials, seed=seed))
+    return path
+
+
+def trials_of(out, name="small"):
+    with open(out / "tune" / f"{name}.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize(
+    "change, says",
+    [
+        (("trials = 6", "trials = 1"), r"\[trials\] trials must be an integer >= 2"),
+        (("seed = 1\n", "seed = 1\nn_jobs = 2\n"), r"\[sample.n_jobs\] \[sample\] takes kind, n and seed"),
+        (
+            ('target = "ctrl.C_p"', 'target = "ctrl.C_q"'),
+            r"\[gains\[0\].target\] scenario 'station-smc-s2' has no 'ctrl.C_q'",
+        ),
+        (('target = "ctrl.C_p"', 'target = "ctrl.law"'), r"\[gains\[0\].target\] 'ctrl.law' is not a Real parameter"),
+        (
+            ("low = 1.0\nhigh = 16.0", "low = 5.0\nhigh = 16.0"),
+            r"\[gains\[0\]\] the scenario's own ctrl.C_p = 4 lies outside \[5, 16\]",
+        ),
+        (("low = 0.5\nhigh = 8.0", "low = 8.0\nhigh = 0.5"), r"\[gains\[1\]\] give finite bounds low < high"),
+        (
+            ("low = 1.0\nhigh = 16.0\nlog = true", "low = -1.0\nhigh = 16.0\nlog = true"),
+            r"\[gains\[0\].log\] log = true needs low > 0",
+        ),
+        (("settling = 1.0", "settle = 1.0"), r"\[objective.settle\] scenario 'station-smc-s2' has no metric 'settle'"),
+        (("effort = 0.5", "effort = -0.5"), r"\[objective.effort\] a weight is a positive number"),
+        (("seed = 9", "seed = 1"), r"\[holdout.seed\] the held-out draws need a seed of their own"),
+        (('kind = "random"', 'kind = "grid"'), r"\[sample.kind\] the draws are a random sample"),
+        (('target = "plant.m_b"', 'target = "ctrl.C_d"'), r"\[gains\] 'ctrl.C_d' is both a gain and a varied draw"),
+        (('metric = "chatter"', 'metric = "chat"'), r"\[success.metric\] pipeline 'tune' has no metric 'chat'"),
+        (("stop = 5.0", "stop = 5.0\nworkers = 2"), r"\[workers\] unknown key 'workers'"),
+    ],
+)
+def test_a_bad_spec_is_refused_naming_the_file_and_key(fmu_dir, tmp_path, change, says):
+    path = small(tmp_path)
+    text = path.read_text()
+    assert change[0] in text
+    path.write_text(text.replace(change[0], change[1], 1))
+    with pytest.raises(ScenarioError, match=says) as e:
+        load_tune(path, fmu_dir)
+    assert str(path) in str(e.value)
+
+
+def test_the_shipped_spec_is_valid_and_starts_from_the_thesis_gains(fmu_dir):
+    spec = load_tune(TUNE_DIR / "tune-smc-s2.toml", fmu_dir)
+    own = {g.target: g.baseline for g in spec.gains}
+    assert own == THESIS_GAINS
+    assert (spec.trials, len(spec.draws.samples), len(spec.holdout.samples)) == (60, 50, 200)
+    assert spec.draws.samples[0]["plant.m_b"] != spec.holdout.samples[0]["plant.m_b"]  # other robots
+
+
+def test_same_seed_same_trials_and_another_seed_other_trials(fmu_dir, tmp_path):
+    """Trial 0 is the scenario's own gains (J = the sum of the weights); the same seed repeats every
+    trial and value, another seed proposes other gains."""
+    runs = []
+    for out, seed in (("a", 3), ("b", 3), ("c", 4)):
+        (tmp_path / out).mkdir()
+        scenarios.tune(small(tmp_path / out, seed=seed), out=tmp_path / out, workers=1, fmus=fmu_dir)
+        runs.append(trials_of(tmp_path / out))
+    a, b, c = runs
+    assert a == b
+    assert (a[0]["ctrl.C_p"], a[0]["ctrl.C_d"], float(a[0]["value"])) == ("4.0", "2.0", 1.5)
+    assert [r["ctrl.C_p"] for r in a[1:]] != [r["ctrl.C_p"] for r in c[1:]]
+    assert len({r["ctrl.C_p"] for r in a}) == len(a)  # no trial repeated
+
+
+def test_the_best_gains_are_a_parameter_set_a_scenario_names(fmu_dir, tmp_path):
+    result = scenarios.tune(small(tmp_path), out=tmp_path, workers=1, fmus=fmu_dir)
+    best = result.best
+    feasible = [t for t in result.trials if t["stats"]["balanced"] == t["stats"]["draws"]]
+    assert best["value"] == min(t["value"] for t in feasible)
+    gains = tmp_path / "tune" / "small.toml"
+    scenario = (scenarios.api.scenario_path("station-smc-s2")).read_text()
+    scenario = scenario.replace(
+        'parameter_set = "table5-1-nominal"\nparameters = { law', f'parameter_set = "{gains}"\nparameters = {{ law', 1
+    )
+    scenario = scenario.replace(", C_p = 4.0, C_d = 2.0 }", " }")
+    path = tmp_path / "tuned.toml"
+    path.write_text(scenario)
+    sc = load_scenario(path, fmu_dir)
+    assert sc.components["ctrl"].parameters["C_p"] == best["gains"]["ctrl.C_p"]
+    assert sc.components["ctrl"].parameters["C_d"] == best["gains"]["ctrl.C_d"]
+    gains.write_text("C_q = 1.0\n")
+    with pytest.raises(
+        ScenarioError,
+        match=r"tuned.toml:\d+: \[components.ctrl.parameter_set\] FMU 'GeometricController' has no parameter"
+        r" 'C_q'.*small.toml",
+    ):
+        load_scenario(path, fmu_dir)
+    summary = json.loads((tmp_path / "tune" / "small.json").read_text())
+    assert summary["best"]["number"] == best["number"] and summary["trials"] == 6
+    assert (tmp_path / "tune" / "small-convergence.png").stat().st_size > 10_000
+
+
+def _db_trials(db):
+    with sqlite3.connect(db) as c:
+        return c.execute("select number, state from trials order by number").fetchall()
+
+
+@pytest.mark.slow
+def test_a_killed_study_resumes_without_repeating_a_trial_and_ends_as_an_uninterrupted_one(fmu_dir, tmp_path):
+    """Must-show 4: SIGKILL ``ballbot tune`` during a trial, then ``--resume``: the completed trials
+    stay, the cut one is marked failed and proposed again, and the final trials and best equal
+    those of an uninterrupted run with the same seed."""
+    spec = small(tmp_path, stop=6.0, trials=8)
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    done = subprocess.run(cli_args(fmu_dir, whole, "tune", str(spec), "--workers", "1"), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    db = cut / "tune" / "small.db"
+    proc = subprocess.Popen(
+        cli_args(fmu_dir, cut, "tune", str(spec), "--workers", "1"), stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait for a trial in progress after three complete ones
+        try:
+            states = [s for _, s in _db_trials(db)] if db.exists() else []
+        except sqlite3.OperationalError:  # optuna is still creating its tables
+            states = []
+        if states.count("COMPLETE") >= 3 and states[-1] == "RUNNING":
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = _db_trials(db)
+    assert before[-1][1] == "RUNNING" and proc.returncode == -signal.SIGKILL
+    complete_before = [n for n, s in before if s == "COMPLETE"]
+    done = subprocess.run(
+        cli_args(fmu_dir, cut, "tune", str(spec), "--workers", "1", "--resume"), capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    after = _db_trials(db)
+    assert after[: len(complete_before)] == [(n, "COMPLETE") for n in complete_before]  # kept, not run again
+    assert [s for _, s in after].count("FAIL") == 1 and after[len(before) - 1] == (before[-1][0], "FAIL")
+    assert [s for _, s in after].count("COMPLETE") == 8
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "trial"} for r in rows]  # the cut trial shifts numbers
+    assert drop(trials_of(cut)) == drop(trials_of(whole))
+    a, b = (json.loads((o / "tune" / "small.json").read_text()) for o in (whole, cut))
+    assert a["best"]["gains"] == b["best"]["gains"] and a["best"]["value"] == b["best"]["value"]
+    assert a["holdout"] == b["holdout"]
+    assert (
+        subprocess.run(
+            cli_args(fmu_dir, tmp_path / "none", "tune", str(spec), "--resume"), capture_output=True
+        ).returncode
+        == 2
+    )
+
+
+@pytest.fixture(scope="module")
+def shipped_tune(fmu_dir, tmp_path_factory):
+    """tune-smc-s2 as shipped: 60 trials of 50 draws, then the 200 held-out draws."""
+    out = tmp_path_factory.mktemp("tune")
+    return scenarios.tune("tune-smc-s2", out=out, workers=2, fmus=fmu_dir), out
+
+
+@pytest.mark.slow
+def test_tune_smc_s2_finds_gains_better_in_settling_and_effort_that_hold_on_200_held_out_draws(shipped_tune):
+    """Must-show 3 as far as it holds: 60 trials with a fixed seed find gains that keep all 50 draws
+    balanced, with lower mean settling time and effort than the thesis gains on the same draws, and
+    the 200 held-out draws confirm both, every robot balanced. The issue's 20 % holds for the
+    settling time on the tuning draws only (docs/sweeps.md); docs/sweeps.md's table is this run's."""
+    result, out = shipped_tune
+    assert len(result.trials) == 60 and result.spec.seed == 2026
+    assert result.baseline["gains"] == THESIS_GAINS and result.best["number"] > 0
+    assert result.best["stats"]["balanced"] == 50 and result.baseline["stats"]["balanced"] == 50
+    assert result.holdout["best"]["balanced"] == 200 and result.holdout["baseline"]["balanced"] == 200
+    assert result.improvement("tuning")["settling"] >= 0.20
+    for draws in ("tuning", "holdout"):
+        for metric, better in result.improvement(draws).items():
+            assert better >= 0.10, (draws, metric, better)
+    assert current_block("tune-smc-s2") == (out / "tune" / "tune-smc-s2.md").read_text().rstrip("\n"), (
+        "docs/sweeps.md: run 'ballbot tune tune-smc-s2 --docs'"
+    )
+    shipped = (TUNE_DIR.parent / "gains" / "tune-smc-s2.toml").read_text()
+    assert shipped == (out / "tune" / "tune-smc-s2.toml").read_text()  # the gains station-smc-s2-tuned names
+
+
+def test_the_command_names_an_unknown_spec_and_a_study_that_is_not_there(fmu_dir, tmp_path, capsys):
+    from scenarios.cli import main
+
+    assert main(["--fmus", str(fmu_dir), "--out", str(tmp_path), "tune", "tune-smc-s3"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown tune spec 'tune-smc-s3'" in err and "did you mean tune-smc-s2?" in err
+    assert main(["--fmus", str(fmu_dir), "--out", str(tmp_path), "tune", str(small(tmp_path)), "--resume"]) == 2
+    assert "--resume: no study" in capsys.readouterr().err
+
+
+def test_a_baseline_that_never_settles_is_an_error_naming_the_metric_not_an_endless_study(fmu_dir, tmp_path):
+    """Stopped at 1 s the thesis gains never settle: trial 0's mean settling time is infinite and
+    cannot be the baseline of J; the study ends at once with an error naming the metric."""
+    with pytest.raises(
+        ScenarioError, match=r"\[objective.settling\] the scenario's own gains give mean settling = inf"
+    ):
+        scenarios.tune(small(tmp_path, stop=1.0), out=tmp_path, workers=1, fmus=fmu_dir)
+    assert [s for _, s in _db_trials(tmp_path / "tune" / "small.db")] == ["FAIL"]
