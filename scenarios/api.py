@@ -99,8 +99,8 @@ def run(name_or_path, set=None, stop=None, fmus=None, progress=False):  # noqa: 
     from .master import run as master_run
 
     if isinstance(name_or_path, Scenario):
-        if set or stop is not None:
-            raise ScenarioError("set and stop apply when the scenario is loaded: pass its name or file")
+        if set or stop is not None or fmus is not None:
+            raise ScenarioError("set, stop and fmus apply when the scenario is loaded: pass its name or file")
         sc = name_or_path
     else:
         sc = load(name_or_path, set, stop, fmus)
@@ -117,6 +117,7 @@ class Signal(np.ndarray):
     def __new__(cls, values, unit, name):
         obj = np.asarray(values).view(cls)
         obj.unit, obj.name = unit, name
+        obj.setflags(write=False)  # a view of the recorded data: save() and to_pandas() write what ran
         return obj
 
     def __array_finalize__(self, obj):
@@ -229,9 +230,9 @@ class Result:
         return df
 
     def plot(self, *signals, overlay=False, title=None):
-        """Matplotlib figures: with ``signals`` (names of recorded vectors or columns) one figure,
-        a panel per signal (``overlay``: one axes); without, the scenario's own figures (``[[figures]]``,
-        as in the PNGs). Returns the Figure, or the list of Figures."""
+        """Matplotlib figures: with ``signals`` (names of recorded vectors or columns) one figure
+        titled ``title``, a panel per signal (``overlay``: one axes); without, the scenario's own
+        figures (``[[figures]]``, as in the PNGs, with their titles). Returns the Figure, or the list."""
         import matplotlib.pyplot as plt
 
         from .results import draw, figure_panels, figure_specs

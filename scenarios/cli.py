@@ -261,7 +261,11 @@ def cmd_tune(args):
         from .doctables import write_block
         from .scenario import SCENARIO_DIR
 
-        print(write_block(spec.name, folder / f"{spec.name}.md"))
+        try:
+            print(write_block(spec.name, folder / f"{spec.name}.md"))
+        except (KeyError, ValueError) as e:
+            print(f"error: --docs: {e}", file=sys.stderr)
+            return 1
         print(shutil.copyfile(folder / f"{spec.name}.toml", SCENARIO_DIR / "gains" / f"{spec.name}.toml"))
     return 0
 
@@ -392,7 +396,11 @@ def main(argv=None):
     t.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
     t.add_argument("--resume", action="store_true", help="continue the study in OUT/tune/NAME.db")
     t.add_argument("--timeout", type=_positive_float, help="seconds a run may take before it is recorded as failed")
-    t.add_argument("--docs", action="store_true", help="also write the result table into docs/sweeps.md")
+    t.add_argument(
+        "--docs",
+        action="store_true",
+        help="also write the result table into docs/sweeps.md and the best gains into scenarios/gains/",
+    )
     t.set_defaults(fn=cmd_tune)
     d = sub.add_parser("docs", help="write the tables of numbers in docs/ from fresh runs", parents=[common])
     d.add_argument("--check", action="store_true", help="only compare: exit 1 naming the tables that differ")

@@ -515,6 +515,8 @@ def _component(ctx, name, spec, fmu_dir, step, given=None):
     fmu, md = _fmu_of(ctx, key, spec.get("fmu"), fmu_dir)
     comp = Component(name=name, fmu=fmu, variables={v.name: v for v in md.modelVariables})
     sets = spec.get("parameter_set", [])
+    if sets == [] and "parameter_set" in spec:
+        raise ctx.error(f"{key}.parameter_set", "an empty list of parameter sets", "parameter_set")
     for set_name in sets if isinstance(sets, list) else [sets]:  # in order: a later set overrides
         comp.parameters.update(_parameter_set(ctx, key, set_name, comp))
     for table in ("parameters", "inputs"):

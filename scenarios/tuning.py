@@ -34,9 +34,9 @@ it is feasible when every draw ran to its end and met every constraint (optuna's
 the number of draws that did not). The optimiser is optuna's TPE sampler with those constraints.
 The study lives in an SQLite file (``results/tune/NAME.db``) that survives a crash:
 ``--resume`` continues it, marks a trial cut by a crash or a kill as failed and proposes it again.
-Each proposal comes from a sampler seeded with ``seed`` plus the number of completed trials, so
-a proposal depends only on the completed history: an interrupted and resumed study makes the
-same trials as an uninterrupted one.
+Each proposal comes from a sampler seeded by ``seed`` and the number of completed trials (a numpy
+``SeedSequence``), so a proposal depends only on the completed history: an interrupted and
+resumed study makes the same trials as an uninterrupted one.
 
 Outputs in ``results/tune/``: ``NAME.csv`` (every trial: gains, value, metric means, failed
 draws), ``NAME-convergence.png``, ``NAME.toml`` (the best gains as a parameter-set file a
@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from .master import STOP
 from .scenario import SCENARIO_DIR, ScenarioError, read_table, read_text, spec_file
@@ -66,7 +67,7 @@ __all__ = ["tune", "load_tune", "TuneSpec", "TuneResult", "TUNE_DIR"]
 TUNE_DIR = SCENARIO_DIR / "tune"
 KEYS = ("description", "scenario", "stop", "trials", "seed", "startup_trials", "holdout", "objective")
 KEYS += ("constraints", "gains", "sample", "vary")
-#: the component every gain belongs to, the controller being tuned, is the scenario's
+#: the label of the tuned scenario as the one pipeline of the draws' sweep
 LABEL = "tune"
 
 
@@ -95,9 +96,19 @@ class TuneSpec:
     draws: object  # the sweep of the draws (scenarios.sweeping.Sweep), success = the constraints
     holdout: object  # the sweep of the held-out draws
 
-    def digest(self):
-        """What makes a study: a resumed study must come from the same spec (the text of the file)."""
-        return hashlib.sha256(read_text(self.path).encode()).hexdigest()[:16]
+    def digest(self, fmu_dir):
+        """What makes a study: a resumed study must come from the same spec file, scenario file,
+        parameter-set files, draws and FMUs."""
+        sc = _scenario(str(self.draws.pipelines[LABEL]), str(fmu_dir))
+        h = hashlib.sha256(read_text(self.path).encode())
+        named = []  # the parameter-set files the scenario names
+        for comp in tomllib.loads(read_text(sc.path)).get("components", {}).values():
+            sets = comp.get("parameter_set", [])
+            named += [sc.path.parent / f for f in (sets if isinstance(sets, list) else [sets]) if f.endswith(".toml")]
+        for f in [sc.path, *named, *sorted({c.fmu for c in sc.components.values()})]:
+            h.update(Path(f).read_bytes())
+        h.update(json.dumps([self.draws.samples, self.holdout.samples], sort_keys=True, default=float).encode())
+        return h.hexdigest()[:16]
 
 
 def _err(path, key, msg):
@@ -124,14 +135,22 @@ def load_tune(path, fmu_dir):
     trials = _count(path, "trials", data.get("trials"), 2)
     seed = _count(path, "seed", data.get("seed", 0), 0)
     startup = _count(path, "startup_trials", data.get("startup_trials", 10), 1)
-    constraints = data.get("constraints", [{"metric": "min_b3z", "min": 0.0}])
+    if "constraints" not in data:
+        raise _err(
+            path, "constraints", 'give constraints = [{ metric = "min_b3z", min = 0.5 }, ...]: what every draw meets'
+        )
     common = {"description": data.get("description", ""), "pipelines": {LABEL: data["scenario"]}}
-    common |= {"success": constraints, "vary": data.get("vary")} | ({"stop": data["stop"]} if "stop" in data else {})
-    if data.get("sample", {}).get("kind") != "random":
+    common |= {"success": data["constraints"], "vary": data.get("vary")}
+    common |= {"stop": data["stop"]} if "stop" in data else {}
+    sample = data.get("sample")
+    if not (isinstance(sample, dict) and sample.get("kind") == "random"):
         raise _err(path, "sample.kind", 'the draws are a random sample: [sample] kind = "random", n, seed')
-    draws = sweep_from_data(path, {**common, "sample": data["sample"]}, fmu_dir)
+    draws = _draws(path, data["scenario"], {**common, "sample": sample}, fmu_dir)
     sc = _scenario(str(draws.pipelines[LABEL]), str(fmu_dir))
     gains = [_gain(path, i, g, sc) for i, g in enumerate(_list(path, "gains", data.get("gains")))]
+    targets = [g.target for g in gains]
+    if len(set(targets)) < len(targets) or len({t.partition(".")[0] for t in targets}) > 1:
+        raise _err(path, "gains", f"the gains are distinct parameters of one component, got {', '.join(targets)}")
     varied = {t for v in data["vary"] for t in v.get("targets", [v.get("target")])}
     for g in gains:
         if g.target in varied:
@@ -143,11 +162,20 @@ def load_tune(path, fmu_dir):
     _count(path, "holdout.n", hold.get("n"), 1)
     if _count(path, "holdout.seed", hold.get("seed"), 0) == data["sample"].get("seed", 0):
         raise _err(path, "holdout.seed", "the held-out draws need a seed of their own (the sample's is the same)")
-    holdout = sweep_from_data(path, {**common, "sample": {"kind": "random", **hold}}, fmu_dir)
+    holdout = _draws(path, data["scenario"], {**common, "sample": {"kind": "random", **hold}}, fmu_dir)
     return TuneSpec(
         path.stem, path, data.get("description", ""), data["scenario"], trials, seed, startup, gains, objective,
         draws, holdout,
     )  # fmt: skip
+
+
+def _draws(path, scenario, data, fmu_dir):
+    """The sweep of the draws, its errors in the tune spec's words (constraints, scenario)."""
+    try:
+        return sweep_from_data(path, data, fmu_dir)
+    except ScenarioError as e:
+        message = str(e).replace("[success", "[constraints").replace(f"[pipelines.{LABEL}]", "[scenario]")
+        raise ScenarioError(message.replace(f"pipeline '{LABEL}'", f"scenario '{scenario}'")) from None
 
 
 def _list(path, key, x):
@@ -240,7 +268,7 @@ def _distributions(spec):
     return {g.target: optuna.distributions.FloatDistribution(g.low, g.high, log=g.log) for g in spec.gains}
 
 
-def open_study(spec, db, resume):
+def open_study(spec, db, resume, fmu_dir):
     """The study in the SQLite file ``db``: new (an old file is removed) or, with ``resume``, the
     one there, which must come from the same spec; a trial left running by a crash or a kill is
     marked failed (it is proposed again)."""
@@ -250,12 +278,14 @@ def open_study(spec, db, resume):
         db.unlink(missing_ok=True)
     elif not db.is_file():
         raise ScenarioError(f"--resume: no study {db} to continue (run 'ballbot tune {spec.name}' first)")
-    storage = f"sqlite:///{db.resolve()}"
+    storage = optuna.storages.RDBStorage(f"sqlite:///{db.resolve()}")
     study = optuna.create_study(study_name=spec.name, storage=storage, load_if_exists=resume, direction="minimize")
     if not resume:
-        study.set_user_attr("spec", spec.digest())
-    elif study.user_attrs.get("spec") != spec.digest():
-        raise ScenarioError(f"--resume: the study in {db} was made from another version of {spec.path}")
+        study.set_user_attr("spec", spec.digest(fmu_dir))
+    elif study.user_attrs.get("spec") != spec.digest(fmu_dir):
+        raise ScenarioError(
+            f"--resume: the study in {db} was made from another version of {spec.path}, its scenario or its FMUs"
+        )
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         study.tell(t.number, state=optuna.trial.TrialState.FAIL)
     return storage
@@ -267,13 +297,15 @@ def _complete(study):
 
 
 def _ask(spec, storage, n):
-    """The next trial, from the study loaded with a sampler seeded by the number ``n`` of completed
-    trials; the first is the scenario's own gains (the baseline)."""
+    """The next trial, from the study loaded with a sampler seeded by ``seed`` and the number ``n``
+    of completed trials; the first is the scenario's own gains (the baseline)."""
     optuna = _optuna()
-    sampler = optuna.samplers.TPESampler(seed=spec.seed + n, n_startup_trials=spec.startup_trials)
+    seed = int(np.random.SeedSequence([spec.seed, n]).generate_state(1)[0])  # unrelated streams for every n
+    sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=spec.startup_trials)
     study = optuna.load_study(study_name=spec.name, storage=storage, sampler=sampler)
-    if n == 0:
-        study.enqueue_trial({g.target: g.baseline for g in spec.gains}, skip_if_exists=True)
+    waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
+    if n == 0 and not waiting:  # the baseline, again if a kill or an error cut it
+        study.enqueue_trial({g.target: g.baseline for g in spec.gains})
     return study, study.ask(_distributions(spec))
 
 
@@ -297,6 +329,8 @@ def run_study(spec, fmu_dir, storage, workers=None, scheduler=None, timeout=None
             raise TuneInterrupted(f"tune {spec.name} interrupted in trial {trial.number}: {e}") from None
         stats = statistics(spec, rows)
         if not done:
+            if trial.params != {g.target: g.baseline for g in spec.gains}:
+                raise RuntimeError(f"tune {spec.name}: trial {trial.number} should be the baseline, got {trial.params}")
             _check_baseline(spec, study, trial, stats)
         baseline = done[0].user_attrs["stats"] if done else stats
         trial.set_user_attr("stats", stats)
@@ -349,8 +383,14 @@ class TuneResult:
     holdout: dict
 
     def improvement(self, draws="tuning"):
-        """``{metric: fraction}``: how much lower the best gains' mean is than the baseline's."""
-        a, b = (self.baseline["stats"], self.best["stats"]) if draws == "tuning" else self.holdout.values()
+        """``{metric: fraction}``: how much lower the best gains' mean is than the baseline's, on the
+        ``tuning`` or the ``holdout`` draws."""
+        if self.best is None:
+            raise ValueError(f"{self.spec.name}: no trial kept every draw balanced")
+        if draws == "tuning":
+            a, b = self.baseline["stats"], self.best["stats"]
+        else:
+            a, b = self.holdout["baseline"], self.holdout["best"]
         return {m: 1.0 - b[m]["mean"] / a[m]["mean"] for m in self.spec.objective}
 
     def to_pandas(self):
@@ -395,9 +435,9 @@ def tune(spec, out="results", resume=False, workers=None, scheduler=None, timeou
         spec = load_tune(tune_path(spec), fmus)
     folder = Path(out) / "tune"
     folder.mkdir(parents=True, exist_ok=True)
-    storage = open_study(spec, folder / f"{spec.name}.db", resume)
+    storage = open_study(spec, folder / f"{spec.name}.db", resume, fmus)
     study = run_study(spec, fmus, storage, workers, scheduler, timeout, progress)
-    trials = [_record(t) for t in _complete(study)][: spec.trials]
+    trials = [_record(t) for t in _complete(study)]
     best = best_trial(study)
     holdout = {}
     if best is not None:

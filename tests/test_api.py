@@ -30,6 +30,8 @@ def test_signals_are_numpy_with_units_and_the_shapes_of_their_vectors_and_matric
     assert np.array_equal(R_b[:, :, 2], short.signals["plant.b3"])  # b3 is R_b's third column
     assert short.signals["plant.omega_b"].unit == "rad/s" and short.signals["ctrl.tau"].unit == "N.m"
     assert p[:10].unit == "m"  # a slice is the same quantity
+    with pytest.raises(ValueError, match="read-only"):
+        p[0, 0] = 1.0  # the recorded run stays what ran
     assert type(p * 2) is np.ndarray and type(p.max()) is not type(p)  # a computation's unit is the caller's
     with pytest.raises(KeyError, match=r"'plant.pp' is not recorded; did you mean 'plant.p'"):
         short.signals["plant.pp"]
@@ -76,7 +78,7 @@ def test_bad_input_is_refused_before_anything_runs_naming_the_key(fmu_dir, tmp_p
     with pytest.raises(ScenarioError, match=r"no FMUs in .*run 'ballbot build'"):
         scenarios.run(STATION, fmus=tmp_path)
     sc = scenarios.load(STATION, stop=0.1, fmus=fmu_dir)
-    with pytest.raises(ScenarioError, match="set and stop apply when the scenario is loaded"):
+    with pytest.raises(ScenarioError, match="set, stop and fmus apply when the scenario is loaded"):
         scenarios.run(sc, stop=0.2)
 
 

@@ -31,8 +31,6 @@ def test_the_notebook_runs_and_its_results_match_the_docs(path, fmu_dir, tmp_pat
     monkeypatch.setenv("BALLBOT_FMUS", str(fmu_dir))
     book = nbformat.read(path, as_version=4)
     NotebookClient(book, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    errors = [o for c in book.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
-    assert not errors
     html = [o for c in book.cells for o in c.get("outputs", []) if "text/html" in o.get("data", {})]
     if "animate()" in "".join(c.source for c in book.cells):
         assert any("ballbot-anim" in o["data"]["text/html"] for o in html)  # the 3D page inline

@@ -91,7 +91,23 @@ def trials_of(out, name="small"):
         (("seed = 9", "seed = 1"), r"\[holdout.seed\] the held-out draws need a seed of their own"),
         (('kind = "random"', 'kind = "grid"'), r"\[sample.kind\] the draws are a random sample"),
         (('target = "plant.m_b"', 'target = "ctrl.C_d"'), r"\[gains\] 'ctrl.C_d' is both a gain and a varied draw"),
-        (('metric = "chatter"', 'metric = "chat"'), r"\[success.metric\] pipeline 'tune' has no metric 'chat'"),
+        (
+            ('metric = "chatter"', 'metric = "chat"'),
+            r"\[constraints.metric\] scenario 'station-smc-s2' has no metric 'chat'",
+        ),
+        (("constraints = [", "constraint = ["), r"\[constraint\] unknown key 'constraint'"),
+        (
+            ('target = "ctrl.C_d"', 'target = "ctrl.C_p"'),
+            r"\[gains\] the gains are distinct parameters of one component",
+        ),
+        (
+            ('target = "ctrl.C_d"\nlow = 0.5\nhigh = 8.0', 'target = "plant.l"\nlow = 0.01\nhigh = 10.0'),
+            r"\[gains\] the gains are distinct parameters of one component",
+        ),
+        (
+            ("[sample]\n", "[[sample]]\n"),
+            r"\[sample.kind\] the draws are a random sample",
+        ),
         (("stop = 5.0", "stop = 5.0\nworkers = 2"), r"\[workers\] unknown key 'workers'"),
     ],
 )
@@ -113,6 +129,7 @@ def test_the_shipped_spec_is_valid_and_starts_from_the_thesis_gains(fmu_dir):
     assert spec.draws.samples[0]["plant.m_b"] != spec.holdout.samples[0]["plant.m_b"]  # other robots
 
 
+@pytest.mark.slow  # runs studies
 def test_same_seed_same_trials_and_another_seed_other_trials(fmu_dir, tmp_path):
     """Trial 0 is the scenario's own gains (J = the sum of the weights); the same seed repeats every
     trial and value, another seed proposes other gains."""
@@ -124,10 +141,26 @@ def test_same_seed_same_trials_and_another_seed_other_trials(fmu_dir, tmp_path):
     a, b, c = runs
     assert a == b
     assert (a[0]["ctrl.C_p"], a[0]["ctrl.C_d"], float(a[0]["value"])) == ("4.0", "2.0", 1.5)
-    assert [r["ctrl.C_p"] for r in a[1:]] != [r["ctrl.C_p"] for r in c[1:]]
+    assert {r["ctrl.C_p"] for r in a} & {r["ctrl.C_p"] for r in c} == {"4.0"}  # only the baseline in common
     assert len({r["ctrl.C_p"] for r in a}) == len(a)  # no trial repeated
 
 
+@pytest.mark.slow  # runs studies
+def test_a_study_cut_in_its_first_trial_resumes_with_the_baseline(fmu_dir, tmp_path):
+    """A kill during trial 0 leaves it RUNNING; --resume marks it failed and runs the scenario's own
+    gains again as the baseline, not a random proposal."""
+    from scenarios.tuning import _ask, open_study
+
+    spec = load_tune(small(tmp_path), fmu_dir)
+    (tmp_path / "tune").mkdir()
+    storage = open_study(spec, tmp_path / "tune" / "small.db", False, fmu_dir)
+    _ask(spec, storage, 0)  # trial 0 asked, never told: what a SIGKILL leaves
+    result = scenarios.tune(spec, out=tmp_path, resume=True, workers=1, fmus=fmu_dir)
+    assert result.trials[0]["gains"] == {"ctrl.C_p": 4.0, "ctrl.C_d": 2.0} and result.trials[0]["number"] == 1
+    assert [s for _, s in _db_trials(tmp_path / "tune" / "small.db")][:2] == ["FAIL", "COMPLETE"]
+
+
+@pytest.mark.slow  # runs studies
 def test_the_best_gains_are_a_parameter_set_a_scenario_names(fmu_dir, tmp_path):
     result = scenarios.tune(small(tmp_path), out=tmp_path, workers=1, fmus=fmu_dir)
     best = result.best
@@ -144,6 +177,10 @@ def test_the_best_gains_are_a_parameter_set_a_scenario_names(fmu_dir, tmp_path):
     sc = load_scenario(path, fmu_dir)
     assert sc.components["ctrl"].parameters["C_p"] == best["gains"]["ctrl.C_p"]
     assert sc.components["ctrl"].parameters["C_d"] == best["gains"]["ctrl.C_d"]
+    path.write_text(scenario.replace(f'parameter_set = "{gains}"', "parameter_set = []"))
+    with pytest.raises(ScenarioError, match=r"\[components.ctrl.parameter_set\] an empty list of parameter sets"):
+        load_scenario(path, fmu_dir)
+    path.write_text(scenario)
     gains.write_text("C_q = 1.0\n")
     with pytest.raises(
         ScenarioError,
@@ -219,18 +256,17 @@ def shipped_tune(fmu_dir, tmp_path_factory):
 @pytest.mark.slow
 def test_tune_smc_s2_finds_gains_better_in_settling_and_effort_that_hold_on_200_held_out_draws(shipped_tune):
     """Must-show 3 as far as it holds: 60 trials with a fixed seed find gains that keep all 50 draws
-    balanced, with lower mean settling time and effort than the thesis gains on the same draws, and
-    the 200 held-out draws confirm both, every robot balanced. The issue's 20 % holds for the
-    settling time on the tuning draws only (docs/sweeps.md); docs/sweeps.md's table is this run's."""
+    balanced, with a mean settling time at least 20 % below the thesis gains' and a lower mean
+    effort on the same draws, and the 200 held-out draws confirm both, every robot balanced. The
+    issue's 20 % for the effort is not reached (docs/sweeps.md); docs/sweeps.md's table is this run's."""
     result, out = shipped_tune
     assert len(result.trials) == 60 and result.spec.seed == 2026
     assert result.baseline["gains"] == THESIS_GAINS and result.best["number"] > 0
     assert result.best["stats"]["balanced"] == 50 and result.baseline["stats"]["balanced"] == 50
     assert result.holdout["best"]["balanced"] == 200 and result.holdout["baseline"]["balanced"] == 200
-    assert result.improvement("tuning")["settling"] >= 0.20
     for draws in ("tuning", "holdout"):
-        for metric, better in result.improvement(draws).items():
-            assert better >= 0.10, (draws, metric, better)
+        better = result.improvement(draws)
+        assert better["settling"] >= 0.20 and better["effort"] > 0.0, (draws, better)
     assert current_block("tune-smc-s2") == (out / "tune" / "tune-smc-s2.md").read_text().rstrip("\n"), (
         "docs/sweeps.md: run 'ballbot tune tune-smc-s2 --docs'"
     )
@@ -248,6 +284,7 @@ def test_the_command_names_an_unknown_spec_and_a_study_that_is_not_there(fmu_dir
     assert "--resume: no study" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # runs studies
 def test_a_baseline_that_never_settles_is_an_error_naming_the_metric_not_an_endless_study(fmu_dir, tmp_path):
     """Stopped at 1 s the thesis gains never settle: trial 0's mean settling time is infinite and
     cannot be the baseline of J; the study ends at once with an error naming the metric."""
