@@ -62,15 +62,21 @@ def fmus_problem(fmus):
     return ""
 
 
-def load(name_or_path, set=None, stop=None, fmus=None):  # noqa: A002  (the issue's keyword)
-    """The validated :class:`~scenarios.scenario.Scenario` ``name_or_path`` (a shipped name or a
-    ``.toml`` file) with ``set = {"comp.var": value}`` and ``stop`` (s) replaced, against the FMUs in
-    ``fmus`` (default :func:`default_fmus`). Raises ``ScenarioError`` naming file, line and key."""
+def fmu_folder(fmus=None):
+    """The FMU folder ``fmus`` (default :func:`default_fmus`) as a string, or ``ScenarioError``
+    saying why no scenario can run with it."""
     fmus = str(fmus or default_fmus())
     problem = fmus_problem(fmus)
     if problem:
         raise ScenarioError(problem)
-    return load_scenario(scenario_path(name_or_path), fmus, dict(set or {}), stop)
+    return fmus
+
+
+def load(name_or_path, set=None, stop=None, fmus=None):  # noqa: A002  (the issue's keyword)
+    """The validated :class:`~scenarios.scenario.Scenario` ``name_or_path`` (a shipped name or a
+    ``.toml`` file) with ``set = {"comp.var": value}`` and ``stop`` (s) replaced, against the FMUs in
+    ``fmus`` (default :func:`default_fmus`). Raises ``ScenarioError`` naming file, line and key."""
+    return load_scenario(scenario_path(name_or_path), fmu_folder(fmus), dict(set or {}), stop)
 
 
 def run(name_or_path, set=None, stop=None, fmus=None, progress=False):  # noqa: A002
@@ -328,12 +334,7 @@ def load_sweep_spec(spec, fmus=None):
     """The validated sweep spec ``spec``: a name in ``scenarios/sweeps/`` or a ``.toml`` file."""
     from .sweeping import SWEEP_DIR, load_sweep
 
-    fmus = str(fmus or default_fmus())
-    problem = fmus_problem(fmus)
-    if problem:
-        raise ScenarioError(problem)
-    path = spec_file(spec, SWEEP_DIR, "sweep")
-    return load_sweep(path, fmus)
+    return load_sweep(spec_file(spec, SWEEP_DIR, "sweep"), fmu_folder(fmus))
 
 
 def executor_label(workers=None, scheduler=None):

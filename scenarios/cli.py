@@ -221,13 +221,10 @@ def cmd_sweep(args):
 
 def cmd_tune(args):
     """``ballbot tune SPEC``: the study, its outputs in OUT/tune/, the best gains and the held-out check."""
-    from .tuning import TuneInterrupted, load_tune, tune, tune_path
+    from .tuning import TuneInterrupted, load_tune_spec, tune
 
     try:
-        problem = fmus_problem(args.fmus)
-        if problem:
-            raise ScenarioError(problem)
-        spec = load_tune(tune_path(args.spec), args.fmus)
+        spec = load_tune_spec(args.spec, args.fmus)
     except ScenarioError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

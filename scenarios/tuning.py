@@ -62,7 +62,7 @@ from .master import STOP
 from .scenario import SCENARIO_DIR, ScenarioError, read_table, read_text, spec_file
 from .sweeping import SweepInterrupted, _scenario, run_sweep, sweep_from_data
 
-__all__ = ["tune", "load_tune", "TuneSpec", "TuneResult", "TUNE_DIR"]
+__all__ = ["tune", "load_tune", "load_tune_spec", "TuneSpec", "TuneResult", "TUNE_DIR"]
 
 TUNE_DIR = SCENARIO_DIR / "tune"
 KEYS = ("description", "scenario", "stop", "trials", "seed", "startup_trials", "holdout", "objective")
@@ -95,6 +95,10 @@ class TuneSpec:
     objective: dict  # metric -> weight
     draws: object  # the sweep of the draws (scenarios.sweeping.Sweep), success = the constraints
     holdout: object  # the sweep of the held-out draws
+
+    def baseline_gains(self):
+        """``{target: value}`` of the scenario's own gains: trial 0."""
+        return {g.target: g.baseline for g in self.gains}
 
     def digest(self, fmu_dir):
         """What makes a study: a resumed study must come from the same spec file, scenario file,
@@ -305,7 +309,7 @@ def _ask(spec, storage, n):
     study = optuna.load_study(study_name=spec.name, storage=storage, sampler=sampler)
     waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
     if n == 0 and not waiting:  # the baseline, again if a kill or an error cut it
-        study.enqueue_trial({g.target: g.baseline for g in spec.gains})
+        study.enqueue_trial(spec.baseline_gains())
     return study, study.ask(_distributions(spec))
 
 
@@ -329,7 +333,7 @@ def run_study(spec, fmu_dir, storage, workers=None, scheduler=None, timeout=None
             raise TuneInterrupted(f"tune {spec.name} interrupted in trial {trial.number}: {e}") from None
         stats = statistics(spec, rows)
         if not done:
-            if trial.params != {g.target: g.baseline for g in spec.gains}:
+            if trial.params != spec.baseline_gains():
                 raise RuntimeError(f"tune {spec.name}: trial {trial.number} should be the baseline, got {trial.params}")
             _check_baseline(spec, study, trial, stats)
         baseline = done[0].user_attrs["stats"] if done else stats
@@ -425,14 +429,10 @@ def tune(spec, out="results", resume=False, workers=None, scheduler=None, timeou
     TuneResult
         Raises :class:`TuneInterrupted` after SIGINT/SIGTERM (the database keeps the completed trials).
     """
-    from .api import default_fmus, fmus_problem
+    from .api import fmu_folder
 
-    fmus = str(fmus or default_fmus())
-    if not isinstance(spec, TuneSpec):
-        problem = fmus_problem(fmus)
-        if problem:
-            raise ScenarioError(problem)
-        spec = load_tune(tune_path(spec), fmus)
+    fmus = fmu_folder(fmus)
+    spec = spec if isinstance(spec, TuneSpec) else load_tune_spec(spec, fmus)
     folder = Path(out) / "tune"
     folder.mkdir(parents=True, exist_ok=True)
     storage = open_study(spec, folder / f"{spec.name}.db", resume, fmus)
@@ -449,9 +449,12 @@ def tune(spec, out="results", resume=False, workers=None, scheduler=None, timeou
     return result
 
 
-def tune_path(spec):
-    """The file of tune spec ``spec``: a ``.toml`` path, or a name in ``scenarios/tune/``."""
-    return spec_file(spec, TUNE_DIR, "tune spec")
+def load_tune_spec(spec, fmus=None):
+    """The validated tune spec ``spec``: a name in ``scenarios/tune/`` or a ``.toml`` file, against
+    the FMUs in ``fmus`` (default: scenarios.api.default_fmus)."""
+    from .api import fmu_folder
+
+    return load_tune(spec_file(spec, TUNE_DIR, "tune spec"), fmu_folder(fmus))
 
 
 def _trial_rows(result):
