@@ -152,4 +152,4 @@ lib.bb_ripple_coefficients.restype, lib.bb_ripple_coefficients.argtypes = ctypes
 lib.bb_ripple_state_size.restype, lib.bb_ripple_state_size.argtypes = ctypes.c_size_t, [P, ctypes.c_int]
 lib.bb_ripple_reset.restype, lib.bb_ripple_reset.argtypes = None, [P, ctypes.c_int, P]
 lib.bb_ripple_update.restype = ctypes.c_int
-lib.bb_ripple_update.argtypes = [P, P, P, P, P, P, P, c_double, P, P]
+lib.bb_ripple_update.argtypes = [P, P, P, P, P, P, P, P, c_double, P, P]

@@ -18,8 +18,10 @@ the sphere's equation of (4-55), which holds neither gravity nor the disturbance
 
 with the rates from the gyro and the encoders as triangle-weighted means over ``span`` samples
 either side, :math:`B_s = (r_s/r_w) R_b W` (4-48), :math:`D_s` the sphere's friction, whose 12
-coefficients it estimates beside the ripple's. A Kalman filter solves the high-passed regression
-(what varies slowly carries no information), each coefficient a mean-reverting random walk; an
+coefficients it estimates beside the ripple's; the body rate in the velocity terms is the
+observer's (the gyro's bias would enter there). A Kalman filter solves the high-passed regression
+(what varies slowly carries no information once seen; the high-pass starts from zero, so a wheel
+held at rest against its ripple from the start is learnt), each coefficient a mean-reverting random walk; an
 estimate within ``threshold`` posterior standard deviations of zero counts as zero.
 It subtracts the estimate from the commanded torque at the wheel angle of the next sample:
 :math:`\tau = \tau_{cmd} - \hat r(\hat\varphi_{next})`. It sits between any controller and the plant.
@@ -48,7 +50,7 @@ from ._core import (
 __all__ = ["RippleParams", "RippleCanceller", "ripple_outputs"]
 
 #: the canceller's inputs, in the kernel's order
-INPUTS = ("tau_cmd", "enc", "gyro", "R_b")
+INPUTS = ("tau_cmd", "enc", "gyro", "R_b", "omega_b")
 
 
 @dataclass(frozen=True)
@@ -125,13 +127,17 @@ class RippleCanceller:
         lib.bb_ripple_reset(ctypes.byref(self.c), self.n, self.state.ctypes.data)
         self.y[:] = 0.0
 
-    def update(self, tau_cmd, enc, gyro, R_b, h) -> np.ndarray:
+    def update(self, tau_cmd, enc, gyro, R_b, omega_b, h) -> np.ndarray:
         """One sample of period ``h`` (s): the torque for the plant (N m, one per wheel) from the
         commanded torque, the encoder readings (rad), the gyro (rad/s, body frame) and the
-        attitude estimate; :attr:`y` holds :func:`ripple_outputs`. A non-finite input or an
-        ``R_b`` that is no rotation is a ``ValueError`` naming it."""
-        ins = {k: np.ascontiguousarray(v, dtype=float) for k, v in zip(INPUTS, (tau_cmd, enc, gyro, R_b), strict=True)}
-        for name, size in zip(INPUTS, (self.n, self.n, 3, 9), strict=True):
+        observer's attitude and body rate (rad/s, body frame: free of the gyro's bias);
+        :attr:`y` holds :func:`ripple_outputs`. A non-finite input or an ``R_b`` that is no
+        rotation is a ``ValueError`` naming it."""
+        ins = {
+            k: np.ascontiguousarray(v, dtype=float)
+            for k, v in zip(INPUTS, (tau_cmd, enc, gyro, R_b, omega_b), strict=True)
+        }
+        for name, size in zip(INPUTS, (self.n, self.n, 3, 9, 3), strict=True):
             if ins[name].size != size:
                 raise ValueError(f"input '{name}' of the ripple canceller needs {size} values, got {ins[name].size}")
         tau = np.empty(self.n)

@@ -74,7 +74,7 @@ def test_bad_canceller_parameters_are_refused_naming_them(change, message):
 
 def test_the_canceller_refuses_bad_inputs_naming_them():
     c = RippleCanceller()
-    good = dict(tau_cmd=np.zeros(3), enc=np.zeros(3), gyro=np.zeros(3), R_b=np.eye(3))
+    good = dict(tau_cmd=np.zeros(3), enc=np.zeros(3), gyro=np.zeros(3), R_b=np.eye(3), omega_b=np.zeros(3))
     with pytest.raises(ValueError, match="input 'enc' of the ripple canceller is not finite"):
         c.update(**{**good, "enc": [0.0, math.nan, 0.0]}, h=1e-3)
     with pytest.raises(ValueError, match="input 'R_b' is not a rotation"):
@@ -94,7 +94,9 @@ def test_on_a_spinning_ball_with_known_model_the_estimate_is_the_ripple_within_a
     c = RippleCanceller(RippleParams(cancel=False, threshold=0.0))  # the estimate itself, not its significant part
     for k in range(200):
         y = OUTPUTS.split(plant.y)
-        tau = c.update(0.5 * np.sin(np.array([3.0, 5.0, 7.0]) * k * 1e-3), y["enc"], y["gyro"], y["R_b"], 1e-3)
+        tau = c.update(
+            0.5 * np.sin(np.array([3.0, 5.0, 7.0]) * k * 1e-3), y["enc"], y["gyro"], y["R_b"], y["omega_b"], 1e-3
+        )
         plant.advance(1e-3, tau)
     est = ripple_outputs().split(c.y)
     err = np.abs(est["ripple_amplitude"] * np.exp(1j * est["ripple_phase"]) - AMPLITUDE * np.exp(1j * PHASE))
@@ -125,7 +127,7 @@ def test_the_library_canceller_replays_the_fmu_run(scenario_result):
     for k in range(n):
         col = lambda name: np.array([d[f"{name}[{i + 1}]"][k] for i in range(3)])  # noqa: E731
         R = np.array([[d[f"plant.R_b[{i},{j}]"][k] for j in (1, 2, 3)] for i in (1, 2, 3)])
-        out[k] = c.update(col("ctrl.tau"), col("plant.enc"), col("plant.gyro"), R, 1e-3)
+        out[k] = c.update(col("ctrl.tau"), col("plant.enc"), col("plant.gyro"), R, col("plant.omega_b"), 1e-3)
     fmu = np.column_stack([d[f"canc.tau[{j}]"][:n] for j in (1, 2, 3)])
     assert np.abs(out - fmu).max() < 1e-9 * (1 + np.abs(fmu).max())
 
@@ -184,6 +186,38 @@ def test_cancelling_lowers_the_gyro_power_at_the_ripple_frequencies_by_20_db_in_
     on = evaluate(scenario_result("linear-robot-like-ripple"))[0]["gyro_ripple_power"]
     off = evaluate(scenario_result("linear-robot-like-ripple", {"canc.cancel": False}))[0]["gyro_ripple_power"]
     assert off - on >= 20.0, (off, on)
+
+
+def test_a_wheel_held_at_rest_is_cancelled_from_its_first_windows(scenario_result):
+    """station-smc-s2-ripple starts upright at rest: each wheel is held against its ripple's present
+    value A sin(n phi_j + psi_j), which the first windows show although the wheels turn through
+    far less than a ripple period; the canceller subtracts it within 0.1 s, to 1 %."""
+    r = scenario_result("station-smc-s2-ripple")
+    d, t = r.data, r.t
+    enc = np.column_stack([d[f"plant.enc[{j}]"] for j in (1, 2, 3)])
+    est = np.column_stack([d[f"canc.tau_ripple[{j}]"] for j in (1, 2, 3)])
+    early = (t >= 0.1) & (t <= 0.9)  # before the push at 1 s
+    assert np.ptp(enc[t <= 0.9], axis=0).max() < 0.02  # rad: a twentieth of a period (2 pi / n)
+    truth = AMPLITUDE * np.sin(10.0 * enc + PHASE)
+    assert np.abs(est - truth)[early].max() < 0.01 * AMPLITUDE
+    assert np.abs(est[t < 0.0035]).max() == 0.0  # from nothing: no window (2 span + 1 readings) yet
+
+
+def test_in_station_keeping_cancelling_brings_the_effort_within_20_percent_of_no_ripple(scenario_result):
+    """must show 2, its effort part, on station-smc-s2-ripple (the perfect observer: no estimate
+    error to compare)."""
+    on = evaluate(scenario_result("station-smc-s2-ripple"))[0]["effort"]
+    off = evaluate(scenario_result("station-smc-s2-ripple", {"canc.cancel": False}))[0]["effort"]
+    free = evaluate(scenario_result("station-smc-s2-ripple", {"plant.ripple_amplitude": 0.0}))[0]["effort"]
+    assert on <= 1.2 * free < 0.1 * off, (on, free, off)
+
+
+def test_in_the_robot_like_pipeline_the_position_estimate_error_is_within_20_percent_of_no_ripple(scenario_result):
+    """must show 2, its estimate part, on linear-robot-like-ripple (one seeded noisy run)."""
+    name = "position_estimate_error_final"
+    on = evaluate(scenario_result("linear-robot-like-ripple"))[0][name]
+    free = evaluate(scenario_result("linear-robot-like-ripple", {"plant.ripple_amplitude": 0.0}))[0][name]
+    assert abs(on - free) <= 0.2 * free, (on, free)
 
 
 def test_the_spectrogram_figure_draws_the_gyro_and_each_wheels_expected_frequency(scenario_result):

@@ -39,11 +39,12 @@ int bb_ripple_coefficients(const bb_ripple_params *p, int n) { return 2 * n * p-
 #define N_FRICTION 12
 static int n_theta(const bb_ripple_params *p, int n) { return bb_ripple_coefficients(p, n) + N_FRICTION; }
 
-/* the state: [0] samples seen (up to 2 span + 1); the readings (encoders, gyro: n + 3 a row) and
+/* the state: [0] samples seen (up to 2 span + 1); the readings (encoders, gyro, the observer's
+ * body rate: n + 6 a row) and
  * the torque applied after each (n a row), 2 span + 1 rows each, oldest first; theta, its
  * covariance P; the low-passed measurement matrix and measurement (3 x nc, 3) whose differences
  * are the high-passed ones */
-static int u_offset(const bb_ripple_params *p, int n) { return 1 + (2 * p->span + 1) * (n + 3); }
+static int u_offset(const bb_ripple_params *p, int n) { return 1 + (2 * p->span + 1) * (n + 6); }
 static int theta_offset(const bb_ripple_params *p, int n) { return u_offset(p, n) + (2 * p->span + 1) * n; }
 
 size_t bb_ripple_state_size(const bb_ripple_params *p, int n)
@@ -91,17 +92,17 @@ static void regressors(const bb_ripple_params *p, double phi, double *r)
 static double clip(double v, double limit) { return limit > 0.0 ? fmin(limit, fmax(-limit, v)) : v; }
 
 /* the residual of the sphere's equation of (4-55) at the middle of the window X (2 span + 1
- * readings, encoders and gyro) and what explains it, the measurement y = H theta (3 x nc):
+ * readings: encoders, gyro, the observer's body rate) and what explains it, the measurement y = H theta (3 x nc):
  *   rho = M11 a_s + M12 a_b + h1 [+ D_s] - B_s u_bar = B_s r_bar,   B_s = (r_s / r_w) R_b W (4-48),
  * the rates a_b = R_b Omega_dot, a_s = R_b [Omega_dot + Omega x C^+ phi_dot + C^+ phi_dd] as the
  * window's triangle-weighted means (the second difference of the encoders, the difference of the
- * gyro's half-window means), u_bar and r_bar the same triangle's means of the applied torque and
+ * gyro's half-window means; Omega itself the observer's, free of the gyro's bias), u_bar and r_bar the same triangle's means of the applied torque and
  * of the ripple, D_s the friction the model does not know (with its coefficients in theta); the
  * body's equation, with gravity and the disturbance, is not used */
 static void measurement(const bb_model *m, const bb_ripple_params *p, const double *X, const double *Ur,
                         const double R_b[9], double h, double y[3], double *H)
 {
-    int n = m->n_wheels, w = n + 3, span = p->span, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION;
+    int n = m->n_wheels, w = n + 6, span = p->span, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION;
     const double *mid = X + span * w, *last = X + 2 * span * w;
     double ubar[BB_MAX_WHEELS] = {0.0}, Phi[BB_MAX_WHEELS][2 * BB_RIP_MAX_HARMONICS] = {{0.0}}, reg[4];
     for (int i = 0; i < 2 * span; i++) {
@@ -124,7 +125,7 @@ static void measurement(const bb_model *m, const bb_ripple_params *p, const doub
             before += wq * X[q * w + n + i];
             after += wq * X[(span + q) * w + n + i];
         }
-        Om[i] = mid[n + i];
+        Om[i] = mid[n + 3 + i];                        /* the observer's: a gyro bias would enter h1 */
         Om_d[i] = (after - before) / (span * T);
     }
     double v[3], vd[3], body_s[3], a_s[3], a_b[3], w_b[3], w_s[3], rel[3];
@@ -157,14 +158,14 @@ static void measurement(const bb_model *m, const bb_ripple_params *p, const doub
 }
 
 int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
-                     const double *enc, const double gyro[3], const double R_b[9], double h, double *tau,
-                     double *out)
+                     const double *enc, const double gyro[3], const double R_b[9], const double omega_b[3],
+                     double h, double *tau, double *out)
 {
-    int n = m->n_wheels, w = n + 3, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION, rows = 2 * p->span + 1;
+    int n = m->n_wheels, w = n + 6, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION, rows = 2 * p->span + 1;
     for (int j = 0; j < n; j++)
         if (!isfinite(tau_cmd[j]) || !isfinite(enc[j])) return BB_RIP_INPUT_NONFINITE;
     for (int i = 0; i < 9; i++)
-        if (!isfinite(R_b[i]) || (i < 3 && !isfinite(gyro[i]))) return BB_RIP_INPUT_NONFINITE;
+        if (!isfinite(R_b[i]) || (i < 3 && !(isfinite(gyro[i]) && isfinite(omega_b[i])))) return BB_RIP_INPUT_NONFINITE;
     if (bb_rotation_problem(R_b)) return BB_RIP_NOT_ROTATION;
 
     double *E = s + 1, *U = s + u_offset(p, n), *th = s + theta_offset(p, n), *P = th + nt;
@@ -180,22 +181,20 @@ int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, co
     for (int c = 0; c < nt; c++) P1[c * nt + c] += (1.0 - lam * lam) * p->amplitude_prior * p->amplitude_prior;
 
     /* the window of readings with this one last (the oldest row drops out once it is full) */
-    double X[(2 * BB_RIP_MAX_SPAN + 1) * (BB_MAX_WHEELS + 3)];
+    double X[(2 * BB_RIP_MAX_SPAN + 1) * (BB_MAX_WHEELS + 6)];
     int have = seen < rows ? seen : rows - 1;           /* rows kept from before */
     memcpy(X, E + (seen < rows ? 0 : w), sizeof(double) * (size_t)(have * w));
     memcpy(X + have * w, enc, sizeof(double) * (size_t)n);
     memcpy(X + have * w + n, gyro, 3 * sizeof(double));
+    memcpy(X + have * w + n + 3, omega_b, 3 * sizeof(double));
     if (have + 1 == rows) {
         double y[3], H[3 * (BB_RIP_MAX_COEF + N_FRICTION)], PHt[(BB_RIP_MAX_COEF + N_FRICTION) * 3], S[9], L[9],
                X2[3 * (BB_RIP_MAX_COEF + N_FRICTION)];
         measurement(m, p, X, U + (seen < rows ? 0 : n), R_b, h, y, H);
         /* high-pass y and H alike (y - y_lp = (H - H_lp) theta for constant theta): what varies
-         * slowly (the model's error, a wheel at rest) carries no information on theta */
+         * slowly (the model's error, a wheel at rest) carries no information on theta once seen;
+         * y_lp and H_lp start at zero, so the first windows' values count (a held wheel's ripple) */
         double *Hlp = P + nt * nt, *ylp = Hlp + 3 * nt, a = exp(-h / p->highpass);
-        if (seen < rows) {                              /* the first measurement: nothing high-passed yet */
-            memcpy(Hlp, H, sizeof(double) * (size_t)(3 * nt));
-            memcpy(ylp, y, 3 * sizeof(double));
-        }
         for (int k = 0; k < 3 * nt; k++) {
             Hlp[k] = a * Hlp[k] + (1.0 - a) * H[k];
             H[k] -= Hlp[k];

@@ -274,9 +274,9 @@ def trajectory_variables() -> list[Var]:
 
 def ripple_variables(n_wheels) -> list[Var]:
     """RippleCanceller (three wheels) or RippleCanceller4: the canceller's parameters and its own
-    model, the commanded torque (``cmd.tau``), the encoders, the gyro and the attitude estimate
-    (``est.R_b``) in, the torque for the plant and the estimates out (inputs in one block, the
-    order of the kernel's arguments)."""
+    model, the commanded torque (``cmd.tau``), the encoders, the gyro and the observer's attitude
+    and body rate (``est.R_b``, ``est.omega_b``) in, the torque for the plant and the estimates
+    out (inputs in one block, the order of the kernel's arguments)."""
     tau = plant_inputs(n_wheels).select("tau")
     return [
         *dataclass_vars(RippleParams()),
@@ -284,7 +284,7 @@ def ripple_variables(n_wheels) -> list[Var]:
         Var("use_friction", "Boolean", "parameter", None, "keep the model's friction (known friction)", False),
         *signal_vars(tau, "input", "cmd."),
         *signal_vars(sensor_layout(n_wheels).select("enc", "gyro"), "input"),
-        *signal_vars(CONTROLLER_STATE.select("R_b"), "input", "est."),
+        *signal_vars(CONTROLLER_STATE.select("R_b", "omega_b"), "input", "est."),
         *signal_vars(tau, "output"),
         *signal_vars(ripple_outputs(n_wheels), "output"),
     ]

@@ -40,9 +40,9 @@ int model_initialise(fmu_instance *inst)
 int model_step(fmu_instance *inst, double h)
 {
     int st = bb_ripple_update(&inst->c.model, &inst->c.p, inst->d.m.s, &V(cmd_tau), &V(enc), &V(gyro), &V(est_R_b),
-                              h, &V(tau), &V(tau_ripple));
+                              &V(est_omega_b), h, &V(tau), &V(tau_ripple));
     if (st & BB_RIP_INPUT_NONFINITE)                    /* the inputs are one block: name the one at fault */
-        return fmu_finite_inputs(inst, V_cmd_tau, 2 * N_WHEELS + 12), 0;
+        return fmu_finite_inputs(inst, V_cmd_tau, 2 * N_WHEELS + 15), 0;
     if (st & BB_RIP_NOT_ROTATION)
         return fmu_error(inst, "input 'est.R_b' is not a rotation (R^T R = I to 1e-6, det > 0) at t = %g s",
                          inst->d.time), 0;
