@@ -197,17 +197,19 @@ def _stage(package, tmp, windows_lib=None):
     return staged
 
 
-def build_all(dest=ROOT / "build" / "fmus", names=None):
-    """Build the FMUs named by script stem or model name (default all); returns the FMU paths."""
-    from fmus.native.build import MODELS, build_native
+def build_all(dest=ROOT / "build" / "fmus", names=None, host_only=False):
+    """Build the FMUs named by script stem or model name (default all); returns the FMU paths.
+    ``host_only``: binaries for this host alone, none cross-compiled (the fast test tier)."""
+    from fmus.native.build import MODELS, PLATFORMS, build_native
 
     native = [n for n in MODELS if not names or n in names]
-    out = build_native(dest, native) if native else []
+    host = {v: {k: t for k, t in PLATFORMS[v].items() if t is None} for v in PLATFORMS} if host_only else None
+    out = build_native(dest, native, host) if native else []
     scripts = {s: v for s, v in FMUS.items() if not names or Path(s).stem in names}
     if scripts:
         with tempfile.TemporaryDirectory() as tmp:
             shim = compile_shim(tmp)
-            dll = compile_windows_model_library(tmp)
+            dll = None if host_only else compile_windows_model_library(tmp)
             out += [
                 build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step, dll)
                 for script, (packages, variable_step) in scripts.items()

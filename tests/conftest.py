@@ -34,12 +34,14 @@ def random_rotation(rng):
 
 
 @pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory):
-    """All FMUs of the project, built once into a session folder."""
+def fmu_dir(request, tmp_path_factory):
+    """All FMUs of the project, built once into a session folder: with the binaries of every
+    platform when the session holds a slow test (other hosts, wine, the binaries' formats), else
+    for this host alone (the fast tier: no cross-compiling)."""
     from fmus.build import build_all
 
     d = tmp_path_factory.mktemp("fmus")
-    build_all(d)
+    build_all(d, host_only=not any(item.get_closest_marker("slow") for item in request.session.items))
     return d
 
 

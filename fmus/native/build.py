@@ -578,11 +578,12 @@ def build_native_fmu(name, fmi_version, dest, platforms=None):
 
 def build_native(dest, names=None, platforms=None):
     """The native FMUs (all, or those ``names``) as FMI 2 into ``dest`` and as FMI 3 into
-    ``dest/fmi3``; returns the paths."""
-    out = []
-    for name in MODELS:
-        if names and name not in names:
-            continue
-        out.append(build_native_fmu(name, 2, dest, platforms and platforms.get(2)))
-        out.append(build_native_fmu(name, 3, Path(dest) / "fmi3", platforms and platforms.get(3)))
-    return out
+    ``dest/fmi3``, two at a time; returns the paths."""
+    jobs = [(name, v) for name in MODELS if not names or name in names for v in (2, 3)]
+
+    def build(job):
+        name, v = job
+        return build_native_fmu(name, v, Path(dest) / ("fmi3" if v == 3 else ""), platforms and platforms.get(v))
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(build, jobs))
