@@ -60,6 +60,7 @@ class Component:
     parameters: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)  # constant input values
     period_steps: int = 1  # steps of the master per own step (multirate)
+    parameter_files: list = field(default_factory=list)  # the parameter-set files read, in order
 
 
 @dataclass
@@ -566,6 +567,7 @@ def _parameter_file(ctx, key, name, comp):
     """The values of a parameter-set file: a TOML table ``{parameter = value}`` of the component's
     parameters, relative to the scenario file; each value checked like the scenario's own."""
     path = Path(name) if Path(name).is_absolute() else ctx.path.parent / name
+    comp.parameter_files.append(path)
     where = f"{key}.parameter_set"
     try:
         values = tomllib.loads(read_text(path))

@@ -56,7 +56,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import tomllib
 
 from .master import STOP
 from .scenario import SCENARIO_DIR, ScenarioError, read_table, read_text, spec_file
@@ -105,10 +104,7 @@ class TuneSpec:
         parameter-set files, draws and FMUs."""
         sc = _scenario(str(self.draws.pipelines[LABEL]), str(fmu_dir))
         h = hashlib.sha256(read_text(self.path).encode())
-        named = []  # the parameter-set files the scenario names
-        for comp in tomllib.loads(read_text(sc.path)).get("components", {}).values():
-            sets = comp.get("parameter_set", [])
-            named += [sc.path.parent / f for f in (sets if isinstance(sets, list) else [sets]) if f.endswith(".toml")]
+        named = [f for c in sc.components.values() for f in c.parameter_files]
         for f in [sc.path, *named, *sorted({c.fmu for c in sc.components.values()})]:
             h.update(Path(f).read_bytes())
         h.update(json.dumps([self.draws.samples, self.holdout.samples], sort_keys=True, default=float).encode())

@@ -293,3 +293,28 @@ def test_a_baseline_that_never_settles_is_an_error_naming_the_metric_not_an_endl
     ):
         scenarios.tune(small(tmp_path, stop=1.0), out=tmp_path, workers=1, fmus=fmu_dir)
     assert [s for _, s in _db_trials(tmp_path / "tune" / "small.db")] == ["FAIL"]
+
+
+def test_the_study_hash_covers_the_parameter_set_files_the_scenario_names(fmu_dir, tmp_path, monkeypatch):
+    """--resume refuses a study made before a parameter-set file of its scenario changed: the file
+    the scenario read (relative to the scenario file) is in the hash, and its edit changes it."""
+    monkeypatch.setattr("scenarios.sweeping.SCENARIO_DIR", tmp_path)  # where the spec finds "named"
+    gains = tmp_path / "gains" / "first.toml"
+    gains.parent.mkdir()
+    gains.write_text("C_p = 4.0\n")
+    scenario = scenarios.api.scenario_path("station-smc-s2").read_text()
+    scenario = scenario.replace(
+        'parameter_set = "table5-1-nominal"\nparameters = { law',
+        'parameter_set = ["table5-1-nominal", "gains/first.toml"]\nparameters = { law',
+        1,
+    ).replace(", C_p = 4.0,", ",")
+    (tmp_path / "named.toml").write_text(scenario)
+    named = load_scenario(tmp_path / "named.toml", fmu_dir)
+    assert [f for c in named.components.values() for f in c.parameter_files] == [gains]
+    spec = small(tmp_path).read_text().replace('scenario = "station-smc-s2"', 'scenario = "named"')
+    (tmp_path / "spec.toml").write_text(spec)
+    tune_spec = load_tune(tmp_path / "spec.toml", fmu_dir)
+    before = tune_spec.digest(fmu_dir)
+    assert tune_spec.digest(fmu_dir) == before
+    gains.write_text("C_p = 4.5\n")
+    assert tune_spec.digest(fmu_dir) != before

@@ -40,10 +40,9 @@ int bb_ripple_coefficients(const bb_ripple_params *p, int n) { return 2 * n * p-
 static int n_theta(const bb_ripple_params *p, int n) { return bb_ripple_coefficients(p, n) + N_FRICTION; }
 
 /* the state: [0] samples seen (up to 2 span + 1); the readings (encoders, gyro, the observer's
- * body rate: n + 6 a row) and
- * the torque applied after each (n a row), 2 span + 1 rows each, oldest first; theta, its
- * covariance P; the low-passed measurement matrix and measurement (3 x nc, 3) whose differences
- * are the high-passed ones */
+ * body rate: n + 6 a row) and the torque applied after each (n a row), 2 span + 1 rows each,
+ * oldest first; theta, its covariance P; the low-passed measurement matrix and measurement
+ * (3 x nc, 3) whose differences are the high-passed ones */
 static int u_offset(const bb_ripple_params *p, int n) { return 1 + (2 * p->span + 1) * (n + 6); }
 static int theta_offset(const bb_ripple_params *p, int n) { return u_offset(p, n) + (2 * p->span + 1) * n; }
 
@@ -92,12 +91,13 @@ static void regressors(const bb_ripple_params *p, double phi, double *r)
 static double clip(double v, double limit) { return limit > 0.0 ? fmin(limit, fmax(-limit, v)) : v; }
 
 /* the residual of the sphere's equation of (4-55) at the middle of the window X (2 span + 1
- * readings: encoders, gyro, the observer's body rate) and what explains it, the measurement y = H theta (3 x nc):
+ * readings: encoders, gyro, the observer's body rate) and what explains it, the measurement
+ * y = H theta (3 x nc):
  *   rho = M11 a_s + M12 a_b + h1 [+ D_s] - B_s u_bar = B_s r_bar,   B_s = (r_s / r_w) R_b W (4-48),
  * the rates a_b = R_b Omega_dot, a_s = R_b [Omega_dot + Omega x C^+ phi_dot + C^+ phi_dd] as the
  * window's triangle-weighted means (the second difference of the encoders, the difference of the
- * gyro's half-window means; Omega itself the observer's, free of the gyro's bias), u_bar and r_bar the same triangle's means of the applied torque and
- * of the ripple, D_s the friction the model does not know (with its coefficients in theta); the
+ * gyro's half-window means; Omega itself the observer's, free of the gyro's bias), u_bar and r_bar
+ * the same triangle's means of the applied torque and of the ripple, D_s the friction the model does not know (with its coefficients in theta); the
  * body's equation, with gravity and the disturbance, is not used */
 static void measurement(const bb_model *m, const bb_ripple_params *p, const double *X, const double *Ur,
                         const double R_b[9], double h, double y[3], double *H)

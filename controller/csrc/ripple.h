@@ -13,24 +13,24 @@
  *   y = M11 a_s + M12 a_b + h1 - B_s u_bar = B_s Phi_bar theta - D_s,   B_s = (r_s / r_w) R_b W,
  *
  * the rates a_b = R_b Omega_dot (gyro) and a_s = R_b [Omega_dot + Omega x C^+ phi_dot + C^+ phi_dd]
- * (encoders, C = (r_s / r_w) W^T; Omega, in the velocity terms, the observer's) as triangle-weighted means over span samples either side, u_bar
- * and Phi_bar the same means of the applied torque and of the regressors sin(h n phi), cos(h n phi),
- * D_s the sphere's friction (4-53, errata) with its 12 coefficients estimated beside the ripple's.
- * y and its regressors are high-passed alike (time constant highpass), so that what varies slowly
- * (a wheel at rest, the model's error) carries no information once it has been seen; the high-pass
- * starts from zero, so that what the first window shows (a wheel held at rest against its ripple)
- * does count. A Kalman filter estimates theta,
- * each coefficient a mean-reverting random walk (prior standard deviation, memory); the canceller
- * uses and reports each harmonic's estimate shrunk by max(0, 1 - k^2 / z^2), z its distance from
- * zero in posterior standard deviations (k = threshold), so that an estimate within noise of zero
- * is zero. The canceller's torque is
+ * (encoders, C = (r_s / r_w) W^T; Omega, in the velocity terms, the observer's) as
+ * triangle-weighted means over span samples either side, u_bar and Phi_bar the same means of the
+ * applied torque and of the regressors sin(h n phi), cos(h n phi), D_s the sphere's friction
+ * (4-53, errata) with its 12 coefficients estimated beside the ripple's. y and its regressors are
+ * high-passed alike (time constant highpass), so that what varies slowly (a wheel at rest, the
+ * model's error) carries no information once it has been seen; the high-pass starts from zero, so
+ * that what the first window shows (a wheel held at rest against its ripple) does count. A Kalman
+ * filter estimates theta, each coefficient a mean-reverting random walk (prior standard deviation,
+ * memory); the canceller uses and reports each harmonic's estimate shrunk by
+ * max(0, 1 - k^2 / z^2), z its distance from zero in posterior standard deviations
+ * (k = threshold), so that an estimate within noise of zero is zero. The canceller's torque is
  *
  *   tau = tau_cmd - r_hat(phi_next),  phi_next = enc + (enc - enc_prev) / 2
  *
  * (the wheel angle in the middle of the next sample). The attitude and the body rate come from an
- * observer: the gyro's own bias would enter the velocity terms.
- * Compiled into the model library (bound by
- * controller/ripple.py) and into the RippleCanceller FMUs. Pure C99: the caller owns the state.
+ * observer: the gyro's own bias would enter the velocity terms. Compiled into the model library
+ * (bound by controller/ripple.py) and into the RippleCanceller FMUs. Pure C99: the caller owns
+ * the state.
  */
 #ifndef BB_RIPPLE_H
 #define BB_RIPPLE_H
@@ -75,8 +75,7 @@ BB_API size_t bb_ripple_state_size(const bb_ripple_params *p, int n);
 BB_API void bb_ripple_reset(const bb_ripple_params *p, int n, double *s);
 /* one sample of period h: the commanded torque tau_cmd (n), the new encoder readings enc (n),
  * the gyro (3, body frame), the observer's attitude R_b and body rate omega_b (3, body frame);
- * writes tau (n, to the plant) and out
- * (BB_RIP_OUT_PER_WHEEL blocks of n: ripple torque, A_1, psi_1, A_2, psi_2); returns the
+ * writes tau (n, to the plant) and out (BB_RIP_OUT_PER_WHEEL blocks of n: ripple torque, A_1, psi_1, A_2, psi_2); returns the
  * status bits (the state is unchanged unless 0) */
 BB_API int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
                             const double *enc, const double gyro[3], const double R_b[9],
