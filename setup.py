@@ -27,7 +27,7 @@ class BuildSharedLibrary(build_ext):
 
 
 #: the model core, the control and observer kernels that use it and the master's stepping loop, in one library
-KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc", "scenarios/csrc"]
+KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc", "scenarios/engine/csrc"]
 SOURCES = [f"{d}/{f.name}" for d in KERNELS for f in sorted(Path(__file__).parent.joinpath(d).glob("*.c"))]
 
 setup(

@@ -27,10 +27,10 @@ from controller.geometric import AttitudeGains, GeometricController, PlannerPara
 from controller.reference import Reference
 from fmus.build import build_all
 from plant import BallbotParams, BallbotPlant, InitialState
-from scenarios.c_loop import loop_job
-from scenarios.master import run
-from scenarios.scenario import SCENARIO_DIR, load_scenario
-from scenarios.ssp import export_ssp
+from scenarios.engine.master import run
+from scenarios.export.c_loop import loop_job
+from scenarios.export.ssp import export_ssp
+from scenarios.format.scenario import SCENARIO_DIR, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 FRICTION = dict(D_c1=(0.1,) * 3, D_c2=(0.1,) * 3, D_v1=(0.2,) * 3, D_v2=(1.0, 1.0, 2.0), coulomb_width=0.01)

@@ -13,9 +13,9 @@ from pathlib import Path
 from fmus.build import build_all
 from plant import BallbotPlant, InitialState
 from plant.disturbance import DisturbanceSchedule
-from scenarios.fmu import FmuInstance
-from scenarios.master import run
-from scenarios.scenario import load_scenario
+from scenarios.engine.fmu import FmuInstance
+from scenarios.engine.master import run
+from scenarios.format.scenario import load_scenario
 
 H = 1e-3
 SCENARIO = """

@@ -24,7 +24,7 @@ import numpy as np
 
 from fmus.native.build import build_native_fmu
 from plant import OUTPUTS, BallbotPlant, InitialState
-from scenarios.fmu import FmuInstance
+from scenarios.engine.fmu import FmuInstance
 
 H = 1e-3
 INITIAL = InitialState(theta0=tuple(math.radians(a) for a in (170.0, 20.0, 10.0)), omega_b0=(0.2, 0.1, 0.05))

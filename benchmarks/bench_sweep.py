@@ -8,7 +8,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from scenarios.sweeping import load_sweep, run_sweep
+from scenarios.studies.sweeping import load_sweep, run_sweep
 
 SPEC = """
 description = "throughput"

@@ -1,6 +1,6 @@
 """Benchmark: planning time of the trajectory planner and the closed loop through the master.
 
-- plans the circle of scenarios/circle-planned-frictionless.toml (its path, lead-in and horizon,
+- plans the circle of scenarios/catalogue/circle-planned-frictionless.toml (its path, lead-in and horizon,
   the nominal model, from upright at rest at the origin) with the library (the same C as the
   TrajectoryController FMU), for Jacobian strides of 1, 5 and 10 samples: seconds, iterations, the
   plan's RMS error against the circle after the lead-in and its largest difference in p from the
@@ -25,8 +25,8 @@ from controller.reference import Reference
 from controller.trajectory import PlanParams, TrackingWeights, plan_trajectory, traj_struct
 from fmus.build import build_all
 from plant import BallbotModel, BallbotParams
-from scenarios.master import run
-from scenarios.scenario import SCENARIO_DIR, load_scenario
+from scenarios.engine.master import run
+from scenarios.format.scenario import SCENARIO_DIR, load_scenario
 
 SCENARIO = SCENARIO_DIR / "circle-planned-frictionless.toml"
 

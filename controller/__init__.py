@@ -1,1 +1,1 @@
-"""Geometric and linear controllers (thesis chapters 5 and 7)."""
+"""Controllers: geometric (chapter 5), LQR (chapter 7), adaptive, trajectory tracking and ripple cancelling (8-1)."""

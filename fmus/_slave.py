@@ -384,7 +384,7 @@ class Slave(Fmi2Slave):
         """Declare one parameter per field of a parameter dataclass (vectors as ``name[i]``).
 
         The class is named in the model description (vendor annotation), so that a scenario's
-        values for it are checked before any run (scenarios/scenario.py) exactly as
+        values for it are checked before any run (scenarios/format/scenario.py) exactly as
         :meth:`dataclass_value` checks them at initialisation. An excluded field is declared by
         the FMU itself; the class then assembles it in its ``from_parameters``.
         """

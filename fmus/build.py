@@ -1,10 +1,10 @@
 """Build every FMU of the project into one folder (default ``build/fmus``).
 
-The components whose law is C (the plants, the geometric controllers and observer, the perfect
-observer, the reference and disturbance sources) are native FMUs, built by
-:mod:`fmus.native.build` (FMI 2 here, FMI 3 in ``fmi3/``); those whose law is Python (the LQR,
-the Kalman filter, the EKF, the adaptive controller) are pythonfmu FMUs that ship the library
-packages they import, with the compiled model library of each platform they have a binary for
+The components whose law is C (the plants, the geometric controllers and observer, the trajectory
+controller, the ripple canceller, the perfect observer, the reference and disturbance sources) are
+native FMUs, built by :mod:`fmus.native.build` (FMI 2 here, FMI 3 in ``fmi3/``); those whose law
+is Python (the LQR, the Kalman filter, the EKF, the adaptive controller) are pythonfmu FMUs that
+ship the library packages they import, with the compiled model library of each platform they have a binary for
 (linux64: the one ``pip install`` built; win64: cross-compiled with zig).
 """
 

@@ -1,1 +1,1 @@
-"""Geometric observers and the Kalman filter (thesis chapters 6 and 7)."""
+"""Observers: geometric (chapter 6), the Kalman filter (chapter 7) and the error-state EKF (8-1), TRIAD attitude."""

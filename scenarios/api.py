@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import SCENARIO_DIR, Scenario, ScenarioError, load_scenario, spec_file
+from .format.scenario import SCENARIO_DIR, Scenario, ScenarioError, load_scenario, spec_file
 
 __all__ = [
     "run",
@@ -73,7 +73,7 @@ def fmu_folder(fmus=None):
 
 
 def load(name_or_path, set=None, stop=None, fmus=None):  # noqa: A002  (the issue's keyword)
-    """The validated :class:`~scenarios.scenario.Scenario` ``name_or_path`` (a shipped name or a
+    """The validated :class:`~scenarios.format.scenario.Scenario` ``name_or_path`` (a shipped name or a
     ``.toml`` file) with ``set = {"comp.var": value}`` and ``stop`` (s) replaced, against the FMUs in
     ``fmus`` (default :func:`default_fmus`). Raises ``ScenarioError`` naming file, line and key."""
     return load_scenario(scenario_path(name_or_path), fmu_folder(fmus), dict(set or {}), stop)
@@ -102,7 +102,7 @@ def run(name_or_path, set=None, stop=None, fmus=None, progress=False):  # noqa: 
         Never raises for an FMU failure: ``status`` is then ``"error"`` with the message, and the
         samples recorded so far are kept. An invalid scenario raises ``ScenarioError`` before anything runs.
     """
-    from .master import run as master_run
+    from .engine.master import run as master_run
 
     if isinstance(name_or_path, Scenario):
         if set or stop is not None or fmus is not None:
@@ -146,7 +146,7 @@ class Signals(Mapping):
     def __getitem__(self, name):
         cols = self._r.expand(name)
         if not cols:
-            from .scenario import _did_you_mean
+            from .format.scenario import _did_you_mean
 
             groups = list(dict.fromkeys(c.split("[")[0] for c in self._r.data))
             raise KeyError(f"'{name}' is not recorded{_did_you_mean(name, groups + list(self._r.data))}")
@@ -194,8 +194,8 @@ class Result:
     """
 
     def __init__(self, run_result):
-        from .metrics import metric_unit
-        from .results import ENDED_EARLY, evaluate
+        from .format.metrics import metric_unit
+        from .outputs.results import ENDED_EARLY, evaluate
 
         self.run_result = run_result
         sc = self.scenario = run_result.scenario
@@ -214,13 +214,13 @@ class Result:
     def save(self, out="results", figures=True):
         """Write ``NAME.csv``, ``NAME.json`` and the PNG figures into ``out`` (what ``ballbot run``
         writes); returns the JSON summary."""
-        from .results import write_results
+        from .outputs.results import write_results
 
         return write_results(self.run_result, out, figures, (self.metrics, self.expectations))
 
     def summary(self):
         """The JSON summary of the run (``NAME.json`` without its figure files)."""
-        from .results import summarize
+        from .outputs.results import summarize
 
         return summarize(self.run_result, self.metrics, self.expectations, [])
 
@@ -241,7 +241,7 @@ class Result:
         figures (``[[figures]]``, as in the PNGs, with their titles). Returns the Figure, or the list."""
         import matplotlib.pyplot as plt
 
-        from .results import draw, figure_panels, figure_specs
+        from .outputs.results import draw, figure_panels, figure_specs
 
         for s in signals:
             self.signals[s]  # noqa: B018  (a name that is not recorded is a KeyError naming it)
@@ -258,7 +258,7 @@ class Result:
     def animate(self, *overlays, fps=30.0):
         """The 3D animation of the run (``ballbot animate``), with the robots of the results
         ``overlays`` at the same times: an :class:`AnimationView`, shown inline in Jupyter."""
-        from .animate import animation
+        from .outputs.animate import animation
 
         anim = animation(
             self.name, self.run_result, self.summary(), [(o.name, o.run_result, o.summary()) for o in overlays], fps
@@ -268,7 +268,7 @@ class Result:
 
 @dataclass
 class AnimationView:
-    """A run's 3D page (``scenarios.animate``): ``html()`` the self-contained page, ``save(path)``
+    """A run's 3D page (``scenarios.outputs.animate``): ``html()`` the self-contained page, ``save(path)``
     writes it, and Jupyter shows it inline (``_repr_html_``: the page in an iframe, so its script
     and plotly.js stay inside)."""
 
@@ -277,13 +277,13 @@ class AnimationView:
 
     def html(self):
         """The whole offline page (plotly.js inlined, nothing fetched)."""
-        from .animate import page_text
+        from .outputs.animate import page_text
 
         return page_text(self.animation)
 
     def save(self, path):
         """Write the page to ``path``; returns the path."""
-        from .animate import write_page
+        from .outputs.animate import write_page
 
         return write_page(self.animation, path)
 
@@ -309,7 +309,7 @@ class SweepResult:
     @property
     def summary(self):
         """Success rates, metric statistics, region of attraction, failed runs (``NAME.json``)."""
-        from .sweeping import summarize
+        from .studies.sweeping import summarize
 
         return summarize(self.sweep, self.rows, self.seconds, self.executor)
 
@@ -325,14 +325,14 @@ class SweepResult:
 
     def save(self, out="results/sweeps"):
         """Write ``NAME.csv``, ``NAME.json`` and the figures into ``out`` (``ballbot sweep``); returns the summary."""
-        from .sweeping import write_sweep
+        from .studies.sweeping import write_sweep
 
         return write_sweep(self.sweep, self.rows, self.seconds, out, self.executor)[0]
 
 
 def load_sweep_spec(spec, fmus=None):
-    """The validated sweep spec ``spec``: a name in ``scenarios/sweeps/`` or a ``.toml`` file."""
-    from .sweeping import SWEEP_DIR, load_sweep
+    """The validated sweep spec ``spec``: a name in ``scenarios/catalogue/sweeps/`` or a ``.toml`` file."""
+    from .studies.sweeping import SWEEP_DIR, load_sweep
 
     return load_sweep(spec_file(spec, SWEEP_DIR, "sweep"), fmu_folder(fmus))
 
@@ -348,7 +348,7 @@ def sweep(spec, workers=None, scheduler=None, timeout=None, journal=None, fmus=N
     Parameters
     ----------
     spec : str, Path or Sweep
-        A sweep spec's name in ``scenarios/sweeps/``, a ``.toml`` file, or one from :func:`load_sweep_spec`.
+        A sweep spec's name in ``scenarios/catalogue/sweeps/``, a ``.toml`` file, or one from :func:`load_sweep_spec`.
     workers : int, optional
         Local worker processes (default one per core; 1 runs serially in this process).
     scheduler : str or distributed.Client, optional
@@ -365,9 +365,10 @@ def sweep(spec, workers=None, scheduler=None, timeout=None, journal=None, fmus=N
     Returns
     -------
     SweepResult
-        Raises ``scenarios.sweeping.SweepInterrupted`` after SIGINT/SIGTERM (the journal keeps the finished runs).
+        Raises ``scenarios.studies.sweeping.SweepInterrupted`` after SIGINT/SIGTERM (the journal keeps
+        the finished runs).
     """
-    from .sweeping import Sweep, run_sweep
+    from .studies.sweeping import Sweep, run_sweep
 
     fmus = str(fmus or default_fmus())
     s = spec if isinstance(spec, Sweep) else load_sweep_spec(spec, fmus)

@@ -77,7 +77,7 @@ def scenario_result(fmu_dir):
     ``scenario_result("push")``, ``scenario_result("push", {"ctrl.delay": 1})`` -> RunResult."""
     import json
 
-    from scenarios.doctables import fresh_run
+    from scenarios.outputs.doctables import fresh_run
 
     cache = {}
 
@@ -95,14 +95,14 @@ def scenario_result(fmu_dir):
 
 @pytest.fixture(scope="session")
 def table_runner(scenario_result):
-    """A ``runner`` for scenarios.doctables.render: the session's run of each row (a fresh run the
+    """A ``runner`` for scenarios.outputs.doctables.render: the session's run of each row (a fresh run the
     first time any test asks for that scenario and those overrides)."""
     return lambda fmu_dir, scenario, overrides: scenario_result(scenario, overrides)
 
 
 def expect_error(f, call, *args, says):
     """``call(*args)`` returns fmi2Error (an FMICallException with status 3) and the FMU instance
-    ``f`` (scenarios.fmu.FmuInstance) logs a message containing ``says``."""
+    ``f`` (scenarios.engine.fmu.FmuInstance) logs a message containing ``says``."""
     from fmpy.fmi1 import FMICallException
 
     n = len(f.log)
@@ -114,7 +114,7 @@ def expect_error(f, call, *args, says):
 
 
 def cli_args(fmus, out, *args):
-    """The command line ``python -m scenarios.cli --fmus FMUS --out OUT ARGS...`` (as a list)."""
+    """The command line ``python -m scenarios.command.cli --fmus FMUS --out OUT ARGS...`` (as a list)."""
     import sys
 
-    return [sys.executable, "-m", "scenarios.cli", "--fmus", str(fmus), "--out", str(out), *args]
+    return [sys.executable, "-m", "scenarios.command.cli", "--fmus", str(fmus), "--out", str(out), *args]

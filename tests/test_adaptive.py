@@ -318,7 +318,7 @@ def test_the_adaptive_pipeline_leaves_the_other_pipelines_draws_unchanged(tmp_pa
     """The shipped sweep against the same spec without the adaptive pipeline: identical draws."""
     import re
 
-    from scenarios.sweeping import load_sweep
+    from scenarios.studies.sweeping import load_sweep
 
     shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
     text = shipped.read_text()

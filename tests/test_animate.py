@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import random_rotation
 
-from scenarios.animate import (
+from scenarios.outputs.animate import (
     FPS,
     AnimationError,
     body_mesh,
@@ -27,8 +27,8 @@ from scenarios.animate import (
     write_page,
     write_video,
 )
-from scenarios.report_html import decimate, write_report_html
-from scenarios.results import read_results, write_results
+from scenarios.outputs.report_html import decimate, write_report_html
+from scenarios.outputs.results import read_results, write_results
 
 IN_CI = bool(os.environ.get("CI"))
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
@@ -98,8 +98,8 @@ def test_decimation_keeps_the_envelope():
 @pytest.fixture(scope="module")
 def results(tmp_path_factory, scenario_result, fmu_dir):
     """station-smc-s2 (15 s), push-persistent (30 s) and a 5 s station-smc-s2 named 'station-short'."""
-    from scenarios.master import run
-    from scenarios.scenario import SCENARIO_DIR, load_scenario
+    from scenarios.engine.master import run
+    from scenarios.format.scenario import SCENARIO_DIR, load_scenario
 
     out = tmp_path_factory.mktemp("results")
     write_results(scenario_result(STATION), out, figures=False)
@@ -114,7 +114,7 @@ def results(tmp_path_factory, scenario_result, fmu_dir):
 def _roa_sweep(out, fmu_dir):
     """A region-of-attraction sweep summary (roa-attitude's spec, made-up outcomes: recovered up to
     30 deg towards 0 and 180 deg, up to 10 deg towards 90 and 270 deg)."""
-    from scenarios.sweeping import SWEEP_DIR, load_sweep, write_sweep
+    from scenarios.studies.sweeping import SWEEP_DIR, load_sweep, write_sweep
 
     roa = load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir)
     tilts, directions = (10.0, 30.0, 50.0), (0.0, 90.0, 180.0, 270.0)
@@ -335,7 +335,7 @@ def test_report_page_in_chromium(browser, results):
 
 
 def test_the_command_names_a_missing_run_and_a_bad_video_name(tmp_path, capsys):
-    from scenarios.cli import main
+    from scenarios.command.cli import main
 
     assert main(["--out", str(tmp_path), "animate", "nothing"]) == 2
     assert f"no {tmp_path / 'nothing.csv'}: run 'ballbot run nothing' first" in capsys.readouterr().err
@@ -345,7 +345,7 @@ def test_the_command_names_a_missing_run_and_a_bad_video_name(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_the_command_writes_the_page_and_the_video(results, tmp_path, capsys):
-    from scenarios.cli import main
+    from scenarios.command.cli import main
 
     page, video = tmp_path / "p.html", tmp_path / "v.gif"
     args = ["--out", str(results), "animate", STATION, "--overlay", "station-short", "-o", str(page)]
@@ -380,7 +380,7 @@ def test_a_planned_run_shows_the_planned_robot_beside_the_actual_one(browser, sc
 def test_a_spectrogram_figure_is_drawn_as_a_heatmap_in_the_report_with_no_console_error(browser, fmu_dir, tmp_path):
     """docs/ripple.md: the gyro spectrogram of circle-ripple-uncancelled in report.html, a heatmap
     with each wheel's expected frequency drawn over it."""
-    from scenarios.cli import main
+    from scenarios.command.cli import main
 
     assert (
         main(["--fmus", str(fmu_dir), "--out", str(tmp_path), "run", "circle-ripple-uncancelled", "--stop", "2"]) == 0

@@ -9,7 +9,7 @@ import pytest
 from conftest import cli_args
 
 import scenarios
-from scenarios.scenario import ScenarioError
+from scenarios.format.scenario import ScenarioError
 
 STATION = "station-smc-s2"
 

@@ -17,10 +17,10 @@ from fmpy import read_model_description
 from test_native_plant import _wine, isolated_venv  # noqa: F401  (the fixture: a venv with only the named packages)
 from test_ssp import LIBCOSIM_RUN, PLANT, ours_in_jacobi
 
-from scenarios.c_loop import loop_job
-from scenarios.master import run
-from scenarios.scenario import SCENARIO_DIR, load_scenario
-from scenarios.ssp import export_ssp
+from scenarios.engine.master import run
+from scenarios.export.c_loop import loop_job
+from scenarios.export.ssp import export_ssp
+from scenarios.format.scenario import SCENARIO_DIR, load_scenario
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 

@@ -173,7 +173,7 @@ def test_non_finite_state_is_an_error_not_a_torque(fmu_dir):
         ctrl.update(np.eye(3), np.zeros(3), np.zeros(3), p=(np.nan, 0.0))
     with pytest.raises(ValueError, match="overflowed: input 'omega_b'"):  # finite, but beyond range
         ctrl.update(np.eye(3), np.array([0.0, 1e300, 0.0]), np.zeros(3))
-    from scenarios.fmu import FMICallException, FmuInstance
+    from scenarios.engine.fmu import FMICallException, FmuInstance
 
     f = FmuInstance(fmu_dir / "GeometricController.fmu", "ctrl")
     f.initialize()

@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import pytest
 
-from scenarios import doctables
-from scenarios.doctables import TABLES, current, render, update
+from scenarios.outputs import doctables
+from scenarios.outputs.doctables import TABLES, current, render, update
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 

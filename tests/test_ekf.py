@@ -23,10 +23,10 @@ from plant.params import InitialState, SensorParams
 from plant.sensors import sensor_readings
 from plant.so3 import exp_so3, hat, rot_from_theta, vee
 from plant.system import STATE_SIGNALS
-from scenarios.doctables import NOISE_FREE
-from scenarios.metrics import chi2_band_fraction
-from scenarios.results import evaluate
-from scenarios.scenario import SCENARIO_DIR
+from scenarios.format.metrics import chi2_band_fraction
+from scenarios.format.scenario import SCENARIO_DIR
+from scenarios.outputs.doctables import NOISE_FREE
+from scenarios.outputs.results import evaluate
 
 FRICTION = {"D_c1": (0.1,) * 3, "D_c2": (0.1,) * 3, "D_v1": (0.2,) * 3, "D_v2": (1.0, 1.0, 2.0), "coulomb_width": 0.01}
 V_MAG = np.array([0.39, 0.0, -0.92]) / np.linalg.norm([0.39, 0.0, -0.92])

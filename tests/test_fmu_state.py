@@ -8,7 +8,7 @@ from fmpy import read_model_description
 from fmus.build import FMUS
 from fmus.native.build import MODELS
 from plant.so3 import rot_from_theta
-from scenarios.fmu import FmuInstance
+from scenarios.engine.fmu import FmuInstance
 
 ENC_QUANTUM = 2 * math.pi / 2048
 NOISY = {"gyro_noise": 0.01, "acc_noise": 0.01, "mag_noise": 0.01, "enc_noise": 0.001, "seed": 3}

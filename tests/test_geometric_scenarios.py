@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from plant import PARAMETER_SETS
-from scenarios.fmu import FMICallException, FmuInstance
+from scenarios.engine.fmu import FMICallException, FmuInstance
 
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
 

@@ -13,7 +13,7 @@ from observer.kalman import KalmanDesign, KalmanObserver, dare_residual, kalman_
 from plant import PARAMETER_SETS, BallbotModel
 from plant.linear import OBSERVER_LINEAR_STATE, linear_models, zoh
 from plant.so3 import euler_from_rotation, rot_from_theta, vee
-from scenarios.fmu import FMICallException, FmuInstance
+from scenarios.engine.fmu import FMICallException, FmuInstance
 
 NOMINAL = PARAMETER_SETS["table5-1-nominal"]
 

@@ -8,9 +8,9 @@ import pytest
 from conftest import write_scenario
 
 from plant import BallbotParams, BallbotPlant, InitialState
-from scenarios.master import run
-from scenarios.results import write_results
-from scenarios.scenario import load_scenario
+from scenarios.engine.master import run
+from scenarios.format.scenario import load_scenario
+from scenarios.outputs.results import write_results
 
 HANGING_AT_REST = "parameters = { theta0 = [3.141592653589793, 0.0, 0.0] }"
 
@@ -153,7 +153,7 @@ inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
 
 
 def test_result_files_have_units_metrics_and_figures(tmp_path, fmu_dir):
-    from scenarios.scenario import SCENARIO_DIR
+    from scenarios.format.scenario import SCENARIO_DIR
 
     sc = load_scenario(SCENARIO_DIR / "fall-open-loop.toml", fmu_dir)
     res = run(sc)
@@ -190,7 +190,7 @@ inputs = { tau = [0.0, 0.0, 0.0], tau_dist = [0.0, 0.0, 0.0] }
 
 
 def test_every_figure_gets_its_own_file(tmp_path, fmu_dir):
-    from scenarios.scenario import SCENARIO_DIR
+    from scenarios.format.scenario import SCENARIO_DIR
 
     res = run(load_scenario(SCENARIO_DIR / "swing-hanging.toml", fmu_dir))
     res.scenario.figures = [

@@ -19,7 +19,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave
 
 from plant import omni_wheel_layout
-from scenarios.fmu import FmuInstance
+from scenarios.engine.fmu import FmuInstance
 
 ERROR = 3
 R_HAT = omni_wheel_layout(math.pi / 4)[0]

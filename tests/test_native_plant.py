@@ -27,7 +27,7 @@ pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pyte
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "run_plant.c"
 REAL_OUTPUTS = [n for n, _, _ in OUTPUTS.scalars()]
-#: the open-loop fall of scenarios/fall-open-loop.toml (5-5-1 initial state)
+#: the open-loop fall of scenarios/catalogue/fall-open-loop.toml (5-5-1 initial state)
 FALL = InitialState(theta0=(0.5235987755982988, 0.6981317007977318, 1.9198621771937625), omega_b0=(0.2, 0.1, 0.05))
 FALL_START = {
     **{f"theta0[{i + 1}]": v for i, v in enumerate(FALL.theta0)},

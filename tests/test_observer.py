@@ -14,7 +14,7 @@ from plant import BallbotPlant, InitialState, SensorParams
 from plant.sensors import sensor_readings
 from plant.so3 import rotation_angle
 from plant.system import STATE_SIGNALS
-from scenarios.fmu import FMICallException, FmuInstance
+from scenarios.engine.fmu import FMICallException, FmuInstance
 
 TH63 = tuple(math.radians(a) for a in (-40.0, 60.0, -110.0))
 

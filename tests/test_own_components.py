@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import write_scenario
 
-from scenarios.scenario import ScenarioError, load_scenario
+from scenarios.format.scenario import ScenarioError, load_scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "examples" / "state_feedback.py"
 LOOP = """description = "A state-feedback FMU of a user's own balances the plant from 5 deg"

@@ -9,7 +9,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from plant import OUTPUTS, BallbotPlant
-from scenarios.fmu import FMICallException, FmuInstance
+from scenarios.engine.fmu import FMICallException, FmuInstance
 
 REAL_OUTPUTS = [n for n, _, _ in OUTPUTS.scalars()]
 

@@ -13,7 +13,7 @@ from conftest import expect_error
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from scenarios.fmu import FmuInstance
+from scenarios.engine.fmu import FmuInstance
 
 ERROR = 3
 

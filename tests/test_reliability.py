@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pyte
 THREADS = """
 import sys, threading
 from pathlib import Path
-from scenarios.fmu import FmuInstance
+from scenarios.engine.fmu import FmuInstance
 d, errors = Path(sys.argv[1]), []
 def work(name):
     try:
@@ -247,8 +247,8 @@ def test_a_signal_that_a_library_wraps_into_its_own_error_still_ends_the_command
     with 130 and "interrupted (SIGINT)", not with exit 1 and that error."""
     code = """
 import ctypes, os, signal, sys
-import scenarios._entry as entry
-import scenarios.cli as cli
+import scenarios.command.entry as entry
+import scenarios.command.cli as cli
 
 class Arg:
     @classmethod

@@ -11,8 +11,8 @@ from controller.ripple import RippleCanceller, RippleParams, ripple_outputs
 from plant import BallbotModel, BallbotParams, InitialState
 from plant._core import lib
 from plant.system import OUTPUTS, BallbotPlant
-from scenarios.results import evaluate
-from scenarios.spectrum import peak_frequencies, spectrogram, wheel_frequencies
+from scenarios.format.spectrum import peak_frequencies, spectrogram, wheel_frequencies
+from scenarios.outputs.results import evaluate
 
 #: the ripple of circle-ripple, station-smc-s2-ripple and linear-robot-like-ripple
 AMPLITUDE, PHASE = 1.5, np.array([0.4, 2.1, -1.3])
@@ -166,10 +166,10 @@ def test_without_cancelling_the_gyro_peaks_at_each_wheels_ripple_frequency_as_th
 
 
 def test_the_ripple_power_of_a_sinusoid_at_a_wheels_frequency_is_half_its_amplitude_squared():
-    """scenarios.metrics.ripple_power: a gyro that oscillates with amplitude a at the ripple
+    """scenarios.format.metrics.ripple_power: a gyro that oscillates with amplitude a at the ripple
     frequency of a wheel turning at a changing speed has power a^2 / 2 there; what oscillates
     elsewhere is not counted."""
-    from scenarios.metrics import ripple_power
+    from scenarios.format.metrics import ripple_power
 
     t = np.arange(0.0, 5.0, 1e-3)
     phi = 2.0 * t + 0.3 * t**2  # rad: 3.2 to 6.2 Hz at n = 10
@@ -221,7 +221,7 @@ def test_in_the_robot_like_pipeline_the_position_estimate_error_is_within_20_per
 
 
 def test_the_spectrogram_figure_draws_the_gyro_and_each_wheels_expected_frequency(scenario_result):
-    from scenarios.results import figure_panels
+    from scenarios.outputs.results import figure_panels
 
     r = scenario_result("circle-ripple", {"canc.cancel": False})
     spec = next(f for f in r.scenario.figures if "spectrogram" in f)
@@ -233,8 +233,8 @@ def test_the_spectrogram_figure_draws_the_gyro_and_each_wheels_expected_frequenc
 
 
 def test_a_spectrogram_figure_without_its_wheel_angles_or_with_a_bad_number_is_refused_at_load(tmp_path, fmu_dir):
-    from scenarios.doctables import SCENARIO_DIR
-    from scenarios.scenario import ScenarioError, load_scenario
+    from scenarios.format.scenario import ScenarioError, load_scenario
+    from scenarios.outputs.doctables import SCENARIO_DIR
 
     text = (SCENARIO_DIR / "circle-ripple.toml").read_text()
     for bad, says in (

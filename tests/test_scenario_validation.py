@@ -5,7 +5,7 @@ import re
 import pytest
 from conftest import write_scenario
 
-from scenarios.scenario import ScenarioError, load_scenario
+from scenarios.format.scenario import ScenarioError, load_scenario
 
 PLANT = """
 [components.plant]

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import tomllib
 
-from scenarios.results import evaluate
-from scenarios.scenario import scenario_files
+from scenarios.format.scenario import scenario_files
+from scenarios.outputs.results import evaluate
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
@@ -74,7 +74,9 @@ def test_metrics_equal_the_record_from_before_the_native_components(name, scenar
 
 
 def ballbot(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "scenarios.cli", *args], cwd=cwd, capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "scenarios.command.cli", *args], cwd=cwd, capture_output=True, text=True
+    )
 
 
 def test_command_line_list_run_report_validate(tmp_path, fmu_dir):

@@ -14,11 +14,11 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import ParameterSet, read_ssd, read_ssv
 from test_native_plant import isolated_venv  # noqa: F401  (the fixture: a venv with only the named packages)
 
-from scenarios.cli import main
-from scenarios.fmu import FmuInstance
-from scenarios.master import run
-from scenarios.scenario import SCENARIO_DIR, load_scenario
-from scenarios.ssp import NS, SspExportError, export_ssp, limitations
+from scenarios.command.cli import main
+from scenarios.engine.fmu import FmuInstance
+from scenarios.engine.master import run
+from scenarios.export.ssp import NS, SspExportError, export_ssp, limitations
+from scenarios.format.scenario import SCENARIO_DIR, load_scenario
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 

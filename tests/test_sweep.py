@@ -5,8 +5,8 @@ import json
 import pytest
 from conftest import cli_args
 
-from scenarios.scenario import ScenarioError
-from scenarios.sweeping import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
+from scenarios.format.scenario import ScenarioError
+from scenarios.studies.sweeping import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
@@ -248,7 +248,7 @@ def test_bad_worker_and_timeout_options_are_refused(tmp_path):
 
     for option in (["--workers", "0"], ["--workers", "-2"], ["--timeout", "0"], ["--timeout", "nan"]):
         r = subprocess.run(
-            [sys.executable, "-m", "scenarios.cli", "sweep", "roa-attitude", *option],
+            [sys.executable, "-m", "scenarios.command.cli", "sweep", "roa-attitude", *option],
             cwd=tmp_path,
             capture_output=True,
             text=True,

@@ -13,7 +13,7 @@ from controller.reference import Reference
 from controller.trajectory import PlanParams, TrackingWeights, TrajectoryController, plan_trajectory, traj_struct
 from plant import BallbotModel, BallbotParams
 
-CIRCLE = Reference(kind="circle", radius=2.0, rate=2 * math.pi / 5)  # (5-78), as scenarios/circle.toml
+CIRCLE = Reference(kind="circle", radius=2.0, rate=2 * math.pi / 5)  # (5-78), as scenarios/catalogue/circle.toml
 
 
 @pytest.fixture(scope="module")
@@ -203,7 +203,7 @@ def test_the_planned_pipeline_balances_every_draw_the_sliding_mode_balances(tmp_
     import re
     from pathlib import Path
 
-    from scenarios.sweeping import load_sweep, run_sweep
+    from scenarios.studies.sweeping import load_sweep, run_sweep
 
     shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
     text = shipped.read_text()

@@ -1,4 +1,4 @@
-"""Automatic gain tuning (``ballbot tune``, scenarios.tuning): validation, determinism, resume
+"""Automatic gain tuning (``ballbot tune``, scenarios.studies.tuning): validation, determinism, resume
 after a kill, and tune-smc-s2 finding better gains that hold on held-out draws (issue: from
 Python and Jupyter, must-shows 3 and 4)."""
 
@@ -13,9 +13,9 @@ import pytest
 from conftest import cli_args
 
 import scenarios
-from scenarios.doctables import current_block
-from scenarios.scenario import ScenarioError, load_scenario
-from scenarios.tuning import TUNE_DIR, load_tune
+from scenarios.format.scenario import ScenarioError, load_scenario
+from scenarios.outputs.doctables import current_block
+from scenarios.studies.tuning import TUNE_DIR, load_tune
 
 #: the gains of station-smc-s2 (thesis section 5-5-4)
 THESIS_GAINS = {
@@ -149,7 +149,7 @@ def test_same_seed_same_trials_and_another_seed_other_trials(fmu_dir, tmp_path):
 def test_a_study_cut_in_its_first_trial_resumes_with_the_baseline(fmu_dir, tmp_path):
     """A kill during trial 0 leaves it RUNNING; --resume marks it failed and runs the scenario's own
     gains again as the baseline, not a random proposal."""
-    from scenarios.tuning import _ask, open_study
+    from scenarios.studies.tuning import _ask, open_study
 
     spec = load_tune(small(tmp_path), fmu_dir)
     (tmp_path / "tune").mkdir()
@@ -275,7 +275,7 @@ def test_tune_smc_s2_finds_gains_better_in_settling_and_effort_that_hold_on_200_
 
 
 def test_the_command_names_an_unknown_spec_and_a_study_that_is_not_there(fmu_dir, tmp_path, capsys):
-    from scenarios.cli import main
+    from scenarios.command.cli import main
 
     assert main(["--fmus", str(fmu_dir), "--out", str(tmp_path), "tune", "tune-smc-s3"]) == 2
     err = capsys.readouterr().err
@@ -298,7 +298,7 @@ def test_a_baseline_that_never_settles_is_an_error_naming_the_metric_not_an_endl
 def test_the_study_hash_covers_the_parameter_set_files_the_scenario_names(fmu_dir, tmp_path, monkeypatch):
     """--resume refuses a study made before a parameter-set file of its scenario changed: the file
     the scenario read (relative to the scenario file) is in the hash, and its edit changes it."""
-    monkeypatch.setattr("scenarios.sweeping.SCENARIO_DIR", tmp_path)  # where the spec finds "named"
+    monkeypatch.setattr("scenarios.studies.sweeping.SCENARIO_DIR", tmp_path)  # where the spec finds "named"
     gains = tmp_path / "gains" / "first.toml"
     gains.parent.mkdir()
     gains.write_text("C_p = 4.0\n")

@@ -5,8 +5,8 @@ import re
 
 import pytest
 
-from scenarios.metrics import METRICS, metric_unit
-from scenarios.scenario import load_scenario, scenario_files
+from scenarios.format.metrics import METRICS, metric_unit
+from scenarios.format.scenario import load_scenario, scenario_files
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
 
@@ -65,8 +65,8 @@ def test_every_metric_of_every_scenario_has_a_unit(fmu_dir):
 def test_every_figure_of_every_scenario_labels_its_axes_with_units(fmu_dir, tmp_path, monkeypatch):
     """Each shipped scenario, run for a few steps, with all its figures (and the default figure
     of a scenario without any); the report lists every metric with its unit."""
-    from scenarios.master import run
-    from scenarios.results import write_report, write_results
+    from scenarios.engine.master import run
+    from scenarios.outputs.results import write_report, write_results
 
     seen = _labels(monkeypatch)
     for f in scenario_files():
@@ -84,7 +84,7 @@ def test_every_figure_of_every_scenario_labels_its_axes_with_units(fmu_dir, tmp_
 
 
 def test_sweep_figures_and_summary_carry_units(tmp_path, monkeypatch, fmu_dir):
-    from scenarios.sweeping import SWEEP_DIR, load_sweep, write_sweep
+    from scenarios.studies.sweeping import SWEEP_DIR, load_sweep, write_sweep
 
     seen = _labels(monkeypatch)
     roa = load_sweep(SWEEP_DIR / "roa-attitude.toml", fmu_dir)

@@ -82,7 +82,7 @@ def test_torques_and_encoder_offsets_sized_for_another_wheel_count_are_named():
 
 @pytest.mark.slow
 def test_the_four_wheel_scenario_repeats_station_keeping_with_three_quarters_of_the_effort(scenario_result):
-    from scenarios.results import evaluate
+    from scenarios.outputs.results import evaluate
 
     three, _ = evaluate(scenario_result("station-smc-s2"))
     four, _ = evaluate(scenario_result("station-smc-s2-4wheels"))

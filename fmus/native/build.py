@@ -218,7 +218,7 @@ def _bounds(v):
 
 def _vendor(parent, model):
     """The ballbot-fmi vendor annotation: output timing and the parameter classes (read by
-    scenarios/fmu.py)."""
+    scenarios/engine/fmu.py)."""
     classes = " ".join(f"{c.__module__}:{c.__qualname__}" for c in model.classes)
     SubElement(parent, "Component", outputs=model.timing, parameters=classes)
 

@@ -34,7 +34,7 @@ from ..variables import Var, dataclass_vars, number_offsets, signal_vars
 
 __all__ = ["Model", "MODELS", "PLANT_CLASSES"]
 
-#: the plant FMUs' parameter classes (checked at scenario load, scenarios/fmu.py)
+#: the plant FMUs' parameter classes (checked at scenario load, scenarios/engine/fmu.py)
 PLANT_CLASSES = (BallbotParams, SensorParams, InitialState)
 #: what fmus/native/ballbot_params.h looks up beyond the model parameters every such FMU declares
 MODEL_OPTIONAL = (*ACTUATOR_FIELDS, "alpha")

@@ -1,8 +1,8 @@
 r"""Automatic gain tuning over the sweep machinery (thesis 8-1, recommendation 4): ``ballbot tune SPEC``.
 
-A tune spec (TOML, in ``scenarios/tune/`` or any path) names a scenario, the gains to search with
+A tune spec (TOML, in ``scenarios/catalogue/tune/`` or any path) names a scenario, the gains to search with
 their bounds, an objective and constraints over a set of Monte Carlo draws, which it describes
-like a sweep spec (``[sample]``, ``[[vary]]``: scenarios.sweeping)::
+like a sweep spec (``[sample]``, ``[[vary]]``: scenarios.studies.sweeping)::
 
     description = "..."
     scenario = "station-smc-s2"
@@ -57,9 +57,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .master import STOP
-from .scenario import SCENARIO_DIR, ScenarioError, read_table, read_text, spec_file
-from .sweeping import SweepInterrupted, _scenario, run_sweep, sweep_from_data
+from scenarios.engine.master import STOP
+from scenarios.format.scenario import SCENARIO_DIR, ScenarioError, read_table, read_text, spec_file
+from scenarios.studies.sweeping import SweepInterrupted, _scenario, run_sweep, sweep_from_data
 
 __all__ = ["tune", "load_tune", "load_tune_spec", "TuneSpec", "TuneResult", "TUNE_DIR"]
 
@@ -92,7 +92,7 @@ class TuneSpec:
     startup_trials: int
     gains: list  # of Gain
     objective: dict  # metric -> weight
-    draws: object  # the sweep of the draws (scenarios.sweeping.Sweep), success = the constraints
+    draws: object  # the sweep of the draws (scenarios.studies.sweeping.Sweep), success = the constraints
     holdout: object  # the sweep of the held-out draws
 
     def baseline_gains(self):
@@ -410,7 +410,7 @@ def tune(spec, out="results", resume=False, workers=None, scheduler=None, timeou
     Parameters
     ----------
     spec : str, Path or TuneSpec
-        A spec's name in ``scenarios/tune/``, a ``.toml`` file, or one from :func:`load_tune`.
+        A spec's name in ``scenarios/catalogue/tune/``, a ``.toml`` file, or one from :func:`load_tune`.
     out : str or Path
         The results folder; the study and its outputs go to ``OUT/tune/``.
     resume : bool
@@ -425,7 +425,7 @@ def tune(spec, out="results", resume=False, workers=None, scheduler=None, timeou
     TuneResult
         Raises :class:`TuneInterrupted` after SIGINT/SIGTERM (the database keeps the completed trials).
     """
-    from .api import fmu_folder
+    from scenarios.api import fmu_folder
 
     fmus = fmu_folder(fmus)
     spec = spec if isinstance(spec, TuneSpec) else load_tune_spec(spec, fmus)
@@ -446,9 +446,9 @@ def tune(spec, out="results", resume=False, workers=None, scheduler=None, timeou
 
 
 def load_tune_spec(spec, fmus=None):
-    """The validated tune spec ``spec``: a name in ``scenarios/tune/`` or a ``.toml`` file, against
+    """The validated tune spec ``spec``: a name in ``scenarios/catalogue/tune/`` or a ``.toml`` file, against
     the FMUs in ``fmus`` (default: scenarios.api.default_fmus)."""
-    from .api import fmu_folder
+    from scenarios.api import fmu_folder
 
     return load_tune(spec_file(spec, TUNE_DIR, "tune spec"), fmu_folder(fmus))
 

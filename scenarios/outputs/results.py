@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import check_expectations, compute_metrics, metric_unit, rotation_angles
+from scenarios.format.metrics import check_expectations, compute_metrics, metric_unit, rotation_angles
 
 __all__ = ["write_results", "summarize", "write_report", "evaluate", "read_results", "figure_panels", "draw", "robots"]
 
@@ -89,7 +89,7 @@ def robots(sc):
     """``{component: {"r_s": m, "l": m, "held": bool}}``: the scenario's ballbot plants (the
     components with the outputs ``R_b`` and ``gyro``, a body attitude and its sensor, so not an
     observer's estimate, and the parameters ``r_s``, ``l``), with their sphere radius and body CoM
-    height, for the animation (scenarios.animate). ``held``: the plant has no sphere attitude
+    height, for the animation (scenarios.outputs.animate). ``held``: the plant has no sphere attitude
     output ``R_s``, its ball is held at the origin (the 3D pendulum, (6-31))."""
     found = {}
     for name, comp in sc.components.items():
@@ -107,7 +107,7 @@ def _output(variables, name):
 def read_results(out_dir, name):
     """A run read back from ``NAME.csv`` and ``NAME.json`` in ``out_dir``: ``(RunResult, summary)``;
     a missing file is a ``FileNotFoundError`` naming it and the command that writes it."""
-    from .master import RunResult
+    from scenarios.engine.master import RunResult
 
     out = Path(out_dir)
     for path in (out / f"{name}.csv", out / f"{name}.json"):
@@ -251,7 +251,7 @@ def _rotation_error_figure(result, spec):
 def _spectrogram_figure(result, spec):
     """The spectrogram (dB) of a recorded vector (the gyro) with each wheel's expected ripple
     frequency n |phi_j'| / 2 pi from the recorded wheel angles drawn over it (docs/ripple.md)."""
-    from .spectrum import spectrogram, wheel_frequencies
+    from scenarios.format.spectrum import spectrogram, wheel_frequencies
 
     ref, angles = spec["spectrogram"], spec["angles"]
     x = np.column_stack([result.data[n] for n in result.expand(ref)])

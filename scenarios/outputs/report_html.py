@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .animate import (
+from scenarios.outputs.animate import (
     AnimationError,
     animation,
     animation_data,
@@ -23,7 +23,7 @@ from .animate import (
     typed,
     viewer_html,
 )
-from .results import _fmt, figure_panels, read_results
+from scenarios.outputs.results import _fmt, figure_panels, read_results
 
 __all__ = ["write_report_html", "decimate"]
 
@@ -54,7 +54,7 @@ def decimate(x, y, buckets=POINTS):
 
 
 def panels_figure(panels, title):
-    """A plotly.js figure of scenarios.results panels (SVG line traces: no WebGL context)."""
+    """A plotly.js figure of scenarios.outputs.results panels (SVG line traces: no WebGL context)."""
     data = []
     for row, panel in enumerate(panels, start=1):
         if panel.image is not None:

@@ -1,4 +1,4 @@
-/* The inner loop of the fixed-step master (scenarios/master.py): for a run of steps, each
+/* The inner loop of the fixed-step master (scenarios/engine/master.py): for a run of steps, each
  * component's inputs copied from the outputs it is connected to and set, its doStep, its outputs
  * read, in Gauss-Seidel order (or Jacobi: every input written before any step), each component
  * at its own period; through the FMUs' own fmi2 functions, so that no Python runs per call.

@@ -4,9 +4,9 @@ The handlers are installed when this module is imported, before anything heavy l
 the command's modules load they only note the signal (a handler that raised could be swallowed
 by an extension module's import); once loaded, a noted signal ends the command before it does
 anything, and later ones raise :class:`Interrupted`, which ends it with a one-line message. Such
-a signal is also noted in scenarios.master.STOP, so that one a library wraps into an error of its
+a signal is also noted in scenarios.engine.master.STOP, so that one a library wraps into an error of its
 own (ctypes turns an exception during argument conversion into ``ArgumentError``) still ends the
-command as a signal. During a run the master's handlers take over (scenarios.master.request_stop).
+command as a signal. During a run the master's handlers take over (scenarios.engine.master.request_stop).
 """
 
 import signal
@@ -33,8 +33,8 @@ for _s in SIGNALS:
 def main():
     from fmpy import model_description  # noqa: F401  (loads lxml now: validation imports it)
 
-    from .cli import main as cli_main
-    from .master import request_stop
+    from scenarios.command.cli import main as cli_main
+    from scenarios.engine.master import request_stop
 
     if PENDING:
         return 128 + PENDING[0]

@@ -2,7 +2,7 @@ r"""A run in 3D: a self-contained HTML page that plays it, and a video of the sa
 
 Every frame is one recorded row: the row nearest to each tick of the display rate (``fps``), so
 the poses shown are the recorded ones, neither interpolated nor integrated. A robot is a
-ballbot plant of the run (``robots`` in ``NAME.json``, scenarios.results.robots) whose ``R_b``,
+ballbot plant of the run (``robots`` in ``NAME.json``, scenarios.outputs.results.robots) whose ``R_b``,
 ``R_s`` and ``p`` are recorded (only ``R_b`` for the 3D pendulum, whose ball is held at the
 origin). Its sphere is drawn centred at :math:`c = (p_1, p_2, r_s)` and turned by the recorded
 sphere attitude, its body turned by the body attitude about the same centre (the body frame's
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import read_results
+from scenarios.outputs.results import read_results
 
 __all__ = [
     "AnimationError",
@@ -168,7 +168,7 @@ def load_animation(out_dir, name, overlays=(), fps=FPS):
 
 
 def animation(name, result, summary, overlays=(), fps=FPS):
-    """The animation of the run ``(name, result, summary)`` (scenarios.results.read_results) with
+    """The animation of the run ``(name, result, summary)`` (scenarios.outputs.results.read_results) with
     the runs ``overlays``, each ``(name, result, summary)``."""
     if not (fps > 0 and math.isfinite(fps)):
         raise AnimationError(f"fps must be a positive number, got {fps}")

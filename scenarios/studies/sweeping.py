@@ -52,9 +52,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .master import STOP
-from .metrics import metric_unit, within
-from .scenario import SCENARIO_DIR, ScenarioError, load_scenario, read_table
+from scenarios.engine.master import STOP
+from scenarios.format.metrics import metric_unit, within
+from scenarios.format.scenario import SCENARIO_DIR, ScenarioError, load_scenario, read_table
 
 __all__ = ["load_sweep", "run_sweep", "Sweep", "SWEEP_DIR"]
 
@@ -267,9 +267,8 @@ def _scenario(path, fmu_dir):
 def run_one(task):
     """One run (in any process): ``(scenario path, fmu dir, overrides, stop)`` -> row dict."""
     from plant.so3 import euler_from_rotation, exp_so3
-
-    from .master import run
-    from .results import evaluate
+    from scenarios.engine.master import run
+    from scenarios.outputs.results import evaluate
 
     path, fmu_dir, overrides, stop = task
     sc = copy.deepcopy(_scenario(str(path), str(fmu_dir)))
@@ -302,7 +301,7 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
     it are not run again (``ballbot sweep --resume``). ``timeout`` (s): a run that takes longer
     is stopped and recorded as failed. On local workers a worker that dies (killed, crashed) is
     recorded as the failed run it was doing ("worker died: signal 9") and replaced; the sweep
-    goes on. SIGINT/SIGTERM (``scenarios.master.request_stop``) end the sweep after the runs in
+    goes on. SIGINT/SIGTERM (``scenarios.engine.master.request_stop``) end the sweep after the runs in
     progress are stopped; the journal keeps every finished run.
     """
     tasks = [
@@ -337,7 +336,7 @@ def run_sweep(sweep, fmu_dir, workers=None, scheduler=None, progress=False, jour
 
 def _collect(results, tasks, n_todo, journal, progress, t0):
     """``{task index: row}`` of the runs as they finish, each appended to the journal at once;
-    stops early after SIGINT/SIGTERM (scenarios.master.STOP)."""
+    stops early after SIGINT/SIGTERM (scenarios.engine.master.STOP)."""
     outs = {}
     with open(journal, "a") if journal else contextlib.nullcontext() as log:
         for n, (i, out) in enumerate(results, start=1):
@@ -399,7 +398,7 @@ def _worker(conn):
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
-    from .master import run  # noqa: F401  (imported before "ready": start-up is not run time)
+    from scenarios.engine.master import run  # noqa: F401  (imported before "ready": start-up is not run time)
 
     conn.send("ready")
     while True:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from .fmu import extracted_dir
+from scenarios.engine.fmu import extracted_dir
 
 __all__ = ["loop_job"]
 

@@ -1,4 +1,4 @@
-// The animation viewer of scenarios/animate.py. Plotly draws; this script only places the fixed
+// The animation viewer of scenarios/outputs/animate.py. Plotly draws; this script only places the fixed
 // meshes at each recorded pose, x = c + R v (R row by row, c the ball centre), and runs the
 // controls: play/pause, time slider, playback speed, follow camera (the scene orbits with the
 // mouse). Nothing is integrated or interpolated: frame k shows recorded row k.

@@ -2,7 +2,7 @@
 
 A table is a list of rows, each a scenario run with ``--set``-style overrides, and a list of
 columns, each a metric of that run with its format; the unit in the header comes from the
-metric (scenarios.metrics.metric_unit). In a Markdown file the table sits between
+metric (scenarios.format.metrics.metric_unit). In a Markdown file the table sits between
 
     <!-- table: NAME (ballbot docs) -->
     ...
@@ -23,13 +23,12 @@ import tomllib
 
 from controller.trajectory import TrackingWeights
 from plant import PARAMETER_SETS
+from scenarios.engine.master import run
+from scenarios.format.metrics import metric_unit
+from scenarios.format.scenario import SCENARIO_DIR, load_scenario
+from scenarios.outputs.results import ENDED_EARLY, evaluate
 
-from .master import run
-from .metrics import metric_unit
-from .results import ENDED_EARLY, evaluate
-from .scenario import SCENARIO_DIR, load_scenario
-
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 @dataclass(frozen=True)

@@ -128,11 +128,11 @@ def control_effort(data, t, signals, after=0.0):
 
 def ripple_power(data, t, signals, angles, switches, window=0.25, band=0.05, f_min=2.0):
     r"""Power (dB re 1 (rad/s)^2) of ``signals`` (the gyro) at the omni-wheel ripple frequencies:
-    the mean over the frames of its spectrogram (:func:`scenarios.spectrum.spectrogram`, Hann
+    the mean over the frames of its spectrogram (:func:`scenarios.format.spectrum.spectrogram`, Hann
     frames of ``window`` s) of the power within ``band`` (relative) of each wheel's expected
     frequency :math:`n|\dot\varphi_j|/2\pi` (``angles``: the encoders, ``switches``: n), frames
     and wheels below ``f_min`` Hz left out (a wheel at rest has no ripple frequency); NaN if none is left."""
-    from .spectrum import band_power, wheel_frequencies
+    from scenarios.format.spectrum import band_power, wheel_frequencies
 
     x, enc = _cols(data, signals), _cols(data, angles)
     p = band_power(t, x, wheel_frequencies(t, enc, switches), window, band, f_min)

@@ -55,7 +55,7 @@ def component_values(comp):
 
     Parameters
     ----------
-    comp : scenarios.scenario.Component
+    comp : scenarios.format.scenario.Component
         A component of a validated scenario.
 
     Returns
@@ -93,7 +93,7 @@ def limitations(scenario):
 
     Parameters
     ----------
-    scenario : scenarios.scenario.Scenario
+    scenario : scenarios.format.scenario.Scenario
         A validated scenario.
 
     Returns
@@ -235,7 +235,7 @@ def export_ssp(scenario, out_path, warn=None):
 
     Parameters
     ----------
-    scenario : scenarios.scenario.Scenario
+    scenario : scenarios.format.scenario.Scenario
         A validated scenario.
     out_path : str or pathlib.Path
         The ``.ssp`` file to write (its folder is created).

@@ -2,7 +2,7 @@
 
 A scenario is validated completely before anything runs; every problem raises
 :class:`ScenarioError` naming the file, the line (where it can be found) and the key. The format
-is documented in ``scenarios/README.md``.
+is documented in the README (section "Scenario files").
 """
 
 from __future__ import annotations
@@ -18,12 +18,11 @@ import tomllib
 from fmpy import read_model_description
 
 from plant.params import PARAMETER_SETS
-
-from .fmu import parameter_classes
+from scenarios.engine.fmu import parameter_classes
 
 __all__ = ["Scenario", "Component", "ScenarioError", "load_scenario", "scenario_files", "SCENARIO_DIR"]
 
-SCENARIO_DIR = Path(__file__).resolve().parent
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "catalogue"
 TOP_KEYS = {
     "description",
     "thesis",
@@ -65,7 +64,7 @@ class Component:
 
 @dataclass
 class Scenario:
-    """A validated scenario, ready for :func:`scenarios.master.run`."""
+    """A validated scenario, ready for :func:`scenarios.engine.master.run`."""
 
     name: str
     path: Path
@@ -436,7 +435,7 @@ def _stop_when(ctx, data, components):
 
 def _evaluation(ctx, data, components, record):
     """``(metrics, expect, figures)``, every signal they name recorded."""
-    from .metrics import validate_metrics
+    from scenarios.format.metrics import validate_metrics
 
     metrics = data.get("metrics", {})
     expect = data.get("expect", {})

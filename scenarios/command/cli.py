@@ -12,16 +12,16 @@ from pathlib import Path
 
 import tomllib
 
-from .api import default_fmus, executor_label, fmus_problem
-from .master import STOP, request_stop
-from .scenario import ScenarioError, scenario_files
+from scenarios.api import default_fmus, executor_label, fmus_problem
+from scenarios.engine.master import STOP, request_stop
+from scenarios.format.scenario import ScenarioError, scenario_files
 
 DEFAULT_OUT = Path("results")
 
 
 def _load(args, name, overrides=None, stop=None):
     """The validated scenario ``name`` (or .toml file) against the FMUs of ``--fmus``."""
-    from .api import load
+    from scenarios.api import load
 
     return load(name, overrides, stop, args.fmus)
 
@@ -81,7 +81,7 @@ def _table(header, rows):
 
 
 def cmd_run(args):
-    from .api import run
+    from scenarios.api import run
 
     names = [f.stem for f in scenario_files()] if args.all else args.names
     if not names:
@@ -142,7 +142,7 @@ def _unwritable(folder):
 
 @contextlib.contextmanager
 def _interrupts():
-    """SIGINT, SIGTERM and SIGHUP end the run in progress after its step (scenarios.master.STOP;
+    """SIGINT, SIGTERM and SIGHUP end the run in progress after its step (scenarios.engine.master.STOP;
     one noted before, during validation, ends the run at its first step)."""
     old = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
@@ -154,7 +154,7 @@ def _interrupts():
 
 def cmd_export_ssp(args):
     """Write the SSP package; what it cannot carry is a warning on stderr (and in the package)."""
-    from .ssp import SspExportError, export_ssp
+    from scenarios.export.ssp import SspExportError, export_ssp
 
     try:
         sc = _load(args, args.name)
@@ -171,8 +171,8 @@ def cmd_export_ssp(args):
 
 
 def cmd_sweep(args):
-    from .api import load_sweep_spec, sweep
-    from .sweeping import SweepInterrupted
+    from scenarios.api import load_sweep_spec, sweep
+    from scenarios.studies.sweeping import SweepInterrupted
 
     try:
         spec = load_sweep_spec(args.spec, args.fmus)
@@ -221,7 +221,7 @@ def cmd_sweep(args):
 
 def cmd_tune(args):
     """``ballbot tune SPEC``: the study, its outputs in OUT/tune/, the best gains and the held-out check."""
-    from .tuning import TuneInterrupted, load_tune_spec, tune
+    from scenarios.studies.tuning import TuneInterrupted, load_tune_spec, tune
 
     try:
         spec = load_tune_spec(args.spec, args.fmus)
@@ -255,8 +255,8 @@ def cmd_tune(args):
     if args.docs:  # the table in docs/sweeps.md, the gains where shipped scenarios name them
         import shutil
 
-        from .doctables import write_block
-        from .scenario import SCENARIO_DIR
+        from scenarios.format.scenario import SCENARIO_DIR
+        from scenarios.outputs.doctables import write_block
 
         try:
             print(write_block(spec.name, folder / f"{spec.name}.md"))
@@ -268,8 +268,8 @@ def cmd_tune(args):
 
 
 def cmd_report(args):
-    from .report_html import write_report_html
-    from .results import write_report
+    from scenarios.outputs.report_html import write_report_html
+    from scenarios.outputs.results import write_report
 
     print(write_report(args.out))
     print(write_report_html(args.out))
@@ -278,7 +278,7 @@ def cmd_report(args):
 
 def cmd_animate(args):
     """The animation page of a recorded run (and its video with --video)."""
-    from .animate import AnimationError, load_animation, video_suffix, write_page, write_video
+    from scenarios.outputs.animate import AnimationError, load_animation, video_suffix, write_page, write_video
 
     try:
         if args.video:
@@ -294,7 +294,7 @@ def cmd_animate(args):
 
 
 def cmd_docs(args):
-    from .doctables import TABLES, update
+    from scenarios.outputs.doctables import TABLES, update
 
     problem = fmus_problem(args.fmus)
     if problem:
@@ -376,7 +376,9 @@ def main(argv=None):
     r.add_argument("--stop", type=float, help="replace the scenario's stop time (s)")
     r.set_defaults(fn=cmd_run)
     sub.add_parser("report", help="write results/report.md and .html", parents=[common]).set_defaults(fn=cmd_report)
-    w = sub.add_parser("sweep", help="run a sweep spec (scenarios/sweeps/NAME.toml or a file)", parents=[common])
+    w = sub.add_parser(
+        "sweep", help="run a sweep spec (scenarios/catalogue/sweeps/NAME.toml or a file)", parents=[common]
+    )
     w.add_argument("spec")
     w.add_argument("--workers", type=_positive_int, help="local worker processes (default one per core; 1 = serial)")
     w.add_argument("--scheduler", help="address of a Dask scheduler (dask.distributed)")
@@ -386,7 +388,9 @@ def main(argv=None):
     )
     w.set_defaults(fn=cmd_sweep)
     t = sub.add_parser(
-        "tune", help="tune gains over Monte Carlo draws (scenarios/tune/NAME.toml or a file)", parents=[common]
+        "tune",
+        help="tune gains over Monte Carlo draws (scenarios/catalogue/tune/NAME.toml or a file)",
+        parents=[common],
     )
     t.add_argument("spec")
     t.add_argument("--workers", type=_positive_int, help="local worker processes per trial (default one per core)")
@@ -396,7 +400,7 @@ def main(argv=None):
     t.add_argument(
         "--docs",
         action="store_true",
-        help="also write the result table into docs/sweeps.md and the best gains into scenarios/gains/",
+        help="also write the result table into docs/sweeps.md and the best gains into scenarios/catalogue/gains/",
     )
     t.set_defaults(fn=cmd_tune)
     d = sub.add_parser("docs", help="write the tables of numbers in docs/ from fresh runs", parents=[common])
@@ -428,7 +432,7 @@ def main(argv=None):
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except Exception as e:  # a message, never a traceback
-        if STOP[0]:  # a signal that a library wrapped into an error of its own (scenarios._entry)
+        if STOP[0]:  # a signal that a library wrapped into an error of its own (scenarios.command.entry)
             print(f"interrupted ({signal.Signals(STOP[0]).name})", file=sys.stderr)
             return 128 + STOP[0]
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)

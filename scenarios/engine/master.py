@@ -32,8 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plant._core import lib as _lib
-
-from .fmu import STATUS, FMICallException, FmuInstance
+from scenarios.engine.fmu import STATUS, FMICallException, FmuInstance
 
 #: set to a signal number by :func:`request_stop` (the CLI's SIGINT/SIGTERM handler): the run ends
 #: after the step in progress, with the samples so far. A flag and not an exception, so that
@@ -90,7 +89,7 @@ class _Port:
 
 
 class _CStepper(ctypes.Structure):
-    """``bb_stepper`` of scenarios/csrc/master_steps.c."""
+    """``bb_stepper`` of scenarios/engine/csrc/master_steps.c."""
 
     _fields_ = [
         ("c", ctypes.c_void_p),
@@ -243,7 +242,7 @@ def _wire(sc, by_name):
 
 
 class _Steps:
-    """The run's steppers as the C loop's arrays (scenarios/csrc/master_steps.c), the recorder's
+    """The run's steppers as the C loop's arrays (scenarios/engine/csrc/master_steps.c), the recorder's
     continuous outputs as its pre-step capture, the stop condition's flag."""
 
     def __init__(self, sc, steppers, recorder):
@@ -336,7 +335,7 @@ def _failure(e, where, steppers):
 
 
 def run(scenario, progress=False):
-    """Run a validated :class:`~scenarios.scenario.Scenario`; returns a :class:`RunResult`.
+    """Run a validated :class:`~scenarios.format.scenario.Scenario`; returns a :class:`RunResult`.
 
     Never raises for an FMU failure: the result then has ``status = "error"`` and a message
     naming the component, the time and the FMI status, with the samples recorded so far. After

@@ -1,0 +1,1 @@
+"""What a run leaves: results files and figures, the animation, the HTML report and the tables in docs/."""
