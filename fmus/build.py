@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
@@ -197,23 +199,37 @@ def _stage(package, tmp, windows_lib=None):
     return staged
 
 
-def build_all(dest=ROOT / "build" / "fmus", names=None, host_only=False):
+def windows_libc_cached():
+    """Whether zig's global cache already holds the MinGW libc it builds for its first Windows
+    target on a machine (about 3 min, once)."""
+    env = subprocess.run([sys.executable, "-m", "ziglang", "env"], capture_output=True, text=True)
+    m = re.search(r'global_cache_dir"?\s*[=:]\s*"([^"]+)"', env.stdout)
+    return bool(m) and any(Path(m.group(1)).glob("o/*/libmingw32.lib"))
+
+
+def build_all(dest=ROOT / "build" / "fmus", names=None, host_only=False, report=None):
     """Build the FMUs named by script stem or model name (default all); returns the FMU paths.
-    ``host_only``: binaries for this host alone, none cross-compiled (the fast test tier)."""
+    ``host_only``: binaries for this host alone, none cross-compiled (the fast test tier).
+    ``report``: called with a line per FMU and platform built, with its time, and up front with a
+    notice when zig must first build its Windows libc."""
     from fmus.native.build import MODELS, PLATFORMS, build_native
 
+    if report and not host_only and not windows_libc_cached():
+        report("zig builds its MinGW libc for the Windows binaries first: about 3 min, once on this machine")
     native = [n for n in MODELS if not names or n in names]
     host = {v: {k: t for k, t in PLATFORMS[v].items() if t is None} for v in PLATFORMS} if host_only else None
-    out = build_native(dest, native, host) if native else []
+    out = build_native(dest, native, host, report) if native else []
     scripts = {s: v for s, v in FMUS.items() if not names or Path(s).stem in names}
     if scripts:
         with tempfile.TemporaryDirectory() as tmp:
             shim = compile_shim(tmp)
             dll = None if host_only else compile_windows_model_library(tmp)
-            out += [
-                build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step, dll)
-                for script, (packages, variable_step) in scripts.items()
-            ]
+            for script, (packages, variable_step) in scripts.items():
+                t0 = time.perf_counter()
+                out.append(build_fmu(ROOT / "fmus" / script, packages, dest, shim, variable_step, dll))
+                if report:
+                    platforms = "linux64" + ("" if host_only else ", win64")
+                    report(f"  {out[-1].stem} (pythonfmu, FMI 2) {platforms}: {time.perf_counter() - t0:.1f} s")
     return out
 
 

@@ -23,6 +23,8 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 import uuid
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
@@ -495,24 +497,76 @@ def compiler(target):
     return [sys.executable, "-m", "ziglang", "cc", "-target", target]
 
 
-def compile_binary(src_dir, model_name, fmi_version, platform, target, out_dir):
-    """Compile ``src_dir/*.c`` into the FMU binary for ``platform``; returns its path."""
-    system = "darwin" if "darwin" in platform else ("windows" if "win" in platform else "linux")  # "darwin" holds "win"
+class ObjectCache:
+    """The compiled objects of one build, shared by its FMUs: a translation unit is compiled once
+    per platform and FMI version for all the FMUs whose sources give it the same text (its own and
+    that of every header it includes), so that the model core and the kernels are compiled once,
+    not once per FMU. Thread-safe: a unit asked for by two threads is compiled by the first."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self._locks = {}
+
+    def object(self, src_dir, name, fmi_version, platform, target):
+        """The object file of ``src_dir/name`` for ``platform``, compiled if it is not here yet."""
+        key = _unit_key(Path(src_dir), name, f"{platform}:{fmi_version}:{target}")
+        with self._lock:
+            lock = self._locks.setdefault(key, threading.Lock())
+        obj = self.folder / f"{key}.o"
+        with lock:
+            if not obj.exists():
+                system = _system(platform)
+                cmd = (
+                    compiler(target)
+                    + ["-c"]
+                    + (["-fPIC"] if system != "windows" else [])
+                    + CFLAGS
+                    + [f"-DFMI_VERSION={fmi_version}", f"-I{src_dir}", f"-I{fmi_headers(fmi_version)}"]
+                    + [str(Path(src_dir) / name), "-o", str(obj.with_suffix(".tmp.o"))]
+                )
+                subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=self.folder)
+                obj.with_suffix(".tmp.o").replace(obj)
+        return obj
+
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
+
+
+def _unit_key(src_dir, name, prefix):
+    """A digest of the translation unit ``name``: ``prefix`` (platform, FMI version, compiler), the
+    C flags, its text and the text of every header of ``src_dir`` it includes, transitively."""
+    seen, todo = [], [name]
+    while todo:
+        n = todo.pop()
+        if n in seen or not (src_dir / n).exists():  # a system or FMI header: fixed by the prefix
+            continue
+        seen.append(n)
+        todo += _INCLUDE.findall((src_dir / n).read_text())
+    h = hashlib.sha256(f"{prefix}:{' '.join(CFLAGS)}".encode())
+    for n in sorted(seen):
+        h.update(n.encode() + b"\0" + (src_dir / n).read_bytes() + b"\0")
+    return h.hexdigest()[:32]
+
+
+def _system(platform):
+    return "darwin" if "darwin" in platform else ("windows" if "win" in platform else "linux")  # "darwin" holds "win"
+
+
+def compile_binary(src_dir, model_name, fmi_version, platform, target, out_dir, objects):
+    """Compile ``src_dir/*.c`` (each unit through ``objects``, an :class:`ObjectCache`) and link
+    the FMU binary for ``platform``; returns its path."""
+    system = _system(platform)
     out = Path(out_dir) / platform / (model_name + EXT[system])
     out.parent.mkdir(parents=True, exist_ok=True)
+    units = sorted(p.name for p in Path(src_dir).glob("*.c"))
+    objs = [str(objects.object(src_dir, n, fmi_version, platform, target)) for n in units]
     cmd = (
         compiler(target)
         + ["-shared", "-s"]  # stripped: no symbol table beyond the exports (a smaller FMU to extract)
         + (["-fPIC"] if system != "windows" else [])
-        + CFLAGS
-        + [
-            f"-DFMI_VERSION={fmi_version}",
-            f"-I{src_dir}",
-            f"-I{fmi_headers(fmi_version)}",
-            *sorted(str(p) for p in Path(src_dir).glob("*.c")),
-            "-o",
-            str(out),
-        ]
+        + [*objs, "-o", str(out)]
         + (["-lm"] if system == "linux" else [])
     )
     subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=out.parent)
@@ -538,8 +592,11 @@ def source_files(model, fmi_version):
     return {p.name: p.read_text() for p in paths}
 
 
-def build_native_fmu(name, fmi_version, dest, platforms=None):
-    """Build the native FMU ``name`` (a key of MODELS) as an FMI ``fmi_version`` FMU into ``dest``."""
+def build_native_fmu(name, fmi_version, dest, platforms=None, objects=None, report=None):
+    """Build the native FMU ``name`` (a key of MODELS) as an FMI ``fmi_version`` FMU into ``dest``.
+
+    ``objects``: the build's :class:`ObjectCache` (default: one of this FMU's own); ``report``:
+    called with a line per binary built (model, FMI version, platform, seconds)."""
     model = MODELS[name]
     platforms = platforms or PLATFORMS[fmi_version]
     files = source_files(model, fmi_version)
@@ -554,12 +611,17 @@ def build_native_fmu(name, fmi_version, dest, platforms=None):
         for n, text in files.items():
             (src / n).write_text(text)
         bins = Path(tmp) / "binaries"
+        objects = objects or ObjectCache(Path(tmp) / "objects")
+
+        def binary(platform):
+            t0 = time.perf_counter()
+            b = compile_binary(src, name, fmi_version, platform, PLATFORMS[fmi_version][platform], bins, objects)
+            if report:
+                report(f"  {name} (FMI {fmi_version}) {platform}: {time.perf_counter() - t0:.1f} s")
+            return b
+
         with ThreadPoolExecutor(max_workers=2) as pool:
-            built = list(
-                pool.map(
-                    lambda p: compile_binary(src, name, fmi_version, p, PLATFORMS[fmi_version][p], bins), platforms
-                )
-            )
+            built = list(pool.map(binary, platforms))
         md = model_description_2(model, tokens[2], order) if fmi_version == 2 else model_description_3(model, tokens[3])
         fmu = dest / f"{name}.fmu"
         tmp_fmu = fmu.with_suffix(".fmu.tmp")
@@ -576,14 +638,18 @@ def build_native_fmu(name, fmi_version, dest, platforms=None):
     return fmu
 
 
-def build_native(dest, names=None, platforms=None):
+def build_native(dest, names=None, platforms=None, report=None):
     """The native FMUs (all, or those ``names``) as FMI 2 into ``dest`` and as FMI 3 into
-    ``dest/fmi3``, two at a time; returns the paths."""
+    ``dest/fmi3``, two at a time, over one :class:`ObjectCache`; returns the paths. ``report``:
+    as for :func:`build_native_fmu`."""
     jobs = [(name, v) for name in MODELS if not names or name in names for v in (2, 3)]
+    with tempfile.TemporaryDirectory() as tmp:
+        objects = ObjectCache(tmp)
 
-    def build(job):
-        name, v = job
-        return build_native_fmu(name, v, Path(dest) / ("fmi3" if v == 3 else ""), platforms and platforms.get(v))
+        def build(job):
+            name, v = job
+            folder = Path(dest) / ("fmi3" if v == 3 else "")
+            return build_native_fmu(name, v, folder, platforms and platforms.get(v), objects, report)
 
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return list(pool.map(build, jobs))
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            return list(pool.map(build, jobs))

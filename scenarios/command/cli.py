@@ -8,6 +8,7 @@ import os
 import signal
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import tomllib
@@ -29,8 +30,9 @@ def _load(args, name, overrides=None, stop=None):
 def cmd_build(args):
     from fmus.build import build_all
 
-    for p in build_all(args.fmus):
-        print(p)
+    t0 = time.perf_counter()
+    paths = build_all(args.fmus, report=lambda line: print(line, flush=True))
+    print(f"{len(paths)} FMUs in {args.fmus} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 
