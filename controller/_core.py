@@ -108,11 +108,11 @@ class CTrajParams(ctypes.Structure):
 
 
 #: sizes of trajectory.h: error state, with the integral, one planned sample, the plan's diagnostics
-TRAJ_ND, TRAJ_NA, TRAJ_NS, TRAJ_INFO = 11, 13, 17, 8
+TRAJ_ND, TRAJ_NA, TRAJ_NS, TRAJ_INFO = 11, 13, 17, 7
 #: status bits of bb_traj_plan
-TRAJ_NOT_CONVERGED, TRAJ_TILT, TRAJ_FAILED = 1, 2, 8
+PLAN_NOT_CONVERGED, PLAN_TILT, PLAN_FAILED = 1, 2, 8
 #: bits of bb_traj_track: beyond the horizon, torque clipped at tau_sat, torque not finite
-TRAJ_BEYOND, TRAJ_CLIPPED, TRAJ_NONFINITE = 1, 2, 4
+TRACK_BEYOND, TRACK_CLIPPED, TRACK_NONFINITE = 1, 2, 4
 lib.bb_traj_workspace.restype, lib.bb_traj_workspace.argtypes = ctypes.c_size_t, [ctypes.c_int, ctypes.c_int]
 lib.bb_traj_params_size.restype, lib.bb_traj_params_size.argtypes = ctypes.c_size_t, []
 lib.bb_traj_check.restype, lib.bb_traj_check.argtypes = (
@@ -143,8 +143,11 @@ class CRippleParams(ctypes.Structure):
     ]
 
 
+#: the limits of ripple.h (BB_RIP_MAX_HARMONICS, BB_RIP_MAX_SPAN), read from the library
+RIP_MAX_HARMONICS = ctypes.c_int.in_dll(lib, "bb_ripple_max_harmonics").value
+RIP_MAX_SPAN = ctypes.c_int.in_dll(lib, "bb_ripple_max_span").value
 #: sizes and status bits of ripple.h
-RIP_MAX_HARMONICS, RIP_OUT_PER_WHEEL = 2, 5
+RIP_OUT_PER_WHEEL = 5
 RIP_INPUT_NONFINITE, RIP_NOT_ROTATION, RIP_NONFINITE = 1, 2, 4
 lib.bb_ripple_check.restype = ctypes.c_int
 lib.bb_ripple_check.argtypes = [P, ctypes.c_char_p, ctypes.c_size_t]

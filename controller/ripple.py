@@ -42,6 +42,8 @@ from plant.signals import Layout, Signal
 
 from ._core import (
     RIP_INPUT_NONFINITE,
+    RIP_MAX_HARMONICS,
+    RIP_MAX_SPAN,
     RIP_NOT_ROTATION,
     CRippleParams,
     lib,
@@ -58,8 +60,8 @@ class RippleParams:
     """The canceller's knowledge of the wheels and its estimator's tuning (docs/ripple.md, "Choices")."""
 
     switches: float = param(10.0, "1", "contact-row switches per wheel revolution n (the wheel's design)")
-    harmonics: int = param(1, "1", "harmonics of n phi estimated: 1 or 2")
-    span: int = param(4, "1", "samples either side of the wheel angles' second difference (1..16)")
+    harmonics: int = param(1, "1", f"harmonics of n phi estimated: 1 or {RIP_MAX_HARMONICS}")
+    span: int = param(4, "1", f"samples either side of the wheel angles' second difference (1..{RIP_MAX_SPAN})")
     amplitude_prior: float = param(
         1.0, "N.m", "prior standard deviation of each coefficient (the friction's in N.m and N.m.s/rad)"
     )

@@ -37,21 +37,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plant import BallbotModel, BallbotParams
+from plant._core import check
 from plant.params import check_finite, check_positive, param
 from plant.signals import Layout, Signal
 from plant.system import DEFAULT_H_INT
 from plant.warn import WarnsOnce
 
 from ._core import (
-    TRAJ_BEYOND,
-    TRAJ_CLIPPED,
-    TRAJ_FAILED,
+    PLAN_FAILED,
+    PLAN_NOT_CONVERGED,
+    PLAN_TILT,
+    TRACK_BEYOND,
+    TRACK_CLIPPED,
+    TRACK_NONFINITE,
     TRAJ_INFO,
     TRAJ_NA,
-    TRAJ_NONFINITE,
-    TRAJ_NOT_CONVERGED,
     TRAJ_NS,
-    TRAJ_TILT,
     CTrajParams,
     lib,
 )
@@ -111,7 +112,7 @@ class TrackingWeights:
 
 
 #: status bits of a plan, by name
-PLAN_STATUS = {"not converged": TRAJ_NOT_CONVERGED, "tilt": TRAJ_TILT, "failed": TRAJ_FAILED}
+PLAN_STATUS = {"not converged": PLAN_NOT_CONVERGED, "tilt": PLAN_TILT, "failed": PLAN_FAILED}
 
 
 @dataclass
@@ -178,8 +179,7 @@ def traj_struct(
         if name != "horizon":
             setattr(c, name, getattr(plan if name in PlanParams.__dataclass_fields__ else tracking, name))
     msg = ctypes.create_string_buffer(256)
-    if lib.bb_traj_check(ctypes.byref(c), 3, msg, 256):
-        raise ValueError(msg.value.decode())
+    check(lib.bb_traj_check(ctypes.byref(c), 3, msg, 256), msg)
     return c
 
 
@@ -210,11 +210,12 @@ def plan_trajectory(model: BallbotModel, c: CTrajParams, start) -> Plan:
         info.ctypes.data,
     )
     seconds = time.perf_counter() - t0
-    if status & TRAJ_FAILED:
+    if status & PLAN_FAILED:
         raise RuntimeError("the planner found no rollout that stays upright: the path is beyond the limits")
+    # the BB_TRAJ_INFO_* entries of trajectory.h, in their order
     names = ("iterations", "cost", "max_tilt", "max_torque", "rms_error", "final_error", "jacobian_columns")
     return Plan(
-        np.arange(n + 1) * c.h, xs, us, K, psi, status, dict(zip(names, info.tolist(), strict=False)), seconds, c
+        np.arange(n + 1) * c.h, xs, us, K, psi, status, dict(zip(names, info.tolist(), strict=True)), seconds, c
     )
 
 
@@ -281,7 +282,7 @@ class TrajectoryController(WarnsOnce):
         """Plan from the state (R_b, omega_b, omega_s, p); warn if it leaves its limits."""
         start = np.concatenate([np.asarray(R_b, dtype=float).ravel(), omega_b, omega_s, p])
         plan = plan_trajectory(self.model, self.c, start)
-        if plan.status & (TRAJ_TILT | TRAJ_NOT_CONVERGED):
+        if plan.status & (PLAN_TILT | PLAN_NOT_CONVERGED):
             info = plan.info
             self.warn_once(
                 "plan",
@@ -325,14 +326,14 @@ class TrajectoryController(WarnsOnce):
             self.z.ctypes.data,
             self.y.ctypes.data,
         )
-        if st & TRAJ_NONFINITE:
+        if st & TRACK_NONFINITE:
             raise ValueError(f"the torque is not finite at t = {t:g} s: an input is beyond the range of the model")
-        if st & TRAJ_BEYOND:
+        if st & TRACK_BEYOND:
             self.warn_once(
                 "horizon",
                 f"t = {t:g} s is beyond the plan's horizon {self.c.n * self.c.h:g} s from its start: its last sample "
                 "is held",
             )
-        if st & TRAJ_CLIPPED:
+        if st & TRACK_CLIPPED:
             self.warn_once("clipped", f"torque clipped at tau_sat = {self.c.tau_sat:g} N.m (warned once)")
         return self.y[:3].copy()

@@ -181,6 +181,8 @@ def _load():
 
 
 lib = _load()
+#: most internal steps of one bb_advance (``BB_MAX_SUBSTEPS`` of ballbot.h, its one definition)
+MAX_SUBSTEPS = c_long.in_dll(lib, "bb_max_substeps").value
 
 
 def as_c(x):

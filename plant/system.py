@@ -33,7 +33,8 @@ __all__ = [
 #: default internal integration step (s); see docs/benchmarks.md for accuracy and speed
 DEFAULT_H_INT = 1e-3
 #: most internal steps in one advance: a smaller h_int for the step is an error, not a hang
-MAX_SUBSTEPS = 100_000
+#: (``BB_MAX_SUBSTEPS`` of ballbot.h, read from the library)
+MAX_SUBSTEPS = _core.MAX_SUBSTEPS
 
 
 def plant_inputs(n_wheels: int = 3) -> Layout:

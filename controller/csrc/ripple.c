@@ -15,6 +15,9 @@ static int fail(char *msg, size_t len, const char *name, const char *rule, doubl
     return 0;
 }
 
+const int bb_ripple_max_harmonics = BB_RIP_MAX_HARMONICS;
+const int bb_ripple_max_span = BB_RIP_MAX_SPAN;
+
 int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len)
 {
     struct { const char *name; double v; } pos[] = {
@@ -26,9 +29,15 @@ int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len)
     if (!(p->tau_max >= 0.0) || !isfinite(p->tau_max)) return fail(msg, len, "tau_max", ">= 0 and finite", p->tau_max);
     if (!(p->threshold >= 0.0) || !isfinite(p->threshold))
         return fail(msg, len, "threshold", ">= 0 and finite", p->threshold);
-    if (p->harmonics < 1 || p->harmonics > BB_RIP_MAX_HARMONICS)
-        return fail(msg, len, "harmonics", "1 or 2", p->harmonics);
-    if (p->span < 1 || p->span > BB_RIP_MAX_SPAN) return fail(msg, len, "span", "an integer in [1, 16]", p->span);
+    char rule[32];
+    if (p->harmonics < 1 || p->harmonics > BB_RIP_MAX_HARMONICS) {
+        snprintf(rule, sizeof rule, "1 or %d", BB_RIP_MAX_HARMONICS);   /* the two there are */
+        return fail(msg, len, "harmonics", rule, p->harmonics);
+    }
+    if (p->span < 1 || p->span > BB_RIP_MAX_SPAN) {
+        snprintf(rule, sizeof rule, "an integer in [1, %d]", BB_RIP_MAX_SPAN);
+        return fail(msg, len, "span", rule, p->span);
+    }
     return 1;
 }
 

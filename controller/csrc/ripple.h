@@ -65,6 +65,9 @@ typedef struct {
     int32_t use_friction;       /* the model's friction in the accelerations it explains (known friction) */
 } bb_ripple_params;
 
+/* BB_RIP_MAX_HARMONICS and BB_RIP_MAX_SPAN, for the Python binding (controller/_core.py) */
+BB_API extern const int bb_ripple_max_harmonics;
+BB_API extern const int bb_ripple_max_span;
 /* 1 if the parameters are valid, else 0 and msg naming the parameter */
 BB_API int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len);
 /* number of coefficients n (2 harmonics + 1) for n wheels */

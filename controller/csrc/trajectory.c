@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "error_state.h"
 #include "matn.h"
 #include "vec3.h"
 
@@ -14,7 +15,6 @@
 #define NS BB_TRAJ_NS
 #define EPS_X 1e-6             /* central-difference step in the error state (rad, rad/s, m) */
 #define EPS_U 1e-4             /* and in the torque (N m); f is nearly affine in it */
-#define MAX_SUB 100000L
 #define MU_MIN 1e-9            /* Levenberg-Marquardt regularisation of Q_uu: its floor, ceiling */
 #define MU_MAX 1e8
 #define LINE_SEARCH 12         /* step lengths 1, 1/2, ... 1/2^11 */
@@ -30,34 +30,15 @@ static void sample_of(const double *x, double *s)
     memcpy(s + 15, x + BB_X_P, 2 * sizeof(double));
 }
 
-/* d = a (-) b for samples: theta = log(R_a R_b^T) (inertial), then the differences of the rates and p */
-static void difference(const double *a, const double *b, double d[ND])
-{
-    double Rt[9], E[9];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) Rt[3 * i + j] = b[3 * j + i];
-    mul3(a, Rt, E);
-    bb_log_so3(E, d);
-    for (int i = 3; i < ND; i++) d[i] = a[6 + i] - b[6 + i];
-}
+/* the error state delta (trajectory.h) of a model-core state and of a planned sample */
+static const bb_es_layout STATE = {BB_X_RB, 3, {BB_X_WB, BB_X_WS, BB_X_P}, {3, 3, 2}};
+static const bb_es_layout SAMPLE = {0, 3, {9, 12, 15}, {3, 3, 2}};
 
-/* out = x (+) s e_j for a model-core state x (nx values): R_b <- exp(s e_j~) R_b, or a rate or p shifted */
-static void retract(const double *x, int nx, int j, double s, double *out)
-{
-    memcpy(out, x, (size_t)nx * sizeof(double));
-    if (j < 3) {
-        double w[3] = {0.0, 0.0, 0.0}, E[9];
-        w[j] = s;
-        bb_exp_so3(w, E);
-        mul3(E, x + BB_X_RB, out + BB_X_RB);
-    } else if (j < 6) out[BB_X_WB + j - 3] += s;
-    else if (j < 9) out[BB_X_WS + j - 6] += s;
-    else out[BB_X_P + j - 9] += s;
-}
+static bb_es_step step_of(const bb_traj_params *pp) { return (bb_es_step){pp->h, pp->h_int, BB_MAX_SUBSTEPS}; }
 
 static int step(const bb_model *m, const bb_traj_params *pp, double *x, const double *u)
 {
-    return bb_advance(m, x, u, ZERO3, pp->h, pp->h_int, MAX_SUB);
+    return bb_advance(m, x, u, ZERO3, pp->h, pp->h_int, BB_MAX_SUBSTEPS);
 }
 
 size_t bb_traj_workspace(int n, int nu)
@@ -68,19 +49,19 @@ size_t bb_traj_workspace(int n, int nu)
 
 int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
 {
-#define BAD(...) return snprintf(msg, len, __VA_ARGS__), 1
+#define BAD(...) return snprintf(msg, len, __VA_ARGS__), 0
     if (nu < 3 || nu > BB_MAX_WHEELS) BAD("the plan needs 3 to %d wheels, got %d", BB_MAX_WHEELS, nu);
     if (!(pp->h > 0.0) || !isfinite(pp->h)) BAD("parameter 'sample_period' (the plan's step) must be > 0, got %g", pp->h);
     if (!(pp->h_int > 0.0) || !isfinite(pp->h_int)) BAD("parameter 'h_int' must be > 0, got %g", pp->h_int);
-    if (!(ceil(pp->h / pp->h_int - 1e-9) <= (double)MAX_SUB))
-        BAD("parameter 'h_int' (%g s) needs more than %ld steps per sample of %g s", pp->h_int, MAX_SUB, pp->h);
+    if (!(ceil(pp->h / pp->h_int - 1e-9) <= (double)BB_MAX_SUBSTEPS))
+        BAD("parameter 'h_int' (%g s) needs more than %ld steps per sample of %g s", pp->h_int, BB_MAX_SUBSTEPS, pp->h);
     if (pp->n < 1 || pp->n > BB_TRAJ_MAX_N)
         BAD("parameter 'horizon' must give 1 to %d samples of sample_period, got %d", BB_TRAJ_MAX_N, pp->n);
     if (!(pp->lead_in >= 0.0) || !isfinite(pp->lead_in)) BAD("parameter 'lead_in' must be >= 0, got %g", pp->lead_in);
     if (pp->jacobian_stride < 1) BAD("parameter 'jacobian_stride' must be >= 1, got %d", pp->jacobian_stride);
     if (pp->max_iter < 1) BAD("parameter 'max_iter' must be >= 1, got %d", pp->max_iter);
     if (!(pp->tol > 0.0)) BAD("parameter 'tol' must be > 0, got %g", pp->tol);
-    if (!(pp->max_tilt > 0.0 && pp->max_tilt < 1.5707963267948966))
+    if (!(pp->max_tilt > 0.0 && pp->max_tilt < BB_HALF_PI))
         BAD("parameter 'max_tilt' must lie in (0, pi/2) rad, got %g", pp->max_tilt);
     if (!(pp->max_torque > 0.0) || !isfinite(pp->max_torque)) BAD("parameter 'max_torque' must be > 0, got %g", pp->max_torque);
     const char *names[] = {"q_p", "q_v", "q_w", "w_limit", "k_theta", "k_omega_b", "k_omega_s", "k_p", "k_i", "v_min"};
@@ -93,7 +74,7 @@ int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
     if (!(pp->tau_sat >= pp->max_torque) || !isfinite(pp->tau_sat))
         BAD("parameter 'tau_sat' must be finite and >= max_torque (%g N.m), got %g", pp->max_torque, pp->tau_sat);
 #undef BAD
-    return 0;
+    return 1;
 }
 
 void bb_traj_reference(const bb_traj_params *pp, const double p0[2], double t, double out[4])
@@ -174,28 +155,23 @@ static int jacobians(const bb_model *m, const bb_traj_params *pp, const double *
                      double *B)
 {
     int nu = m->n_wheels, nx = BB_NX(nu), status = 0;
-    double xp[BB_NX(BB_MAX_WHEELS)], xm[BB_NX(BB_MAX_WHEELS)], sp[NS], sm[NS], d[ND];
+    const bb_es_step st = step_of(pp);
+    double xp[BB_NX(BB_MAX_WHEELS)], xm[BB_NX(BB_MAX_WHEELS)];
     for (int j = 0; j < ND + nu; j++) {
         double up[BB_MAX_WHEELS], um[BB_MAX_WHEELS], eps = j < ND ? EPS_X : EPS_U;
         memcpy(up, u, (size_t)nu * sizeof(double));
         memcpy(um, u, (size_t)nu * sizeof(double));
         if (j < ND) {
-            retract(x, nx, j, eps, xp);
-            retract(x, nx, j, -eps, xm);
+            bb_es_retract_axis(&STATE, x, nx, j, eps, xp);
+            bb_es_retract_axis(&STATE, x, nx, j, -eps, xm);
         } else {
             memcpy(xp, x, (size_t)nx * sizeof(double));
             memcpy(xm, x, (size_t)nx * sizeof(double));
             up[j - ND] += eps;
             um[j - ND] -= eps;
         }
-        status |= step(m, pp, xp, up) | step(m, pp, xm, um);
-        sample_of(xp, sp);
-        sample_of(xm, sm);
-        difference(sp, sm, d);
-        for (int i = 0; i < ND; i++) {
-            if (j < ND) A[i * ND + j] = d[i] / (2.0 * eps);
-            else B[i * nu + j - ND] = d[i] / (2.0 * eps);
-        }
+        status |= j < ND ? bb_es_jacobian_column(m, &STATE, &st, xp, xm, up, um, ZERO3, ZERO3, eps, j, ND, A)
+                         : bb_es_jacobian_column(m, &STATE, &st, xp, xm, up, um, ZERO3, ZERO3, eps, j - ND, nu, B);
     }
     return status & ~BB_ST_SATURATED;
 }
@@ -294,12 +270,10 @@ static double rollout(const bb_model *m, const bb_traj_params *pp, const double 
                       const workspace *w, double alpha)
 {
     int nu = m->n_wheels, nx = BB_NX(nu);
-    double J = 0.0, ref[4], sa[NS], sb[NS], d[ND];
+    double J = 0.0, ref[4], d[ND];
     for (int k = 0; k < pp->n; k++) {
         double *x = w->Xn + (size_t)k * nx, *u = w->Un + (size_t)k * nu;
-        sample_of(x, sa);
-        sample_of(w->X + (size_t)k * nx, sb);
-        difference(sa, sb, d);
+        bb_es_difference(&STATE, x, w->X + (size_t)k * nx, d);
         for (int i = 0; i < nu; i++) {
             u[i] = w->U[(size_t)k * nu + i] + alpha * w->kff[(size_t)k * nu + i];
             for (int j = 0; j < ND; j++) u[i] += w->Kfb[((size_t)k * nu + i) * ND + j] * d[j];
@@ -390,7 +364,7 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
     memset(up + BB_X_WS, 0, 6 * sizeof(double));        /* omega_s, omega_b */
     for (int k = 0; k <= n; k++) memcpy(w.X + (size_t)k * nx, up, (size_t)nx * sizeof(double));
     memset(w.U, 0, (size_t)n * nu * sizeof(double));
-    if (jacobians(m, pp, up, w.U, w.AB, w.AB + ND * ND)) return BB_TRAJ_FAILED;
+    if (jacobians(m, pp, up, w.U, w.AB, w.AB + ND * ND)) return BB_PLAN_FAILED;
     columns += ND + nu;
     for (int k = 1; k < n; k++)
         memcpy(w.AB + (size_t)k * (ND * ND + ND * nu), w.AB, (ND * ND + ND * nu) * sizeof(double));
@@ -400,13 +374,13 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
     bb_traj_params soft = *pp;
     for (int s = 0; s < 4 && !isfinite(J); s++, soft.q_p *= 0.1) {
         while (!backward(m, &soft, Jv, p0, &w, mu, &d1, &d2))
-            if ((mu *= 10.0) > MU_MAX) return BB_TRAJ_FAILED;
+            if ((mu *= 10.0) > MU_MAX) return BB_PLAN_FAILED;
         for (int ls = 0; ls < LINE_SEARCH && !isfinite(J); ls++) {
             memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
             J = rollout(m, pp, Jv, p0, &w, ldexp(1.0, -ls));
         }
     }
-    if (!isfinite(J)) return BB_TRAJ_FAILED;
+    if (!isfinite(J)) return BB_PLAN_FAILED;
     double *t;
     t = w.X, w.X = w.Xn, w.Xn = t;
     t = w.U, w.U = w.Un, w.Un = t;
@@ -441,8 +415,8 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
         t = w.U, w.U = w.Un, w.Un = t;
         mu = fmax(mu * 0.3, MU_MIN);
     }
-    if (!converged) status |= BB_TRAJ_NOT_CONVERGED;
-    if (linearise(m, pp, &w, &columns)) return BB_TRAJ_FAILED;   /* the tracker's A_k, B_k: about the plan */
+    if (!converged) status |= BB_PLAN_NOT_CONVERGED;
+    if (linearise(m, pp, &w, &columns)) return BB_PLAN_FAILED;   /* the tracker's A_k, B_k: about the plan */
     /* the plan's samples, torques, path heading and diagnostics */
     double max_tilt = 0.0, max_tau = 0.0, sq = 0.0, ref[4];
     int counted = 0;
@@ -455,7 +429,7 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
             sq += (x[BB_X_P] - ref[0]) * (x[BB_X_P] - ref[0]) + (x[BB_X_P + 1] - ref[1]) * (x[BB_X_P + 1] - ref[1]);
             counted++;
         }
-        if (k == n) info[5] = hypot(x[BB_X_P] - ref[0], x[BB_X_P + 1] - ref[1]);
+        if (k == n) info[BB_TRAJ_INFO_FINAL_ERROR] = hypot(x[BB_X_P] - ref[0], x[BB_X_P + 1] - ref[1]);
         if (k < n) {
             double v[2], heading = k > 0 ? psi[k - 1] : 0.0;
             for (int j = 0; j < nu; j++) {
@@ -466,15 +440,14 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
             psi[k] = hypot(v[0], v[1]) > pp->v_min ? atan2(v[1], v[0]) : heading;
         }
     }
-    if (max_tilt > pp->max_tilt * (1.0 + 1e-3)) status |= BB_TRAJ_TILT;
-    if (!tracking_gains(m, pp, &w, psi, K)) return status | BB_TRAJ_FAILED;
-    info[0] = iter;
-    info[1] = J;
-    info[2] = max_tilt;
-    info[3] = max_tau;
-    info[4] = counted ? sqrt(sq / counted) : 0.0;
-    info[6] = (double)columns;
-    info[7] = 0.0;
+    if (max_tilt > pp->max_tilt * (1.0 + 1e-3)) status |= BB_PLAN_TILT;
+    if (!tracking_gains(m, pp, &w, psi, K)) return status | BB_PLAN_FAILED;
+    info[BB_TRAJ_INFO_ITERATIONS] = iter;
+    info[BB_TRAJ_INFO_COST] = J;
+    info[BB_TRAJ_INFO_MAX_TILT] = max_tilt;
+    info[BB_TRAJ_INFO_MAX_TORQUE] = max_tau;
+    info[BB_TRAJ_INFO_RMS_ERROR] = counted ? sqrt(sq / counted) : 0.0;
+    info[BB_TRAJ_INFO_JACOBIAN_COLUMNS] = (double)columns;
     return status;
 }
 
@@ -487,14 +460,14 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     if (beyond) k = pp->n - 1;
     const double *plan = xs + (size_t)(beyond ? pp->n : k) * NS, *Kk = K + (size_t)k * nu * NA;
     double a[NA];
-    difference(in, plan, a);
+    bb_es_difference(&SAMPLE, in, plan, a);
     a[11] = z[0], a[12] = z[1];
     int clipped = 0;
     double u[BB_MAX_WHEELS];
     for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z] */
         u[i] = us[(size_t)k * nu + i];
         for (int j = 0; j < NA; j++) u[i] -= Kk[i * NA + j] * a[j];
-        if (!isfinite(u[i])) return BB_TRAJ_NONFINITE;   /* an input beyond the range of the model: nothing written */
+        if (!isfinite(u[i])) return BB_TRACK_NONFINITE;   /* an input beyond the range of the model: nothing written */
     }
     for (int i = 0; i < nu; i++) {                       /* within tau_sat */
         clipped |= fabs(u[i]) > pp->tau_sat;
@@ -509,7 +482,7 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     memcpy(o + 11, a, 3 * sizeof(double));               /* e_att */
     memcpy(o + 14, a + 9, 2 * sizeof(double));           /* e_p */
     memcpy(o + 16, z, 2 * sizeof(double));               /* z */
-    return (beyond ? BB_TRAJ_BEYOND : 0) | (clipped ? BB_TRAJ_CLIPPED : 0);
+    return (beyond ? BB_TRACK_BEYOND : 0) | (clipped ? BB_TRACK_CLIPPED : 0);
 }
 
 size_t bb_traj_params_size(void) { return sizeof(bb_traj_params); }

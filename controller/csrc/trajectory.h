@@ -28,15 +28,27 @@
 #define BB_TRAJ_NA 13           /* with the path-frame integral of the position error (2) */
 #define BB_TRAJ_NS 17           /* a planned sample: R_b (9), omega_b (3), omega_s (3), p (2) */
 #define BB_TRAJ_MAX_N 10000000  /* samples in a plan at most */
-#define BB_TRAJ_INFO 8          /* iterations, cost, max tilt (rad), max |tau| (N m), RMS position
-                                   error after the lead-in (m), final error (m), Jacobian columns, 0 */
+
+/* the plan's diagnostics: the entries of bb_traj_plan's info */
+enum {
+    BB_TRAJ_INFO_ITERATIONS,        /* iLQR iterations */
+    BB_TRAJ_INFO_COST,              /* the plan's cost */
+    BB_TRAJ_INFO_MAX_TILT,          /* rad */
+    BB_TRAJ_INFO_MAX_TORQUE,        /* max |tau|, N m */
+    BB_TRAJ_INFO_RMS_ERROR,         /* m: the plan against the path after the lead-in, RMS */
+    BB_TRAJ_INFO_FINAL_ERROR,       /* m: at the horizon */
+    BB_TRAJ_INFO_JACOBIAN_COLUMNS,  /* central-difference columns computed */
+    BB_TRAJ_INFO                    /* their number */
+};
 
 /* status bits of bb_traj_plan */
-#define BB_TRAJ_NOT_CONVERGED 1 /* the cost had not settled at max_iter, or the iteration got stuck (a failed
+enum {
+    BB_PLAN_NOT_CONVERGED = 1,  /* the cost had not settled at max_iter, or the iteration got stuck (a failed
                                    step in a linearisation, no positive-definite Q_uu): the last plan is kept,
                                    still a rollout of the step */
-#define BB_TRAJ_TILT 2          /* the plan leans beyond max_tilt (a penalty, not a constraint) */
-#define BB_TRAJ_FAILED 8        /* no rollout stayed finite and upright: there is no plan */
+    BB_PLAN_TILT = 2,           /* the plan leans beyond max_tilt (a penalty, not a constraint) */
+    BB_PLAN_FAILED = 8          /* no rollout stayed finite and upright: there is no plan */
+};
 
 typedef struct {
     bb_reference path;          /* the desired ball path (reference.h) */
@@ -61,7 +73,7 @@ typedef struct {
 BB_API size_t bb_traj_workspace(int n, int nu);
 /* sizeof(bb_traj_params): the Python binding checks its struct against it */
 BB_API size_t bb_traj_params_size(void);
-/* 0 if the parameters can make a plan, else 1 with msg naming the parameter at fault */
+/* 1 if the parameters can make a plan, else 0 with msg naming the parameter at fault */
 BB_API int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len);
 /* The desired ball position and velocity at sample k of the plan from start position p0: the
  * path, blended from p0 over the lead-in by the quintic s(t/T) = 10s^3 - 15s^4 + 6s^5. */
@@ -75,11 +87,14 @@ BB_API int bb_traj_plan(const bb_model *m, const bb_traj_params *pp, const doubl
  * controller's standard inputs, a sample's layout), z the integral (2, advanced by h); out =
  * tau (nu), p_plan (2), R_b_plan (9), e_att (3), e_p (2), z (2) (BB_TRAJ_OUT(nu)). Beyond the
  * horizon the last sample and gains are held; a torque beyond tau_sat is clipped to it.
- * Returns BB_TRAJ_BEYOND and BB_TRAJ_CLIPPED bits. */
+ * Returns BB_TRACK_BEYOND and BB_TRACK_CLIPPED bits. */
 #define BB_TRAJ_OUT(nu) ((nu) + 18)
-#define BB_TRAJ_BEYOND 1
-#define BB_TRAJ_CLIPPED 2
-#define BB_TRAJ_NONFINITE 4     /* the torque is not finite (an input beyond the model's range): out not written */
+/* status bits of bb_traj_track */
+enum {
+    BB_TRACK_BEYOND = 1,        /* beyond the horizon: the last sample and gains held */
+    BB_TRACK_CLIPPED = 2,       /* a torque beyond tau_sat clipped to it */
+    BB_TRACK_NONFINITE = 4      /* the torque is not finite (an input beyond the model's range): out not written */
+};
 BB_API int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const double *us, const double *K,
                          const double *psi, double t, const double *in, double z[2], double *out);
 

@@ -54,7 +54,15 @@ CORE_CFLAGS = (CORE / "cflags.txt").read_text().split()
 CFLAGS = CORE_CFLAGS + ["-DBB_API="]
 #: the model core and the FMI layer, in every native FMU
 CORE_SOURCES = sorted(CORE.glob("*.[ch]"))
-LAYER_SOURCES = [HERE / "fmu.h", HERE / "fmu.c", HERE / "ballbot_params.h", HERE / "reference_params.h"]
+LAYER_SOURCES = [
+    HERE / "fmu.h",
+    HERE / "fmu.c",
+    HERE / "log_categories.h",
+    HERE / "ballbot_params.h",
+    HERE / "reference_params.h",
+]
+#: the log categories (log_categories.h, the one list the C layer uses too): (status, name, description)
+LOG_CATEGORIES = re.findall(r'X\((ST_\w+), "(\w+)", "([^"]*)"\)', (HERE / "log_categories.h").read_text())
 #: binaries folder -> zig target (None: the host compiler), per FMI version
 PLATFORMS = {
     2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},
@@ -196,11 +204,9 @@ def _unit_definitions(root, used):
 
 def _log_categories(root, model):
     cats = SubElement(root, "LogCategories")
-    for name, doc in (
-        ("logEvents", "informational messages (with debug logging on)"),
-        ("logStatusWarning", f"warnings ({model.warnings or 'none expected'})"),
-        ("logStatusError", "errors: the call or variable at fault and why"),
-    ):
+    for status, name, doc in LOG_CATEGORIES:
+        if status == "ST_WARNING":  # the model's own warnings
+            doc = f"{doc} ({model.warnings or 'none expected'})"
         SubElement(cats, "Category", name=name, description=doc)
 
 

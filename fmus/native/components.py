@@ -23,7 +23,6 @@ from plant.system import (
     CONTROLLER_STATE,
     DEFAULT_H_INT,
     INPUTS,
-    MAX_SUBSTEPS,
     STATE_SIGNALS,
     plant_inputs,
     plant_outputs,
@@ -148,7 +147,6 @@ def _plant(name, description, pendulum, n_wheels=3):
             "FIXED_BALL": int(pendulum),
             "N_WHEELS": n_wheels,
             "OMNI_LAYOUT": f'"omni{n_wheels}"',
-            "MAX_SUBSTEPS": f"{MAX_SUBSTEPS}L",
         },
         optional=(
             *ACTUATOR_FIELDS,
@@ -379,7 +377,6 @@ MODELS = {
             ("prediction: the model core's RKMK4 with the observer's parameter set", "chapter 4"),
         ],
         kernels=("observer/csrc",),
-        defines={"MAX_SUBSTEPS": f"{MAX_SUBSTEPS}L"},
         optional=MODEL_OPTIONAL,
         warnings="accelerometer and magnetometer unusable: last good attitude kept",
     ),

@@ -28,7 +28,7 @@ static int gains(fmu_instance *inst, bb_geometric_params *g)
         !fmu_positive(inst, V_C_d, 1, "C_d"))
         return 0;
     if (V(C_i) < 0.0) return fmu_error(inst, "parameter 'C_i' must be >= 0, got %g", V(C_i)), 0;
-    if (!(V(max_tilt) > 0.0 && V(max_tilt) < 1.5707963267948966))
+    if (!(V(max_tilt) > 0.0 && V(max_tilt) < BB_HALF_PI))
         return fmu_error(inst, "parameter 'max_tilt' must lie in (0, pi/2) rad, got %g", V(max_tilt)), 0;
     if (V(n_iter) < 1) return fmu_error(inst, "parameter 'n_iter' must be >= 1, got %.0f", V(n_iter)), 0;
     if (hypot(inst->d.v[V_heading], inst->d.v[V_heading + 1]) == 0.0)

@@ -84,16 +84,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[])
 {
     INSTANCE(c, "fmi2SetDebugLogging");
-    static const char *known[] = {"logEvents", "logStatusWarning", "logStatusDiscard", "logStatusError",
-                                  "logStatusFatal"};
-    for (size_t i = 0; i < nCategories; i++) {
-        int ok = 0;
-        for (size_t k = 0; k < 5; k++) ok |= categories && categories[i] && strcmp(categories[i], known[k]) == 0;
-        if (!ok) return (fmi2Status)fmu_error(inst, "fmi2SetDebugLogging: unknown log category '%s'",
-                                              categories && categories[i] ? categories[i] : "(null)");
-    }
-    inst->logging_on = loggingOn;
-    return fmi2OK;
+    return (fmi2Status)fmu_set_debug_logging(inst, call_name, loggingOn, nCategories, categories);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,

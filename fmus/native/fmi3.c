@@ -33,15 +33,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCa
                                const fmi3String categories[])
 {
     INSTANCE(c, "fmi3SetDebugLogging");
-    static const char *known[] = {"logEvents", "logStatusWarning", "logStatusError"};
-    for (size_t i = 0; i < nCategories; i++) {
-        int ok = 0;
-        for (size_t k = 0; k < 3; k++) ok |= categories && categories[i] && strcmp(categories[i], known[k]) == 0;
-        if (!ok) return (fmi3Status)fmu_error(inst, "fmi3SetDebugLogging: unknown log category '%s'",
-                                              categories && categories[i] ? categories[i] : "(null)");
-    }
-    inst->logging_on = loggingOn;
-    return fmi3OK;
+    return (fmi3Status)fmu_set_debug_logging(inst, call_name, loggingOn, nCategories, categories);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,

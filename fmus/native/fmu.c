@@ -25,14 +25,40 @@ const char *fmu_phase_name(int phase)
     }
 }
 
+#define CATEGORY_STATUS(status, name, doc) status,
+#define CATEGORY_NAME(status, name, doc) name,
+static const int CATEGORY_STATUS[] = {FMU_LOG_CATEGORIES(CATEGORY_STATUS)};
+static const char *const CATEGORY_NAME[] = {FMU_LOG_CATEGORIES(CATEGORY_NAME)};
+#define N_CATEGORIES (sizeof CATEGORY_NAME / sizeof CATEGORY_NAME[0])
+
+/* the category of the messages of a status (the FMUs log no other statuses than those listed) */
+static const char *category_of(int status)
+{
+    for (size_t k = 0; k < N_CATEGORIES; k++)
+        if (CATEGORY_STATUS[k] == status) return CATEGORY_NAME[k];
+    return CATEGORY_NAME[N_CATEGORIES - 1];
+}
+
 static void vlog(fmu_instance *inst, int status, const char *fmt, va_list ap)
 {
-    static const char *category[] = {"logEvents", "logStatusWarning", "logStatusDiscard", "logStatusError",
-                                     "logStatusFatal"};
     char buf[1024];
     if (!inst->log || !inst->log_cb || (status == ST_OK && !inst->logging_on)) return;
     vsnprintf(buf, sizeof buf, fmt, ap);
-    inst->log(inst, status, category[status], buf);
+    inst->log(inst, status, category_of(status), buf);
+}
+
+int fmu_set_debug_logging(fmu_instance *inst, const char *call, int on, size_t n, const char *const categories[])
+{
+    for (size_t i = 0; i < n; i++) {
+        int ok = 0;
+        for (size_t k = 0; k < N_CATEGORIES; k++)
+            ok |= categories && categories[i] && strcmp(categories[i], CATEGORY_NAME[k]) == 0;
+        if (!ok)
+            return fmu_error(inst, "%s: unknown log category '%s'", call,
+                             categories && categories[i] ? categories[i] : "(null)");
+    }
+    inst->logging_on = on;
+    return ST_OK;
 }
 
 void fmu_log(fmu_instance *inst, int status, const char *fmt, ...)

@@ -48,6 +48,8 @@ typedef struct {
 
 enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 };
 
+#include "log_categories.h"
+
 struct fmu_instance;
 typedef void fmu_log_fn(const struct fmu_instance *inst, int status, const char *category, const char *msg);
 
@@ -80,6 +82,8 @@ int fmu_valid(const fmu_instance *inst);
 void fmu_log(fmu_instance *inst, int status, const char *fmt, ...);
 int fmu_error(fmu_instance *inst, const char *fmt, ...);
 int fmu_allowed(fmu_instance *inst, const char *call, int phases);
+/* fmi*SetDebugLogging: logging on or off for the n categories (of log_categories.h; n = 0: all) */
+int fmu_set_debug_logging(fmu_instance *inst, const char *call, int on, size_t n, const char *const categories[]);
 const char *fmu_phase_name(int phase);
 
 int fmu_setup(fmu_instance *inst, const char *call, double start, int stop_defined, double stop);

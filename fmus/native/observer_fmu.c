@@ -42,7 +42,7 @@ int model_build(fmu_instance *inst)
     fmu_vecn(inst, V_L4, 3, g->L4);
     g->h_int = V(h_int);
     g->init_from_measurement = V(init_from_measurement) != 0.0;
-    g->max_substeps = (int32_t)MAX_SUBSTEPS;
+    g->max_substeps = (int32_t)BB_MAX_SUBSTEPS;
     double acc[3], mag[3];
     fmu_vecn(inst, V_acc_cal, 3, acc);
     fmu_vecn(inst, V_mag_cal, 3, mag);
@@ -86,8 +86,8 @@ int model_step(fmu_instance *inst, double h)
                                 &V(enc), &V(tau), &V(tau_dist), h, &V(e_R));
     double t = inst->d.time;
     if (st & BB_ST_TOO_MANY_SUBSTEPS)
-        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %d internal steps for the period of "
-                         "%g s", V(h_int), (int)MAX_SUBSTEPS, h), 0;
+        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %ld internal steps for the period of "
+                         "%g s", V(h_int), BB_MAX_SUBSTEPS, h), 0;
     if (st & (BB_ST_STATE_NONFINITE | BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE))
         return fmu_error(inst, "the observer's prediction became non-finite during [%g, %g] s", t - h, t), 0;
     if (s->flags[BB_OBS_FALLBACK] && !(inst->d.warned & WARN_FALLBACK)) {

@@ -77,14 +77,14 @@ int model_step(fmu_instance *inst, double h)
     double tau[N_WHEELS] = {0.0}, tau_dist[3];
     fmu_vecn(inst, V_tau, N_WHEELS, tau);
     vec3(inst, V_tau_dist, tau_dist);
-    int st = bb_advance(&inst->c.model, inst->d.m.x, tau, tau_dist, h, V(h_int), MAX_SUBSTEPS);
+    int st = bb_advance(&inst->c.model, inst->d.m.x, tau, tau_dist, h, V(h_int), BB_MAX_SUBSTEPS);
     double t = inst->d.time;
     if (st & (BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE))
         return fmu_error(inst, "input '%s' is not finite at t = %g s", st & BB_ST_TAU_NONFINITE ? "tau" : "tau_dist",
                          t), 0;
     if (st & BB_ST_TOO_MANY_SUBSTEPS)
-        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %d internal steps for the step of "
-                         "%g s", V(h_int), MAX_SUBSTEPS, h), 0;
+        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %ld internal steps for the step of "
+                         "%g s", V(h_int), BB_MAX_SUBSTEPS, h), 0;
     if (st & BB_ST_STATE_NONFINITE)
         return fmu_error(inst, "the plant state became non-finite during [%g, %g] s; reduce h_int or check the "
                          "inputs", t, t + h), 0;

@@ -56,6 +56,6 @@ const char *model_state_problem(const model_state *m, int phase)
     for (size_t i = 0; i < sizeof m->s / sizeof m->s[0]; i++)
         if (!isfinite(m->s[i])) return "a non-finite canceller state";
     if (!(m->s[0] >= 0.0 && m->s[0] <= 2 * BB_RIP_MAX_SPAN + 1 && m->s[0] == floor(m->s[0])))
-        return "a sample count that is not an integer in [0, 33]";
+        return "a sample count that is not an integer in [0, 2 * " BB_STR(BB_RIP_MAX_SPAN) " + 1]";
     return NULL;
 }

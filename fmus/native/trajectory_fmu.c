@@ -60,7 +60,7 @@ static int params(fmu_instance *inst, double h, bb_traj_params *tp)
     tp->max_tilt = V(max_tilt), tp->max_torque = V(max_torque), tp->w_limit = V(w_limit);
     tp->k_theta = V(k_theta), tp->k_omega_b = V(k_omega_b), tp->k_omega_s = V(k_omega_s);
     tp->k_p = V(k_p), tp->k_i = V(k_i), tp->k_u = V(k_u), tp->v_min = V(v_min), tp->tau_sat = V(tau_sat);
-    if (bb_traj_check(tp, NU, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
+    if (!bb_traj_check(tp, NU, msg, sizeof msg)) return fmu_error(inst, "%s", msg), 0;
     return 1;
 }
 
@@ -85,7 +85,7 @@ static int make_plan(fmu_instance *inst, const bb_traj_params *tp, const bb_mode
     int st = bb_traj_plan(m, tp, x0, work, a.xs, a.us, a.K, a.psi, info);
     double secs = (double)(clock() - t0) / CLOCKS_PER_SEC;
     inst->release(inst->alloc_env, work);
-    if (st & BB_TRAJ_FAILED) {
+    if (st & BB_PLAN_FAILED) {
         inst->release(inst->alloc_env, plan);
         return fmu_error(inst, "the planner found no rollout that stays upright from the state at t = %g s: the path "
                          "is beyond the limits (max_tilt %g rad, max_torque %g N.m)", inst->d.time, tp->max_tilt,
@@ -96,11 +96,11 @@ static int make_plan(fmu_instance *inst, const bb_traj_params *tp, const bb_mode
     memcpy(c->from, x0, sizeof c->from);
     c->from_model = *m;
     c->from_tp = *tp;
-    fmu_log(inst, st & (BB_TRAJ_TILT | BB_TRAJ_NOT_CONVERGED) ? ST_WARNING : ST_OK,
+    fmu_log(inst, st & (BB_PLAN_TILT | BB_PLAN_NOT_CONVERGED) ? ST_WARNING : ST_OK,
             "planned %g s in %.2f s CPU: %.0f iterations%s%s, max tilt %.2f deg, max torque %.3g N.m, plan against "
-            "the path after the lead-in %.3g m RMS", n * tp->h, secs, info[0],
-            st & BB_TRAJ_NOT_CONVERGED ? ", not converged" : "", st & BB_TRAJ_TILT ? ", beyond max_tilt" : "",
-            info[2] * 57.29577951308232, info[3], info[4]);
+            "the path after the lead-in %.3g m RMS", n * tp->h, secs, info[BB_TRAJ_INFO_ITERATIONS],
+            st & BB_PLAN_NOT_CONVERGED ? ", not converged" : "", st & BB_PLAN_TILT ? ", beyond max_tilt" : "",
+            info[BB_TRAJ_INFO_MAX_TILT] * 180.0 / BB_PI, info[BB_TRAJ_INFO_MAX_TORQUE], info[BB_TRAJ_INFO_RMS_ERROR]);
     return 1;
 }
 
@@ -158,16 +158,16 @@ int model_step(fmu_instance *inst, double h)
     plan_arrays a = arrays_of(inst->c.plan, n);
     double t = inst->d.time - inst->d.m.t0;
     int st = bb_traj_track(tp, NU, a.xs, a.us, a.K, a.psi, t, &V(R_b), inst->d.m.z, &V(tau));
-    if (st & BB_TRAJ_NONFINITE)
+    if (st & BB_TRACK_NONFINITE)
         return fmu_error(inst, "the torque is not finite at t = %g s: an input is beyond the range of the model",
                          inst->d.time), 0;
-    if ((st & BB_TRAJ_BEYOND) && !(inst->d.warned & WARN_HORIZON))
+    if ((st & BB_TRACK_BEYOND) && !(inst->d.warned & WARN_HORIZON))
         fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
                 "held (warned once)", inst->d.time, n * tp->h);
-    if ((st & BB_TRAJ_CLIPPED) && !(inst->d.warned & WARN_CLIPPED))
+    if ((st & BB_TRACK_CLIPPED) && !(inst->d.warned & WARN_CLIPPED))
         fmu_log(inst, ST_WARNING, "torque clipped at tau_sat = %g N.m (t = %g s; warned once)", tp->tau_sat,
                 inst->d.time);
-    inst->d.warned |= (st & BB_TRAJ_BEYOND ? WARN_HORIZON : 0) | (st & BB_TRAJ_CLIPPED ? WARN_CLIPPED : 0);
+    inst->d.warned |= (st & BB_TRACK_BEYOND ? WARN_HORIZON : 0) | (st & BB_TRACK_CLIPPED ? WARN_CLIPPED : 0);
     return 1;
 }
 

@@ -4,6 +4,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "error_state.h"
 #include "matn.h"
 #include "vec3.h"
 
@@ -26,47 +27,8 @@ static void weighted_gram(const double *X, int tx, const double *d, int n, int k
         }
 }
 
-/* out = x (+) s d: R_b <- exp(s theta~) R_b, the rates and wheel angles shifted by s d */
-static void retract(const double *x, const double d[N], double s, double *out)
-{
-    double w[3] = {s * d[0], s * d[1], s * d[2]}, E[9];
-    memcpy(out, x, sizeof(double) * NX);
-    bb_exp_so3(w, E);
-    mul3(E, x + BB_X_RB, out + BB_X_RB);
-    for (int i = 0; i < 3; i++) {
-        out[BB_X_WB + i] += s * d[3 + i];
-        out[BB_X_WS + i] += s * d[6 + i];
-        out[BB_X_PHI + i] += s * d[9 + i];
-    }
-}
-
-/* d = a (-) b: log(R_a R_b^T), then the differences of the rates and wheel angles */
-static void difference(const double *a, const double *b, double d[N])
-{
-    double Rt[9], E[9];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) Rt[3 * i + j] = b[BB_X_RB + 3 * j + i];
-    mul3(a + BB_X_RB, Rt, E);
-    bb_log_so3(E, d);
-    for (int i = 0; i < 3; i++) {
-        d[3 + i] = a[BB_X_WB + i] - b[BB_X_WB + i];
-        d[6 + i] = a[BB_X_WS + i] - b[BB_X_WS + i];
-        d[9 + i] = a[BB_X_PHI + i] - b[BB_X_PHI + i];
-    }
-}
-
-/* column j (of n) of a central-difference Jacobian: (f(xp, tdp) (-) f(xm, tdm)) / (2 eps), xp and xm the
- * perturbed starts (overwritten), tdp and tdm the body torques; the status bits of both steps */
-static int jacobian_column(const bb_model *m, double *xp, double *xm, const double tau[3], const double tdp[3],
-                           const double tdm[3], double h, double h_int, long max_substeps, double eps, int j, int n,
-                           double *J)
-{
-    double dp[N];
-    int status = bb_advance(m, xp, tau, tdp, h, h_int, max_substeps) | bb_advance(m, xm, tau, tdm, h, h_int, max_substeps);
-    difference(xp, xm, dp);
-    for (int i = 0; i < N; i++) J[i * n + j] = dp[i] / (2.0 * eps);
-    return status;
-}
+/* the filter's error state (ekf.h): theta_b, then omega_b, omega_s and the wheel angles */
+static const bb_es_layout ERR = {BB_X_RB, 3, {BB_X_WB, BB_X_WS, BB_X_PHI}, {3, 3, 3}};
 
 int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double P[N * N], const double tau[3],
                    const double tau_dist[3], double h, double h_int, long max_substeps)
@@ -75,15 +37,16 @@ int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double 
      * by central differences of f; P^- = F P F^T + G diag(var_dist) G^T + Q,
      * Q = h/2 (F Qc F^T + Qc) (trapezoid of the integral of F Qc F^T), Qc = diag(0, q_b I, q_s I, 0) */
     double xn[NX], xp[NX], xm[NX], F[N * N], Gd[N * 3], d[N], FP[N * N], Q[N * N], Qd[N * N], Qc[N] = {0};
+    const bb_es_step st = {h, h_int, max_substeps};
     int status;
     memcpy(xn, x, sizeof xn);
     status = bb_advance(m, xn, tau, tau_dist, h, h_int, max_substeps);
     for (int j = 0; j < N && !(status & ~BB_ST_SATURATED); j++) {
         memset(d, 0, sizeof d);
         d[j] = 1.0;
-        retract(x, d, e->eps, xp);
-        retract(x, d, -e->eps, xm);
-        status |= jacobian_column(m, xp, xm, tau, tau_dist, tau_dist, h, h_int, max_substeps, e->eps, j, N, F);
+        bb_es_retract(&ERR, x, NX, d, e->eps, xp);
+        bb_es_retract(&ERR, x, NX, d, -e->eps, xm);
+        status |= bb_es_jacobian_column(m, &ERR, &st, xp, xm, tau, tau, tau_dist, tau_dist, e->eps, j, N, F);
     }
     for (int j = 0; j < 3 && !(status & ~BB_ST_SATURATED); j++) {
         double tp[3], tm[3];
@@ -92,7 +55,7 @@ int bb_ekf_predict(const bb_model *m, const bb_ekf_params *e, double *x, double 
         tp[j] += DIST_STEP, tm[j] -= DIST_STEP;
         memcpy(xp, x, sizeof xp);
         memcpy(xm, x, sizeof xm);
-        status |= jacobian_column(m, xp, xm, tau, tp, tm, h, h_int, max_substeps, DIST_STEP, j, 3, Gd);
+        status |= bb_es_jacobian_column(m, &ERR, &st, xp, xm, tau, tau, tp, tm, DIST_STEP, j, 3, Gd);
     }
     if (status & ~BB_ST_SATURATED) return status;
     for (int i = 0; i < 3; i++) Qc[3 + i] = e->q_omega_b, Qc[6 + i] = e->q_omega_s;
@@ -136,8 +99,7 @@ static int rows(const bb_model *mdl, const bb_ekf_params *e, const double *x, co
         double Uh[9], RtU[9], p[3];
         hat(u[s], Uh);
         mat_t_vec(R, u[s], p);
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) RtU[3 * i + j] = R[i] * Uh[j] + R[3 + i] * Uh[3 + j] + R[6 + i] * Uh[6 + j];
+        mul3t(R, 1, Uh, 0, RtU);
         for (int i = 0; i < 3; i++, m++) {
             double *Hr = H + m * N;
             memset(Hr, 0, sizeof(double) * N);
@@ -231,7 +193,7 @@ int bb_ekf_correct(const bb_model *mdl, const bb_ekf_params *e, double *x, doubl
     if (!cholesky(Pn, N, AP)) return status | BB_EKF_NOT_PD;
     memcpy(P, Pn, sizeof Pn);
     double xn[NX];
-    retract(x, delta, 1.0, xn);
+    bb_es_retract(&ERR, x, NX, delta, 1.0, xn);
     memcpy(x, xn, sizeof xn);
     return status;
 }
@@ -244,6 +206,6 @@ void bb_ekf_error(const double *x_hat, const double Rb[9], const double wb[3], c
     memcpy(xt + BB_X_RB, Rb, 9 * sizeof(double));
     memcpy(xt + BB_X_WB, wb, 3 * sizeof(double));
     memcpy(xt + BB_X_WS, ws, 3 * sizeof(double));
-    difference(xt, x_hat, d);
+    bb_es_difference(&ERR, xt, x_hat, d);
     memcpy(err, d, 9 * sizeof(double));
 }

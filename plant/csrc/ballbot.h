@@ -31,6 +31,11 @@ extern "C" {
 
 #define BB_VERSION 2           /* bumped whenever the model's equations or layouts change */
 #define BB_MAX_WHEELS 8
+#define BB_MAX_SUBSTEPS 100000L   /* internal steps of one advance at most: a smaller h_int is an error, not a hang */
+#define BB_PI 3.14159265358979323846
+#define BB_HALF_PI (0.5 * BB_PI)
+#define BB_STR_(x) #x
+#define BB_STR(x) BB_STR_(x)       /* a constant's digits in a string literal (a message) */
 
 /* state layout */
 #define BB_X_RS 0
@@ -76,6 +81,8 @@ typedef struct { uint64_t s[4]; } bb_rng;
 
 /* --- model (plant/csrc/ballbot_model.c) ----------------------------------------------- */
 BB_API int bb_version(void);
+/* BB_MAX_SUBSTEPS, for the Python binding (plant/_core.py) */
+BB_API extern const long bb_max_substeps;
 BB_API size_t bb_model_size(void);
 BB_API int bb_model_check(const bb_model *m, char *msg, size_t len);
 BB_API int bb_omni_layout(double alpha, int n, double *r_hat, double *u_hat, char *msg, size_t len);

@@ -18,6 +18,8 @@
 
 #define RB(R, i, j) ((R)[3 * (i) + (j)])
 
+const long bb_max_substeps = BB_MAX_SUBSTEPS;
+
 int bb_version(void) { return BB_VERSION; }
 size_t bb_model_size(void) { return sizeof(bb_model); }
 
@@ -302,8 +304,8 @@ static void unit_circle(int j, int n, double *c, double *s)
         *c = cs[k][0];
         *s = (k == 1 || k == 2) ? h : -h;
     } else {
-        *c = cos(2.0 * 3.14159265358979323846 * j / n);
-        *s = sin(2.0 * 3.14159265358979323846 * j / n);
+        *c = cos(2.0 * BB_PI * j / n);
+        *s = sin(2.0 * BB_PI * j / n);
     }
 }
 
@@ -313,7 +315,7 @@ int bb_omni_layout(double alpha, int n, double *r_hat, double *u_hat, char *msg,
      * (Figure 4-3 for n = 3): r^_j = [sin(alpha) cos(psi_j), sin(alpha) sin(psi_j), cos(alpha)],
      * u^_j = [-sin(psi_j), cos(psi_j), 0] (n x 3, row j: wheel j) */
     char buf[128];
-    if (!(alpha > 0.0 && alpha < 0.5 * 3.14159265358979323846)) {
+    if (!(alpha > 0.0 && alpha < BB_HALF_PI)) {
         snprintf(buf, sizeof buf, "parameter 'alpha' must lie in (0, pi/2) rad, got %.17g", alpha);
         return fail(msg, len, buf);
     }

@@ -14,13 +14,20 @@ static inline void hat(const double w[3], double W[9])
     W[6] = -w[1]; W[7] = w[0];  W[8] = 0.0;
 }
 
-static inline void mul3(const double A[9], const double B[9], double C[9])
+/* C = op(A) op(B) for 3 x 3 A, B; ta, tb: the operand is used transposed; C may alias A or B */
+static inline void mul3t(const double A[9], int ta, const double B[9], int tb, double C[9])
 {
     double r[9];
     for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) r[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+        for (int j = 0; j < 3; j++) {
+            const int a0 = ta ? i : 3 * i, a1 = ta ? 3 + i : 3 * i + 1, a2 = ta ? 6 + i : 3 * i + 2;
+            const int b0 = tb ? 3 * j : j, b1 = tb ? 3 * j + 1 : 3 + j, b2 = tb ? 3 * j + 2 : 6 + j;
+            r[3 * i + j] = A[a0] * B[b0] + A[a1] * B[b1] + A[a2] * B[b2];
+        }
     memcpy(C, r, sizeof r);
 }
+
+static inline void mul3(const double A[9], const double B[9], double C[9]) { mul3t(A, 0, B, 0, C); }
 
 /* C (n x m) = op(A) op(B), op(A) n x k; ta, tb: the operand is stored transposed */
 static inline void mul(const double *A, int ta, const double *B, int tb, int n, int k, int m, double *C)
