@@ -166,28 +166,116 @@ static void measurement(const bb_model *m, const bb_ripple_params *p, const doub
     }
 }
 
-int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
-                     const double *enc, const double gyro[3], const double R_b[9], const double omega_b[3],
-                     double h, double *tau, double *out)
+/* BB_RIP_INPUT_NONFINITE or BB_RIP_NOT_ROTATION for inputs the canceller cannot use, else 0 */
+static int input_problem(int n, const double *tau_cmd, const double *enc, const double gyro[3], const double R_b[9],
+                         const double omega_b[3])
 {
-    int n = m->n_wheels, w = n + 6, nb = 2 * p->harmonics, nc = n * nb, nt = nc + N_FRICTION, rows = 2 * p->span + 1;
     for (int j = 0; j < n; j++)
         if (!isfinite(tau_cmd[j]) || !isfinite(enc[j])) return BB_RIP_INPUT_NONFINITE;
     for (int i = 0; i < 9; i++)
         if (!isfinite(R_b[i]) || (i < 3 && !(isfinite(gyro[i]) && isfinite(omega_b[i])))) return BB_RIP_INPUT_NONFINITE;
-    if (bb_rotation_problem(R_b)) return BB_RIP_NOT_ROTATION;
+    return bb_rotation_problem(R_b) ? BB_RIP_NOT_ROTATION : 0;
+}
+
+/* the coefficients drift over h: theta <- lambda theta, P <- lambda^2 P + (1 - lambda^2) prior^2 */
+static void drift(const bb_ripple_params *p, int nt, double h, double *th, double *P)
+{
+    double lam = decay(p, h);
+    for (int c = 0; c < nt; c++) th[c] *= lam;
+    for (int k = 0; k < nt * nt; k++) P[k] *= lam * lam;
+    for (int c = 0; c < nt; c++) P[c * nt + c] += (1.0 - lam * lam) * p->amplitude_prior * p->amplitude_prior;
+}
+
+/* The Kalman update of (th, P) with the window X's measurement (U the torques applied over it; Hlp
+ * and ylp the low-passed measurement, updated). High-pass y and H alike (y - y_lp = (H - H_lp) theta
+ * for constant theta): what varies slowly (the model's error, a wheel at rest) carries no
+ * information on theta once seen; y_lp and H_lp start at zero, so the first windows' values count
+ * (a held wheel's ripple). Then S = H P H^T + sigma^2 I, K = P H^T S^-1. 0, or BB_RIP_NONFINITE. */
+static int kalman_update(const bb_model *m, const bb_ripple_params *p, const double *X, const double *U,
+                         const double R_b[9], double h, double *Hlp, double *ylp, double *th, double *P)
+{
+    int nt = n_theta(p, m->n_wheels);
+    double y[3], H[3 * (BB_RIP_MAX_COEF + N_FRICTION)], PHt[(BB_RIP_MAX_COEF + N_FRICTION) * 3], S[9], L[9],
+           X2[3 * (BB_RIP_MAX_COEF + N_FRICTION)], a = exp(-h / p->highpass);
+    measurement(m, p, X, U, R_b, h, y, H);
+    for (int k = 0; k < 3 * nt; k++) {
+        Hlp[k] = a * Hlp[k] + (1.0 - a) * H[k];
+        H[k] -= Hlp[k];
+    }
+    for (int r = 0; r < 3; r++) {
+        ylp[r] = a * ylp[r] + (1.0 - a) * y[r];
+        y[r] -= ylp[r];
+    }
+    mul(P, 0, H, 1, nt, nt, 3, PHt);
+    mul(H, 0, PHt, 0, 3, nt, 3, S);
+    for (int r = 0; r < 3; r++) S[4 * r] += p->residual_noise * p->residual_noise;
+    if (!cholesky(S, 3, L)) return BB_RIP_NONFINITE;
+    for (int r = 0; r < 3; r++)                     /* innovation y - H theta */
+        for (int c = 0; c < nt; c++) y[r] -= H[r * nt + c] * th[c];
+    for (int r = 0; r < 3; r++)                     /* X2 = S^-1 (P H^T)^T (3 x nc) */
+        for (int c = 0; c < nt; c++) X2[r * nt + c] = PHt[c * 3 + r];
+    chol_solve(L, 3, X2, nt);
+    for (int c = 0; c < nt; c++)
+        for (int r = 0; r < 3; r++) th[c] += X2[r * nt + c] * y[r];
+    for (int i = 0; i < nt; i++)                    /* P <- P - P H^T S^-1 H P */
+        for (int k = 0; k < nt; k++) {
+            double v = 0.0;
+            for (int r = 0; r < 3; r++) v += PHt[i * 3 + r] * X2[r * nt + k];
+            P[i * nt + k] -= v;
+        }
+    symmetrize(P, nt);
+    return 0;
+}
+
+/* The significant part sig of each harmonic's estimate (of nc coefficients): (a, b) shrunk by
+ * max(0, 1 - k^2 / z^2), z^2 = (a, b) P_ab^-1 (a, b)^T its squared distance from zero in posterior
+ * standard deviations (k = threshold), so that an estimate within noise of zero is zero */
+static void significant(const bb_ripple_params *p, int nc, int nt, const double *th, const double *P, double *sig)
+{
+    for (int c = 0; c < nc; c += 2) {
+        double a = th[c], b = th[c + 1], p11 = P[c * nt + c], p12 = P[c * nt + c + 1],
+               p22 = P[(c + 1) * nt + c + 1], det = p11 * p22 - p12 * p12;
+        double z2 = det > 0.0 ? (a * a * p22 - 2.0 * a * b * p12 + b * b * p11) / det : 0.0, k2 = p->threshold * p->threshold;
+        double shrink = z2 > k2 ? 1.0 - k2 / z2 : 0.0;
+        sig[c] = shrink * a;
+        sig[c + 1] = shrink * b;
+    }
+}
+
+/* The feedforward at the wheel angle phi_next in the middle of the next sample (prev: the last
+ * readings, NULL before the second sample): tau and out (ripple torque, A_h, psi_h per wheel) */
+static void feedforward(const bb_ripple_params *p, int n, const double *sig, const double *tau_cmd, const double *enc,
+                        const double *prev, double *tau, double *out)
+{
+    int nb = 2 * p->harmonics;
+    for (int j = 0; j < n; j++) {
+        double phi = prev ? enc[j] + 0.5 * (enc[j] - prev[j]) : enc[j], reg[4], r = 0.0;
+        regressors(p, phi, reg);
+        for (int k = 0; k < nb; k++) r += sig[j * nb + k] * reg[k];
+        tau[j] = p->cancel ? tau_cmd[j] - r : tau_cmd[j];
+        out[j] = r;
+        for (int hm = 0; hm < BB_RIP_MAX_HARMONICS; hm++) {
+            double a = hm < p->harmonics ? sig[j * nb + 2 * hm] : 0.0, b = hm < p->harmonics ? sig[j * nb + 2 * hm + 1] : 0.0;
+            out[(1 + 2 * hm) * n + j] = hypot(a, b);                            /* A_h */
+            out[(2 + 2 * hm) * n + j] = atan2(b, a);                            /* psi_h */
+        }
+    }
+}
+
+int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
+                     const double *enc, const double gyro[3], const double R_b[9], const double omega_b[3],
+                     double h, double *tau, double *out)
+{
+    int n = m->n_wheels, w = n + 6, nc = bb_ripple_coefficients(p, n), nt = nc + N_FRICTION, rows = 2 * p->span + 1;
+    int problem = input_problem(n, tau_cmd, enc, gyro, R_b, omega_b);
+    if (problem) return problem;
 
     double *E = s + 1, *U = s + u_offset(p, n), *th = s + theta_offset(p, n), *P = th + nt;
     double th1[BB_RIP_MAX_COEF + N_FRICTION], P1[(BB_RIP_MAX_COEF + N_FRICTION) * (BB_RIP_MAX_COEF + N_FRICTION)];
     memcpy(th1, th, sizeof(double) * (size_t)nt);
     memcpy(P1, P, sizeof(double) * (size_t)(nt * nt));
     int seen = (int)s[0];
-
-    /* the coefficients drift: theta <- lambda theta, P <- lambda^2 P + (1 - lambda^2) prior^2 */
-    double lam = decay(p, h);
-    for (int c = 0; c < nt; c++) th1[c] *= lam;
-    for (int k = 0; k < nt * nt; k++) P1[k] *= lam * lam;
-    for (int c = 0; c < nt; c++) P1[c * nt + c] += (1.0 - lam * lam) * p->amplitude_prior * p->amplitude_prior;
+    drift(p, nt, h, th1, P1);
 
     /* the window of readings with this one last (the oldest row drops out once it is full) */
     double X[(2 * BB_RIP_MAX_SPAN + 1) * (BB_MAX_WHEELS + 6)];
@@ -196,72 +284,15 @@ int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, co
     memcpy(X + have * w, enc, sizeof(double) * (size_t)n);
     memcpy(X + have * w + n, gyro, 3 * sizeof(double));
     memcpy(X + have * w + n + 3, omega_b, 3 * sizeof(double));
-    if (have + 1 == rows) {
-        double y[3], H[3 * (BB_RIP_MAX_COEF + N_FRICTION)], PHt[(BB_RIP_MAX_COEF + N_FRICTION) * 3], S[9], L[9],
-               X2[3 * (BB_RIP_MAX_COEF + N_FRICTION)];
-        measurement(m, p, X, U + (seen < rows ? 0 : n), R_b, h, y, H);
-        /* high-pass y and H alike (y - y_lp = (H - H_lp) theta for constant theta): what varies
-         * slowly (the model's error, a wheel at rest) carries no information on theta once seen;
-         * y_lp and H_lp start at zero, so the first windows' values count (a held wheel's ripple) */
-        double *Hlp = P + nt * nt, *ylp = Hlp + 3 * nt, a = exp(-h / p->highpass);
-        for (int k = 0; k < 3 * nt; k++) {
-            Hlp[k] = a * Hlp[k] + (1.0 - a) * H[k];
-            H[k] -= Hlp[k];
-        }
-        for (int r = 0; r < 3; r++) {
-            ylp[r] = a * ylp[r] + (1.0 - a) * y[r];
-            y[r] -= ylp[r];
-        }
-        /* the Kalman update: S = H P H^T + sigma^2 I, K = P H^T S^-1 */
-        mul(P1, 0, H, 1, nt, nt, 3, PHt);
-        mul(H, 0, PHt, 0, 3, nt, 3, S);
-        for (int r = 0; r < 3; r++) S[4 * r] += p->residual_noise * p->residual_noise;
-        if (!cholesky(S, 3, L)) return BB_RIP_NONFINITE;
-        for (int r = 0; r < 3; r++)                     /* innovation y - H theta */
-            for (int c = 0; c < nt; c++) y[r] -= H[r * nt + c] * th1[c];
-        for (int r = 0; r < 3; r++)                     /* X2 = S^-1 (P H^T)^T (3 x nc) */
-            for (int c = 0; c < nt; c++) X2[r * nt + c] = PHt[c * 3 + r];
-        chol_solve(L, 3, X2, nt);
-        for (int c = 0; c < nt; c++)
-            for (int r = 0; r < 3; r++) th1[c] += X2[r * nt + c] * y[r];
-        for (int i = 0; i < nt; i++)                    /* P <- P - P H^T S^-1 H P */
-            for (int k = 0; k < nt; k++) {
-                double v = 0.0;
-                for (int r = 0; r < 3; r++) v += PHt[i * 3 + r] * X2[r * nt + k];
-                P1[i * nt + k] -= v;
-            }
-        symmetrize(P1, nt);
-    }
+    if (have + 1 == rows &&
+        kalman_update(m, p, X, U + (seen < rows ? 0 : n), R_b, h, P + nt * nt, P + nt * nt + 3 * nt, th1, P1))
+        return BB_RIP_NONFINITE;
     for (int c = 0; c < nt; c++)
         if (!isfinite(th1[c])) return BB_RIP_NONFINITE;
 
-    /* the significant part of each harmonic's estimate: (a, b) shrunk by max(0, 1 - k^2 / z^2),
-     * z^2 = (a, b) P_ab^-1 (a, b)^T its squared distance from zero in posterior standard deviations
-     * (k = threshold), so that an estimate within noise of zero is zero */
-    double sig[BB_RIP_MAX_COEF];
-    for (int c = 0; c < nc; c += 2) {
-        double a = th1[c], b = th1[c + 1], p11 = P1[c * nt + c], p12 = P1[c * nt + c + 1],
-               p22 = P1[(c + 1) * nt + c + 1], det = p11 * p22 - p12 * p12;
-        double z2 = det > 0.0 ? (a * a * p22 - 2.0 * a * b * p12 + b * b * p11) / det : 0.0, k2 = p->threshold * p->threshold;
-        double shrink = z2 > k2 ? 1.0 - k2 / z2 : 0.0;
-        sig[c] = shrink * a;
-        sig[c + 1] = shrink * b;
-    }
-
-    /* the feedforward at the wheel angle in the middle of the next sample */
-    double out_tau[BB_MAX_WHEELS];
-    for (int j = 0; j < n; j++) {
-        double phi = have > 0 ? enc[j] + 0.5 * (enc[j] - X[(have - 1) * w + j]) : enc[j], reg[4], r = 0.0;
-        regressors(p, phi, reg);
-        for (int k = 0; k < nb; k++) r += sig[j * nb + k] * reg[k];
-        out_tau[j] = p->cancel ? tau_cmd[j] - r : tau_cmd[j];
-        out[j] = r;
-        for (int hm = 0; hm < BB_RIP_MAX_HARMONICS; hm++) {
-            double a = hm < p->harmonics ? sig[j * nb + 2 * hm] : 0.0, b = hm < p->harmonics ? sig[j * nb + 2 * hm + 1] : 0.0;
-            out[(1 + 2 * hm) * n + j] = hypot(a, b);                            /* A_h */
-            out[(2 + 2 * hm) * n + j] = atan2(b, a);                            /* psi_h */
-        }
-    }
+    double sig[BB_RIP_MAX_COEF], out_tau[BB_MAX_WHEELS];
+    significant(p, nc, nt, th1, P1, sig);
+    feedforward(p, n, sig, tau_cmd, enc, have > 0 ? X + (have - 1) * w : NULL, out_tau, out);
 
     /* commit: the history (oldest row dropped once full), theta, P */
     memcpy(E, X, sizeof(double) * (size_t)((have + 1) * w));

@@ -331,30 +331,36 @@ static int tracking_gains(const bb_model *m, const bb_traj_params *pp, const wor
     return 1;
 }
 
-int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *start, double *work, double *xs,
-                 double *us, double *K, double *psi, double *info)
+/* the planner's model: the robot's without its friction unless use_friction */
+static bb_model planning_model(const bb_model *model, const bb_traj_params *pp)
 {
-    bb_model mf = *model;                /* the planner's model: without its friction unless use_friction */
+    bb_model mf = *model;
     if (!pp->use_friction) {
         memset(mf.D_c1, 0, sizeof mf.D_c1), memset(mf.D_v1, 0, sizeof mf.D_v1);
         memset(mf.D_c2, 0, sizeof mf.D_c2), memset(mf.D_v2, 0, sizeof mf.D_v2);
     }
-    const bb_model *m = &mf;
-    double x0[BB_NX(BB_MAX_WHEELS)];     /* the core's state of the start: R_s = I and the wheel angles 0 (neither enters the dynamics) */
-    memset(x0, 0, sizeof x0);
+    return mf;
+}
+
+/* the core's state x0 of the start sample: R_s = I and the wheel angles 0 (neither enters the dynamics) */
+static void state_of_sample(const double *start, double *x0)
+{
+    memset(x0, 0, BB_NX(BB_MAX_WHEELS) * sizeof(double));
     x0[BB_X_RS] = x0[BB_X_RS + 4] = x0[BB_X_RS + 8] = 1.0;
     memcpy(x0 + BB_X_RB, start, 9 * sizeof(double));
     memcpy(x0 + BB_X_WB, start + 9, 3 * sizeof(double));
     memcpy(x0 + BB_X_WS, start + 12, 3 * sizeof(double));
     memcpy(x0 + BB_X_P, start + 15, 2 * sizeof(double));
-    int nu = m->n_wheels, nx = BB_NX(nu), n = pp->n, status = 0, iter = 0;
-    workspace w = carve(work, n, nu);
-    double Jv[6], p0[2] = {x0[BB_X_P], x0[BB_X_P + 1]}, mu = 1e-6, J = INFINITY, d1, d2;
-    long columns = 0;
-    velocity_map(m, Jv);
-    /* the first backward pass is about the robot upright at rest at the start (its heading kept,
-     * u = 0): a time-varying LQR about that equilibrium brings the first rollout from x0 near the
-     * path; later passes are about the rollouts */
+}
+
+/* The first backward pass is about the robot upright at rest at the start (its heading kept,
+ * u = 0): a time-varying LQR about that equilibrium brings the first rollout from x0 near the
+ * path; later passes are about the rollouts. X, U and every A_k, B_k of that equilibrium;
+ * nonzero if a step failed. */
+static int linearise_upright(const bb_model *m, const bb_traj_params *pp, const double *x0, const workspace *w,
+                             long *columns)
+{
+    int nu = m->n_wheels, nx = BB_NX(nu), n = pp->n, sz = ND * ND + ND * nu;
     double up[BB_NX(BB_MAX_WHEELS)], yaw = atan2(x0[BB_X_RB + 3], x0[BB_X_RB]);
     memcpy(up, x0, (size_t)nx * sizeof(double));
     memset(up + BB_X_RB, 0, 9 * sizeof(double));
@@ -362,66 +368,93 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
     up[BB_X_RB + 1] = -sin(yaw), up[BB_X_RB + 3] = sin(yaw);
     up[BB_X_RB + 8] = 1.0;
     memset(up + BB_X_WS, 0, 6 * sizeof(double));        /* omega_s, omega_b */
-    for (int k = 0; k <= n; k++) memcpy(w.X + (size_t)k * nx, up, (size_t)nx * sizeof(double));
-    memset(w.U, 0, (size_t)n * nu * sizeof(double));
-    if (jacobians(m, pp, up, w.U, w.AB, w.AB + ND * ND)) return BB_PLAN_FAILED;
-    columns += ND + nu;
-    for (int k = 1; k < n; k++)
-        memcpy(w.AB + (size_t)k * (ND * ND + ND * nu), w.AB, (ND * ND + ND * nu) * sizeof(double));
-    /* iteration 0, the first policy: that time-varying LQR, from x0 through the core's step. From a
-     * start far from upright (a large tilt) its position weight is softened (q_p / 10, / 100, ...)
-     * until the rollout stays upright; its cost, and every later one, is with the full weights */
+    for (int k = 0; k <= n; k++) memcpy(w->X + (size_t)k * nx, up, (size_t)nx * sizeof(double));
+    memset(w->U, 0, (size_t)n * nu * sizeof(double));
+    if (jacobians(m, pp, up, w->U, w->AB, w->AB + ND * ND)) return 1;
+    *columns += ND + nu;
+    for (int k = 1; k < n; k++) memcpy(w->AB + (size_t)k * sz, w->AB, (size_t)sz * sizeof(double));
+    return 0;
+}
+
+/* the rollout (Xn, Un) becomes the plan (X, U) */
+static void accept(workspace *w)
+{
+    double *t;
+    t = w->X, w->X = w->Xn, w->Xn = t;
+    t = w->U, w->U = w->Un, w->Un = t;
+}
+
+/* Iteration 0, the first policy: the time-varying LQR about the upright equilibrium, from x0 through
+ * the core's step. From a start far from upright (a large tilt) its position weight is softened
+ * (q_p / 10, / 100, ...) until the rollout stays upright; its cost, and every later one, is with the
+ * full weights. The cost of the first plan, INFINITY if there is none. */
+static double first_plan(const bb_model *m, const bb_traj_params *pp, const double *Jv, const double *p0,
+                         const double *x0, workspace *w, double *mu)
+{
+    int nx = BB_NX(m->n_wheels);
+    double J = INFINITY, d1, d2;
     bb_traj_params soft = *pp;
     for (int s = 0; s < 4 && !isfinite(J); s++, soft.q_p *= 0.1) {
-        while (!backward(m, &soft, Jv, p0, &w, mu, &d1, &d2))
-            if ((mu *= 10.0) > MU_MAX) return BB_PLAN_FAILED;
+        while (!backward(m, &soft, Jv, p0, w, *mu, &d1, &d2))
+            if ((*mu *= 10.0) > MU_MAX) return INFINITY;
         for (int ls = 0; ls < LINE_SEARCH && !isfinite(J); ls++) {
-            memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
-            J = rollout(m, pp, Jv, p0, &w, ldexp(1.0, -ls));
+            memcpy(w->Xn, x0, (size_t)nx * sizeof(double));
+            J = rollout(m, pp, Jv, p0, w, ldexp(1.0, -ls));
         }
     }
-    if (!isfinite(J)) return BB_PLAN_FAILED;
-    double *t;
-    t = w.X, w.X = w.Xn, w.Xn = t;
-    t = w.U, w.U = w.Un, w.Un = t;
-    int converged = 0;
+    if (isfinite(J)) accept(w);
+    return J;
+}
+
+/* The iLQR iterations 1 .. max_iter - 1 from the first plan of cost *J: each linearises about the
+ * plan, and a backward pass and a line search find a step that lowers the cost (a refused step: the
+ * same A_k, B_k, a larger mu). 1 if the cost settled; the iterations in *iter. */
+static int iterate(const bb_model *m, const bb_traj_params *pp, const double *Jv, const double *p0, const double *x0,
+                   workspace *w, double *J, double *mu, long *columns, int *iter)
+{
+    int nx = BB_NX(m->n_wheels), converged = 0;
     int stuck = 0;                          /* no linearisation or no positive-definite Q_uu: keep the last plan */
-    for (iter = 1; iter < pp->max_iter && !converged && !stuck; iter++) {
-        if (linearise(m, pp, &w, &columns)) {
+    double d1, d2;
+    for (*iter = 1; *iter < pp->max_iter && !converged && !stuck; (*iter)++) {
+        if (linearise(m, pp, w, columns)) {
             stuck = 1;
             break;
         }
         int accepted = 0;
         double Jn = INFINITY;
-        while (!accepted && !stuck) {       /* a refused step: the same A_k, B_k, a larger mu */
-            while (!stuck && !backward(m, pp, Jv, p0, &w, mu, &d1, &d2)) stuck = (mu *= 10.0) > MU_MAX;
-            if (stuck || -(d1 + d2) <= pp->tol * J) break;   /* the full step's expected decrease is below tol */
+        while (!accepted && !stuck) {
+            while (!stuck && !backward(m, pp, Jv, p0, w, *mu, &d1, &d2)) stuck = (*mu *= 10.0) > MU_MAX;
+            if (stuck || -(d1 + d2) <= pp->tol * *J) break;   /* the full step's expected decrease is below tol */
             double alpha = 1.0;
             for (int ls = 0; ls < LINE_SEARCH && !accepted; ls++, alpha *= 0.5) {
-                memcpy(w.Xn, x0, (size_t)nx * sizeof(double));
-                Jn = rollout(m, pp, Jv, p0, &w, alpha);
-                accepted = Jn < J && (J - Jn) >= 1e-4 * -(alpha * d1 + alpha * alpha * d2);
+                memcpy(w->Xn, x0, (size_t)nx * sizeof(double));
+                Jn = rollout(m, pp, Jv, p0, w, alpha);
+                accepted = Jn < *J && (*J - Jn) >= 1e-4 * -(alpha * d1 + alpha * alpha * d2);
             }
-            if (!accepted && (mu *= 10.0) > MU_MAX) break;    /* no step lowers the cost: a local minimum */
+            if (!accepted && (*mu *= 10.0) > MU_MAX) break;    /* no step lowers the cost: a local minimum */
         }
         if (stuck) break;
         if (!accepted) {
             converged = 1;
             break;
         }
-        if ((J - Jn) <= pp->tol * J) converged = 1;
-        J = Jn;
-        t = w.X, w.X = w.Xn, w.Xn = t;
-        t = w.U, w.U = w.Un, w.Un = t;
-        mu = fmax(mu * 0.3, MU_MIN);
+        if ((*J - Jn) <= pp->tol * *J) converged = 1;
+        *J = Jn;
+        accept(w);
+        *mu = fmax(*mu * 0.3, MU_MIN);
     }
-    if (!converged) status |= BB_PLAN_NOT_CONVERGED;
-    if (linearise(m, pp, &w, &columns)) return BB_PLAN_FAILED;   /* the tracker's A_k, B_k: about the plan */
-    /* the plan's samples, torques, path heading and diagnostics */
+    return converged;
+}
+
+/* the plan's samples xs, torques us and path heading psi, and its diagnostics into info (all but
+ * the iterations, the cost and the Jacobian columns); BB_PLAN_TILT if it leans beyond max_tilt */
+static int write_plan(const bb_model *m, const bb_traj_params *pp, const double *p0, const workspace *w, double *xs,
+                      double *us, double *psi, double *info)
+{
+    int nu = m->n_wheels, nx = BB_NX(nu), n = pp->n, counted = 0;
     double max_tilt = 0.0, max_tau = 0.0, sq = 0.0, ref[4];
-    int counted = 0;
     for (int k = 0; k <= n; k++) {
-        const double *x = w.X + (size_t)k * nx;
+        const double *x = w->X + (size_t)k * nx;
         sample_of(x, xs + (size_t)k * NS);
         max_tilt = fmax(max_tilt, acos(fmin(1.0, x[BB_X_RB + 8])));
         bb_traj_reference(pp, p0, k * pp->h, ref);
@@ -433,20 +466,39 @@ int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *
         if (k < n) {
             double v[2], heading = k > 0 ? psi[k - 1] : 0.0;
             for (int j = 0; j < nu; j++) {
-                us[(size_t)k * nu + j] = w.U[(size_t)k * nu + j];
-                max_tau = fmax(max_tau, fabs(w.U[(size_t)k * nu + j]));
+                us[(size_t)k * nu + j] = w->U[(size_t)k * nu + j];
+                max_tau = fmax(max_tau, fabs(w->U[(size_t)k * nu + j]));
             }
             bb_ball_velocity(m, x + BB_X_WS, v);
             psi[k] = hypot(v[0], v[1]) > pp->v_min ? atan2(v[1], v[0]) : heading;
         }
     }
-    if (max_tilt > pp->max_tilt * (1.0 + 1e-3)) status |= BB_PLAN_TILT;
-    if (!tracking_gains(m, pp, &w, psi, K)) return status | BB_PLAN_FAILED;
-    info[BB_TRAJ_INFO_ITERATIONS] = iter;
-    info[BB_TRAJ_INFO_COST] = J;
     info[BB_TRAJ_INFO_MAX_TILT] = max_tilt;
     info[BB_TRAJ_INFO_MAX_TORQUE] = max_tau;
     info[BB_TRAJ_INFO_RMS_ERROR] = counted ? sqrt(sq / counted) : 0.0;
+    return max_tilt > pp->max_tilt * (1.0 + 1e-3) ? BB_PLAN_TILT : 0;
+}
+
+int bb_traj_plan(const bb_model *model, const bb_traj_params *pp, const double *start, double *work, double *xs,
+                 double *us, double *K, double *psi, double *info)
+{
+    const bb_model mf = planning_model(model, pp), *m = &mf;
+    double x0[BB_NX(BB_MAX_WHEELS)], Jv[6], mu = 1e-6;
+    state_of_sample(start, x0);
+    double p0[2] = {x0[BB_X_P], x0[BB_X_P + 1]};
+    int status = 0, iter = 0;
+    long columns = 0;
+    workspace w = carve(work, pp->n, m->n_wheels);
+    velocity_map(m, Jv);
+    if (linearise_upright(m, pp, x0, &w, &columns)) return BB_PLAN_FAILED;
+    double J = first_plan(m, pp, Jv, p0, x0, &w, &mu);
+    if (!isfinite(J)) return BB_PLAN_FAILED;
+    if (!iterate(m, pp, Jv, p0, x0, &w, &J, &mu, &columns, &iter)) status |= BB_PLAN_NOT_CONVERGED;
+    if (linearise(m, pp, &w, &columns)) return BB_PLAN_FAILED;   /* the tracker's A_k, B_k: about the plan */
+    status |= write_plan(m, pp, p0, &w, xs, us, psi, info);
+    if (!tracking_gains(m, pp, &w, psi, K)) return status | BB_PLAN_FAILED;
+    info[BB_TRAJ_INFO_ITERATIONS] = iter;
+    info[BB_TRAJ_INFO_COST] = J;
     info[BB_TRAJ_INFO_JACOBIAN_COLUMNS] = (double)columns;
     return status;
 }

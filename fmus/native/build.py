@@ -233,19 +233,8 @@ def _fmt(x):
     return repr(float(x))
 
 
-def model_description_2(model, token, sources):
-    vs = model.variables
-    root = Element(
-        "fmiModelDescription",
-        fmiVersion="2.0",
-        modelName=model.name,
-        guid=token,
-        description=model.description,
-        author="ballbot-fmi",
-        generationTool="ballbot-fmi (fmus/native)",
-        variableNamingConvention="structured",
-        numberOfEventIndicators="0",
-    )
+def _co_simulation_2(root, model, sources):
+    """The FMI 2 CoSimulation element: capabilities and the C files of sources/."""
     cs = SubElement(
         root,
         "CoSimulation",
@@ -265,34 +254,37 @@ def model_description_2(model, token, sources):
     for s in sources:
         if s.endswith(".c"):
             SubElement(files, "File", name=s)
-    _unit_definitions(root, {v.unit for v in vs if v.unit})
-    _log_categories(root, model)
-    SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
-    _vendor(SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi"), model)
-    mv = SubElement(root, "ModelVariables")
-    for i, v in enumerate(vs):
-        attrs = dict(name=v.name, valueReference=str(i), description=v.description, causality=v.causality)
-        if v.causality == "parameter":
-            attrs.update(variability="fixed", initial="exact")
-        elif v.causality == "calculatedParameter":
-            attrs.update(variability="fixed", initial="calculated")
-        elif v.causality == "output":
-            attrs.update(variability="continuous" if v.type == "Real" else "discrete", initial="calculated")
-        elif v.causality == "local":
-            attrs.update(variability="discrete")
-        else:
-            attrs.update(variability="continuous")
-        sv = SubElement(mv, "ScalarVariable", attrs)
-        t = {}
-        if v.causality in ("parameter", "input"):
-            t["start"] = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}[v.type](
-                v.start
-            )
-        if v.unit:
-            t["unit"] = v.unit
-        if v.causality == "parameter":
-            t.update(_bounds(v))
-        SubElement(sv, v.type, t)
+
+
+#: FMI 2 variability and initial of each causality (an output's variability: Real or not)
+_VARIABILITY_2 = {
+    "parameter": dict(variability="fixed", initial="exact"),
+    "calculatedParameter": dict(variability="fixed", initial="calculated"),
+    "local": dict(variability="discrete"),
+}
+_START_2 = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}
+
+
+def _scalar_variable_2(parent, vr, v):
+    """One FMI 2 ScalarVariable with its type element."""
+    attrs = dict(name=v.name, valueReference=str(vr), description=v.description, causality=v.causality)
+    if v.causality == "output":
+        attrs.update(variability="continuous" if v.type == "Real" else "discrete", initial="calculated")
+    else:
+        attrs.update(_VARIABILITY_2.get(v.causality, dict(variability="continuous")))
+    sv = SubElement(parent, "ScalarVariable", attrs)
+    t = {}
+    if v.causality in ("parameter", "input"):
+        t["start"] = _START_2[v.type](v.start)
+    if v.unit:
+        t["unit"] = v.unit
+    if v.causality == "parameter":
+        t.update(_bounds(v))
+    SubElement(sv, v.type, t)
+
+
+def _model_structure_2(root, vs):
+    """The FMI 2 ModelStructure: outputs without dependencies, initial unknowns on the parameters."""
     ms = SubElement(root, "ModelStructure")
     outs = [i + 1 for i, v in enumerate(vs) if v.causality == "output"]
     initial = [i + 1 for i, v in enumerate(vs) if v.causality in ("output", "calculatedParameter")]
@@ -303,6 +295,30 @@ def model_description_2(model, token, sources):
     node = SubElement(ms, "InitialUnknowns")
     for i in initial:
         SubElement(node, "Unknown", index=str(i), dependencies=params)
+
+
+def model_description_2(model, token, sources):
+    vs = model.variables
+    root = Element(
+        "fmiModelDescription",
+        fmiVersion="2.0",
+        modelName=model.name,
+        guid=token,
+        description=model.description,
+        author="ballbot-fmi",
+        generationTool="ballbot-fmi (fmus/native)",
+        variableNamingConvention="structured",
+        numberOfEventIndicators="0",
+    )
+    _co_simulation_2(root, model, sources)
+    _unit_definitions(root, {v.unit for v in vs if v.unit})
+    _log_categories(root, model)
+    SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
+    _vendor(SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi"), model)
+    mv = SubElement(root, "ModelVariables")
+    for i, v in enumerate(vs):
+        _scalar_variable_2(mv, i, v)
+    _model_structure_2(root, vs)
     return _xml(root)
 
 
