@@ -233,6 +233,22 @@ def _fmt(x):
     return repr(float(x))
 
 
+def _description_root(model, fmi_version, token, **extra):
+    """The fmiModelDescription element: the model's name, its token (``{attribute: value}``), then
+    the attributes both versions share and the version's ``extra``."""
+    return Element(
+        "fmiModelDescription",
+        fmiVersion=fmi_version,
+        modelName=model.name,
+        **token,
+        description=model.description,
+        author="ballbot-fmi",
+        generationTool="ballbot-fmi (fmus/native)",
+        variableNamingConvention="structured",
+        **extra,
+    )
+
+
 def _co_simulation_2(root, model, sources):
     """The FMI 2 CoSimulation element: capabilities and the C files of sources/."""
     cs = SubElement(
@@ -299,17 +315,7 @@ def _model_structure_2(root, vs):
 
 def model_description_2(model, token, sources):
     vs = model.variables
-    root = Element(
-        "fmiModelDescription",
-        fmiVersion="2.0",
-        modelName=model.name,
-        guid=token,
-        description=model.description,
-        author="ballbot-fmi",
-        generationTool="ballbot-fmi (fmus/native)",
-        variableNamingConvention="structured",
-        numberOfEventIndicators="0",
-    )
+    root = _description_root(model, "2.0", {"guid": token}, numberOfEventIndicators="0")
     _co_simulation_2(root, model, sources)
     _unit_definitions(root, {v.unit for v in vs if v.unit})
     _log_categories(root, model)
@@ -353,16 +359,7 @@ def _variable_3(parent, vr, group):
 
 def model_description_3(model, token):
     vs = model.variables
-    root = Element(
-        "fmiModelDescription",
-        fmiVersion="3.0",
-        modelName=model.name,
-        instantiationToken=token,
-        description=model.description,
-        author="ballbot-fmi",
-        generationTool="ballbot-fmi (fmus/native)",
-        variableNamingConvention="structured",
-    )
+    root = _description_root(model, "3.0", {"instantiationToken": token})
     SubElement(
         root,
         "CoSimulation",
