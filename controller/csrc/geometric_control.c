@@ -135,12 +135,12 @@ void bb_plan(const bb_model *m, const bb_geometric_params *g, const double p[2],
     bb_invert_static_relation(m, wd, g->n_iter, b3d);                             /* (5-73)-(5-75) */
 }
 
-int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],
-                        double integral[2], double *y)
+int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN], double integral[2],
+                        double *y)
 {
     if (bb_rotation_problem(in)) return -1;
-    const double *Rb = in, *ws = in + 9, *wb = in + 12, *p = in + 15, *v = in + 17, *p_ref = in + 19,
-                 *v_ref = in + 21, *a_ref = in + 23;
+    const double *Rb = in, *ws = in + 9, *wb = in + 12, *p = in + 15, *v = in + 17, *p_ref = in + 19, *v_ref = in + 21,
+                 *a_ref = in + 23;
     double bd[3] = {0.0, 0.0, 1.0}, wd_s[2] = {0.0, 0.0}, Rd[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
     double zero[3] = {0.0, 0.0, 0.0}, law[11 + BB_MAX_WHEELS];
     int n = m->n_wheels;
@@ -159,8 +159,8 @@ int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const d
     return 1;
 }
 
-int bb_geometric_sample(const bb_model *m, const bb_geometric_params *g, double tau_sat,
-                        const double in[BB_GC_IN], double integral[2], double *y)
+int bb_geometric_sample(const bb_model *m, const bb_geometric_params *g, double tau_sat, const double in[BB_GC_IN],
+                        double integral[2], double *y)
 {
     int n = m->n_wheels, flags = 0;
     for (int i = 0; i < BB_GC_IN; i++)

@@ -36,8 +36,8 @@ BB_API void bb_attitude_law(const bb_model *m, const bb_geometric_params *g, con
                             const double wb[3], const double Rd[9], const double bd[3], const double wd[3],
                             const double wd_dot[3], double *out);
 BB_API void bb_plan(const bb_model *m, const bb_geometric_params *g, const double p[2], const double v[2],
-                    const double p_ref[2], const double v_ref[2], const double a_ref[2], double dt,
-                    double integral[2], double b3d[3], double wd[2]);
+                    const double p_ref[2], const double v_ref[2], const double a_ref[2], double dt, double integral[2],
+                    double b3d[3], double wd[2]);
 /* one sample: planner (if position_control) and law; returns 1, 0 if any output is not finite,
  * -1 (nothing computed) if R_b is not a rotation (R^T R = I to 1e-6, det > 0) */
 BB_API int bb_geometric_update(const bb_model *m, const bb_geometric_params *g, const double in[BB_GC_IN],

@@ -20,10 +20,14 @@ const int bb_ripple_max_span = BB_RIP_MAX_SPAN;
 
 int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len)
 {
-    struct { const char *name; double v; } pos[] = {
-        {"switches", p->switches},         {"amplitude_prior", p->amplitude_prior}, {"memory", p->memory},
-        {"highpass", p->highpass},
-        {"residual_noise", p->residual_noise}};
+    struct {
+        const char *name;
+        double v;
+    } pos[] = {{"switches", p->switches},
+               {"amplitude_prior", p->amplitude_prior},
+               {"memory", p->memory},
+               {"highpass", p->highpass},
+               {"residual_noise", p->residual_noise}};
     for (size_t k = 0; k < sizeof pos / sizeof pos[0]; k++)
         if (!(pos[k].v > 0.0) || !isfinite(pos[k].v)) return fail(msg, len, pos[k].name, "> 0 and finite", pos[k].v);
     if (!(p->tau_max >= 0.0) || !isfinite(p->tau_max)) return fail(msg, len, "tau_max", ">= 0 and finite", p->tau_max);
@@ -154,7 +158,8 @@ static void measurement(const bb_model *m, const bb_ripple_params *p, const doub
     if (p->use_friction) bb_friction(m, w_s, w_b, Ds, Db);
     bb_input_matrix(m, R_b, B);                           /* its first three rows: B_s */
     for (int r = 0; r < 3; r++) {
-        y[r] = m11[r] * a_s[r] + M12[3 * r] * a_b[0] + M12[3 * r + 1] * a_b[1] + M12[3 * r + 2] * a_b[2] + h1[r] + Ds[r];
+        y[r] =
+            m11[r] * a_s[r] + M12[3 * r] * a_b[0] + M12[3 * r + 1] * a_b[1] + M12[3 * r + 2] * a_b[2] + h1[r] + Ds[r];
         for (int j = 0; j < n; j++) y[r] -= B[r * n + j] * ubar[j];
         for (int c = 0; c < nc; c++) H[r * nt + c] = B[r * n + c / nb] * Phi[c / nb][c % nb];
         double rel_r = w_s[r] - w_b[r], cw = m->coulomb_width, *f = H + r * nt + nc;
@@ -196,7 +201,7 @@ static int kalman_update(const bb_model *m, const bb_ripple_params *p, const dou
 {
     int nt = n_theta(p, m->n_wheels);
     double y[3], H[3 * (BB_RIP_MAX_COEF + N_FRICTION)], PHt[(BB_RIP_MAX_COEF + N_FRICTION) * 3], S[9], L[9],
-           X2[3 * (BB_RIP_MAX_COEF + N_FRICTION)], a = exp(-h / p->highpass);
+        X2[3 * (BB_RIP_MAX_COEF + N_FRICTION)], a = exp(-h / p->highpass);
     measurement(m, p, X, U, R_b, h, y, H);
     for (int k = 0; k < 3 * nt; k++) {
         Hlp[k] = a * Hlp[k] + (1.0 - a) * H[k];
@@ -233,9 +238,10 @@ static int kalman_update(const bb_model *m, const bb_ripple_params *p, const dou
 static void significant(const bb_ripple_params *p, int nc, int nt, const double *th, const double *P, double *sig)
 {
     for (int c = 0; c < nc; c += 2) {
-        double a = th[c], b = th[c + 1], p11 = P[c * nt + c], p12 = P[c * nt + c + 1],
-               p22 = P[(c + 1) * nt + c + 1], det = p11 * p22 - p12 * p12;
-        double z2 = det > 0.0 ? (a * a * p22 - 2.0 * a * b * p12 + b * b * p11) / det : 0.0, k2 = p->threshold * p->threshold;
+        double a = th[c], b = th[c + 1], p11 = P[c * nt + c], p12 = P[c * nt + c + 1], p22 = P[(c + 1) * nt + c + 1],
+               det = p11 * p22 - p12 * p12;
+        double z2 = det > 0.0 ? (a * a * p22 - 2.0 * a * b * p12 + b * b * p11) / det : 0.0,
+               k2 = p->threshold * p->threshold;
         double shrink = z2 > k2 ? 1.0 - k2 / z2 : 0.0;
         sig[c] = shrink * a;
         sig[c + 1] = shrink * b;
@@ -255,16 +261,17 @@ static void feedforward(const bb_ripple_params *p, int n, const double *sig, con
         tau[j] = p->cancel ? tau_cmd[j] - r : tau_cmd[j];
         out[j] = r;
         for (int hm = 0; hm < BB_RIP_MAX_HARMONICS; hm++) {
-            double a = hm < p->harmonics ? sig[j * nb + 2 * hm] : 0.0, b = hm < p->harmonics ? sig[j * nb + 2 * hm + 1] : 0.0;
+            double a = hm < p->harmonics ? sig[j * nb + 2 * hm] : 0.0,
+                   b = hm < p->harmonics ? sig[j * nb + 2 * hm + 1] : 0.0;
             out[(1 + 2 * hm) * n + j] = hypot(a, b);                            /* A_h */
             out[(2 + 2 * hm) * n + j] = atan2(b, a);                            /* psi_h */
         }
     }
 }
 
-int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
-                     const double *enc, const double gyro[3], const double R_b[9], const double omega_b[3],
-                     double h, double *tau, double *out)
+int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd, const double *enc,
+                     const double gyro[3], const double R_b[9], const double omega_b[3], double h, double *tau,
+                     double *out)
 {
     int n = m->n_wheels, w = n + 6, nc = bb_ripple_coefficients(p, n), nt = nc + N_FRICTION, rows = 2 * p->span + 1;
     int problem = input_problem(n, tau_cmd, enc, gyro, R_b, omega_b);

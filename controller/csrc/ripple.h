@@ -41,8 +41,7 @@
 #define BB_RIP_MAX_SPAN 16
 #define BB_RIP_MAX_COEF (BB_MAX_WHEELS * 2 * BB_RIP_MAX_HARMONICS)
 /* doubles of state for n wheels at most (bb_ripple_state_size at the largest span and harmonics) */
-#define BB_RIP_STATE_MAX(n) \
-    (1 + (2 * BB_RIP_MAX_SPAN + 1) * (2 * (n) + 6) + (4 * (n) + 12) * (4 * (n) + 16) + 3)
+#define BB_RIP_STATE_MAX(n) (1 + (2 * BB_RIP_MAX_SPAN + 1) * (2 * (n) + 6) + (4 * (n) + 12) * (4 * (n) + 16) + 3)
 /* per wheel out: ripple torque subtracted, amplitude and phase of each harmonic */
 #define BB_RIP_OUT_PER_WHEEL (1 + 2 * BB_RIP_MAX_HARMONICS)
 
@@ -81,7 +80,7 @@ BB_API void bb_ripple_reset(const bb_ripple_params *p, int n, double *s);
  * writes tau (n, to the plant) and out (BB_RIP_OUT_PER_WHEEL blocks of n: ripple torque, A_1, psi_1, A_2, psi_2); returns the
  * status bits (the state is unchanged unless 0) */
 BB_API int bb_ripple_update(const bb_model *m, const bb_ripple_params *p, double *s, const double *tau_cmd,
-                            const double *enc, const double gyro[3], const double R_b[9],
-                            const double omega_b[3], double h, double *tau, double *out);
+                            const double *enc, const double gyro[3], const double R_b[9], const double omega_b[3],
+                            double h, double *tau, double *out);
 
 #endif

@@ -51,7 +51,8 @@ int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
 {
 #define BAD(...) return snprintf(msg, len, __VA_ARGS__), 0
     if (nu < 3 || nu > BB_MAX_WHEELS) BAD("the plan needs 3 to %d wheels, got %d", BB_MAX_WHEELS, nu);
-    if (!(pp->h > 0.0) || !isfinite(pp->h)) BAD("parameter 'sample_period' (the plan's step) must be > 0, got %g", pp->h);
+    if (!(pp->h > 0.0) || !isfinite(pp->h))
+        BAD("parameter 'sample_period' (the plan's step) must be > 0, got %g", pp->h);
     if (!(pp->h_int > 0.0) || !isfinite(pp->h_int)) BAD("parameter 'h_int' must be > 0, got %g", pp->h_int);
     if (!(ceil(pp->h / pp->h_int - 1e-9) <= (double)BB_MAX_SUBSTEPS))
         BAD("parameter 'h_int' (%g s) needs more than %ld steps per sample of %g s", pp->h_int, BB_MAX_SUBSTEPS, pp->h);
@@ -63,10 +64,11 @@ int bb_traj_check(const bb_traj_params *pp, int nu, char *msg, size_t len)
     if (!(pp->tol > 0.0)) BAD("parameter 'tol' must be > 0, got %g", pp->tol);
     if (!(pp->max_tilt > 0.0 && pp->max_tilt < BB_HALF_PI))
         BAD("parameter 'max_tilt' must lie in (0, pi/2) rad, got %g", pp->max_tilt);
-    if (!(pp->max_torque > 0.0) || !isfinite(pp->max_torque)) BAD("parameter 'max_torque' must be > 0, got %g", pp->max_torque);
+    if (!(pp->max_torque > 0.0) || !isfinite(pp->max_torque))
+        BAD("parameter 'max_torque' must be > 0, got %g", pp->max_torque);
     const char *names[] = {"q_p", "q_v", "q_w", "w_limit", "k_theta", "k_omega_b", "k_omega_s", "k_p", "k_i", "v_min"};
-    const double vals[] = {pp->q_p, pp->q_v, pp->q_w, pp->w_limit, pp->k_theta, pp->k_omega_b, pp->k_omega_s,
-                           pp->k_p, pp->k_i, pp->v_min};
+    const double vals[] = {pp->q_p,       pp->q_v,       pp->q_w, pp->w_limit, pp->k_theta,
+                           pp->k_omega_b, pp->k_omega_s, pp->k_p, pp->k_i,     pp->v_min};
     for (int i = 0; i < 10; i++)
         if (!(vals[i] >= 0.0) || !isfinite(vals[i])) BAD("parameter '%s' must be >= 0, got %g", names[i], vals[i]);
     if (!(pp->r > 0.0) || !isfinite(pp->r)) BAD("parameter 'r' must be > 0, got %g", pp->r);
@@ -212,8 +214,8 @@ static int linearise(const bb_model *m, const bb_traj_params *pp, const workspac
 
 /* The iLQR backward pass about (X, U): feed-forward kff and feedback Kfb, the expected decrease
  * dV = alpha d1 + alpha^2 d2. 0 if Q_uu (regularised by mu) is not positive definite. */
-static int backward(const bb_model *m, const bb_traj_params *pp, const double *Jv, const double *p0,
-                    const workspace *w, double mu, double *d1, double *d2)
+static int backward(const bb_model *m, const bb_traj_params *pp, const double *Jv, const double *p0, const workspace *w,
+                    double mu, double *d1, double *d2)
 {
     int nu = m->n_wheels, nx = BB_NX(nu), n = pp->n, sz = ND * ND + ND * nu;
     double Vx[ND], Vxx[ND * ND], lx[ND], lxx[ND * ND], lu[BB_MAX_WHEELS], luu[BB_MAX_WHEELS], ref[4];
@@ -291,8 +293,7 @@ static double rollout(const bb_model *m, const bb_traj_params *pp, const double 
 
 /* TVLQR of the tracker on the plan's A_k, B_k with the path-frame integral:
  * A_a = [A 0; h Rot(psi)^T S_p I], B_a = [B; 0], P_n = Q, K = (R + B^T P B)^-1 B^T P A, P = Q + A^T P (A - B K) */
-static int tracking_gains(const bb_model *m, const bb_traj_params *pp, const workspace *w, const double *psi,
-                          double *K)
+static int tracking_gains(const bb_model *m, const bb_traj_params *pp, const workspace *w, const double *psi, double *K)
 {
     int nu = m->n_wheels, n = pp->n, sz = ND * ND + ND * nu;
     double P[NA * NA], Q[NA], Aa[NA * NA], Ba[NA * BB_MAX_WHEELS], PA[NA * NA], PB[NA * BB_MAX_WHEELS];
@@ -519,21 +520,21 @@ int bb_traj_track(const bb_traj_params *pp, int nu, const double *xs, const doub
     for (int i = 0; i < nu; i++) {                       /* u = u_k - K_k [delta; z] */
         u[i] = us[(size_t)k * nu + i];
         for (int j = 0; j < NA; j++) u[i] -= Kk[i * NA + j] * a[j];
-        if (!isfinite(u[i])) return BB_TRACK_NONFINITE;   /* an input beyond the range of the model: nothing written */
+        if (!isfinite(u[i])) return BB_TRACK_NONFINITE; /* an input beyond the range of the model: nothing written */
     }
-    for (int i = 0; i < nu; i++) {                       /* within tau_sat */
+    for (int i = 0; i < nu; i++) { /* within tau_sat */
         clipped |= fabs(u[i]) > pp->tau_sat;
         out[i] = fmax(-pp->tau_sat, fmin(pp->tau_sat, u[i]));
     }
-    double c = cos(psi[k]), sn = sin(psi[k]);            /* z += h Rot(psi_k)^T (p - p_k) */
+    double c = cos(psi[k]), sn = sin(psi[k]); /* z += h Rot(psi_k)^T (p - p_k) */
     z[0] += pp->h * (c * a[9] + sn * a[10]);
     z[1] += pp->h * (-sn * a[9] + c * a[10]);
     double *o = out + nu;
-    memcpy(o, plan + 15, 2 * sizeof(double));            /* p_plan */
-    memcpy(o + 2, plan, 9 * sizeof(double));             /* R_b_plan */
-    memcpy(o + 11, a, 3 * sizeof(double));               /* e_att */
-    memcpy(o + 14, a + 9, 2 * sizeof(double));           /* e_p */
-    memcpy(o + 16, z, 2 * sizeof(double));               /* z */
+    memcpy(o, plan + 15, 2 * sizeof(double)); /* p_plan */
+    memcpy(o + 2, plan, 9 * sizeof(double)); /* R_b_plan */
+    memcpy(o + 11, a, 3 * sizeof(double)); /* e_att */
+    memcpy(o + 14, a + 9, 2 * sizeof(double)); /* e_p */
+    memcpy(o + 16, z, 2 * sizeof(double)); /* z */
     return (beyond ? BB_TRACK_BEYOND : 0) | (clipped ? BB_TRACK_CLIPPED : 0);
 }
 

@@ -21,9 +21,9 @@
 #include <string.h>
 
 #ifdef _WIN32
-#include <windows.h>
-#define PLATFORM "win64"
-#define EXT ".dll"
+#    include <windows.h>
+#    define PLATFORM "win64"
+#    define EXT ".dll"
 typedef HMODULE library;
 static library load(const char *path) { return LoadLibraryA(path); }
 static void *symbol(library lib, const char *name) { return (void *)GetProcAddress(lib, name); }
@@ -36,15 +36,15 @@ static double now(void)
     return (double)c.QuadPart / (double)f.QuadPart;
 }
 #else
-#include <dlfcn.h>
-#include <time.h>
-#ifdef __APPLE__
-#define PLATFORM "darwin64"
-#define EXT ".dylib"
-#else
-#define PLATFORM "linux64"
-#define EXT ".so"
-#endif
+#    include <dlfcn.h>
+#    include <time.h>
+#    ifdef __APPLE__
+#        define PLATFORM "darwin64"
+#        define EXT ".dylib"
+#    else
+#        define PLATFORM "linux64"
+#        define EXT ".so"
+#    endif
 typedef void *library;
 static library load(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
 static void *symbol(library lib, const char *name) { return dlsym(lib, name); }
@@ -99,8 +99,14 @@ typedef struct {
     void (*free_instance)(fmi2Component);
 } fmu;
 
-typedef struct { int src, dst; fmi2ValueReference svr, dvr; } link;
-typedef struct { int fmu; fmi2ValueReference vr; } record;
+typedef struct {
+    int src, dst;
+    fmi2ValueReference svr, dvr;
+} link;
+typedef struct {
+    int fmu;
+    fmi2ValueReference vr;
+} record;
 
 #define MAX_FMUS 16
 #define MAX_ITEMS 512
@@ -144,11 +150,13 @@ static int set_value(fmu *f, char type, fmi2ValueReference vr, const char *value
     double r = atof(value);
     int i = atoi(value);
     switch (type) {
-    case 'R': return f->set_real(f->c, &vr, 1, &r) <= 1;
-    case 'I': return f->set_integer(f->c, &vr, 1, &i) <= 1;
-    case 'B': i = strcmp(value, "true") == 0 || strcmp(value, "1") == 0; return f->set_boolean(f->c, &vr, 1, &i) <= 1;
-    case 'S': return f->set_string(f->c, &vr, 1, &value) <= 1;
-    default: return fprintf(stderr, "run_loop: unknown type %c\n", type), 0;
+        case 'R': return f->set_real(f->c, &vr, 1, &r) <= 1;
+        case 'I': return f->set_integer(f->c, &vr, 1, &i) <= 1;
+        case 'B':
+            i = strcmp(value, "true") == 0 || strcmp(value, "1") == 0;
+            return f->set_boolean(f->c, &vr, 1, &i) <= 1;
+        case 'S': return f->set_string(f->c, &vr, 1, &value) <= 1;
+        default: return fprintf(stderr, "run_loop: unknown type %c\n", type), 0;
     }
 }
 

@@ -15,22 +15,22 @@
 #include <stdlib.h>
 
 #ifdef _WIN32
-#include <windows.h>
-#define PLATFORM "win64"
-#define EXT ".dll"
+#    include <windows.h>
+#    define PLATFORM "win64"
+#    define EXT ".dll"
 typedef HMODULE library;
 static library load(const char *path) { return LoadLibraryA(path); }
 static void *symbol(library lib, const char *name) { return (void *)GetProcAddress(lib, name); }
 static void unload(library lib) { FreeLibrary(lib); }
 #else
-#include <dlfcn.h>
-#ifdef __APPLE__
-#define PLATFORM "darwin64"
-#define EXT ".dylib"
-#else
-#define PLATFORM "linux64"
-#define EXT ".so"
-#endif
+#    include <dlfcn.h>
+#    ifdef __APPLE__
+#        define PLATFORM "darwin64"
+#        define EXT ".dylib"
+#    else
+#        define PLATFORM "linux64"
+#        define EXT ".so"
+#    endif
 typedef void *library;
 static library load(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
 static void *symbol(library lib, const char *name) { return dlsym(lib, name); }
@@ -51,7 +51,8 @@ typedef struct {
 static void logger(void *env, const char *name, fmi2Status status, const char *category, const char *message, ...)
 {
     va_list ap;
-    (void)env; (void)category;
+    (void)env;
+    (void)category;
     fprintf(stderr, "[%s status %d] ", name, status);
     va_start(ap, message);
     vfprintf(stderr, message, ap);      /* the message is a printf format (FMI 2.0, 2.1.5) */
@@ -59,8 +60,8 @@ static void logger(void *env, const char *name, fmi2Status status, const char *c
     fputc('\n', stderr);
 }
 
-typedef fmi2Component (*Instantiate)(const char *, int, const char *, const char *, const fmi2CallbackFunctions *,
-                                     int, int);
+typedef fmi2Component (*Instantiate)(const char *, int, const char *, const char *, const fmi2CallbackFunctions *, int,
+                                     int);
 typedef fmi2Status (*SetupExperiment)(fmi2Component, int, double, double, int, double);
 typedef fmi2Status (*Call)(fmi2Component);
 typedef fmi2Status (*RealIO)(fmi2Component, const fmi2ValueReference *, size_t, double *);
@@ -77,10 +78,14 @@ int main(int argc, char **argv)
     snprintf(path, sizeof path, "%s/binaries/" PLATFORM "/BallbotPlant" EXT, argv[1]);
     snprintf(resources, sizeof resources, "file:///%s/resources", argv[1]);
     library lib = load(path);
-    if (!lib) { fprintf(stderr, "cannot load %s\n", path); return 2; }
+    if (!lib) {
+        fprintf(stderr, "cannot load %s\n", path);
+        return 2;
+    }
     Instantiate instantiate = (Instantiate)symbol(lib, "fmi2Instantiate");
     SetupExperiment setup = (SetupExperiment)symbol(lib, "fmi2SetupExperiment");
-    Call enter = (Call)symbol(lib, "fmi2EnterInitializationMode"), exit_init = (Call)symbol(lib, "fmi2ExitInitializationMode");
+    Call enter = (Call)symbol(lib, "fmi2EnterInitializationMode"),
+         exit_init = (Call)symbol(lib, "fmi2ExitInitializationMode");
     Call terminate = (Call)symbol(lib, "fmi2Terminate");
     RealIO set_real = (RealIO)symbol(lib, "fmi2SetReal"), get_real = (RealIO)symbol(lib, "fmi2GetReal");
     DoStep do_step = (DoStep)symbol(lib, "fmi2DoStep");
@@ -92,15 +97,21 @@ int main(int argc, char **argv)
     }
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component c = instantiate("plant", 1 /* co-simulation */, argv[2], resources, &cb, 0, 0);
-    if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
+    if (!c) {
+        fprintf(stderr, "fmi2Instantiate failed\n");
+        return 1;
+    }
     fmi2ValueReference vr_theta = (fmi2ValueReference)atoi(argv[3]), vr_b3z = (fmi2ValueReference)atoi(argv[4]);
     double theta = atof(argv[5]), b3z = 0.0, h = 1e-3;
     int n = (int)(atof(argv[6]) / h + 0.5), status = 0;
     if (setup(c, 0, 0.0, 0.0, 0, 0.0) > 1 || enter(c) > 1 || set_real(c, &vr_theta, 1, &theta) > 1 || exit_init(c) > 1)
         status = 1;
     for (int k = 0; k < n && !status; k++) {
-        if (do_step(c, k * h, h, 1) > 1) { fprintf(stderr, "doStep failed at step %d\n", k); status = 1; }
-        else if ((k + 1) % 10 == 0 && get_real(c, &vr_b3z, 1, &b3z) <= 1) printf("%.3f %.17g\n", (k + 1) * h, b3z);
+        if (do_step(c, k * h, h, 1) > 1) {
+            fprintf(stderr, "doStep failed at step %d\n", k);
+            status = 1;
+        } else if ((k + 1) % 10 == 0 && get_real(c, &vr_b3z, 1, &b3z) <= 1)
+            printf("%.3f %.17g\n", (k + 1) * h, b3z);
     }
     if (!status && get_real(c, &vr_b3z, 1, &b3z) <= 1) printf("b3z %.17g\n", b3z);
     if (!status && terminate(c) > 1) status = 1;

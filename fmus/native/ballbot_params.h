@@ -19,8 +19,8 @@ static inline void fmu_vecn(const fmu_instance *inst, int offset, int n, double 
 /* fill m from the parameters (tau_max, ripple: 0 where the FMU has none) with n_wheels wheels,
  * evenly spaced at alpha unless r_hat and u_hat (3 n each) are given; checked by the core:
  * 0 and an error logged naming the parameter */
-static inline int fmu_ballbot_model(fmu_instance *inst, bb_model *m, int fixed_ball, int n_wheels,
-                                    const double *r_hat, const double *u_hat)
+static inline int fmu_ballbot_model(fmu_instance *inst, bb_model *m, int fixed_ball, int n_wheels, const double *r_hat,
+                                    const double *u_hat)
 {
     char msg[256];
     memset(m, 0, sizeof *m);

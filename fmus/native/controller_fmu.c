@@ -103,21 +103,27 @@ int model_step(fmu_instance *inst, double h)
         return 0;
     }
     if (flags & BB_GC_OVERFLOW)
-        return fmu_error(inst, "the attitude law overflowed at t = %g s: an input is beyond the range of the model", t), 0;
+        return fmu_error(inst, "the attitude law overflowed at t = %g s: an input is beyond the range of the model", t),
+               0;
     V(out_of_domain) = (flags & BB_GC_OUT_OF_DOMAIN) != 0;
     V(saturated) = (flags & BB_GC_SATURATED) != 0;
     if (flags & BB_GC_NOT_ROTATION) {
-        warn_once(inst, WARN_ROTATION, "input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): [%.6g, %.6g, "
-                  "%.6g, %.6g, %.6g, %.6g, %.6g, %.6g, %.6g] at t = %g s; torque 0 and out_of_domain raised", in[0],
-                  in[1], in[2], in[3], in[4], in[5], in[6], in[7], in[8], t);
+        warn_once(inst, WARN_ROTATION,
+                  "input 'R_b' is not a rotation (R^T R = I to 1e-6, det > 0): [%.6g, %.6g, "
+                  "%.6g, %.6g, %.6g, %.6g, %.6g, %.6g, %.6g] at t = %g s; torque 0 and out_of_domain raised",
+                  in[0], in[1], in[2], in[3], in[4], in[5], in[6], in[7], in[8], t);
         return 1;
     }
     if (!(in[8] > 0.0))
-        warn_once(inst, WARN_DOMAIN, "b3z = %.3f <= 0 at t = %g s: outside the domain of Lemma 1; the torque is kept "
-                  "finite and within tau_sat, and the flag out_of_domain is raised", in[8], t);
+        warn_once(inst, WARN_DOMAIN,
+                  "b3z = %.3f <= 0 at t = %g s: outside the domain of Lemma 1; the torque is kept "
+                  "finite and within tau_sat, and the flag out_of_domain is raised",
+                  in[8], t);
     if (flags & BB_GC_ZEROED)
-        warn_once(inst, WARN_NONFINITE, "the attitude law gave a non-finite result outside the domain of Lemma 1 "
-                  "(g2 singular) at t = %g s; the torque and the non-finite diagnostics are set to 0", t);
+        warn_once(inst, WARN_NONFINITE,
+                  "the attitude law gave a non-finite result outside the domain of Lemma 1 "
+                  "(g2 singular) at t = %g s; the torque and the non-finite diagnostics are set to 0",
+                  t);
     if (flags & BB_GC_SATURATED)
         warn_once(inst, WARN_SATURATED, "torque clipped at tau_sat = %g N.m (t = %g s; warned once)", tau_sat, t);
     return 1;

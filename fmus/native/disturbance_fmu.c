@@ -20,8 +20,11 @@ int model_build(fmu_instance *inst)
     for (int i = 0; i < 3; i++) {
         d->amplitude[i] = inst->d.v[V_amplitude + i];
         if (shape == 3 && d->amplitude[i] < 0.0)
-            return fmu_error(inst, "parameter 'amplitude' is a standard deviation for noise, >= 0, got element "
-                             "%d = %g", i + 1, d->amplitude[i]), 0;
+            return fmu_error(inst,
+                             "parameter 'amplitude' is a standard deviation for noise, >= 0, got element "
+                             "%d = %g",
+                             i + 1, d->amplitude[i]),
+                   0;
     }
     d->period = V(period);
     d->seed = (uint64_t)V(seed);

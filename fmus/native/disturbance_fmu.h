@@ -4,7 +4,11 @@
 
 #include "disturbance.h"
 
-typedef struct { int32_t none; } model_state;
-typedef struct { bb_disturbance d; } model_cache;
+typedef struct {
+    int32_t none;
+} model_state;
+typedef struct {
+    bb_disturbance d;
+} model_cache;
 
 #endif

@@ -22,10 +22,10 @@ static void log_fmi2(const fmu_instance *inst, int status, const char *category,
 
 static fmu_instance *instance_of(fmi2Component c) { return fmu_valid((fmu_instance *)c) ? (fmu_instance *)c : NULL; }
 
-#define INSTANCE(c, call)                                                                              \
-    fmu_instance *inst = instance_of(c);                                                               \
-    if (!inst) return fmi2Error;                                                                       \
-    const char *call_name = call;                                                                      \
+#define INSTANCE(c, call)                \
+    fmu_instance *inst = instance_of(c); \
+    if (!inst) return fmi2Error;         \
+    const char *call_name = call;        \
     (void)call_name
 
 /* the host's memory functions, kept in a block of their own (the layer's alloc_env) */
@@ -63,9 +63,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         functions->freeMemory(mem);
         return NULL;
     }
-    fmu_instance *inst = fmu_instantiate(2, instanceName, fmuGUID, VARS, N_VARS, log_fmi2,
-                                         (void (*)(void))functions->logger, functions->componentEnvironment,
-                                         alloc2, release2, mem, loggingOn);
+    fmu_instance *inst =
+        fmu_instantiate(2, instanceName, fmuGUID, VARS, N_VARS, log_fmi2, (void (*)(void))functions->logger,
+                        functions->componentEnvironment, alloc2, release2, mem, loggingOn);
     if (!inst) functions->freeMemory(mem);
     return inst;
 }
@@ -87,8 +87,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     return (fmi2Status)fmu_set_debug_logging(inst, call_name, loggingOn, nCategories, categories);
 }
 
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     INSTANCE(c, "fmi2SetupExperiment");
     (void)toleranceDefined;
@@ -120,11 +120,11 @@ fmi2Status fmi2Reset(fmi2Component c)
     return (fmi2Status)fmu_reset(inst, call_name);
 }
 
-#define GETSET(fn, op, type, ctype)                                                                     \
-    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, ctype value[])             \
-    {                                                                                                  \
-        INSTANCE(c, #fn);                                                                              \
-        return (fmi2Status)op(inst, call_name, type, vr, nvr, value, nvr);                             \
+#define GETSET(fn, op, type, ctype)                                                          \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, ctype value[]) \
+    {                                                                                        \
+        INSTANCE(c, #fn);                                                                    \
+        return (fmi2Status)op(inst, call_name, type, vr, nvr, value, nvr);                   \
     }
 GETSET(fmi2GetReal, fmu_get, T_REAL, fmi2Real)
 GETSET(fmi2GetInteger, fmu_get, T_INT, fmi2Integer)
@@ -176,11 +176,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
-                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[])
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
 {
     INSTANCE(c, "fmi2GetDirectionalDerivative");
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    (void)vUnknown_ref;
+    (void)nUnknown;
+    (void)vKnown_ref;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
     return (fmi2Status)fmu_error(inst, "%s: not provided (providesDirectionalDerivative = false)", call_name);
 }
 
@@ -188,7 +193,10 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     INSTANCE(c, "fmi2SetRealInputDerivatives");
-    (void)vr; (void)nvr; (void)order; (void)value;
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
     return (fmi2Status)fmu_error(inst, "%s: inputs are held over a step (canInterpolateInputs = false)", call_name);
 }
 
@@ -196,7 +204,10 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Integer order[], fmi2Real value[])
 {
     INSTANCE(c, "fmi2GetRealOutputDerivatives");
-    (void)vr; (void)nvr; (void)order; (void)value;
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
     return (fmi2Status)fmu_error(inst, "%s: not provided (maxOutputDerivativeOrder = 0)", call_name);
 }
 
@@ -229,11 +240,11 @@ static fmi2Status status_query(fmu_instance *inst, const char *call, fmi2StatusK
     return (fmi2Status)fmu_error(inst, "%s: status kind %d is not available (steps never pend)", call, (int)s);
 }
 
-#define STATUS(fn, ctype, kind)                                                                         \
-    fmi2Status fn(fmi2Component c, const fmi2StatusKind s, ctype *value)                               \
-    {                                                                                                  \
-        INSTANCE(c, #fn);                                                                              \
-        return status_query(inst, call_name, s, value, kind);                                          \
+#define STATUS(fn, ctype, kind)                                          \
+    fmi2Status fn(fmi2Component c, const fmi2StatusKind s, ctype *value) \
+    {                                                                    \
+        INSTANCE(c, #fn);                                                \
+        return status_query(inst, call_name, s, value, kind);            \
     }
 STATUS(fmi2GetStatus, fmi2Status, 'S')
 STATUS(fmi2GetRealStatus, fmi2Real, 'R')

@@ -15,13 +15,13 @@
 const char *fmu_phase_name(int phase)
 {
     switch (phase) {
-    case PH_INSTANTIATED: return "instantiated";
-    case PH_CONFIGURATION: return "configuration";
-    case PH_INIT: return "initialization";
-    case PH_STEP: return "step";
-    case PH_TERMINATED: return "terminated";
-    case PH_ERROR: return "error (after an earlier error)";
-    default: return "unknown";
+        case PH_INSTANTIATED: return "instantiated";
+        case PH_CONFIGURATION: return "configuration";
+        case PH_INIT: return "initialization";
+        case PH_STEP: return "step";
+        case PH_TERMINATED: return "terminated";
+        case PH_ERROR: return "error (after an earlier error)";
+        default: return "unknown";
     }
 }
 
@@ -120,8 +120,10 @@ int fmu_positive(fmu_instance *inst, int offset, int n, const char *name)
 {
     for (int i = 0; i < n; i++)
         if (!(inst->d.v[offset + i] > 0.0)) {
-            if (n == 1) fmu_error(inst, "parameter '%s' must be > 0, got %g", name, inst->d.v[offset]);
-            else fmu_error(inst, "parameter '%s' must be > 0, got element %d = %g", name, i + 1, inst->d.v[offset + i]);
+            if (n == 1)
+                fmu_error(inst, "parameter '%s' must be > 0, got %g", name, inst->d.v[offset]);
+            else
+                fmu_error(inst, "parameter '%s' must be > 0, got element %d = %g", name, i + 1, inst->d.v[offset + i]);
             return 0;
         }
     return 1;
@@ -138,10 +140,10 @@ static void start(fmu_instance *inst)
     inst->d.dirty = 1;
 }
 
-fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *token, const fmu_var *vars,
-                              size_t n_vars, fmu_log_fn *log, void (*log_cb)(void), void *log_env,
-                              void *(*alloc)(void *, size_t, size_t), void (*release)(void *, void *),
-                              void *alloc_env, int logging_on)
+fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *token, const fmu_var *vars, size_t n_vars,
+                              fmu_log_fn *log, void (*log_cb)(void), void *log_env,
+                              void *(*alloc)(void *, size_t, size_t), void (*release)(void *, void *), void *alloc_env,
+                              int logging_on)
 {
     fmu_instance tmp;                       /* for messages before the instance exists */
     memset(&tmp, 0, sizeof tmp);
@@ -154,9 +156,10 @@ fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *tok
         return NULL;
     }
     if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
-        fmu_log(&tmp, ST_ERROR, "instantiate: the GUID / instantiation token '%s' is not this FMU's (%s): "
-                "the model description and the binary do not belong together", token ? token : "(null)",
-                INSTANTIATION_TOKEN);
+        fmu_log(&tmp, ST_ERROR,
+                "instantiate: the GUID / instantiation token '%s' is not this FMU's (%s): "
+                "the model description and the binary do not belong together",
+                token ? token : "(null)", INSTANTIATION_TOKEN);
         return NULL;
     }
     if (!alloc || !release) {
@@ -204,8 +207,10 @@ static int outputs_finite(fmu_instance *inst, const char *what)
         if (v->type != T_REAL || (v->causality != C_OUTPUT && v->causality != C_CALCULATED)) continue;
         for (int e = 0; e < v->count; e++)
             if (!isfinite(inst->d.v[v->offset + e])) {
-                fmu_error(inst, "output '%s' is %g after %s: an input or parameter is beyond what the model can "
-                          "represent", v->name, inst->d.v[v->offset + e], what);
+                fmu_error(inst,
+                          "output '%s' is %g after %s: an input or parameter is beyond what the model can "
+                          "represent",
+                          v->name, inst->d.v[v->offset + e], what);
                 return 0;
             }
     }
@@ -255,14 +260,18 @@ int fmu_exit_init(fmu_instance *inst, const char *call)
 int fmu_do_step(fmu_instance *inst, const char *call, double t, double h)
 {
     if (!fmu_allowed(inst, call, PH_STEP)) return ST_ERROR;
-    if (!(isfinite(t) && isfinite(h))) return fmu_error(inst, "%s: the communication point %g s and step %g s must "
-                                                        "be finite", call, t, h);
+    if (!(isfinite(t) && isfinite(h)))
+        return fmu_error(inst,
+                         "%s: the communication point %g s and step %g s must "
+                         "be finite",
+                         call, t, h);
     if (!(h > 0.0)) return fmu_error(inst, "%s: the communication step size must be > 0, got %g s", call, h);
     double tol = 1e-9 * fmax(1.0, fabs(t));
     if (fabs(t - inst->d.time) > tol)
-        return fmu_error(inst, "%s: the communication point t = %.17g s does not continue from the FMU's time "
-                         "%.17g s (steps go forward from the last one; restore an FMU state to go back)", call,
-                         t, inst->d.time);
+        return fmu_error(inst,
+                         "%s: the communication point t = %.17g s does not continue from the FMU's time "
+                         "%.17g s (steps go forward from the last one; restore an FMU state to go back)",
+                         call, t, inst->d.time);
     if (inst->d.stop_defined && t + h > inst->d.stop_time + 1e-9 * fmax(1.0, fabs(inst->d.stop_time)))
         return fmu_error(inst, "%s: the step to %.17g s goes beyond the stop time %.17g s", call, t + h,
                          inst->d.stop_time);
@@ -308,8 +317,8 @@ static const fmu_var *lookup(fmu_instance *inst, const char *call, uint32_t vr, 
     }
     const fmu_var *v = &inst->vars[vr];
     if (v->type != type) {
-        fmu_error(inst, "%s: variable '%s' (value reference %u) is of type %s, not %s", call, v->name,
-                  (unsigned)vr, type_name(inst->fmi_version, v->type), type_name(inst->fmi_version, type));
+        fmu_error(inst, "%s: variable '%s' (value reference %u) is of type %s, not %s", call, v->name, (unsigned)vr,
+                  type_name(inst->fmi_version, v->type), type_name(inst->fmi_version, type));
         return NULL;
     }
     return v;
@@ -328,8 +337,7 @@ int fmu_get(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
         total += (size_t)v->count;
         outputs |= v->causality == C_OUTPUT || v->causality == C_CALCULATED;
     }
-    if (total != nvalues)
-        return fmu_error(inst, "%s: %zu values for variables holding %zu", call, nvalues, total);
+    if (total != nvalues) return fmu_error(inst, "%s: %zu values for variables holding %zu", call, nvalues, total);
     if (outputs && inst->d.phase == PH_INIT && inst->d.dirty && !initialise(inst))
         return ST_ERROR;                  /* outputs in initialization mode follow the parameters */
     size_t j = 0;
@@ -342,13 +350,15 @@ int fmu_get(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
             }
             double x = inst->d.v[v->offset + e];
             switch (type) {
-            case T_REAL: ((double *)values)[j] = x; break;
-            case T_INT: ((int32_t *)values)[j] = (int32_t)x; break;
-            case T_BOOL:
-                if (inst->fmi_version == 3) ((bool *)values)[j] = x != 0.0;
-                else ((int *)values)[j] = x != 0.0;
-                break;
-            default: ((const char **)values)[j] = inst->d.str[v->offset + e]; break;
+                case T_REAL: ((double *)values)[j] = x; break;
+                case T_INT: ((int32_t *)values)[j] = (int32_t)x; break;
+                case T_BOOL:
+                    if (inst->fmi_version == 3)
+                        ((bool *)values)[j] = x != 0.0;
+                    else
+                        ((int *)values)[j] = x != 0.0;
+                    break;
+                default: ((const char **)values)[j] = inst->d.str[v->offset + e]; break;
             }
         }
     }
@@ -366,19 +376,20 @@ int fmu_set(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
         if (!v) return ST_ERROR;
         if (v->causality != C_PARAMETER && v->causality != C_INPUT)
             return fmu_error(inst, "%s: variable '%s' is %s and cannot be set", call, v->name,
-                             v->causality == C_OUTPUT ? "an output" :
-                             v->causality == C_LOCAL ? "a local variable" :
-                             v->causality == C_CALCULATED ? "a calculated parameter" : "the independent variable");
+                             v->causality == C_OUTPUT       ? "an output"
+                             : v->causality == C_LOCAL      ? "a local variable"
+                             : v->causality == C_CALCULATED ? "a calculated parameter"
+                                                            : "the independent variable");
         if (v->causality == C_PARAMETER && !(inst->d.phase & (PH_INSTANTIATED | PH_INIT)))
-            return fmu_error(inst, "%s: parameter '%s' is fixed and cannot be set after initialisation", call,
-                             v->name);
+            return fmu_error(inst, "%s: parameter '%s' is fixed and cannot be set after initialisation", call, v->name);
         total += (size_t)v->count;
         if (total > nvalues) break;
         for (int e = 0; e < v->count; e++, j++) {
             if (type == T_REAL && !isfinite(((const double *)values)[j]))
                 return fmu_error(inst, "%s: the value %g of '%s' is not finite", call, ((const double *)values)[j],
                                  v->name);
-            if (type == T_BOOL && inst->fmi_version == 2 && ((const int *)values)[j] != 0 && ((const int *)values)[j] != 1)
+            if (type == T_BOOL && inst->fmi_version == 2 && ((const int *)values)[j] != 0 &&
+                ((const int *)values)[j] != 1)
                 return fmu_error(inst, "%s: the value %d for '%s' is neither fmi2True (1) nor fmi2False (0)", call,
                                  ((const int *)values)[j], v->name);
             if (type == T_STRING) {
@@ -390,20 +401,19 @@ int fmu_set(fmu_instance *inst, const char *call, int type, const uint32_t *vr, 
             }
         }
     }
-    if (total != nvalues)
-        return fmu_error(inst, "%s: %zu values for variables holding %zu", call, nvalues, total);
+    if (total != nvalues) return fmu_error(inst, "%s: %zu values for variables holding %zu", call, nvalues, total);
     j = 0;
     for (size_t k = 0; k < nvr; k++) {
         const fmu_var *v = &inst->vars[vr[k]];
         for (int e = 0; e < v->count; e++, j++) {
             switch (type) {
-            case T_REAL: inst->d.v[v->offset + e] = ((const double *)values)[j]; break;
-            case T_INT: inst->d.v[v->offset + e] = (double)((const int32_t *)values)[j]; break;
-            case T_BOOL:
-                inst->d.v[v->offset + e] = inst->fmi_version == 3 ? (double)((const bool *)values)[j]
-                                                                  : (double)(((const int *)values)[j] != 0);
-                break;
-            default: snprintf(inst->d.str[v->offset + e], FMU_STRLEN, "%s", ((const char *const *)values)[j]);
+                case T_REAL: inst->d.v[v->offset + e] = ((const double *)values)[j]; break;
+                case T_INT: inst->d.v[v->offset + e] = (double)((const int32_t *)values)[j]; break;
+                case T_BOOL:
+                    inst->d.v[v->offset + e] = inst->fmi_version == 3 ? (double)((const bool *)values)[j]
+                                                                      : (double)(((const int *)values)[j] != 0);
+                    break;
+                default: snprintf(inst->d.str[v->offset + e], FMU_STRLEN, "%s", ((const char *const *)values)[j]);
             }
         }
         /* the initial outputs follow the parameters, and in initialization mode the inputs too */
@@ -555,17 +565,18 @@ int fmu_deserialize(fmu_instance *inst, const char *call, const char *bytes, siz
     if (!state) return fmu_error(inst, "%s: null FMU state pointer", call);
     if (!bytes) return fmu_error(inst, "%s: null serialized state", call);
     if (size != fmu_serialized_size())
-        return fmu_error(inst, "%s: a serialized state of this FMU has %zu bytes, got %zu", call,
-                         fmu_serialized_size(), size);
+        return fmu_error(inst, "%s: a serialized state of this FMU has %zu bytes, got %zu", call, fmu_serialized_size(),
+                         size);
     state_header h, want;
     memcpy(&h, bytes, sizeof h);
     header(&want);
     if (memcmp(h.tag, want.tag, 8) != 0) return fmu_error(inst, "%s: not a ballbot-fmi FMU state", call);
-    if (h.format != want.format || h.core != want.core || h.data_size != want.data_size ||
-        h.n_store != want.n_store || h.byte_order != want.byte_order)
-        return fmu_error(inst, "%s: the state has format %u, model core %u, %u bytes of data; this FMU has %u, "
-                         "%u, %u (or another byte order)", call, h.format, h.core, h.data_size, want.format,
-                         want.core, want.data_size);
+    if (h.format != want.format || h.core != want.core || h.data_size != want.data_size || h.n_store != want.n_store ||
+        h.byte_order != want.byte_order)
+        return fmu_error(inst,
+                         "%s: the state has format %u, model core %u, %u bytes of data; this FMU has %u, "
+                         "%u, %u (or another byte order)",
+                         call, h.format, h.core, h.data_size, want.format, want.core, want.data_size);
     if (memcmp(h.token, want.token, sizeof h.token) != 0)
         return fmu_error(inst, "%s: the state belongs to another FMU (token %.63s, this FMU %s)", call, h.token,
                          INSTANTIATION_TOKEN);

@@ -18,7 +18,12 @@
 
 typedef enum { T_REAL = 0, T_INT = 1, T_BOOL = 2, T_STRING = 3 } var_type;
 typedef enum {
-    C_PARAMETER = 0, C_INPUT = 1, C_OUTPUT = 2, C_LOCAL = 3, C_INDEPENDENT = 4, C_CALCULATED = 5
+    C_PARAMETER = 0,
+    C_INPUT = 1,
+    C_OUTPUT = 2,
+    C_LOCAL = 3,
+    C_INDEPENDENT = 4,
+    C_CALCULATED = 5
 } var_causality;
 
 /* one variable of a model description: FMI 2 has one per scalar, FMI 3 one per array */
@@ -73,10 +78,10 @@ typedef struct fmu_instance {
 #define FMU_MAGIC 0x42424650u             /* "BBFP" */
 
 /* --- layer (fmu.c) ------------------------------------------------------------------------ */
-fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *token, const fmu_var *vars,
-                              size_t n_vars, fmu_log_fn *log, void (*log_cb)(void), void *log_env,
-                              void *(*alloc)(void *, size_t, size_t), void (*release)(void *, void *),
-                              void *alloc_env, int logging_on);
+fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *token, const fmu_var *vars, size_t n_vars,
+                              fmu_log_fn *log, void (*log_cb)(void), void *log_env,
+                              void *(*alloc)(void *, size_t, size_t), void (*release)(void *, void *), void *alloc_env,
+                              int logging_on);
 void fmu_free(fmu_instance *inst);
 int fmu_valid(const fmu_instance *inst);
 void fmu_log(fmu_instance *inst, int status, const char *fmt, ...);

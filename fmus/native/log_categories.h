@@ -4,9 +4,9 @@
 #ifndef BALLBOT_LOG_CATEGORIES_H
 #define BALLBOT_LOG_CATEGORIES_H
 
-#define FMU_LOG_CATEGORIES(X)                                                                    \
-    X(ST_OK, "logEvents", "informational messages (with debug logging on)")                     \
-    X(ST_WARNING, "logStatusWarning", "warnings")                                               \
+#define FMU_LOG_CATEGORIES(X)                                               \
+    X(ST_OK, "logEvents", "informational messages (with debug logging on)") \
+    X(ST_WARNING, "logStatusWarning", "warnings")                           \
     X(ST_ERROR, "logStatusError", "errors: the call or variable at fault and why")
 
 #endif

@@ -25,7 +25,7 @@ int model_build(fmu_instance *inst)
     if (!(V(h_int) > 0.0)) return fmu_error(inst, "parameter 'h_int' must be > 0 and finite, got %g", V(h_int)), 0;
     bb_model *m = &inst->c.model;
     if (!fmu_ballbot_model(inst, m, kind == 1, 3, NULL, NULL)) return 0;
-    m->tau_max = m->ripple_amplitude = m->ripple_amplitude2 = 0.0;          /* the observer knows the torque it is told */
+    m->tau_max = m->ripple_amplitude = m->ripple_amplitude2 = 0.0; /* the observer knows the torque it is told */
     if (V(use_friction) == 0.0) {
         memset(m->D_c1, 0, sizeof m->D_c1);
         memset(m->D_v1, 0, sizeof m->D_v1);
@@ -82,18 +82,23 @@ int model_step(fmu_instance *inst, double h)
 {
     if (!fmu_finite_inputs(inst, V_gyro, 12) || !fmu_finite_inputs(inst, V_tau, 6)) return 0;
     model_state *s = &inst->d.m;
-    int st = bb_observer_update(&inst->c.model, &inst->c.g, s->x, s->R_y, s->flags, &V(gyro), &V(acc), &V(mag),
-                                &V(enc), &V(tau), &V(tau_dist), h, &V(e_R));
+    int st = bb_observer_update(&inst->c.model, &inst->c.g, s->x, s->R_y, s->flags, &V(gyro), &V(acc), &V(mag), &V(enc),
+                                &V(tau), &V(tau_dist), h, &V(e_R));
     double t = inst->d.time;
     if (st & BB_ST_TOO_MANY_SUBSTEPS)
-        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %ld internal steps for the period of "
-                         "%g s", V(h_int), BB_MAX_SUBSTEPS, h), 0;
+        return fmu_error(inst,
+                         "parameter 'h_int' = %g s would take more than %ld internal steps for the period of "
+                         "%g s",
+                         V(h_int), BB_MAX_SUBSTEPS, h),
+               0;
     if (st & (BB_ST_STATE_NONFINITE | BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE))
         return fmu_error(inst, "the observer's prediction became non-finite during [%g, %g] s", t - h, t), 0;
     if (s->flags[BB_OBS_FALLBACK] && !(inst->d.warned & WARN_FALLBACK)) {
         inst->d.warned |= WARN_FALLBACK;
-        fmu_log(inst, ST_WARNING, "accelerometer and magnetometer readings are zero or parallel at t = %g s: keeping "
-                "the last good attitude (flag attitude_fallback)", t);
+        fmu_log(inst, ST_WARNING,
+                "accelerometer and magnetometer readings are zero or parallel at t = %g s: keeping "
+                "the last good attitude (flag attitude_fallback)",
+                t);
     }
     publish(inst);
     return 1;

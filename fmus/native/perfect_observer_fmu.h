@@ -4,7 +4,11 @@
 
 #include <stdint.h>
 
-typedef struct { int32_t none; } model_state;
-typedef struct { int32_t none; } model_cache;
+typedef struct {
+    int32_t none;
+} model_state;
+typedef struct {
+    int32_t none;
+} model_cache;
 
 #endif

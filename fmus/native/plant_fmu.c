@@ -81,17 +81,26 @@ int model_step(fmu_instance *inst, double h)
     double t = inst->d.time;
     if (st & (BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE))
         return fmu_error(inst, "input '%s' is not finite at t = %g s", st & BB_ST_TAU_NONFINITE ? "tau" : "tau_dist",
-                         t), 0;
+                         t),
+               0;
     if (st & BB_ST_TOO_MANY_SUBSTEPS)
-        return fmu_error(inst, "parameter 'h_int' = %g s would take more than %ld internal steps for the step of "
-                         "%g s", V(h_int), BB_MAX_SUBSTEPS, h), 0;
+        return fmu_error(inst,
+                         "parameter 'h_int' = %g s would take more than %ld internal steps for the step of "
+                         "%g s",
+                         V(h_int), BB_MAX_SUBSTEPS, h),
+               0;
     if (st & BB_ST_STATE_NONFINITE)
-        return fmu_error(inst, "the plant state became non-finite during [%g, %g] s; reduce h_int or check the "
-                         "inputs", t, t + h), 0;
+        return fmu_error(inst,
+                         "the plant state became non-finite during [%g, %g] s; reduce h_int or check the "
+                         "inputs",
+                         t, t + h),
+               0;
     if ((st & BB_ST_SATURATED) && !(inst->d.warned & WARN_SATURATED)) {
         inst->d.warned |= WARN_SATURATED;
-        fmu_log(inst, ST_WARNING, "motor torque [%g, %g, %g] N.m saturated at tau_max = %g N.m (t = %g s; warned "
-                "once)", tau[0], tau[1], tau[2], inst->c.model.tau_max, t);
+        fmu_log(inst, ST_WARNING,
+                "motor torque [%g, %g, %g] N.m saturated at tau_max = %g N.m (t = %g s; warned "
+                "once)",
+                tau[0], tau[1], tau[2], inst->c.model.tau_max, t);
     }
     model_outputs(inst);
     if (inst->d.m.x[BB_X_RB + 8] < 0.0 && !(inst->d.warned & WARN_FALLEN)) {

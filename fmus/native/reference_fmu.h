@@ -4,7 +4,11 @@
 
 #include "reference.h"
 
-typedef struct { int32_t none; } model_state;
-typedef struct { bb_reference r; } model_cache;
+typedef struct {
+    int32_t none;
+} model_state;
+typedef struct {
+    bb_reference r;
+} model_cache;
 
 #endif

@@ -45,7 +45,8 @@ int model_step(fmu_instance *inst, double h)
         return fmu_finite_inputs(inst, V_cmd_tau, 2 * N_WHEELS + 15), 0;
     if (st & BB_RIP_NOT_ROTATION)
         return fmu_error(inst, "input 'est.R_b' is not a rotation (R^T R = I to 1e-6, det > 0) at t = %g s",
-                         inst->d.time), 0;
+                         inst->d.time),
+               0;
     if (st) return fmu_error(inst, "the ripple estimate became non-finite at t = %g s", inst->d.time), 0;
     return 1;
 }

@@ -18,7 +18,9 @@
 static size_t plan_doubles(int n) { return (size_t)(n + 1) * BB_TRAJ_NS + (size_t)n * (NU + NU * BB_TRAJ_NA + 1); }
 
 /* the plan's arrays in its block of plan_doubles(n): samples xs, torques us, gains K, headings psi */
-typedef struct { double *xs, *us, *K, *psi; } plan_arrays;
+typedef struct {
+    double *xs, *us, *K, *psi;
+} plan_arrays;
 
 static plan_arrays arrays_of(double *plan, int n)
 {
@@ -87,9 +89,11 @@ static int make_plan(fmu_instance *inst, const bb_traj_params *tp, const bb_mode
     inst->release(inst->alloc_env, work);
     if (st & BB_PLAN_FAILED) {
         inst->release(inst->alloc_env, plan);
-        return fmu_error(inst, "the planner found no rollout that stays upright from the state at t = %g s: the path "
-                         "is beyond the limits (max_tilt %g rad, max_torque %g N.m)", inst->d.time, tp->max_tilt,
-                         tp->max_torque), 0;
+        return fmu_error(inst,
+                         "the planner found no rollout that stays upright from the state at t = %g s: the path "
+                         "is beyond the limits (max_tilt %g rad, max_torque %g N.m)",
+                         inst->d.time, tp->max_tilt, tp->max_torque),
+               0;
     }
     model_release(inst);
     c->plan = plan;
@@ -98,9 +102,10 @@ static int make_plan(fmu_instance *inst, const bb_traj_params *tp, const bb_mode
     c->from_tp = *tp;
     fmu_log(inst, st & (BB_PLAN_TILT | BB_PLAN_NOT_CONVERGED) ? ST_WARNING : ST_OK,
             "planned %g s in %.2f s CPU: %.0f iterations%s%s, max tilt %.2f deg, max torque %.3g N.m, plan against "
-            "the path after the lead-in %.3g m RMS", n * tp->h, secs, info[BB_TRAJ_INFO_ITERATIONS],
-            st & BB_PLAN_NOT_CONVERGED ? ", not converged" : "", st & BB_PLAN_TILT ? ", beyond max_tilt" : "",
-            info[BB_TRAJ_INFO_MAX_TILT] * 180.0 / BB_PI, info[BB_TRAJ_INFO_MAX_TORQUE], info[BB_TRAJ_INFO_RMS_ERROR]);
+            "the path after the lead-in %.3g m RMS",
+            n * tp->h, secs, info[BB_TRAJ_INFO_ITERATIONS], st & BB_PLAN_NOT_CONVERGED ? ", not converged" : "",
+            st & BB_PLAN_TILT ? ", beyond max_tilt" : "", info[BB_TRAJ_INFO_MAX_TILT] * 180.0 / BB_PI,
+            info[BB_TRAJ_INFO_MAX_TORQUE], info[BB_TRAJ_INFO_RMS_ERROR]);
     return 1;
 }
 
@@ -136,8 +141,10 @@ int model_step(fmu_instance *inst, double h)
     if (!inst->d.m.planned) {
         if (bb_rotation_problem(&V(R_b))) {               /* a host's inputs before its first exchange */
             if (!(inst->d.warned & WARN_NOT_ROTATION))
-                fmu_log(inst, ST_WARNING, "input 'R_b' is not a rotation at t = %g s: no torque, and the plan is made "
-                        "at the first sample whose R_b is one", inst->d.time);
+                fmu_log(inst, ST_WARNING,
+                        "input 'R_b' is not a rotation at t = %g s: no torque, and the plan is made "
+                        "at the first sample whose R_b is one",
+                        inst->d.time);
             inst->d.warned |= WARN_NOT_ROTATION;
             return 1;
         }
@@ -151,8 +158,11 @@ int model_step(fmu_instance *inst, double h)
     }
     if (!inst->c.plan) return fmu_error(inst, "no plan (an earlier planning failed)"), 0;
     if (fabs(h - inst->c.tp.h) > 1e-9 * inst->c.tp.h)
-        return fmu_error(inst, "the communication step %g s is not the plan's sample period %g s (parameter "
-                         "'sample_period', 0: the first communication step)", h, inst->c.tp.h), 0;
+        return fmu_error(inst,
+                         "the communication step %g s is not the plan's sample period %g s (parameter "
+                         "'sample_period', 0: the first communication step)",
+                         h, inst->c.tp.h),
+               0;
     const bb_traj_params *tp = &inst->c.tp;
     int n = tp->n;
     plan_arrays a = arrays_of(inst->c.plan, n);
@@ -160,10 +170,13 @@ int model_step(fmu_instance *inst, double h)
     int st = bb_traj_track(tp, NU, a.xs, a.us, a.K, a.psi, t, &V(R_b), inst->d.m.z, &V(tau));
     if (st & BB_TRACK_NONFINITE)
         return fmu_error(inst, "the torque is not finite at t = %g s: an input is beyond the range of the model",
-                         inst->d.time), 0;
+                         inst->d.time),
+               0;
     if ((st & BB_TRACK_BEYOND) && !(inst->d.warned & WARN_HORIZON))
-        fmu_log(inst, ST_WARNING, "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
-                "held (warned once)", inst->d.time, n * tp->h);
+        fmu_log(inst, ST_WARNING,
+                "t = %g s is beyond the plan's horizon %g s from its start: its last sample is "
+                "held (warned once)",
+                inst->d.time, n * tp->h);
     if ((st & BB_TRACK_CLIPPED) && !(inst->d.warned & WARN_CLIPPED))
         fmu_log(inst, ST_WARNING, "torque clipped at tau_sat = %g N.m (t = %g s; warned once)", tp->tau_sat,
                 inst->d.time);

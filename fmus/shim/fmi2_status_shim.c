@@ -179,8 +179,10 @@ static int start_python(void *lib, const char *program, const char *version, con
     snprintf(list, sizeof list, "%s", mods);
     for (char *m = strtok(list, " "); m; m = strtok(NULL, " ")) {
         void *mod = import(m);
-        if (mod) decref(mod);
-        else if (strlen(missing) + strlen(m) + 2 < sizeof missing) strcat(strcat(missing, missing[0] ? " " : ""), m);
+        if (mod)
+            decref(mod);
+        else if (strlen(missing) + strlen(m) + 2 < sizeof missing)
+            strcat(strcat(missing, missing[0] ? " " : ""), m);
         err_clear();
     }
     save_thread();                                        /* pythonfmu takes the GIL per call */
@@ -220,7 +222,8 @@ static int try_python(const char *candidate, const char *version, const char *mo
         if (fgets(lines[k], (int)sizes[k], p)) lines[k][strcspn(lines[k], "\r\n")] = 0;
     int rc = pclose(p);
     if (rc != 0 || !v[0]) return snprintf(why, len, "not found or not a working Python"), 0;
-    if (strcmp(v, version) != 0) return snprintf(why, len, "Python %s, not the %s the FMU was built for", v, version), 0;
+    if (strcmp(v, version) != 0)
+        return snprintf(why, len, "Python %s, not the %s the FMU was built for", v, version), 0;
     if (missing[0]) return snprintf(why, len, "Python %s without the FMU's requirement(s) %s", v, missing), 0;
     if (!lib[0]) return snprintf(why, len, "Python %s built without a shared libpython", v), 0;
     void *h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
@@ -238,9 +241,10 @@ static int ensure_python(const char *dir, const char *version, const char *built
         char mods[512], why[1024], tried[2600] = "", path_py[4096] = "";
         requirements(dir, mods, sizeof mods);
         const char *env = getenv(PYTHON_ENV);
-        const char *cands[3] = {NULL, NULL, NULL}, *what[3] = {PYTHON_ENV, "the interpreter the FMU was built with",
-                                                               "python3 on PATH"};
-        if (env && env[0]) cands[0] = env;
+        const char *cands[3] = {NULL, NULL, NULL},
+                   *what[3] = {PYTHON_ENV, "the interpreter the FMU was built with", "python3 on PATH"};
+        if (env && env[0])
+            cands[0] = env;
         else {
             cands[1] = built_with[0] ? built_with : NULL;
             FILE *p = popen("command -v python3 2>/dev/null", "r");
@@ -258,7 +262,8 @@ static int ensure_python(const char *dir, const char *version, const char *built
                              what[k]);
                 continue;
             }
-            if (try_python(cands[k], version, mods, why, sizeof why)) runtime_state = 1;
+            if (try_python(cands[k], version, mods, why, sizeof why))
+                runtime_state = 1;
             else
                 snprintf(tried + strlen(tried), sizeof tried - strlen(tried), "%s%s %s: %s", tried[0] ? "; " : "",
                          what[k], cands[k], why);
@@ -303,10 +308,11 @@ typedef struct {
 
 static int python_api_of_host(python_api *py)
 {
-    static const char *names[] = {"Py_IsInitialized", "PyGILState_Ensure", "PyGILState_Release",
-                                  "PyImport_AddModule", "PyModule_GetDict", "PyDict_GetItemString",
-                                  "PyDict_SetDefault", "PyImport_ImportModule", "PyObject_CallMethod",
-                                  "PyUnicode_FromString", "Py_IncRef", "Py_DecRef", "PyErr_Clear"};
+    static const char *names[] = {
+        "Py_IsInitialized",    "PyGILState_Ensure",    "PyGILState_Release", "PyImport_AddModule",
+        "PyModule_GetDict",    "PyDict_GetItemString", "PyDict_SetDefault",  "PyImport_ImportModule",
+        "PyObject_CallMethod", "PyUnicode_FromString", "Py_IncRef",          "Py_DecRef",
+        "PyErr_Clear"};
     void **slot = (void **)py;
     for (size_t k = 0; k < sizeof names / sizeof *names; k++)
         if (!(slot[k] = dlsym(RTLD_DEFAULT, names[k]))) return 0;
@@ -331,8 +337,10 @@ static PyObject *lock_instantiation(python_api *py)
     if (lock) {
         py->incref(lock);
         PyObject *r = py->call_method(lock, "acquire", NULL);      /* waits with the GIL released */
-        if (r) py->decref(r);
-        else py->decref(lock), lock = NULL;
+        if (r)
+            py->decref(r);
+        else
+            py->decref(lock), lock = NULL;
     }
     py->err_clear();
     py->gil_release(gil);
@@ -356,7 +364,11 @@ enum { PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP = 4, PH_TERMINATED = 8, PH_ERRO
 #define MAGIC 0x42425348u                                 /* "BBSH" */
 #define STATE_MAGIC 0x42425353u                           /* "BBSS" */
 
-typedef struct { unsigned vr; char type, causality, variability; char name[64]; } var;
+typedef struct {
+    unsigned vr;
+    char type, causality, variability;
+    char name[64];
+} var;
 
 typedef struct {
     uint32_t magic;
@@ -374,17 +386,23 @@ typedef struct {
 } wrapper;
 
 /* owner: this library copy (each FMU ships its own), so a state of another FMU is refused */
-typedef struct { uint32_t magic; const void *owner; fmi2FMUstate inner; double time; int phase; } state;
+typedef struct {
+    uint32_t magic;
+    const void *owner;
+    fmi2FMUstate inner;
+    double time;
+    int phase;
+} state;
 #define OWNER ((const void *)&inner_lib)
 
 static const char *phase_name(int p)
 {
     switch (p) {
-    case PH_INSTANTIATED: return "instantiated";
-    case PH_INIT: return "initialization";
-    case PH_STEP: return "step";
-    case PH_TERMINATED: return "terminated";
-    default: return "error (after an earlier error)";
+        case PH_INSTANTIATED: return "instantiated";
+        case PH_INIT: return "initialization";
+        case PH_STEP: return "step";
+        case PH_TERMINATED: return "terminated";
+        default: return "error (after an earlier error)";
     }
 }
 
@@ -408,9 +426,9 @@ static fmi2Status fail(wrapper *w, const char *fmt, ...)
 static wrapper *unwrap(fmi2Component c) { return c && ((wrapper *)c)->magic == MAGIC ? (wrapper *)c : NULL; }
 
 /* the instance, in one of the phases; else an error naming the call */
-#define GUARD(call, phases)                                                                    \
-    wrapper *w = unwrap(c);                                                                    \
-    if (!w) return fmi2Error;                                                                  \
+#define GUARD(call, phases)                                                                                   \
+    wrapper *w = unwrap(c);                                                                                   \
+    if (!w) return fmi2Error;                                                                                 \
     if (w->dead) return fail(w, "%s: the FMU's Python side failed earlier (fatal); free the instance", call); \
     if (!(w->phase & (phases))) return fail(w, "%s is not allowed in %s mode", call, phase_name(w->phase))
 
@@ -426,7 +444,8 @@ static int error_flag(wrapper *w)
     static fmi2Status (*get)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Boolean *);
     const fmi2ValueReference vr = 0;
     fmi2Boolean flag = 0;
-    if (!get) get = (fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Boolean *))sym("fmi2GetBoolean");
+    if (!get)
+        get = (fmi2Status (*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Boolean *))sym("fmi2GetBoolean");
     if (!get || get(w->inner, &vr, 1, &flag) > fmi2Warning) return 1;
     return flag != 0;
 }
@@ -437,7 +456,7 @@ static double model_time(wrapper *w)
     static fmi2Status (*get)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
     const fmi2ValueReference vr = 1;
     fmi2Real t = NAN;
-    if (!get) get = (fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *))sym("fmi2GetReal");
+    if (!get) get = (fmi2Status (*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *))sym("fmi2GetReal");
     if (!get || get(w->inner, &vr, 1, &t) > fmi2Warning) return NAN;
     return t;
 }
@@ -449,7 +468,10 @@ static fmi2Status flagged(wrapper *w, fmi2Status s)
     return error_flag(w) ? fmi2Error : s;
 }
 
-#define INNER(ret, name, params) static ret(*f) params; if (!f) f = (ret(*) params)sym(#name); if (!f) return fmi2Fatal
+#define INNER(ret, name, params)           \
+    static ret(*f) params;                 \
+    if (!f) f = (ret(*) params)sym(#name); \
+    if (!f) return fmi2Fatal
 
 /* --- variable table --------------------------------------------------------------------------- */
 /* the folder of a resource location (a file:// URI or a path) */
@@ -483,8 +505,10 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
             char init[4400];
             FILE *pf;
             snprintf(init, sizeof init, "%s/%s/__init__.py", dir, package);
-            if (!(pf = fopen(init, "r"))) snprintf(missing, sizeof missing, "%s", package);
-            else fclose(pf);
+            if (!(pf = fopen(init, "r")))
+                snprintf(missing, sizeof missing, "%s", package);
+            else
+                fclose(pf);
             continue;
         }
         if (sscanf(line, "identity %127s", w->identity) == 1) continue;
@@ -506,10 +530,12 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
     fclose(f);
     if (!ended || n_end != n_lines)
         return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: %s is truncated (%zu variables read)",
-                    path, n_lines), 0;
+                    path, n_lines),
+               0;
     if (missing[0])
         return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: the package '%s' it ships is missing",
-                    missing), 0;
+                    missing),
+               0;
     if (!w->n_vars) return fail(w, "fmi2Instantiate: %s holds no variables", path), 0;
     /* pythonfmu's binary crashes when its slave module is missing: check it first */
     char module[256] = "", script[4600];
@@ -523,7 +549,8 @@ static int load_table(wrapper *w, const char *resources, const char *guid)
     snprintf(script, sizeof script, "%s/%s.py", dir, module);
     if (!module[0] || !(f = fopen(script, "r")))
         return fail(w, "fmi2Instantiate: the FMU's resources are incomplete: no slave module (%s)",
-                    module[0] ? script : path), 0;
+                    module[0] ? script : path),
+               0;
     fclose(f);
     if (!guid || strcmp(guid, file_guid) != 0)
         return fail(w, "fmi2Instantiate: the GUID '%s' is not this FMU's (%s)", guid ? guid : "(null)", file_guid), 0;
@@ -578,7 +605,8 @@ static fmi2Status check_set(wrapper *w, const char *call, const fmi2ValueReferen
         if (!v) return fmi2Error;
         if (v->causality != 'p' && v->causality != 'i')
             return fail(w, "%s: variable '%s' is %s and cannot be set", call, v->name,
-                        v->causality == 'o' ? "an output" : (v->causality == 'c' ? "a calculated parameter" : "a local variable"));
+                        v->causality == 'o' ? "an output"
+                                            : (v->causality == 'c' ? "a calculated parameter" : "a local variable"));
         if (type == 'B' && ((const fmi2Boolean *)values)[k] != 0 && ((const fmi2Boolean *)values)[k] != 1)
             return fail(w, "%s: the value %d for '%s' is neither fmi2True (1) nor fmi2False (0)", call,
                         ((const fmi2Boolean *)values)[k], v->name);
@@ -608,18 +636,23 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String 
     w->logger = cb ? cb->logger : NULL;
     w->env = cb ? cb->componentEnvironment : NULL;
     snprintf(w->name, sizeof w->name, "%s", name ? name : "?");
-    if (!name || !name[0]) fail(w, "fmi2Instantiate: the instance name must be a non-empty string");
-    else if (type != 1) fail(w, "fmi2Instantiate: this FMU supports co-simulation only");
-    else if (!cb || !cb->logger || !cb->allocateMemory || !cb->freeMemory) fail(w, "fmi2Instantiate: the callbacks logger, allocateMemory and freeMemory are required");
-    else if (!resources) fail(w, "fmi2Instantiate: no resource location");
+    if (!name || !name[0])
+        fail(w, "fmi2Instantiate: the instance name must be a non-empty string");
+    else if (type != 1)
+        fail(w, "fmi2Instantiate: this FMU supports co-simulation only");
+    else if (!cb || !cb->logger || !cb->allocateMemory || !cb->freeMemory)
+        fail(w, "fmi2Instantiate: the callbacks logger, allocateMemory and freeMemory are required");
+    else if (!resources)
+        fail(w, "fmi2Instantiate: no resource location");
     else if (!load_table(w, resources, guid)) {
         /* logged by load_table */
     } else if (!ensure_python(resource_dir(resources), w->python_version, w->python)) {
         fail(w, "%s", runtime_problem);
     } else {
         fmi2Component (*f)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *, fmi2Boolean,
-                           fmi2Boolean) = (fmi2Component(*)(fmi2String, fmi2Type, fmi2String, fmi2String,
-                                                            const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))sym("fmi2Instantiate");
+                           fmi2Boolean) =
+            (fmi2Component (*)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *, fmi2Boolean,
+                               fmi2Boolean))sym("fmi2Instantiate");
         python_api py;
         PyObject *lock = lock_instantiation(&py);
         w->inner = f ? f(name, type, guid, resources, cb, visible, logging) : NULL;
@@ -713,21 +746,21 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
     return s;
 }
 
-#define GET(fname, ctype, t)                                                                            \
-    EXPORT fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[])         \
-    {                                                                                                  \
-        GUARD(#fname, PH_INIT | PH_STEP | PH_TERMINATED | PH_ERROR);                                   \
-        if (check_get(w, #fname, vr, n, v, t) != fmi2OK) return fmi2Error;                             \
-        INNER(fmi2Status, fname, (fmi2Component, const fmi2ValueReference[], size_t, ctype[]));        \
-        return inner_status(w, f(w->inner, vr, n, v));                                                 \
+#define GET(fname, ctype, t)                                                                     \
+    EXPORT fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t n, ctype v[]) \
+    {                                                                                            \
+        GUARD(#fname, PH_INIT | PH_STEP | PH_TERMINATED | PH_ERROR);                             \
+        if (check_get(w, #fname, vr, n, v, t) != fmi2OK) return fmi2Error;                       \
+        INNER(fmi2Status, fname, (fmi2Component, const fmi2ValueReference[], size_t, ctype[]));  \
+        return inner_status(w, f(w->inner, vr, n, v));                                           \
     }
 GET(fmi2GetReal, fmi2Real, 'R')
 GET(fmi2GetInteger, fmi2Integer, 'I')
 GET(fmi2GetBoolean, fmi2Boolean, 'B')
 GET(fmi2GetString, fmi2String, 'S')
 
-#define SET(fname, ctype, t)                                                                            \
-    EXPORT fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[])   \
+#define SET(fname, ctype, t)                                                                           \
+    EXPORT fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t n, const ctype v[]) \
     {                                                                                                  \
         GUARD(#fname, PH_INSTANTIATED | PH_INIT | PH_STEP);                                            \
         if (check_set(w, #fname, vr, n, v, t) != fmi2OK) return fmi2Error;                             \
@@ -742,7 +775,8 @@ SET(fmi2SetString, fmi2String, 'S')
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_state)
 {
     GUARD("fmi2DoStep", PH_STEP);
-    if (!(isfinite(t) && isfinite(h))) return fail(w, "fmi2DoStep: the communication point %g s and step %g s must be finite", t, h);
+    if (!(isfinite(t) && isfinite(h)))
+        return fail(w, "fmi2DoStep: the communication point %g s and step %g s must be finite", t, h);
     if (!(h > 0.0)) return fail(w, "fmi2DoStep: the communication step size must be > 0, got %g s", h);
     if (fabs(t - w->time) > 1e-9 * fmax(1.0, fabs(t)))
         return fail(w, "fmi2DoStep: the communication point t = %.17g s does not continue from the FMU's time %.17g s",
@@ -751,8 +785,10 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
         return fail(w, "fmi2DoStep: the step to %.17g s goes beyond the stop time %.17g s", t + h, w->stop);
     INNER(fmi2Status, fmi2DoStep, (fmi2Component, fmi2Real, fmi2Real, fmi2Boolean));
     fmi2Status s = flagged(w, f(w->inner, t, h, no_set_state));
-    if (s <= fmi2Warning) w->time = t + h;
-    else if (s == fmi2Error) w->phase = PH_ERROR;
+    if (s <= fmi2Warning)
+        w->time = t + h;
+    else if (s == fmi2Error)
+        w->phase = PH_ERROR;
     return s;
 }
 
@@ -877,7 +913,8 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], s
     int32_t ph;
     memcpy(&t, b + 8, 8);
     memcpy(&ph, b + 16, 4);
-    if (!isfinite(t) || (ph != PH_INSTANTIATED && ph != PH_INIT && ph != PH_STEP && ph != PH_TERMINATED && ph != PH_ERROR))
+    if (!isfinite(t) ||
+        (ph != PH_INSTANTIATED && ph != PH_INIT && ph != PH_STEP && ph != PH_TERMINATED && ph != PH_ERROR))
         return fail(w, "fmi2DeSerializeFMUstate: the state's time or phase is invalid");
     if (strncmp(b + 20, w->identity, 128) != 0)
         return fail(w, "fmi2DeSerializeFMUstate: the state belongs to another FMU (%.127s, this FMU is %s)", b + 20,
@@ -895,9 +932,15 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], s
 
 /* --- not provided ---------------------------------------------------------------------------- */
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                                               const fmi2ValueReference k[], size_t nk, const fmi2Real dk[], fmi2Real du[])
+                                               const fmi2ValueReference k[], size_t nk, const fmi2Real dk[],
+                                               fmi2Real du[])
 {
-    (void)u; (void)nu; (void)k; (void)nk; (void)dk; (void)du;
+    (void)u;
+    (void)nu;
+    (void)k;
+    (void)nk;
+    (void)dk;
+    (void)du;
     GUARD("fmi2GetDirectionalDerivative", PH_ANY);
     return fail(w, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = false)");
 }
@@ -905,7 +948,10 @@ EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueR
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                               const fmi2Integer o[], const fmi2Real v[])
 {
-    (void)vr; (void)n; (void)o; (void)v;
+    (void)vr;
+    (void)n;
+    (void)o;
+    (void)v;
     GUARD("fmi2SetRealInputDerivatives", PH_ANY);
     return fail(w, "fmi2SetRealInputDerivatives: inputs are held over a step (canInterpolateInputs = false)");
 }
@@ -913,7 +959,10 @@ EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueRe
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                                const fmi2Integer o[], fmi2Real v[])
 {
-    (void)vr; (void)n; (void)o; (void)v;
+    (void)vr;
+    (void)n;
+    (void)o;
+    (void)v;
     GUARD("fmi2GetRealOutputDerivatives", PH_ANY);
     return fail(w, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder = 0)");
 }
@@ -924,12 +973,13 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
     return fail(w, "fmi2CancelStep: steps complete synchronously, there is no pending step");
 }
 
-#define STATUS(fname, ctype)                                                                            \
-    EXPORT fmi2Status fname(fmi2Component c, const fmi2StatusKind k, ctype *v)                          \
-    {                                                                                                  \
-        (void)k; (void)v;                                                                              \
-        GUARD(#fname, PH_ANY);                                                                         \
-        return fail(w, "%s: steps never pend, there is no status to ask for", #fname);                  \
+#define STATUS(fname, ctype)                                                           \
+    EXPORT fmi2Status fname(fmi2Component c, const fmi2StatusKind k, ctype *v)         \
+    {                                                                                  \
+        (void)k;                                                                       \
+        (void)v;                                                                       \
+        GUARD(#fname, PH_ANY);                                                         \
+        return fail(w, "%s: steps never pend, there is no status to ask for", #fname); \
     }
 STATUS(fmi2GetStatus, fmi2Status)
 STATUS(fmi2GetRealStatus, fmi2Real)

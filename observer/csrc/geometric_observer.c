@@ -37,7 +37,8 @@ int bb_measured_attitude(const double M0[9], const double acc[3], const double m
     memcpy(R_y, EYE, sizeof EYE);
     if (!bb_triad(acc, mag, M)) return 0;
     for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) R_y[3 * i + j] = M0[3 * i] * M[3 * j] + M0[3 * i + 1] * M[3 * j + 1] + M0[3 * i + 2] * M[3 * j + 2];
+        for (int j = 0; j < 3; j++)
+            R_y[3 * i + j] = M0[3 * i] * M[3 * j] + M0[3 * i + 1] * M[3 * j + 1] + M0[3 * i + 2] * M[3 * j + 2];
     return 1;
 }
 
@@ -91,8 +92,8 @@ void bb_observer_correct(const bb_observer_params *g, double *x, const double R_
     memcpy(diag, e_R, sizeof e_R);
     memcpy(diag + 3, e_w, sizeof e_w);
     memcpy(diag + 6, e_phi, sizeof e_phi);
-    diag[9] = a * phi_R + 0.5 * (e_w[0] * e_w[0] + e_w[1] * e_w[1] + e_w[2] * e_w[2])
-              + 0.5 * (e_phi[0] * e_phi[0] + e_phi[1] * e_phi[1] + e_phi[2] * e_phi[2]);
+    diag[9] = a * phi_R + 0.5 * (e_w[0] * e_w[0] + e_w[1] * e_w[1] + e_w[2] * e_w[2]) +
+              0.5 * (e_phi[0] * e_phi[0] + e_phi[1] * e_phi[1] + e_phi[2] * e_phi[2]);
     diag[10] = atan2(norm(e_R), 1.0 - phi_R);          /* angle of R_e: sin and cos from e_R and phi */
 }
 
@@ -114,8 +115,8 @@ int bb_observer_setup(const bb_model *m, const double acc_cal[3], const double m
 {
     double k = m->r_s / m->r_w;
     for (int j = 0; j < 3; j++)
-        for (int i = 0; i < 3; i++) g->C[3 * j + i] = k * m->W[3 * i + j];       /* C = (r_s/r_w) W^T (errata to 6-9) */
-    if (!bb_triad(acc_cal, mag_cal, g->M0)) return -1;                         /* M(0) of (6-16) */
+        for (int i = 0; i < 3; i++) g->C[3 * j + i] = k * m->W[3 * i + j]; /* C = (r_s/r_w) W^T (errata to 6-9) */
+    if (!bb_triad(acc_cal, mag_cal, g->M0)) return -1; /* M(0) of (6-16) */
     return inverse3(g->C, g->C_inv);
 }
 
@@ -133,7 +134,7 @@ int bb_observer_update(const bb_model *m, const bb_observer_params *g, double *x
                        const double enc[3], const double tau[3], const double tau_dist[3], double h,
                        double diag[BB_OBS_DIAG])
 {
-    if (flags[BB_OBS_STARTED]) {                                      /* prediction with the observer's model */
+    if (flags[BB_OBS_STARTED]) { /* prediction with the observer's model */
         int st = bb_advance(m, x, tau, tau_dist, h, g->h_int, g->max_substeps);
         if (st & (BB_ST_TAU_NONFINITE | BB_ST_DIST_NONFINITE | BB_ST_STATE_NONFINITE | BB_ST_TOO_MANY_SUBSTEPS))
             return st;
@@ -147,7 +148,7 @@ int bb_observer_update(const bb_model *m, const bb_observer_params *g, double *x
         memcpy(R_y, R, sizeof R);
         if (first && g->init_from_measurement) {
             memcpy(x + BB_X_RB, R, sizeof R);
-            mat_vec(R, gyro, x + BB_X_WB);                            /* (6-17) */
+            mat_vec(R, gyro, x + BB_X_WB); /* (6-17) */
             if (g->kind == 0) memcpy(x + BB_X_PHI, enc, 3 * sizeof(double));
         }
     }

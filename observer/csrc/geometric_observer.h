@@ -41,8 +41,8 @@ BB_API void bb_observer_reset(const double theta_hat0[3], double *x, double R_y[
  * Returns the prediction's bb_advance status (nothing corrected when it has an error bit) */
 BB_API int bb_observer_update(const bb_model *m, const bb_observer_params *g, double *x, double R_y[9],
                               int32_t flags[BB_OBS_NFLAGS], const double gyro[3], const double acc[3],
-                              const double mag[3], const double enc[3], const double tau[3],
-                              const double tau_dist[3], double h, double diag[BB_OBS_DIAG]);
+                              const double mag[3], const double enc[3], const double tau[3], const double tau_dist[3],
+                              double h, double diag[BB_OBS_DIAG]);
 BB_API void bb_observer_correct(const bb_observer_params *g, double *x, const double R_y[9], const double gyro[3],
                                 const double enc[3], double h, double diag[BB_OBS_DIAG]);
 

@@ -22,11 +22,11 @@ extern "C" {
 #endif
 
 #ifndef BB_API          /* exported from the Python binding's library; -DBB_API= inside an FMU */
-#  if defined(_WIN32)
-#    define BB_API __declspec(dllexport)
-#  else
-#    define BB_API __attribute__((visibility("default")))
-#  endif
+#    if defined(_WIN32)
+#        define BB_API __declspec(dllexport)
+#    else
+#        define BB_API __attribute__((visibility("default")))
+#    endif
 #endif
 
 #define BB_VERSION 2           /* bumped whenever the model's equations or layouts change */
@@ -77,7 +77,9 @@ typedef struct {
     int32_t noisy;
 } bb_sensors;
 
-typedef struct { uint64_t s[4]; } bb_rng;
+typedef struct {
+    uint64_t s[4];
+} bb_rng;
 
 /* --- model (plant/csrc/ballbot_model.c) ----------------------------------------------- */
 BB_API int bb_version(void);
@@ -102,10 +104,10 @@ BB_API void bb_s2_errors(const double b3[3], const double bd[3], double *phi, do
 BB_API void bb_s2_error_rate(const double b3[3], const double bd[3], const double w[3], const double wd[3],
                              double out[3]);
 
-BB_API void bb_mass_blocks(const bb_model *m, const double Rb[9], double m11[3], double M12[9],
-                           double M21[9], double M22[9]);
-BB_API void bb_bias(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
-                    double h1[3], double h2[3]);
+BB_API void bb_mass_blocks(const bb_model *m, const double Rb[9], double m11[3], double M12[9], double M21[9],
+                           double M22[9]);
+BB_API void bb_bias(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3], double h1[3],
+                    double h2[3]);
 BB_API void bb_gravity_body(const bb_model *m, const double b3[3], double G2[3]);
 BB_API void bb_friction(const bb_model *m, const double ws[3], const double wb[3], double Ds[3], double Db[3]);
 BB_API void bb_input_matrix(const bb_model *m, const double Rb[9], double *B);
@@ -115,8 +117,8 @@ BB_API void bb_invert_static_relation(const bb_model *m, const double wd[2], int
 /* the omni-wheel ripple torque of each wheel at the wheel angles phi (n of them) */
 BB_API void bb_ripple_torque(const bb_model *m, const double *phi, double *out);
 BB_API void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
-                             const double *phi, const double *tau, const double tau_dist[3],
-                             double ws_dot[3], double wb_dot[3]);
+                             const double *phi, const double *tau, const double tau_dist[3], double ws_dot[3],
+                             double wb_dot[3]);
 BB_API void bb_pendulum_acceleration(const bb_model *m, const double Rb[9], const double wb[3],
                                      const double tau_dist[3], double wb_dot[3]);
 BB_API void bb_partition(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
@@ -124,10 +126,10 @@ BB_API void bb_partition(const bb_model *m, const double Rb[9], const double ws[
 BB_API void bb_encoder_rates(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
                              double *phi_dot);
 BB_API double bb_energy(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3]);
-BB_API void bb_rkmk4_step(const bb_model *m, const double *x, const double *tau, const double tau_dist[3],
-                          double h, double *out);
-BB_API int bb_advance(const bb_model *m, double *x, const double *tau, const double tau_dist[3],
-                      double T, double h_max, long max_substeps);
+BB_API void bb_rkmk4_step(const bb_model *m, const double *x, const double *tau, const double tau_dist[3], double h,
+                          double *out);
+BB_API int bb_advance(const bb_model *m, double *x, const double *tau, const double tau_dist[3], double T, double h_max,
+                      long max_substeps);
 BB_API void bb_initial_state(const bb_model *m, const double theta0[3], const double omega_b0[3],
                              const double omega_s0[3], const double p0[2], double *x);
 
@@ -138,11 +140,10 @@ BB_API void bb_rng_seed(bb_rng *r, uint64_t seed);
 BB_API double bb_rng_normal(bb_rng *r);
 BB_API int bb_sensors_check(int n, const double *bias, const double sigma[4], double enc_quantum,
                             const double mag_field[3], char *msg, size_t len);
-BB_API void bb_sensors_init(bb_sensors *s, int n, const double *bias, const double sigma[4],
-                            double enc_quantum, const double mag_field[3]);
-BB_API void bb_sensor_readings(const bb_sensors *s, int n, const double Rb[9], const double wb[3],
-                               const double *phi, const double *z, double gyro[3], double acc[3],
-                               double mag[3], double *enc);
+BB_API void bb_sensors_init(bb_sensors *s, int n, const double *bias, const double sigma[4], double enc_quantum,
+                            const double mag_field[3]);
+BB_API void bb_sensor_readings(const bb_sensors *s, int n, const double Rb[9], const double wb[3], const double *phi,
+                               const double *z, double gyro[3], double acc[3], double mag[3], double *enc);
 BB_API void bb_fill_outputs(const bb_model *m, const bb_sensors *s, bb_rng *rng, const double *x, double *y);
 
 #ifdef __cplusplus

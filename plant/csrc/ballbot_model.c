@@ -53,7 +53,9 @@ static void mat_mul(const double A[9], const double B[9], double out[9])
 static void cross(const double a[3], const double b[3], double out[3])
 {
     double x = a[1] * b[2] - a[2] * b[1], y = a[2] * b[0] - a[0] * b[2], z = a[0] * b[1] - a[1] * b[0];
-    out[0] = x; out[1] = y; out[2] = z;
+    out[0] = x;
+    out[1] = y;
+    out[2] = z;
 }
 
 /* W tau for the 3 x n wheel map */
@@ -83,7 +85,8 @@ int bb_rotation_problem(const double R[9])
             double s = R[i] * R[j] + R[3 + i] * R[3 + j] + R[6 + i] * R[6 + j];
             if (!(fabs(s - (i == j ? 1.0 : 0.0)) <= 1e-6)) return 1;
         }
-    double det = R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) + R[2] * (R[3] * R[7] - R[4] * R[6]);
+    double det =
+        R[0] * (R[4] * R[8] - R[5] * R[7]) - R[1] * (R[3] * R[8] - R[5] * R[6]) + R[2] * (R[3] * R[7] - R[4] * R[6]);
     return det > 0.0 ? 0 : 2;
 }
 
@@ -242,19 +245,30 @@ int bb_model_check(const bb_model *m, char *msg, size_t len)
     char buf[256];
     const double *vec[] = {m->j_b, m->D_c1, m->D_v1, m->D_c2, m->D_v2};
     const char *vname[] = {"j_b", "D_c1", "D_v1", "D_c2", "D_v2"};
-    struct { const char *name; double v; int positive; } s[] = {
-        {"m_s", m->m_s, 1}, {"m_b", m->m_b, 1}, {"j_s", m->j_s, 1}, {"l", m->l, 1}, {"r_s", m->r_s, 1},
-        {"r_w", m->r_w, 1}, {"g", m->g, 1}, {"coulomb_width", m->coulomb_width, 1},
-        {"ripple_switches", m->ripple_switches, 1}, {"tau_max", m->tau_max, 0},
-        {"ripple_amplitude", m->ripple_amplitude, 0}, {"ripple_amplitude2", m->ripple_amplitude2, 0}};
+    struct {
+        const char *name;
+        double v;
+        int positive;
+    } s[] = {{"m_s", m->m_s, 1},
+             {"m_b", m->m_b, 1},
+             {"j_s", m->j_s, 1},
+             {"l", m->l, 1},
+             {"r_s", m->r_s, 1},
+             {"r_w", m->r_w, 1},
+             {"g", m->g, 1},
+             {"coulomb_width", m->coulomb_width, 1},
+             {"ripple_switches", m->ripple_switches, 1},
+             {"tau_max", m->tau_max, 0},
+             {"ripple_amplitude", m->ripple_amplitude, 0},
+             {"ripple_amplitude2", m->ripple_amplitude2, 0}};
     for (size_t k = 0; k < sizeof s / sizeof s[0]; k++) {
         if (!isfinite(s[k].v)) {
             snprintf(buf, sizeof buf, "parameter '%s' must be finite, got %g", s[k].name, s[k].v);
             return fail(msg, len, buf);
         }
         if (s[k].positive ? !(s[k].v > 0.0) : !(s[k].v >= 0.0)) {
-            snprintf(buf, sizeof buf, "parameter '%s' must be %s, got %.17g", s[k].name,
-                     s[k].positive ? "> 0" : ">= 0", s[k].v);
+            snprintf(buf, sizeof buf, "parameter '%s' must be %s, got %.17g", s[k].name, s[k].positive ? "> 0" : ">= 0",
+                     s[k].v);
             return fail(msg, len, buf);
         }
     }
@@ -270,8 +284,10 @@ int bb_model_check(const bb_model *m, char *msg, size_t len)
     for (int i = 0; i < 3; i++) {
         double a = m->j_b[i], b = m->j_b[(i + 1) % 3], c = m->j_b[(i + 2) % 3];
         if (a > b + c) {
-            snprintf(buf, sizeof buf, "parameter 'j_b' violates the triangle inequality: j_b[%d] = %.17g > "
-                     "j_b[%d] + j_b[%d] = %.17g", i + 1, a, (i + 1) % 3 + 1, (i + 2) % 3 + 1, b + c);
+            snprintf(buf, sizeof buf,
+                     "parameter 'j_b' violates the triangle inequality: j_b[%d] = %.17g > "
+                     "j_b[%d] + j_b[%d] = %.17g",
+                     i + 1, a, (i + 1) % 3 + 1, (i + 2) % 3 + 1, b + c);
             return fail(msg, len, buf);
         }
     }
@@ -343,8 +359,8 @@ static double min_eig_sym3(const double A[9])
     double p2 = (A[0] - q) * (A[0] - q) + (A[4] - q) * (A[4] - q) + (A[8] - q) * (A[8] - q) + 2.0 * p1;
     double p = sqrt(p2 / 6.0), B[9];
     for (int i = 0; i < 9; i++) B[i] = (A[i] - (i % 4 == 0 ? q : 0.0)) / p;
-    double r = 0.5 * (B[0] * (B[4] * B[8] - B[5] * B[7]) - B[1] * (B[3] * B[8] - B[5] * B[6])
-                      + B[2] * (B[3] * B[7] - B[4] * B[6]));
+    double r = 0.5 * (B[0] * (B[4] * B[8] - B[5] * B[7]) - B[1] * (B[3] * B[8] - B[5] * B[6]) +
+                      B[2] * (B[3] * B[7] - B[4] * B[6]));
     double phi = r <= -1.0 ? 3.14159265358979323846 / 3.0 : (r >= 1.0 ? 0.0 : acos(r) / 3.0);
     return q + 2.0 * p * cos(phi + 2.0 * 3.14159265358979323846 / 3.0);
 }
@@ -362,8 +378,10 @@ int bb_wheel_matrix(const double *r_hat, const double *u_hat, int n, double *W, 
         for (int k = 0; k < 2; k++) {
             double nrm = sqrt(v[k][0] * v[k][0] + v[k][1] * v[k][1] + v[k][2] * v[k][2]);
             if (!isfinite(nrm) || fabs(nrm - 1.0) > 1e-9 + 1e-5) {
-                snprintf(buf, sizeof buf, "wheel vectors '%s' must be unit vectors: wheel %d has "
-                         "[%g, %g, %g]", k ? "u_hat" : "r_hat", j + 1, v[k][0], v[k][1], v[k][2]);
+                snprintf(buf, sizeof buf,
+                         "wheel vectors '%s' must be unit vectors: wheel %d has "
+                         "[%g, %g, %g]",
+                         k ? "u_hat" : "r_hat", j + 1, v[k][0], v[k][1], v[k][2]);
                 return fail(msg, len, buf);
             }
         }
@@ -379,8 +397,9 @@ int bb_wheel_matrix(const double *r_hat, const double *u_hat, int n, double *W, 
             G[3 * a + b] = s;
         }
     if (sqrt(fmax(min_eig_sym3(G), 0.0)) <= 1e-9)
-        return fail(msg, len, "wheel vectors 'r_hat', 'u_hat' give an input map W of rank < 3: "
-                              "the wheels cannot torque the sphere about every axis");
+        return fail(msg, len,
+                    "wheel vectors 'r_hat', 'u_hat' give an input map W of rank < 3: "
+                    "the wheels cannot torque the sphere about every axis");
     return 1;
 }
 
@@ -388,7 +407,9 @@ int bb_wheel_matrix(const double *r_hat, const double *u_hat, int n, double *W, 
 static void sphere_inertia(const bb_model *m, double m11[3])
 {
     double a = m->j_s + (m->m_s + m->m_b) * m->r_s * m->r_s;
-    m11[0] = a; m11[1] = a; m11[2] = m->j_s;
+    m11[0] = a;
+    m11[1] = a;
+    m11[2] = m->j_s;
 }
 
 static void coupling_block(const bb_model *m, const double b3[3], double M12[9])
@@ -402,8 +423,7 @@ static void coupling_block(const bb_model *m, const double b3[3], double M12[9])
     }
 }
 
-void bb_mass_blocks(const bb_model *m, const double Rb[9], double m11[3], double M12[9], double M21[9],
-                    double M22[9])
+void bb_mass_blocks(const bb_model *m, const double Rb[9], double m11[3], double M12[9], double M21[9], double M22[9])
 {
     double mb = m->m_b, l = m->l;
     double b3[3] = {Rb[2], Rb[5], Rb[8]};
@@ -423,8 +443,7 @@ void bb_mass_blocks(const bb_model *m, const double Rb[9], double m11[3], double
     sphere_inertia(m, m11);
 }
 
-void bb_bias(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3], double h1[3],
-             double h2[3])
+void bb_bias(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3], double h1[3], double h2[3])
 {
     /* h = C qdot_r as a vector (never as a matrix product) */
     double mb = m->m_b, l = m->l, rs = m->r_s;
@@ -518,8 +537,7 @@ static void wheel_torque_on_sphere(const bb_model *m, const double Rb[9], const 
     for (int i = 0; i < 3; i++) out[i] = k * out[i];
 }
 
-void bb_encoder_rates(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
-                      double *phi_dot)
+void bb_encoder_rates(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3], double *phi_dot)
 {
     /* wheel angle rates relative to the body (errata): (r_s / r_w) W^T R_b^T (w_s - w_b) */
     double d[3] = {ws[0] - wb[0], ws[1] - wb[1], ws[2] - wb[2]}, db[3], k = m->r_s / m->r_w;
@@ -603,9 +621,8 @@ void bb_ripple_torque(const bb_model *m, const double *phi, double *out)
     }
 }
 
-void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
-                      const double *phi, const double *tau, const double tau_dist[3], double ws_dot[3],
-                      double wb_dot[3])
+void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3], const double *phi,
+                      const double *tau, const double tau_dist[3], double ws_dot[3], double wb_dot[3])
 {
     /* (4-55) with friction and the omni-wheel ripple (bb_ripple_torque) added to each motor torque */
     int n = m->n_wheels;
@@ -624,8 +641,8 @@ void bb_accelerations(const bb_model *m, const double Rb[9], const double ws[3],
     solve_mass(m, Rb, rs_, rb_, ws_dot, wb_dot);
 }
 
-void bb_pendulum_acceleration(const bb_model *m, const double Rb[9], const double wb[3],
-                              const double tau_dist[3], double wb_dot[3])
+void bb_pendulum_acceleration(const bb_model *m, const double Rb[9], const double wb[3], const double tau_dist[3],
+                              double wb_dot[3])
 {
     /* the body on a held ball, the 3D pendulum of (6-31)/(6-32): M22 wb_dot + h2 + G2 = tau_dist */
     double m11[3], M12[9], M21[9], M22[9], h1[3], h2[3], G2[3], r[3], z[3] = {0.0, 0.0, 0.0};
@@ -637,8 +654,8 @@ void bb_pendulum_acceleration(const bb_model *m, const double Rb[9], const doubl
     bb_solve3(M22, r, wb_dot);
 }
 
-void bb_partition(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3],
-                  int with_friction, double f1[3], double f2[3], double *g1, double *g2)
+void bb_partition(const bb_model *m, const double Rb[9], const double ws[3], const double wb[3], int with_friction,
+                  double f1[3], double f2[3], double *g1, double *g2)
 {
     /* (5-6): [f1; f2] = -M^-1 (C qdot_r + G [+ D]), [g1; g2] = M^-1 B (g1, g2: 3 x n row-major) */
     int n = m->n_wheels;
@@ -688,7 +705,9 @@ double bb_energy(const bb_model *m, const double Rb[9], const double ws[3], cons
 }
 
 /* --- integration ------------------------------------------------------------------------ */
-typedef struct { double ths[3], thb[3], p[2], ws[3], wb[3], phi[BB_MAX_WHEELS]; } stage;
+typedef struct {
+    double ths[3], thb[3], p[2], ws[3], wb[3], phi[BB_MAX_WHEELS];
+} stage;
 
 static void stage_rates(const bb_model *m, const double Rb0[9], const double thb[3], const double ths[3],
                         const double ws[3], const double wb[3], const double *phi, const double *tau,
@@ -716,8 +735,8 @@ void bb_rkmk4_step(const bb_model *m, const double *x, const double *tau, const 
     /* one Runge-Kutta-Munthe-Kaas step of order 4: R = exp(Theta~) R_0, Theta by classical RK4
      * from Theta_dot = dexp^-1_Theta omega; inputs held over the step, no re-projection */
     int n = m->n_wheels;
-    const double *Rs0 = x + BB_X_RS, *Rb0 = x + BB_X_RB, *p0 = x + BB_X_P, *ws0 = x + BB_X_WS,
-                 *wb0 = x + BB_X_WB, *phi0 = x + BB_X_PHI;
+    const double *Rs0 = x + BB_X_RS, *Rb0 = x + BB_X_RB, *p0 = x + BB_X_P, *ws0 = x + BB_X_WS, *wb0 = x + BB_X_WB,
+                 *phi0 = x + BB_X_PHI;
     stage k[4];
     double z[3] = {0.0, 0.0, 0.0};
     stage_rates(m, Rb0, z, z, ws0, wb0, phi0, tau, tau_dist, &k[0]);
@@ -753,8 +772,8 @@ void bb_rkmk4_step(const bb_model *m, const double *x, const double *tau, const 
 #undef RK
 }
 
-int bb_advance(const bb_model *m, double *x, const double *tau, const double tau_dist[3], double T,
-               double h_max, long max_substeps)
+int bb_advance(const bb_model *m, double *x, const double *tau, const double tau_dist[3], double T, double h_max,
+               long max_substeps)
 {
     /* advance x by T in equal RKMK4 steps no longer than h_max; motor torques beyond tau_max
      * (if > 0) are saturated. Returns BB_ST_* bits; x is unchanged when an error bit is set. */
@@ -788,8 +807,8 @@ int bb_advance(const bb_model *m, double *x, const double *tau, const double tau
     return status;
 }
 
-void bb_initial_state(const bb_model *m, const double theta0[3], const double omega_b0[3],
-                      const double omega_s0[3], const double p0[2], double *x)
+void bb_initial_state(const bb_model *m, const double theta0[3], const double omega_b0[3], const double omega_s0[3],
+                      const double p0[2], double *x)
 {
     /* R_s(0) = I, R_b(0) = Rz(theta3) Ry(theta2) Rx(theta1), encoders at zero */
     memset(x, 0, BB_NX(m->n_wheels) * sizeof(double));

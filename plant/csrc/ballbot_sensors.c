@@ -58,8 +58,8 @@ double bb_rng_normal(bb_rng *r)
     return a;
 }
 
-int bb_sensors_check(int n, const double *bias, const double sigma[4], double enc_quantum,
-                     const double mag_field[3], char *msg, size_t len)
+int bb_sensors_check(int n, const double *bias, const double sigma[4], double enc_quantum, const double mag_field[3],
+                     char *msg, size_t len)
 {
     static const char *noise[4] = {"gyro_noise", "acc_noise", "mag_noise", "enc_noise"};
     static const char *bname[4] = {"gyro_bias", "acc_bias", "mag_bias", "enc_bias"};

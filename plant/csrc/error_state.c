@@ -59,8 +59,8 @@ void bb_es_retract_axis(const bb_es_layout *L, const double *x, int nx, int j, d
 }
 
 int bb_es_jacobian_column(const bb_model *m, const bb_es_layout *L, const bb_es_step *st, double *xp, double *xm,
-                          const double *taup, const double *taum, const double tdp[3], const double tdm[3],
-                          double eps, int j, int n, double *J)
+                          const double *taup, const double *taum, const double tdp[3], const double tdm[3], double eps,
+                          int j, int n, double *J)
 {
     double d[ES_MAX];
     int status = bb_advance(m, xp, taup, tdp, st->h, st->h_int, st->max_substeps) |

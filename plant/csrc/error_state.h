@@ -40,7 +40,7 @@ void bb_es_retract_axis(const bb_es_layout *L, const double *x, int nx, int j, d
  * perturbed starts (stepped in place), tau the wheel torques and td the body torques of each; the
  * status bits of both steps (bb_advance) */
 int bb_es_jacobian_column(const bb_model *m, const bb_es_layout *L, const bb_es_step *st, double *xp, double *xm,
-                          const double *taup, const double *taum, const double tdp[3], const double tdm[3],
-                          double eps, int j, int n, double *J);
+                          const double *taup, const double *taum, const double tdp[3], const double tdm[3], double eps,
+                          int j, int n, double *J);
 
 #endif

@@ -9,9 +9,15 @@
 
 static inline void hat(const double w[3], double W[9])
 {
-    W[0] = 0.0;   W[1] = -w[2]; W[2] = w[1];
-    W[3] = w[2];  W[4] = 0.0;   W[5] = -w[0];
-    W[6] = -w[1]; W[7] = w[0];  W[8] = 0.0;
+    W[0] = 0.0;
+    W[1] = -w[2];
+    W[2] = w[1];
+    W[3] = w[2];
+    W[4] = 0.0;
+    W[5] = -w[0];
+    W[6] = -w[1];
+    W[7] = w[0];
+    W[8] = 0.0;
 }
 
 /* C = op(A) op(B) for 3 x 3 A, B; ta, tb: the operand is used transposed; C may alias A or B */
