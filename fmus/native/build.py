@@ -56,7 +56,15 @@ CORE_CFLAGS = (CORE / "cflags.txt").read_text().split()
 CFLAGS = CORE_CFLAGS + ["-DBB_API="]
 #: the model core and the FMI layer, in every native FMU
 CORE_SOURCES = sorted(CORE.glob("*.[ch]"))
-LAYER_SOURCES = [HERE / "fmu.h", HERE / "fmu.c", HERE / "ballbot_params.h", HERE / "reference_params.h"]
+LAYER_SOURCES = [
+    HERE / "fmu.h",
+    HERE / "fmu.c",
+    HERE / "log_categories.h",
+    HERE / "ballbot_params.h",
+    HERE / "reference_params.h",
+]
+#: the log categories (log_categories.h, the one list the C layer uses too): (status, name, description)
+LOG_CATEGORIES = re.findall(r'X\((ST_\w+), "(\w+)", "([^"]*)"\)', (HERE / "log_categories.h").read_text())
 #: binaries folder -> zig target (None: the host compiler), per FMI version
 PLATFORMS = {
     2: {"linux64": None, "win64": "x86_64-windows-gnu", "darwin64": "x86_64-macos"},
@@ -198,11 +206,9 @@ def _unit_definitions(root, used):
 
 def _log_categories(root, model):
     cats = SubElement(root, "LogCategories")
-    for name, doc in (
-        ("logEvents", "informational messages (with debug logging on)"),
-        ("logStatusWarning", f"warnings ({model.warnings or 'none expected'})"),
-        ("logStatusError", "errors: the call or variable at fault and why"),
-    ):
+    for status, name, doc in LOG_CATEGORIES:
+        if status == "ST_WARNING":  # the model's own warnings
+            doc = f"{doc} ({model.warnings or 'none expected'})"
         SubElement(cats, "Category", name=name, description=doc)
 
 
@@ -229,19 +235,24 @@ def _fmt(x):
     return repr(float(x))
 
 
-def model_description_2(model, token, sources):
-    vs = model.variables
-    root = Element(
+def _description_root(model, fmi_version, token, **extra):
+    """The fmiModelDescription element: the model's name, its token (``{attribute: value}``), then
+    the attributes both versions share and the version's ``extra``."""
+    return Element(
         "fmiModelDescription",
-        fmiVersion="2.0",
+        fmiVersion=fmi_version,
         modelName=model.name,
-        guid=token,
+        **token,
         description=model.description,
         author="ballbot-fmi",
         generationTool="ballbot-fmi (fmus/native)",
         variableNamingConvention="structured",
-        numberOfEventIndicators="0",
+        **extra,
     )
+
+
+def _co_simulation_2(root, model, sources):
+    """The FMI 2 CoSimulation element: capabilities and the C files of sources/."""
     cs = SubElement(
         root,
         "CoSimulation",
@@ -261,34 +272,37 @@ def model_description_2(model, token, sources):
     for s in sources:
         if s.endswith(".c"):
             SubElement(files, "File", name=s)
-    _unit_definitions(root, {v.unit for v in vs if v.unit})
-    _log_categories(root, model)
-    SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
-    _vendor(SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi"), model)
-    mv = SubElement(root, "ModelVariables")
-    for i, v in enumerate(vs):
-        attrs = dict(name=v.name, valueReference=str(i), description=v.description, causality=v.causality)
-        if v.causality == "parameter":
-            attrs.update(variability="fixed", initial="exact")
-        elif v.causality == "calculatedParameter":
-            attrs.update(variability="fixed", initial="calculated")
-        elif v.causality == "output":
-            attrs.update(variability="continuous" if v.type == "Real" else "discrete", initial="calculated")
-        elif v.causality == "local":
-            attrs.update(variability="discrete")
-        else:
-            attrs.update(variability="continuous")
-        sv = SubElement(mv, "ScalarVariable", attrs)
-        t = {}
-        if v.causality in ("parameter", "input"):
-            t["start"] = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}[v.type](
-                v.start
-            )
-        if v.unit:
-            t["unit"] = v.unit
-        if v.causality == "parameter":
-            t.update(_bounds(v))
-        SubElement(sv, v.type, t)
+
+
+#: FMI 2 variability and initial of each causality (an output's variability: Real or not)
+_VARIABILITY_2 = {
+    "parameter": dict(variability="fixed", initial="exact"),
+    "calculatedParameter": dict(variability="fixed", initial="calculated"),
+    "local": dict(variability="discrete"),
+}
+_START_2 = {"Real": _fmt, "Integer": str, "Boolean": lambda b: str(b).lower(), "String": str}
+
+
+def _scalar_variable_2(parent, vr, v):
+    """One FMI 2 ScalarVariable with its type element."""
+    attrs = dict(name=v.name, valueReference=str(vr), description=v.description, causality=v.causality)
+    if v.causality == "output":
+        attrs.update(variability="continuous" if v.type == "Real" else "discrete", initial="calculated")
+    else:
+        attrs.update(_VARIABILITY_2.get(v.causality, dict(variability="continuous")))
+    sv = SubElement(parent, "ScalarVariable", attrs)
+    t = {}
+    if v.causality in ("parameter", "input"):
+        t["start"] = _START_2[v.type](v.start)
+    if v.unit:
+        t["unit"] = v.unit
+    if v.causality == "parameter":
+        t.update(_bounds(v))
+    SubElement(sv, v.type, t)
+
+
+def _model_structure_2(root, vs):
+    """The FMI 2 ModelStructure: outputs without dependencies, initial unknowns on the parameters."""
     ms = SubElement(root, "ModelStructure")
     outs = [i + 1 for i, v in enumerate(vs) if v.causality == "output"]
     initial = [i + 1 for i, v in enumerate(vs) if v.causality in ("output", "calculatedParameter")]
@@ -299,6 +313,20 @@ def model_description_2(model, token, sources):
     node = SubElement(ms, "InitialUnknowns")
     for i in initial:
         SubElement(node, "Unknown", index=str(i), dependencies=params)
+
+
+def model_description_2(model, token, sources):
+    vs = model.variables
+    root = _description_root(model, "2.0", {"guid": token}, numberOfEventIndicators="0")
+    _co_simulation_2(root, model, sources)
+    _unit_definitions(root, {v.unit for v in vs if v.unit})
+    _log_categories(root, model)
+    SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0", stepSize="0.001")
+    _vendor(SubElement(SubElement(root, "VendorAnnotations"), "Tool", name="ballbot-fmi"), model)
+    mv = SubElement(root, "ModelVariables")
+    for i, v in enumerate(vs):
+        _scalar_variable_2(mv, i, v)
+    _model_structure_2(root, vs)
     return _xml(root)
 
 
@@ -333,16 +361,7 @@ def _variable_3(parent, vr, group):
 
 def model_description_3(model, token):
     vs = model.variables
-    root = Element(
-        "fmiModelDescription",
-        fmiVersion="3.0",
-        modelName=model.name,
-        instantiationToken=token,
-        description=model.description,
-        author="ballbot-fmi",
-        generationTool="ballbot-fmi (fmus/native)",
-        variableNamingConvention="structured",
-    )
+    root = _description_root(model, "3.0", {"instantiationToken": token})
     SubElement(
         root,
         "CoSimulation",

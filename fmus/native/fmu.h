@@ -18,7 +18,12 @@
 
 typedef enum { T_REAL = 0, T_INT = 1, T_BOOL = 2, T_STRING = 3 } var_type;
 typedef enum {
-    C_PARAMETER = 0, C_INPUT = 1, C_OUTPUT = 2, C_LOCAL = 3, C_INDEPENDENT = 4, C_CALCULATED = 5
+    C_PARAMETER = 0,
+    C_INPUT = 1,
+    C_OUTPUT = 2,
+    C_LOCAL = 3,
+    C_INDEPENDENT = 4,
+    C_CALCULATED = 5
 } var_causality;
 
 /* one variable of a model description: FMI 2 has one per scalar, FMI 3 one per array */
@@ -48,6 +53,8 @@ typedef struct {
 
 enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 };
 
+#include "log_categories.h"
+
 struct fmu_instance;
 typedef void fmu_log_fn(const struct fmu_instance *inst, int status, const char *category, const char *msg);
 
@@ -71,15 +78,17 @@ typedef struct fmu_instance {
 #define FMU_MAGIC 0x42424650u             /* "BBFP" */
 
 /* --- layer (fmu.c) ------------------------------------------------------------------------ */
-fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *token, const fmu_var *vars,
-                              size_t n_vars, fmu_log_fn *log, void (*log_cb)(void), void *log_env,
-                              void *(*alloc)(void *, size_t, size_t), void (*release)(void *, void *),
-                              void *alloc_env, int logging_on);
+fmu_instance *fmu_instantiate(int fmi_version, const char *name, const char *token, const fmu_var *vars, size_t n_vars,
+                              fmu_log_fn *log, void (*log_cb)(void), void *log_env,
+                              void *(*alloc)(void *, size_t, size_t), void (*release)(void *, void *), void *alloc_env,
+                              int logging_on);
 void fmu_free(fmu_instance *inst);
 int fmu_valid(const fmu_instance *inst);
 void fmu_log(fmu_instance *inst, int status, const char *fmt, ...);
 int fmu_error(fmu_instance *inst, const char *fmt, ...);
 int fmu_allowed(fmu_instance *inst, const char *call, int phases);
+/* fmi*SetDebugLogging: logging on or off for the n categories (of log_categories.h; n = 0: all) */
+int fmu_set_debug_logging(fmu_instance *inst, const char *call, int on, size_t n, const char *const categories[]);
 const char *fmu_phase_name(int phase);
 
 int fmu_setup(fmu_instance *inst, const char *call, double start, int stop_defined, double stop);

@@ -45,7 +45,8 @@ int model_step(fmu_instance *inst, double h)
         return fmu_finite_inputs(inst, V_cmd_tau, 2 * N_WHEELS + 15), 0;
     if (st & BB_RIP_NOT_ROTATION)
         return fmu_error(inst, "input 'est.R_b' is not a rotation (R^T R = I to 1e-6, det > 0) at t = %g s",
-                         inst->d.time), 0;
+                         inst->d.time),
+               0;
     if (st) return fmu_error(inst, "the ripple estimate became non-finite at t = %g s", inst->d.time), 0;
     return 1;
 }
@@ -56,6 +57,6 @@ const char *model_state_problem(const model_state *m, int phase)
     for (size_t i = 0; i < sizeof m->s / sizeof m->s[0]; i++)
         if (!isfinite(m->s[i])) return "a non-finite canceller state";
     if (!(m->s[0] >= 0.0 && m->s[0] <= 2 * BB_RIP_MAX_SPAN + 1 && m->s[0] == floor(m->s[0])))
-        return "a sample count that is not an integer in [0, 33]";
+        return "a sample count that is not an integer in [0, 2 * " BB_STR(BB_RIP_MAX_SPAN) " + 1]";
     return NULL;
 }
