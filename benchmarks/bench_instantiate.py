@@ -76,34 +76,24 @@ def measure(path, repeat, python, cwd):
     return runs, error
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument(
-        "--fmus", type=Path, default=ROOT / "build" / "fmus", help="FMU folder (its fmi3/ subfolder is included)"
-    )
-    ap.add_argument("--repeat", type=int, default=3, help="fresh subprocesses per FMU")
-    ap.add_argument("--python", default=sys.executable, help="interpreter of the subprocesses")
-    args = ap.parse_args()
-    fmus = sorted(args.fmus.glob("*.fmu")) + sorted((args.fmus / "fmi3").glob("*.fmu"))
-    if not fmus:
-        sys.exit(f"no .fmu in {args.fmus}")
+def measure_all(fmus, repeat, python):
+    """``(rows, errors)``: per FMU ``(name, kind, runs or None)``, and ``(name, message)`` per failure."""
     rows, errors = [], []
     with tempfile.TemporaryDirectory() as cwd:  # neutral working directory, as a tool's
         for path in fmus:
-            runs, error = measure(path.resolve(), args.repeat, args.python, cwd)
+            runs, error = measure(path.resolve(), repeat, python, cwd)
             name = f"{path.stem} (FMI 3)" if path.parent.name == "fmi3" else path.stem
             if error:
                 errors.append((name, error))
-            if not runs:
-                rows.append((name, kind(path), None))
-                continue
-            rows.append((name, kind(path), runs))
-            total = [r["total"] * 1e3 for r in runs]
-            print(f"{name}: {' '.join(f'{t:.1f}' for t in total)} ms", file=sys.stderr)
-    print(
-        f"{args.repeat} fresh subprocesses per FMU; times from fmpy.extract into a new folder to "
-        f"exitInitializationMode done (ms)\n"
-    )
+            rows.append((name, kind(path), runs or None))
+            if runs:
+                total = [r["total"] * 1e3 for r in runs]
+                print(f"{name}: {' '.join(f'{t:.1f}' for t in total)} ms", file=sys.stderr)
+    return rows, errors
+
+
+def print_table(rows):
+    """The Markdown table of ``rows`` (as :func:`measure_all`)."""
     print(
         "| FMU | kind | extraction + instantiation, min (ms) | median (ms) "
         "| median: extract / read model description / load + instantiate / initialize (ms) |"
@@ -122,6 +112,10 @@ def main():
             f"| {name} | {k} | {min(total):.1f} | {statistics.median(total):.1f} "
             f"| {part['extract']:.1f} / {part['describe']:.1f} / {part['instantiate']:.1f} / {part['initialize']:.1f} |"
         )
+
+
+def print_targets(rows, errors):
+    """Whether every FMU loads in under 2 s and the plant in under 50 ms; the failures."""
     worst = max((max(r["total"] for r in runs) for _, _, runs in rows if runs), default=0.0)
     plant = [
         statistics.median(r["total"] for r in runs) for n, _, runs in rows if runs and n.startswith("BallbotPlant")
@@ -134,6 +128,26 @@ def main():
     )
     for name, error in errors:
         print(f"\nFAILED {name}: {error}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument(
+        "--fmus", type=Path, default=ROOT / "build" / "fmus", help="FMU folder (its fmi3/ subfolder is included)"
+    )
+    ap.add_argument("--repeat", type=int, default=3, help="fresh subprocesses per FMU")
+    ap.add_argument("--python", default=sys.executable, help="interpreter of the subprocesses")
+    args = ap.parse_args()
+    fmus = sorted(args.fmus.glob("*.fmu")) + sorted((args.fmus / "fmi3").glob("*.fmu"))
+    if not fmus:
+        sys.exit(f"no .fmu in {args.fmus}")
+    rows, errors = measure_all(fmus, args.repeat, args.python)
+    print(
+        f"{args.repeat} fresh subprocesses per FMU; times from fmpy.extract into a new folder to "
+        f"exitInitializationMode done (ms)\n"
+    )
+    print_table(rows)
+    print_targets(rows, errors)
 
 
 if __name__ == "__main__":

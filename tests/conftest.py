@@ -1,7 +1,11 @@
 """Shared fixtures: the thesis' initial states and the FMUs built once per test session."""
 
+import contextlib
 import dataclasses
+import fcntl
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,26 +37,50 @@ def random_rotation(rng):
     )
 
 
+def shared_dir(tmp_path_factory):
+    """A folder every worker of this test session sees (pytest-xdist's workers share the parent of
+    their base temporary folders; without xdist, the session's own)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextlib.contextmanager
+def exclusive(path):
+    """Hold the lock file ``path`` (one holder at a time across the session's processes)."""
+    with open(path, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(request, tmp_path_factory):
-    """All FMUs of the project, built once into a session folder: with the binaries of every
-    platform when the session holds a slow test (other hosts, wine, the binaries' formats), else
-    for this host alone (the fast tier: no cross-compiling)."""
+    """All FMUs of the project, built once per test session (the first worker to ask builds them,
+    the others wait for it): with the binaries of every platform when the session holds a slow
+    test (other hosts, wine, the binaries' formats), else for this host alone (the fast tier: no
+    cross-compiling). Every worker collects the same tests, so all ask for the same build."""
     from fmus.build import build_all
 
-    d = tmp_path_factory.mktemp("fmus")
-    build_all(d, host_only=not any(item.get_closest_marker("slow") for item in request.session.items))
+    root = shared_dir(tmp_path_factory)
+    d = root / "fmus"
+    with exclusive(root / "fmus.lock"):
+        if not (root / "fmus.built").exists():
+            build_all(d, host_only=not any(item.get_closest_marker("slow") for item in request.session.items))
+            (root / "fmus.built").touch()
     return d
 
 
 @pytest.fixture(scope="session")
-def test_fmu_dir(fmu_dir):
+def test_fmu_dir(fmu_dir, tmp_path_factory):
     """The project's FMUs plus the test-only SampledGain FMU, in one folder."""
-    from pathlib import Path
-
     from fmus.build import build_fmu
 
-    build_fmu(Path(__file__).parent / "fmus" / "sampled_gain.py", ("fmus",), fmu_dir)
+    root = shared_dir(tmp_path_factory)
+    with exclusive(root / "fmus.lock"):
+        if not (fmu_dir / "SampledGain.fmu").exists():
+            build_fmu(Path(__file__).parent / "fmus" / "sampled_gain.py", ("fmus",), fmu_dir)
     return fmu_dir
 
 
@@ -72,19 +100,31 @@ def pytest_collection_modifyitems(items):
 
 
 @pytest.fixture(scope="session")
-def scenario_result(fmu_dir):
+def scenario_result(fmu_dir, tmp_path_factory):
     """Run a shipped scenario once per session and ``--set``-style overrides:
-    ``scenario_result("push")``, ``scenario_result("push", {"ctrl.delay": 1})`` -> RunResult."""
+    ``scenario_result("push")``, ``scenario_result("push", {"ctrl.delay": 1})`` -> RunResult.
+    Once per session, not per worker: the first worker to ask runs it and leaves the result (a
+    pickle) for the others."""
+    import hashlib
     import json
+    import pickle
 
     from scenarios.outputs.doctables import fresh_run
 
+    runs = shared_dir(tmp_path_factory) / "runs"
+    runs.mkdir(exist_ok=True)
     cache = {}
 
     def get(name, overrides=None):
-        key = (name, json.dumps(overrides or {}, sort_keys=True))
+        key = json.dumps([name, overrides or {}], sort_keys=True)
         if key not in cache:
-            result = fresh_run(fmu_dir, name, overrides or {})
+            path = runs / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".pickle")
+            with exclusive(path.with_suffix(".lock")):
+                if path.exists():
+                    result = pickle.loads(path.read_bytes())
+                else:
+                    result = fresh_run(fmu_dir, name, overrides or {})
+                    path.write_bytes(pickle.dumps(result))
             for a in (result.t, *result.data.values()):  # shared by every test: read-only
                 a.setflags(write=False)
             cache[key] = result

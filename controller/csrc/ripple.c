@@ -144,9 +144,8 @@ static void measurement(const bb_model *m, const bb_ripple_params *p, const doub
     double v[3], vd[3], body_s[3], a_s[3], a_b[3], w_b[3], w_s[3], rel[3];
     from_wheel_rates(m, phi_d, v);
     from_wheel_rates(m, phi_dd, vd);
-    body_s[0] = Om_d[0] + Om[1] * v[2] - Om[2] * v[1] + vd[0];          /* Omega_dot + Omega x v + vd */
-    body_s[1] = Om_d[1] + Om[2] * v[0] - Om[0] * v[2] + vd[1];
-    body_s[2] = Om_d[2] + Om[0] * v[1] - Om[1] * v[0] + vd[2];
+    cross(Om, v, body_s);
+    for (int i = 0; i < 3; i++) body_s[i] += Om_d[i] + vd[i];            /* Omega_dot + Omega x v + vd */
     mat_vec(R_b, body_s, a_s);
     mat_vec(R_b, Om_d, a_b);
     mat_vec(R_b, Om, w_b);

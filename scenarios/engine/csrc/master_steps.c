@@ -34,7 +34,9 @@ typedef struct {
 
 /* what failed: the component, the call (0 fmi2SetReal, 1 fmi2SetBoolean, 2 fmi2DoStep,
  * 3 fmi2GetReal, 4 fmi2GetBoolean) and its status */
-typedef struct { int32_t component, call, status; } bb_step_failure;
+typedef struct {
+    int32_t component, call, status;
+} bb_step_failure;
 
 enum { BB_STEPS_DONE = 0, BB_STEPS_FAILED = 1, BB_STEPS_STOPPED = 2 };
 
@@ -44,8 +46,10 @@ static int write_inputs(bb_stepper *all, bb_stepper *s)
         const int32_t *c = s->copies + 5 * j;
         const bb_stepper *src = &all[c[2]];
         double x = c[3] == 0 ? src->out_r[c[4]] : (double)src->out_b[c[4]];
-        if (c[0] == 0) s->in_r[c[1]] = x;
-        else s->in_b[c[1]] = (int32_t)x;
+        if (c[0] == 0)
+            s->in_r[c[1]] = x;
+        else
+            s->in_b[c[1]] = (int32_t)x;
     }
     if (s->n_in_r) {
         int st = s->set_real(s->c, s->in_rvr, (size_t)s->n_in_r, s->in_r);
@@ -109,7 +113,8 @@ BB_API int bb_master_steps(bb_stepper *st, int32_t n, int32_t gauss_seidel, int6
             if (r) return *failure = (bb_step_failure){i, r & 7, r >> 3}, BB_STEPS_FAILED;
         }
         *done += 1;
-        if (stop && (stop_kind == 0 ? *(const double *)stop != 0.0 : *(const int32_t *)stop != 0)) return BB_STEPS_STOPPED;
+        if (stop && (stop_kind == 0 ? *(const double *)stop != 0.0 : *(const int32_t *)stop != 0))
+            return BB_STEPS_STOPPED;
     }
     return BB_STEPS_DONE;
 }

@@ -1,6 +1,7 @@
-"""C hygiene of every project C source: no warning of the host compiler under ``-Wall -Wextra
+"""Code hygiene. Every project C source: no warning of the host compiler under ``-Wall -Wextra
 -Wshadow`` (as errors), with the include folders and flags of the builds that compile it, and no
-C function longer than 80 lines (from its signature to its closing brace)."""
+C function longer than 80 lines (from its signature to its closing brace). Every Python function:
+radon's cyclomatic complexity grade C or better (at most 20), as pyproject.toml promises."""
 
 import re
 import shutil
@@ -13,7 +14,7 @@ from fmus.native.build import CFLAGS, HERE, MODELS, ROOT, config_h, fmi_headers,
 
 WARNINGS = ["-Wall", "-Wextra", "-Wshadow", "-Werror", "-fsyntax-only"]
 #: the kernels of the model library (setup.py): compiled together, each folder on the include path
-KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc", "scenarios/csrc"]
+KERNELS = ["plant/csrc", "controller/csrc", "observer/csrc", "scenarios/engine/csrc"]
 #: C files built on their own (their builds use no project flags): the FMI status shim and the examples
 STANDALONE = [
     "fmus/shim/fmi2_status_shim.c",
@@ -138,3 +139,33 @@ def test_the_compile_check_reports_a_warning(tmp_path):
     src.write_text("int f(int a)\n{\n    return 0;\n}\n")
     name, out = _compile(("unused.c", [*CFLAGS, *WARNINGS, str(src)]))
     assert "unused parameter" in out
+
+
+#: radon's grade C ends here (D: 21-30)
+MAX_COMPLEXITY = 20
+
+
+def python_files():
+    """The project's Python files (not the venv or build folders)."""
+    skip = {".venv", "build", "results", ".git"}
+    return sorted(p for p in ROOT.rglob("*.py") if not skip & set(p.relative_to(ROOT).parts))
+
+
+def too_complex(text, name):
+    """``["file:line function (complexity)"]`` of the blocks of ``text`` above MAX_COMPLEXITY."""
+    from radon.complexity import cc_visit
+
+    return [f"{name}:{b.lineno} {b.fullname} ({b.complexity})" for b in cc_visit(text) if b.complexity > MAX_COMPLEXITY]
+
+
+def test_no_python_function_is_worse_than_radon_grade_c():
+    files = python_files()
+    assert len(files) > 100 and ROOT / "scenarios" / "engine" / "master.py" in files
+    worst = [w for p in files for w in too_complex(p.read_text(), p.relative_to(ROOT))]
+    assert not worst, worst
+
+
+def test_the_complexity_check_finds_a_function_of_grade_d():
+    branches = "".join(f"    if x == {i}:\n        return {i}\n" for i in range(MAX_COMPLEXITY))
+    assert too_complex(f"def f(x):\n{branches}    return -1\n", "case") == ["case:1 f (21)"]
+    assert too_complex(f"def f(x):\n{branches[: branches.rindex('    if')]}    return -1\n", "case") == []
