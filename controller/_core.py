@@ -1,5 +1,6 @@
-"""ctypes binding of the geometric control kernels (``controller/csrc``), compiled into the model
-library of :mod:`plant._core` by ``pip install``; the maths and its thesis references are in C."""
+"""ctypes binding of the control kernels (``controller/csrc``: geometric laws, references, trajectory
+planner and tracker, ripple canceller), compiled into the model library of :mod:`plant._core` by
+``pip install``; the maths and its thesis references are in C."""
 
 from __future__ import annotations
 

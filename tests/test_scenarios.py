@@ -73,6 +73,24 @@ def test_metrics_equal_the_record_from_before_the_native_components(name, scenar
             assert now == before, (metric, before, now)
 
 
+CSV_RECORD = json.loads((Path(__file__).parent / "data" / "csv_sha256.json").read_text())["sha256"]
+
+
+@pytest.mark.parametrize("path", scenario_files(), ids=lambda p: p.stem)
+def test_every_csv_equals_the_record_bit_for_bit(path, scenario_result, tmp_path):
+    """Every recorded sample of every shipped scenario is the one recorded at 87f8e64 (the CSV
+    holds each as the repr of its double): a reorganisation changes no bit. A change that means to
+    change results writes the new digests into tests/data/csv_sha256.json and says why there; a new
+    scenario adds its digest."""
+    import hashlib
+
+    from scenarios.outputs.results import write_results
+
+    assert path.stem in CSV_RECORD, f"{path.stem}: no digest in tests/data/csv_sha256.json"
+    write_results(scenario_result(path.stem), tmp_path, figures=False)
+    assert hashlib.sha256((tmp_path / f"{path.stem}.csv").read_bytes()).hexdigest() == CSV_RECORD[path.stem]
+
+
 def ballbot(*args, cwd):
     return subprocess.run(
         [sys.executable, "-m", "scenarios.command.cli", *args], cwd=cwd, capture_output=True, text=True

@@ -69,7 +69,7 @@ BB_API extern const int bb_ripple_max_harmonics;
 BB_API extern const int bb_ripple_max_span;
 /* 1 if the parameters are valid, else 0 and msg naming the parameter */
 BB_API int bb_ripple_check(const bb_ripple_params *p, char *msg, size_t len);
-/* number of coefficients n (2 harmonics + 1) for n wheels */
+/* number of ripple coefficients for n wheels: 2 harmonics n (a sine and a cosine per wheel and harmonic) */
 BB_API int bb_ripple_coefficients(const bb_ripple_params *p, int n);
 /* doubles of state for n wheels: samples seen, encoder and torque history, theta, its covariance */
 BB_API size_t bb_ripple_state_size(const bb_ripple_params *p, int n);

@@ -1,4 +1,4 @@
-"""Build the native (Python-free) FMUs, each from one C source: FMI 2.0 and FMI 3.0.
+"""Build the native (Python-free) FMUs, FMI 2.0 and FMI 3.0, each from the C sources it ships.
 
 One declaration of each FMU's variables (:mod:`fmus.native.components`, from the library's
 parameter dataclasses and signal tables, which carry units and descriptions) gives ``config.h``

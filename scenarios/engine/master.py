@@ -108,15 +108,41 @@ class _CFailure(ctypes.Structure):
     _fields_ = [("component", ctypes.c_int32), ("call", ctypes.c_int32), ("status", ctypes.c_int32)]
 
 
+class _CWatch(ctypes.Structure):
+    """``bb_watch``: what the C loop watches (continuous outputs before a step, the stop flag) and
+    records (a row every ``every`` steps into the recorder's arrays)."""
+
+    _fields_ = [
+        ("pre_src", ctypes.c_void_p),
+        ("pre_kind", ctypes.c_void_p),
+        ("pre_col", ctypes.c_void_p),
+        ("n_pre", ctypes.c_int32),
+        ("pre", ctypes.c_void_p),
+        ("stop", ctypes.c_void_p),
+        ("stop_kind", ctypes.c_int32),
+        ("samp_src", ctypes.c_void_p),
+        ("samp_kind", ctypes.c_void_p),
+        ("samp_col", ctypes.c_void_p),
+        ("n_samp", ctypes.c_int32),
+        ("n_cols", ctypes.c_int32),
+        ("every", ctypes.c_int64),
+        ("row", ctypes.c_int64),
+        ("max_rows", ctypes.c_int64),
+        ("rows", ctypes.c_void_p),
+        ("times", ctypes.c_void_p),
+    ]
+
+
 #: the calls of bb_step_failure.call
 _CALLS = ("fmi2SetReal", "fmi2SetBoolean", "fmi2DoStep", "fmi2GetReal", "fmi2GetBoolean")
-_STEPS_FAILED, _STEPS_STOPPED = 1, 2
+_STEPS_FAILED, _STEPS_STOPPED, _STEPS_FULL = 1, 2, 3
 _lib.bb_master_steps.restype = ctypes.c_int
 _lib.bb_master_steps.argtypes = [ctypes.c_void_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_int64, ctypes.c_int64]
-_lib.bb_master_steps.argtypes += [ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int32]
-_lib.bb_master_steps.argtypes += [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int32, ctypes.c_void_p, ctypes.c_void_p]
+_lib.bb_master_steps.argtypes += [ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
 _lib.bb_master_exchange.restype = ctypes.c_int
 _lib.bb_master_exchange.argtypes = [ctypes.c_void_p, ctypes.c_int32, ctypes.c_int32, ctypes.c_void_p]
+#: the wall time one call of the C loop aims at: progress and signals are seen between calls
+_CALL_SECONDS = 0.1
 
 
 class _Stepper:
@@ -172,16 +198,18 @@ def _progress(scenario, k, n, t0_wall, last):
 class _Recorder:
     """The recorded samples of one run. A row at t_k holds the continuous components' outputs
     before their step (the values at t_k) and the sampled components' outputs after theirs (the
-    sample taken at t_k); one extra row may hold the state at a stop or at an error."""
+    sample taken at t_k); the C loop writes the rows of the steps, :meth:`take` and :meth:`final`
+    the one extra row that may hold the state at an error or at a stop."""
 
     def __init__(self, sc, by_name):
         n_rec = sc.n_steps // sc.record_steps + 2
         self.rec = np.full((n_rec, len(sc.record)), np.nan)
         self.times = np.empty(n_rec)
         self.row = 0
+        self.every = sc.record_steps
         self.plan = [(by_name[c].inst.sampled, *by_name[c].out.buffer(v)) for c, v in sc.record]
-        self.cont = np.array([j for j, p in enumerate(self.plan) if not p[0]], dtype=int)
-        self.samp = np.array([j for j, p in enumerate(self.plan) if p[0]], dtype=int)
+        self.cont = np.array([j for j, p in enumerate(self.plan) if not p[0]], dtype=np.int32)
+        self.samp = np.array([j for j, p in enumerate(self.plan) if p[0]], dtype=np.int32)
         self.cont_plan = [self.plan[j][1:] for j in self.cont]
         self.samp_plan = [self.plan[j][1:] for j in self.samp]
 
@@ -241,38 +269,54 @@ def _wire(sc, by_name):
         by_name[dc].plan.append((int(dkind != "r"), j, by_name[src], int(skind != "r"), i))
 
 
+def _addresses(plan):
+    """The addresses and kinds (0 a double, 1 an int32) of the ``(buffer, index)`` pairs of ``plan``."""
+    size = {ctypes.c_double: 8, ctypes.c_int: 4}
+    src = (ctypes.c_void_p * len(plan))(*(ctypes.addressof(buf) + i * size[buf._type_] for buf, i in plan))
+    kind = (ctypes.c_int32 * len(plan))(*(int(buf._type_ is not ctypes.c_double) for buf, _ in plan))
+    return src, kind
+
+
 class _Steps:
-    """The run's steppers as the C loop's arrays (scenarios/engine/csrc/master_steps.c), the recorder's
-    continuous outputs as its pre-step capture, the stop condition's flag."""
+    """The run's steppers as the C loop's arrays (scenarios/engine/csrc/master_steps.c) and what it
+    watches and records (``bb_watch``): the recorder's continuous outputs as its pre-step capture,
+    its sampled outputs, its arrays, the stop condition's flag."""
 
     def __init__(self, sc, steppers, recorder):
         index_of = {st: i for i, st in enumerate(steppers)}
-        self.steppers = steppers
+        self.steppers, self.recorder = steppers, recorder
         self.array = (_CStepper * len(steppers))(*(st.c_struct(index_of) for st in steppers))
-        plan = recorder.cont_plan
-        size = {ctypes.c_double: 8, ctypes.c_int: 4}
-        self.pre_src = (ctypes.c_void_p * len(plan))(*(ctypes.addressof(buf) + i * size[buf._type_] for buf, i in plan))
-        self.pre_kind = (ctypes.c_int32 * len(plan))(*(int(buf._type_ is not ctypes.c_double) for buf, _ in plan))
-        self.pre = (ctypes.c_double * len(plan))()
-        self.stop, self.stop_kind = None, 0
-        if sc.stop_when:
-            buf, i = {st.comp.name: st for st in steppers}[sc.stop_when[0]].out.buffer(sc.stop_when[1])
-            self.stop = ctypes.addressof(buf) + i * size[buf._type_]
-            self.stop_kind = int(buf._type_ is not ctypes.c_double)
+        self.pre_src, self.pre_kind = _addresses(recorder.cont_plan)
+        self.samp_src, self.samp_kind = _addresses(recorder.samp_plan)
+        self.pre = (ctypes.c_double * len(recorder.cont_plan))()
+        stop = (
+            [{st.comp.name: st for st in steppers}[sc.stop_when[0]].out.buffer(sc.stop_when[1])] if sc.stop_when else []
+        )
+        self.stop_src, stop_kind = _addresses(stop)
+        r = recorder
+        self.watch = _CWatch(
+            ctypes.addressof(self.pre_src), ctypes.addressof(self.pre_kind), r.cont.ctypes.data, len(r.cont),
+            ctypes.addressof(self.pre), self.stop_src[0] if stop else None, stop_kind[0] if stop else 0,
+            ctypes.addressof(self.samp_src), ctypes.addressof(self.samp_kind), r.samp.ctypes.data, len(r.samp),
+            r.rec.shape[1], r.every, 0, r.rec.shape[0], r.rec.ctypes.data, r.times.ctypes.data,
+        )  # fmt: skip
         self.gauss_seidel = int(sc.algorithm == "gauss-seidel")
         self.done, self.failure = ctypes.c_int64(), _CFailure()
         self._args = (self.array, len(steppers), self.gauss_seidel)
-        self._tail = (self.pre_src, self.pre_kind, len(plan), self.pre, self.stop, self.stop_kind)
-        self._out = (ctypes.byref(self.done), ctypes.byref(self.failure))
+        self._out = (ctypes.byref(self.watch), ctypes.byref(self.done), ctypes.byref(self.failure))
 
     def run(self, k0, count, start, h, where):
-        """Steps k0 .. k0 + count - 1; returns ``(steps done, stopped)`` or raises the FMI error of
-        the component that failed (``where`` then names it, its step's time and continuous outputs)."""
-        code = _lib.bb_master_steps(*self._args, k0, count, start, h, *self._tail, *self._out)
+        """Steps k0 .. k0 + count - 1 and their rows; returns ``(steps done, stopped)`` or raises
+        the FMI error of the component that failed (``where`` then names it, its step's time and
+        continuous outputs)."""
+        code = _lib.bb_master_steps(*self._args, k0, count, start, h, *self._out)
         done = self.done.value
+        self.recorder.row = self.watch.row
         if code == _STEPS_FAILED:
             where.t, where.pre = start + (k0 + done) * h, list(self.pre)
             self._fail(where)
+        if code == _STEPS_FULL:
+            raise RuntimeError(f"the recorder's {self.watch.max_rows} rows are full at step {k0 + done}")
         return done, code == _STEPS_STOPPED
 
     def exchange(self, write, where):
@@ -288,18 +332,17 @@ class _Steps:
 
 
 def _loop(sc, steps, recorder, where, progress, wall0):
-    """The master's steps (Gauss-Seidel or Jacobi, multirate) in C between the recorded rows;
-    returns ``(status, message)``."""
+    """The master's steps (Gauss-Seidel or Jacobi, multirate) and their rows in C, in calls of
+    about _CALL_SECONDS each (progress and signals are seen between them); returns
+    ``(status, message)``."""
     import signal
 
-    h, n, last, rs = sc.step, sc.n_steps, wall0, sc.record_steps
-    k = 0
+    h, n, last = sc.step, sc.n_steps, wall0
+    k, count = 0, 16
     while k < n:
-        where.t = t = sc.start + k * h
-        count = 1 if k % rs == 0 else min(rs - k % rs, n - k)  # a recorded row alone: its sample is taken next
-        done, stopped = steps.run(k, count, sc.start, h, where)
-        if k % rs == 0:
-            recorder.take(t, list(steps.pre))
+        where.t = sc.start + k * h
+        t_call = time.perf_counter()
+        done, stopped = steps.run(k, min(count, n - k), sc.start, h, where)
         k += done
         t_done = sc.start + k * h
         if stopped:
@@ -309,6 +352,8 @@ def _loop(sc, steps, recorder, where, progress, wall0):
             return "interrupted", f"interrupted at t = {t_done:.6g} s ({signal.Signals(STOP[0]).name})"
         if progress:
             last = _progress(sc, k, n, wall0, last)
+        spent = time.perf_counter() - t_call
+        count = max(1, min(4 * count, int(done * _CALL_SECONDS / spent) if spent > 0 else 4 * count))
     return "ok", ""
 
 
