@@ -1,17 +1,22 @@
 """The trajectory planner and its tracker (controller/trajectory.py, docs/trajectory.md): the plan
-is a solution of the plant's own step, the reference blend and the figure-eight are what their
-formulas say, the tracker is the TVLQR law it claims to be, and bad parameters are refused."""
+obeys the dynamics of an independent (Newton-Euler) model, the reference blend and the
+figure-eight are what their formulas say, the tracker acts on the documented error and stabilises
+the plan, and bad parameters are refused."""
 
 import ctypes
 import math
 
 import numpy as np
 import pytest
+from conftest import ref_params
+from reference_models import newton_euler_accelerations, skew
 
 from controller._core import CTrajParams, lib
 from controller.reference import Reference
 from controller.trajectory import PlanParams, TrackingWeights, TrajectoryController, plan_trajectory, traj_struct
 from plant import BallbotModel, BallbotParams
+from plant._core import ST_SATURATED
+from plant.so3 import exp_so3
 
 CIRCLE = Reference(kind="circle", radius=2.0, rate=2 * math.pi / 5)  # (5-78), as scenarios/catalogue/circle.toml
 
@@ -26,15 +31,34 @@ def circle_plan():
     return model, c, x0, plan_trajectory(model, c, start)
 
 
-def test_the_plan_is_a_rollout_of_the_model_cores_step_bit_for_bit(circle_plan):
-    """Replaying the planned torques through bb_advance from x0 gives every planned sample
-    exactly: the plan obeys the dynamics, it is not a path with torques beside it."""
-    model, c, x0, plan = circle_plan
-    x = x0.copy()
-    for k in range(plan.tau.shape[0]):
-        assert model.advance(x, plan.tau[k], np.zeros(3), c.h, c.h_int, 100_000) == 0
-        got = np.concatenate([x[9:18], x[23:26], x[20:23], x[18:20]])
-        assert np.array_equal(got, plan.samples[k + 1]), k
+def _reference_rate(prm):
+    """The vector field of the plan's sample [R_b, omega_b, omega_s, p] under a held torque, from the
+    Newton-Euler formulation of tests/reference_models.py (not the C core): R_b' = omega_b^ R_b,
+    the accelerations, and p' = r_s (omega_s,y, -omega_s,x) (rolling without slip)."""
+
+    def f(s, tau):
+        R_b, w_b, w_s = s[:9].reshape(3, 3), s[9:12], s[12:15]
+        a_s, a_b = newton_euler_accelerations(np.eye(3), R_b, w_s, w_b, tau, np.zeros(3), prm)
+        return np.concatenate([(skew(w_b) @ R_b).ravel(), a_b, a_s, prm["r_s"] * np.array([w_s[1], -w_s[0]])])
+
+    return f
+
+
+def test_each_planned_sample_follows_from_the_one_before_by_the_newton_euler_dynamics(circle_plan):
+    """The plan obeys the dynamics, it is not a path with torques beside it: from each planned
+    sample (every 16th), one classical RK4 step of h of the independent Newton-Euler model
+    (tests/reference_models.py) under the planned torque gives the next sample to the
+    integrators' difference (O(h^5): 1e-11 here; a torque 0.1 % off moves it by 5e-6 or more)."""
+    model, c, _, plan = circle_plan
+    f, h = _reference_rate(ref_params(model.params)), c.h
+    for k in range(0, plan.tau.shape[0], 16):
+        s, u = plan.samples[k], plan.tau[k]
+        k1 = f(s, u)
+        k2 = f(s + h / 2 * k1, u)
+        k3 = f(s + h / 2 * k2, u)
+        k4 = f(s + h * k3, u)
+        step = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        assert np.abs(step - plan.samples[k + 1]).max() < 1e-9 * (1 + np.abs(s).max()), k
 
 
 def test_the_plan_converges_onto_the_circle_within_its_limits(circle_plan):
@@ -82,35 +106,79 @@ def test_the_figure_eight_is_a_lemniscate_with_its_velocity_and_acceleration():
         assert np.allclose((vp - vm) / (2 * eps), a, atol=1e-6)
 
 
-def test_on_the_plan_the_tracker_gives_the_planned_torque_and_its_gains_act_on_the_error(circle_plan):
-    """At a planned sample the error is zero and u = u_k; off the plan, u - u_k = -K_k [delta; z]
-    with delta the Lie-algebra error (a small position offset changes only the position columns),
-    and z grows by h Rot(psi_k)^T (p - p_k)."""
-    _, c, _, plan = circle_plan
-    k = 5500
-    y, z = np.zeros(21), np.zeros(2)
+def _tracker(c, plan, gains=None):
+    """``track(k, sample, z) -> outputs`` of bb_traj_track at the plan's sample time k h (``z``, the
+    position-error integral, is updated in place), with the plan's gains or ``gains``."""
+    y, K = np.zeros(21), np.ascontiguousarray(plan.K if gains is None else gains)
 
-    def track(sample, z):
-        s = np.ascontiguousarray(sample)
+    def track(k, sample, z):
+        s = np.ascontiguousarray(sample, dtype=float)
         lib.bb_traj_track(
-            ctypes.byref(c), 3, plan.samples.ctypes.data, plan.tau.ctypes.data, plan.K.ctypes.data,
+            ctypes.byref(c), 3, plan.samples.ctypes.data, plan.tau.ctypes.data, K.ctypes.data,
             plan.psi.ctypes.data, k * c.h, s.ctypes.data, z.ctypes.data, y.ctypes.data,
         )  # fmt: skip
         return y.copy()
 
-    out = track(plan.samples[k], z)
-    assert np.array_equal(out[:3], plan.tau[k]) and np.all(
-        out[3:] == np.concatenate([plan.p[k], plan.R_b[k].ravel(), np.zeros(7)])
-    )
-    dp = np.array([1e-3, -2e-3])
-    off = plan.samples[k].copy()
-    off[15:17] += dp
-    z = np.zeros(2)
-    out = track(off, z)
-    assert np.allclose(out[:3], plan.tau[k] - plan.K[k][:, 9:11] @ dp, atol=1e-15)
-    ps = plan.psi[k]
-    rot = np.array([[math.cos(ps), -math.sin(ps)], [math.sin(ps), math.cos(ps)]])
-    assert np.allclose(z, c.h * rot.T @ dp, atol=1e-18)
+    return track
+
+
+def _offset(sample, delta):
+    """The sample x-bar (+) delta of docs/trajectory.md: R_b = exp(theta_b^) R-bar_b (a left error),
+    the rates and the position added."""
+    out = np.array(sample, dtype=float)
+    out[:9] = (exp_so3(delta[:3]) @ out[:9].reshape(3, 3)).ravel()
+    out[9:] += delta[3:]
+    return out
+
+
+def test_on_the_plan_the_tracker_gives_the_planned_torque_and_off_it_responds_as_minus_k_to_first_order(
+    circle_plan,
+):
+    """At a planned sample the error is zero: u = u_k, the outputs are the planned p and R_b and
+    zero errors. Off it, the torque's derivative along each of the 11 directions of the error of
+    docs/trajectory.md (theta_b a left error on SO(3), the rates, the position), by central
+    differences of the state, is -K_k's column: the gains act on the documented error."""
+    _, c, _, plan = circle_plan
+    k, track = 5500, _tracker(c, plan)
+    out = track(k, plan.samples[k], np.zeros(2))
+    assert np.array_equal(out[:3], plan.tau[k])
+    assert np.all(out[3:] == np.concatenate([plan.p[k], plan.R_b[k].ravel(), np.zeros(7)]))
+    eps = 1e-6
+    for i in range(11):
+        d = eps * np.eye(11)[i]
+        du = track(k, _offset(plan.samples[k], d), np.zeros(2)) - track(k, _offset(plan.samples[k], -d), np.zeros(2))
+        np.testing.assert_allclose(du[:3] / (2 * eps), -plan.K[k][:, i], rtol=1e-5, atol=1e-6 * np.abs(plan.K[k]).max())
+
+
+def _closed_loop(model, c, plan, k0, delta, gains, seconds):
+    """Position and attitude error norms of the plant (the core's step) under the tracker with
+    ``gains`` from x-bar_k0 (+) delta, one per sample."""
+    track = _tracker(c, plan, gains)
+    s = _offset(plan.samples[k0], delta)
+    x = model.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0))
+    z, errors = np.zeros(2), []
+    for k in range(k0, k0 + int(round(seconds / c.h))):
+        x[9:18], x[23:26], x[20:23], x[18:20] = s[:9], s[9:12], s[12:15], s[15:17]
+        out = track(k, s, z)
+        errors.append((np.linalg.norm(out[17:19]), np.linalg.norm(out[14:17])))
+        assert model.advance(x, out[:3], np.zeros(3), c.h, c.h_int, 100_000) in (0, ST_SATURATED)
+        s = np.concatenate([x[9:18], x[23:26], x[20:23], x[18:20]])
+    return np.array(errors)
+
+
+def test_the_tracker_brings_the_plant_back_onto_the_plan_which_without_it_falls(circle_plan):
+    """The TVLQR gains stabilise the plan (the property they are for, whatever computed them): from
+    2 cm off the circle, tilted by 0.8 deg and spinning at 0.05 rad/s, the plant under the tracker
+    is back within a tenth of the position offset and of the tilt after 2.5 s; the plan's torques
+    alone (K = 0) let the same offset grow into a fall, and gains of the wrong sign diverge."""
+    model, c, _, plan = circle_plan
+    delta = np.array([0.01, -0.01, 0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.02, -0.01])
+    e = _closed_loop(model, c, plan, 4500, delta, plan.K, 2.5)
+    assert e[-1, 0] < 0.1 * e[0, 0] and e[-1, 1] < 0.1 * e[0, 1], (e[0], e[-1])
+    assert np.abs(e).max() < 0.1  # no excursion on the way (m, rad)
+    for gains in (np.zeros_like(plan.K), -plan.K):
+        e = _closed_loop(model, c, plan, 4500, delta, gains, 2.5)
+        assert e[-1, 0] > 10 * e[0, 0], (e[0], e[-1])
 
 
 def test_the_controller_plans_at_its_first_sample_from_the_state_it_is_given():
