@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -54,6 +55,48 @@ def test_fmu_dir(fmu_dir):
 
     build_fmu(Path(__file__).parent / "fmus" / "sampled_gain.py", ("fmus",), fmu_dir)
     return fmu_dir
+
+
+@pytest.fixture(scope="session")
+def gate_fmu_dir(fmu_dir):
+    """The project's FMUs plus the test-only Gate FMU (tests/fmus/gate.py: holds a chosen run at
+    its first step until released), in one folder."""
+    from pathlib import Path
+
+    from fmus.build import build_fmu
+
+    build_fmu(Path(__file__).parent / "fmus" / "gate.py", ("fmus",), fmu_dir)
+    return fmu_dir
+
+
+def gated_scenario(folder, name="station-smc-s2"):
+    """A copy of the shipped scenario ``name`` in ``folder`` with a Gate component (unconnected:
+    the runs are those of ``name``); returns the copy's path without ".toml", which a sweep's
+    pipelines or a tune spec's scenario take as its name."""
+    from scenarios.api import scenario_path
+
+    path = Path(folder) / f"{name}-gated.toml"
+    path.write_text(scenario_path(name).read_text() + '\n[components.gate]\nfmu = "Gate"\n')
+    return str(path.with_suffix(""))
+
+
+def release_gate(folder):
+    """Release every run a Gate holds in ``folder`` now (a line and an end of file on its FIFO);
+    False if none is waiting."""
+    import errno
+    import os
+
+    try:
+        fd = os.open(Path(folder) / "release", os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as e:
+        if e.errno in (errno.ENXIO, errno.ENOENT):  # no reader yet, or no FIFO
+            return False
+        raise
+    try:
+        os.write(fd, b"go\n")
+    finally:
+        os.close(fd)
+    return True
 
 
 def write_scenario(tmp_path, text, name="case"):

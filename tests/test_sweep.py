@@ -3,7 +3,7 @@
 import json
 
 import pytest
-from conftest import cli_args
+from conftest import cli_args, gated_scenario, release_gate
 
 from scenarios.format.scenario import ScenarioError
 from scenarios.studies.sweeping import SWEEP_DIR, load_sweep, region_of_attraction, run_sweep, write_sweep
@@ -211,11 +211,31 @@ def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_di
     assert key.startswith(died[0]["pipeline"]) and list(by_dir.values())[0]["message"] == "worker died: signal 9"
 
 
-def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, fmu_dir):
-    spec = tmp_path / "long.toml"
-    spec.write_text(LONG.replace("stop = 8.0", "stop = 200.0"))  # no run can be done within 0.05 s (4000x real time)
-    rows, _ = run_sweep(load_sweep(spec, fmu_dir), fmu_dir, workers=2, timeout=0.05)
-    assert len(rows) == 8 and all(r["status"] == "failed" and r["message"].startswith("timeout") for r in rows)
+def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, gate_fmu_dir, monkeypatch):
+    """A run that cannot finish (a Gate holds it at its first step, tests/fmus/gate.py, and nothing
+    releases it) is stopped at the timeout and recorded as failed, whatever the machine's speed.
+    Should the timeout never fire, the gate is released after 120 s and the runs end "ok": the
+    test fails, it does not hang."""
+    import threading
+
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    monkeypatch.setenv("BALLBOT_TEST_GATE", str(gate))  # every run held (the workers inherit it)
+    monkeypatch.delenv("BALLBOT_TEST_GATE_AT", raising=False)
+    spec = tmp_path / "held.toml"
+    spec.write_text(
+        f'description = "held"\nstop = 0.2\npipelines = {{ held = "{gated_scenario(tmp_path)}" }}\n'
+        'success = { metric = "min_b3z", min = 0.0 }\n[sample]\nkind = "grid"\n'
+        '[[vary]]\ntarget = "plant.m_b"\nvalues = [12.93, 13.0]\n'
+    )
+    guard = threading.Timer(120.0, lambda: [release_gate(gate) for _ in range(10)])
+    guard.start()
+    try:
+        rows, _ = run_sweep(load_sweep(spec, gate_fmu_dir), gate_fmu_dir, workers=2, timeout=0.5)
+    finally:
+        guard.cancel()
+    assert len(rows) == 2 and all(r["status"] == "failed" for r in rows), rows
+    assert all(r["message"] == "timeout: the run took longer than 0.5 s" for r in rows)
 
 
 def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, fmu_dir):
