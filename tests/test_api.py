@@ -97,8 +97,27 @@ def test_the_api_and_ballbot_run_write_identical_rows_and_metrics(fmu_dir, tmp_p
     cli_summary = json.loads((cli_out / f"{STATION}.json").read_text())
     for key in ("metrics", "metric_units", "expectations", "overrides", "status", "passed", "units"):
         assert api_summary[key] == cli_summary[key], key
-    assert result.metrics == pytest.approx(cli_summary["metrics"], rel=0, abs=0)
     assert result.passed and cli_summary["passed"]
+    _metrics_agree_with_the_csv(result.metrics, cli_out / f"{STATION}.csv")
+
+
+def _metrics_agree_with_the_csv(metrics, csv_path):
+    """The metrics against the columns of the other process's CSV, by other formulations: the
+    least b3z is the least R_b[3,3] (b3 is R_b's third column, a signal of its own), the largest
+    tilt the largest angle atan2(|b3_xy|, b3z), the final error |p| of the last row, and the
+    settling time the first sample from which |p| stays within 1 cm, the one before outside."""
+    import csv
+
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    col = lambda name: np.array([float(r[name]) for r in rows])  # noqa: E731
+    t, p = col("time"), np.hypot(col("plant.p[1]"), col("plant.p[2]"))
+    assert metrics["min_b3z"] == pytest.approx(col("plant.R_b[3,3]").min(), rel=1e-12)
+    tilt = np.degrees(np.arctan2(np.hypot(col("plant.b3[1]"), col("plant.b3[2]")), col("plant.b3[3]")))
+    assert metrics["max_tilt"] == pytest.approx(tilt.max(), rel=1e-9)
+    assert metrics["final_error"] == pytest.approx(p[-1], rel=1e-12)
+    k = int(np.searchsorted(t, metrics["settling"]))
+    assert t[k] == metrics["settling"] and np.all(p[k:] <= 0.01) and p[k - 1] > 0.01
 
 
 @pytest.mark.slow

@@ -117,19 +117,26 @@ def test_on_the_circle_the_amplitude_and_phase_estimates_reach_5_percent_within_
     assert err[0].min() > 0.9  # it starts from nothing
 
 
-def test_the_library_canceller_replays_the_fmu_run(scenario_result):
-    """The FMU and controller.ripple.RippleCanceller are one kernel: the recorded inputs of
-    circle-ripple through the library give the FMU's torques."""
-    d = scenario_result("circle-ripple").data
-    c = RippleCanceller(RippleParams(switches=10.0))
-    n = 2000
-    out = np.empty((n, 3))
-    for k in range(n):
-        col = lambda name: np.array([d[f"{name}[{i + 1}]"][k] for i in range(3)])  # noqa: E731
-        R = np.array([[d[f"plant.R_b[{i},{j}]"][k] for j in (1, 2, 3)] for i in (1, 2, 3)])
-        out[k] = c.update(col("ctrl.tau"), col("plant.enc"), col("plant.gyro"), R, col("plant.omega_b"), 1e-3)
-    fmu = np.column_stack([d[f"canc.tau[{j}]"][:n] for j in (1, 2, 3)])
-    assert np.abs(out - fmu).max() < 1e-9 * (1 + np.abs(fmu).max())
+def test_the_canceller_subtracts_its_estimate_at_the_next_wheel_angle_and_that_is_the_plants_ripple(
+    scenario_result,
+):
+    """On circle-ripple's recorded outputs, by formulations other than the kernel's: the torque is
+    the command less the subtracted ripple, exactly; the subtracted ripple is the polar form of
+    the published estimate, A sin(n phi + psi), at the wheel angle extrapolated half a sample,
+    phi = enc_k + (enc_k - enc_k-1) / 2 (the kernel sums a sin + b cos); and from 2 s on it is the
+    plant's own ripple (1.5 N.m, its phases, n = 10) at the true wheel angle in the middle of the
+    next sample, (enc_k + enc_k+1) / 2, within 5 % of its amplitude."""
+    r = scenario_result("circle-ripple")
+    wheels = lambda name: np.column_stack([r.data[f"{name}[{j}]"] for j in (1, 2, 3)])  # noqa: E731
+    cmd, tau, ripple, enc = wheels("ctrl.tau"), wheels("canc.tau"), wheels("canc.tau_ripple"), wheels("plant.enc")
+    A, psi = wheels("canc.ripple_amplitude"), wheels("canc.ripple_phase")
+    assert np.abs(tau - (cmd - ripple)).max() < 1e-12
+    phi = enc[1:] + 0.5 * (enc[1:] - enc[:-1])
+    assert np.abs(A[1:] * np.sin(10.0 * phi + psi[1:]) - ripple[1:]).max() < 1e-9
+    truth = AMPLITUDE * np.sin(10.0 * 0.5 * (enc[:-1] + enc[1:]) + PHASE)
+    after = r.t[:-1] >= 2.0
+    assert np.abs(ripple[:-1] - truth)[after].max() < 0.05 * AMPLITUDE
+    assert np.abs(ripple[:-1]).max() > 0.9 * AMPLITUDE  # a ripple was subtracted
 
 
 @pytest.mark.parametrize("scenario", ["circle-ripple", "station-smc-s2-ripple", "linear-robot-like-ripple"])

@@ -8,9 +8,10 @@ import signal
 import sqlite3
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
-from conftest import cli_args
+from conftest import cli_args, gated_scenario
 
 import scenarios
 from scenarios.format.scenario import ScenarioError, load_scenario
@@ -160,12 +161,34 @@ def test_a_study_cut_in_its_first_trial_resumes_with_the_baseline(fmu_dir, tmp_p
     assert [s for _, s in _db_trials(tmp_path / "tune" / "small.db")][:2] == ["FAIL", "COMPLETE"]
 
 
+def _best_in_the_database_is(best, db, spec):
+    """The best trial read from optuna's SQLite file by SQL (not through optuna or the result): of
+    the completed trials whose constraint (the unbalanced draws) is 0, the least value, the earliest
+    among equals; its gains are its stored parameters; and its value is J = sum w_m m / m_0 of its
+    stored metric means against trial 0's."""
+    with sqlite3.connect(db) as c:
+        rows = c.execute(
+            "select t.number, v.value, t.trial_id from trials t join trial_values v on v.trial_id = t.trial_id"
+            " where t.state = 'COMPLETE' order by t.number"
+        ).fetchall()
+        attrs = dict(c.execute("select trial_id, value_json from trial_user_attributes where key = 'stats'"))
+        params = c.execute("select trial_id, param_name, param_value from trial_params").fetchall()
+    stats = {n: json.loads(attrs[i]) for n, _, i in rows}
+    feasible = [(v, n) for n, v, _ in rows if stats[n]["balanced"] == stats[n]["draws"]]
+    value, number = min(feasible)
+    trial_id = next(i for n, _, i in rows if n == number)
+    assert (best["number"], best["value"]) == (number, value)
+    assert best["gains"] == {name: v for i, name, v in params if i == trial_id}
+    base = stats[rows[0][0]]
+    J = sum(w * stats[number][m]["mean"] / base[m]["mean"] for m, w in spec.objective.items())
+    assert value == pytest.approx(J, rel=1e-12)
+
+
 @pytest.mark.slow  # runs studies
 def test_the_best_gains_are_a_parameter_set_a_scenario_names(fmu_dir, tmp_path):
     result = scenarios.tune(small(tmp_path), out=tmp_path, workers=1, fmus=fmu_dir)
     best = result.best
-    feasible = [t for t in result.trials if t["stats"]["balanced"] == t["stats"]["draws"]]
-    assert best["value"] == min(t["value"] for t in feasible)
+    _best_in_the_database_is(best, tmp_path / "tune" / "small.db", result.spec)
     gains = tmp_path / "tune" / "small.toml"
     scenario = (scenarios.api.scenario_path("station-smc-s2")).read_text()
     scenario = scenario.replace(
@@ -198,52 +221,78 @@ def _db_trials(db):
         return c.execute("select number, state from trials order by number").fetchall()
 
 
-@pytest.mark.slow
-def test_a_killed_study_resumes_without_repeating_a_trial_and_ends_as_an_uninterrupted_one(fmu_dir, tmp_path):
-    """Must-show 4: SIGKILL ``ballbot tune`` during a trial, then ``--resume``: the completed trials
-    stay, the cut one is marked failed and proposed again, and the final trials and best equal
-    those of an uninterrupted run with the same seed."""
-    spec = small(tmp_path, stop=6.0, trials=8)
-    whole, cut = tmp_path / "whole", tmp_path / "cut"
-    done = subprocess.run(cli_args(fmu_dir, whole, "tune", str(spec), "--workers", "1"), capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    db = cut / "tune" / "small.db"
-    proc = subprocess.Popen(
-        cli_args(fmu_dir, cut, "tune", str(spec), "--workers", "1"), stderr=subprocess.PIPE, text=True
-    )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # wait for a trial in progress after three complete ones
-        try:
-            states = [s for _, s in _db_trials(db)] if db.exists() else []
-        except sqlite3.OperationalError:  # optuna is still creating its tables
-            states = []
-        if states.count("COMPLETE") >= 3 and states[-1] == "RUNNING":
-            break
+def _tune_cli(fmus, out, spec, *extra, gate=None, held_run=None):
+    """``ballbot tune SPEC --workers 1 EXTRA`` as a child process; with ``gate``, its Gate components
+    hold run number ``held_run`` (tests/fmus/gate.py) until released or killed."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("BALLBOT_TEST_GATE")}
+    if gate is not None:
+        env |= {"BALLBOT_TEST_GATE": str(gate), "BALLBOT_TEST_GATE_AT": str(held_run)}
+    cmd = cli_args(fmus, out, "tune", str(spec), "--workers", "1", *extra)
+    with open(f"{out}.stderr", "a") as err:  # a file, never a full pipe that would block the child
+        return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env)
+
+
+def _ended(proc, out):
+    """The child's exit code and its stderr."""
+    code = proc.wait()
+    return code, Path(f"{out}.stderr").read_text()
+
+
+def _wait_until_held(gate, proc, run):
+    """Block until the child's Gate writes that it holds run ``run`` (the file, not a clock, decides;
+    the 300 s bound only turns a child that never gets there into a failure)."""
+    end = time.monotonic() + 300
+    while not list(gate.glob(f"held-{run}-*")):
+        assert proc.poll() is None, f"the child ended before run {run} (exit code {proc.returncode})"
+        assert time.monotonic() < end, f"run {run} was never held"
         time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    before = _db_trials(db)
-    assert before[-1][1] == "RUNNING" and proc.returncode == -signal.SIGKILL
+
+
+def _resume_checks(before, after, trials):
+    """After --resume: the completed trials are kept (not run again), the cut one is marked failed
+    once, and ``trials`` complete."""
     complete_before = [n for n, s in before if s == "COMPLETE"]
-    done = subprocess.run(
-        cli_args(fmu_dir, cut, "tune", str(spec), "--workers", "1", "--resume"), capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr
-    after = _db_trials(db)
-    assert after[: len(complete_before)] == [(n, "COMPLETE") for n in complete_before]  # kept, not run again
+    assert after[: len(complete_before)] == [(n, "COMPLETE") for n in complete_before]
     assert [s for _, s in after].count("FAIL") == 1 and after[len(before) - 1] == (before[-1][0], "FAIL")
-    assert [s for _, s in after].count("COMPLETE") == 8
-    drop = lambda rows: [{k: v for k, v in r.items() if k != "trial"} for r in rows]  # the cut trial shifts numbers
+    assert [s for _, s in after].count("COMPLETE") == trials
+
+
+def _same_study(whole, cut):
+    """The two studies' trials (numbers aside: the cut trial shifts them), best and held-out check."""
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "trial"} for r in rows]  # noqa: E731
     assert drop(trials_of(cut)) == drop(trials_of(whole))
     a, b = (json.loads((o / "tune" / "small.json").read_text()) for o in (whole, cut))
     assert a["best"]["gains"] == b["best"]["gains"] and a["best"]["value"] == b["best"]["value"]
     assert a["holdout"] == b["holdout"]
-    assert (
-        subprocess.run(
-            cli_args(fmu_dir, tmp_path / "none", "tune", str(spec), "--resume"), capture_output=True
-        ).returncode
-        == 2
-    )
+
+
+@pytest.mark.slow
+def test_a_killed_study_resumes_without_repeating_a_trial_and_ends_as_an_uninterrupted_one(gate_fmu_dir, tmp_path):
+    """Must-show 4: SIGKILL ``ballbot tune`` during a trial, then ``--resume``: the completed trials
+    stay, the cut one is marked failed and proposed again, and the final trials and best equal
+    those of an uninterrupted run with the same seed. The kill is certain to fall in trial 3: the
+    scenario carries a Gate (tests/fmus/gate.py) that, in the child alone, holds run 7 (trial 3's
+    first draw: 2 draws a trial) until the test has killed it."""
+    spec = small(tmp_path, stop=6.0, trials=8)
+    spec.write_text(spec.read_text().replace('"station-smc-s2"', f'"{gated_scenario(tmp_path)}"', 1))
+    whole, cut, gate = tmp_path / "whole", tmp_path / "cut", tmp_path / "gate"
+    gate.mkdir()
+    code, err = _ended(_tune_cli(gate_fmu_dir, whole, spec), whole)
+    assert code == 0, err
+    proc = _tune_cli(gate_fmu_dir, cut, spec, gate=gate, held_run=7)
+    _wait_until_held(gate, proc, 7)
+    before = _db_trials(cut / "tune" / "small.db")
+    assert before == [(0, "COMPLETE"), (1, "COMPLETE"), (2, "COMPLETE"), (3, "RUNNING")]
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL and _db_trials(cut / "tune" / "small.db") == before
+    code, err = _ended(_tune_cli(gate_fmu_dir, cut, spec, "--resume"), cut)
+    assert code == 0, err
+    _resume_checks(before, _db_trials(cut / "tune" / "small.db"), 8)
+    _same_study(whole, cut)
+    none = subprocess.run(cli_args(gate_fmu_dir, tmp_path / "none", "tune", str(spec), "--resume"), capture_output=True)
+    assert none.returncode == 2
 
 
 @pytest.fixture(scope="module")
