@@ -72,16 +72,64 @@ def fmu_dir(request, tmp_path_factory):
     return d
 
 
-@pytest.fixture(scope="session")
-def test_fmu_dir(fmu_dir, tmp_path_factory):
-    """The project's FMUs plus the test-only SampledGain FMU, in one folder."""
+def _with_test_fmu(fmu_dir, tmp_path_factory, script, model):
+    """A folder of the project's FMUs (links to ``fmu_dir``'s) and the test-only FMU
+    ``tests/fmus/SCRIPT`` (model name ``model``), made once per session by the first worker to ask;
+    ``fmu_dir`` itself keeps the project's FMUs alone."""
     from fmus.build import build_fmu
 
     root = shared_dir(tmp_path_factory)
+    d = root / f"fmus-{model}"
     with exclusive(root / "fmus.lock"):
-        if not (fmu_dir / "SampledGain.fmu").exists():
-            build_fmu(Path(__file__).parent / "fmus" / "sampled_gain.py", ("fmus",), fmu_dir)
-    return fmu_dir
+        if not (d / f"{model}.fmu").exists():
+            d.mkdir(exist_ok=True)
+            for f in [*fmu_dir.glob("*.fmu"), fmu_dir / "fmi3"]:
+                (d / f.name).symlink_to(f)
+            build_fmu(Path(__file__).parent / "fmus" / script, ("fmus",), d)
+    return d
+
+
+@pytest.fixture(scope="session")
+def test_fmu_dir(fmu_dir, tmp_path_factory):
+    """The project's FMUs and the test-only SampledGain FMU, in one folder."""
+    return _with_test_fmu(fmu_dir, tmp_path_factory, "sampled_gain.py", "SampledGain")
+
+
+@pytest.fixture(scope="session")
+def gate_fmu_dir(fmu_dir, tmp_path_factory):
+    """The project's FMUs and the test-only Gate FMU (tests/fmus/gate.py: holds a chosen run at its
+    first step until released), in one folder."""
+    return _with_test_fmu(fmu_dir, tmp_path_factory, "gate.py", "Gate")
+
+
+def gated_scenario(folder, name="station-smc-s2"):
+    """A copy of the shipped scenario ``name`` in ``folder`` with a Gate component (unconnected:
+    the runs are those of ``name``); returns the copy's path without ".toml", which a sweep's
+    pipelines or a tune spec's scenario take as its name."""
+    from scenarios.api import scenario_path
+
+    path = Path(folder) / f"{name}-gated.toml"
+    path.write_text(scenario_path(name).read_text() + '\n[components.gate]\nfmu = "Gate"\n')
+    return str(path.with_suffix(""))
+
+
+def release_gate(folder):
+    """Release every run a Gate holds in ``folder`` now (a line and an end of file on its FIFO);
+    False if none is waiting."""
+    import errno
+    import os
+
+    try:
+        fd = os.open(Path(folder) / "release", os.O_WRONLY | os.O_NONBLOCK)
+    except OSError as e:
+        if e.errno in (errno.ENXIO, errno.ENOENT):  # no reader yet, or no FIFO
+            return False
+        raise
+    try:
+        os.write(fd, b"go\n")
+    finally:
+        os.close(fd)
+    return True
 
 
 def write_scenario(tmp_path, text, name="case"):

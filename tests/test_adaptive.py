@@ -320,7 +320,7 @@ def test_the_adaptive_pipeline_leaves_the_other_pipelines_draws_unchanged(tmp_pa
 
     from scenarios.studies.sweeping import load_sweep
 
-    shipped = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps" / "mc-uncertainty.toml"
+    shipped = Path(__file__).resolve().parents[1] / "scenarios" / "catalogue" / "sweeps" / "mc-uncertainty.toml"
     text = shipped.read_text()
     without = re.sub(r', adaptive-so3 = "uncertain-adaptive-so3"', "", text)
     assert without != text

@@ -8,13 +8,13 @@ import signal
 import sqlite3
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
-from conftest import cli_args
+from conftest import cli_args, gated_scenario
 
 import scenarios
 from scenarios.format.scenario import ScenarioError, load_scenario
-from scenarios.outputs.doctables import current_block
 from scenarios.studies.tuning import TUNE_DIR, load_tune
 
 #: the gains of station-smc-s2 (thesis section 5-5-4)
@@ -160,12 +160,34 @@ def test_a_study_cut_in_its_first_trial_resumes_with_the_baseline(fmu_dir, tmp_p
     assert [s for _, s in _db_trials(tmp_path / "tune" / "small.db")][:2] == ["FAIL", "COMPLETE"]
 
 
+def _best_in_the_database_is(best, db, spec):
+    """The best trial read from optuna's SQLite file by SQL (not through optuna or the result): of
+    the completed trials whose constraint (the unbalanced draws) is 0, the least value, the earliest
+    among equals; its gains are its stored parameters; and its value is J = sum w_m m / m_0 of its
+    stored metric means against trial 0's."""
+    with sqlite3.connect(db) as c:
+        rows = c.execute(
+            "select t.number, v.value, t.trial_id from trials t join trial_values v on v.trial_id = t.trial_id"
+            " where t.state = 'COMPLETE' order by t.number"
+        ).fetchall()
+        attrs = dict(c.execute("select trial_id, value_json from trial_user_attributes where key = 'stats'"))
+        params = c.execute("select trial_id, param_name, param_value from trial_params").fetchall()
+    stats = {n: json.loads(attrs[i]) for n, _, i in rows}
+    feasible = [(v, n) for n, v, _ in rows if stats[n]["balanced"] == stats[n]["draws"]]
+    value, number = min(feasible)
+    trial_id = next(i for n, _, i in rows if n == number)
+    assert (best["number"], best["value"]) == (number, value)
+    assert best["gains"] == {name: v for i, name, v in params if i == trial_id}
+    base = stats[rows[0][0]]
+    J = sum(w * stats[number][m]["mean"] / base[m]["mean"] for m, w in spec.objective.items())
+    assert value == pytest.approx(J, rel=1e-12)
+
+
 @pytest.mark.slow  # runs studies
 def test_the_best_gains_are_a_parameter_set_a_scenario_names(fmu_dir, tmp_path):
     result = scenarios.tune(small(tmp_path), out=tmp_path, workers=1, fmus=fmu_dir)
     best = result.best
-    feasible = [t for t in result.trials if t["stats"]["balanced"] == t["stats"]["draws"]]
-    assert best["value"] == min(t["value"] for t in feasible)
+    _best_in_the_database_is(best, tmp_path / "tune" / "small.db", result.spec)
     gains = tmp_path / "tune" / "small.toml"
     scenario = (scenarios.api.scenario_path("station-smc-s2")).read_text()
     scenario = scenario.replace(
@@ -198,80 +220,132 @@ def _db_trials(db):
         return c.execute("select number, state from trials order by number").fetchall()
 
 
-@pytest.mark.slow
-def test_a_killed_study_resumes_without_repeating_a_trial_and_ends_as_an_uninterrupted_one(fmu_dir, tmp_path):
-    """Must-show 4: SIGKILL ``ballbot tune`` during a trial, then ``--resume``: the completed trials
-    stay, the cut one is marked failed and proposed again, and the final trials and best equal
-    those of an uninterrupted run with the same seed."""
-    spec = small(tmp_path, stop=6.0, trials=8)
-    whole, cut = tmp_path / "whole", tmp_path / "cut"
-    done = subprocess.run(cli_args(fmu_dir, whole, "tune", str(spec), "--workers", "1"), capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    db = cut / "tune" / "small.db"
-    proc = subprocess.Popen(
-        cli_args(fmu_dir, cut, "tune", str(spec), "--workers", "1"), stderr=subprocess.PIPE, text=True
-    )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # wait for a trial in progress after three complete ones
-        try:
-            states = [s for _, s in _db_trials(db)] if db.exists() else []
-        except sqlite3.OperationalError:  # optuna is still creating its tables
-            states = []
-        if states.count("COMPLETE") >= 3 and states[-1] == "RUNNING":
-            break
+def _tune_cli(fmus, out, spec, *extra, gate=None, held_run=None):
+    """``ballbot tune SPEC --workers 1 EXTRA`` as a child process; with ``gate``, its Gate components
+    hold run number ``held_run`` (tests/fmus/gate.py) until released or killed."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("BALLBOT_TEST_GATE")}
+    if gate is not None:
+        env |= {"BALLBOT_TEST_GATE": str(gate), "BALLBOT_TEST_GATE_AT": str(held_run)}
+    cmd = cli_args(fmus, out, "tune", str(spec), "--workers", "1", *extra)
+    with open(f"{out}.stderr", "a") as err:  # a file, never a full pipe that would block the child
+        return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env)
+
+
+def _ended(proc, out):
+    """The child's exit code and its stderr."""
+    code = proc.wait()
+    return code, Path(f"{out}.stderr").read_text()
+
+
+def _wait_until_held(gate, proc, run):
+    """Block until the child's Gate writes that it holds run ``run`` (the file, not a clock, decides;
+    the 300 s bound only turns a child that never gets there into a failure)."""
+    end = time.monotonic() + 300
+    while not list(gate.glob(f"held-{run}-*")):
+        assert proc.poll() is None, f"the child ended before run {run} (exit code {proc.returncode})"
+        assert time.monotonic() < end, f"run {run} was never held"
         time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    before = _db_trials(db)
-    assert before[-1][1] == "RUNNING" and proc.returncode == -signal.SIGKILL
+
+
+def _resume_checks(before, after, trials):
+    """After --resume: the completed trials are kept (not run again), the cut one is marked failed
+    once, and ``trials`` complete."""
     complete_before = [n for n, s in before if s == "COMPLETE"]
-    done = subprocess.run(
-        cli_args(fmu_dir, cut, "tune", str(spec), "--workers", "1", "--resume"), capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr
-    after = _db_trials(db)
-    assert after[: len(complete_before)] == [(n, "COMPLETE") for n in complete_before]  # kept, not run again
+    assert after[: len(complete_before)] == [(n, "COMPLETE") for n in complete_before]
     assert [s for _, s in after].count("FAIL") == 1 and after[len(before) - 1] == (before[-1][0], "FAIL")
-    assert [s for _, s in after].count("COMPLETE") == 8
-    drop = lambda rows: [{k: v for k, v in r.items() if k != "trial"} for r in rows]  # the cut trial shifts numbers
+    assert [s for _, s in after].count("COMPLETE") == trials
+
+
+def _same_study(whole, cut):
+    """The two studies' trials (numbers aside: the cut trial shifts them), best and held-out check."""
+    drop = lambda rows: [{k: v for k, v in r.items() if k != "trial"} for r in rows]  # noqa: E731
     assert drop(trials_of(cut)) == drop(trials_of(whole))
     a, b = (json.loads((o / "tune" / "small.json").read_text()) for o in (whole, cut))
     assert a["best"]["gains"] == b["best"]["gains"] and a["best"]["value"] == b["best"]["value"]
     assert a["holdout"] == b["holdout"]
-    assert (
-        subprocess.run(
-            cli_args(fmu_dir, tmp_path / "none", "tune", str(spec), "--resume"), capture_output=True
-        ).returncode
-        == 2
-    )
-
-
-@pytest.fixture(scope="module")
-def shipped_tune(fmu_dir, tmp_path_factory):
-    """tune-smc-s2 as shipped: 60 trials of 50 draws, then the 200 held-out draws."""
-    out = tmp_path_factory.mktemp("tune")
-    return scenarios.tune("tune-smc-s2", out=out, workers=2, fmus=fmu_dir), out
 
 
 @pytest.mark.slow
-def test_tune_smc_s2_finds_gains_better_in_settling_and_effort_that_hold_on_200_held_out_draws(shipped_tune):
-    """Must-show 3 as far as it holds: 60 trials with a fixed seed find gains that keep all 50 draws
-    balanced, with a mean settling time at least 20 % below the thesis gains' and a lower mean
-    effort on the same draws, and the 200 held-out draws confirm both, every robot balanced. The
-    issue's 20 % for the effort is not reached (docs/sweeps.md); docs/sweeps.md's table is this run's."""
-    result, out = shipped_tune
-    assert len(result.trials) == 60 and result.spec.seed == 2026
-    assert result.baseline["gains"] == THESIS_GAINS and result.best["number"] > 0
-    assert result.best["stats"]["balanced"] == 50 and result.baseline["stats"]["balanced"] == 50
-    assert result.holdout["best"]["balanced"] == 200 and result.holdout["baseline"]["balanced"] == 200
-    for draws in ("tuning", "holdout"):
-        better = result.improvement(draws)
-        assert better["settling"] >= 0.20 and better["effort"] > 0.0, (draws, better)
-    assert current_block("tune-smc-s2") == (out / "tune" / "tune-smc-s2.md").read_text().rstrip("\n"), (
-        "docs/sweeps.md: run 'ballbot tune tune-smc-s2 --docs'"
-    )
-    shipped = (TUNE_DIR.parent / "gains" / "tune-smc-s2.toml").read_text()
-    assert shipped == (out / "tune" / "tune-smc-s2.toml").read_text()  # the gains station-smc-s2-tuned names
+def test_a_killed_study_resumes_without_repeating_a_trial_and_ends_as_an_uninterrupted_one(gate_fmu_dir, tmp_path):
+    """Must-show 4: SIGKILL ``ballbot tune`` during a trial, then ``--resume``: the completed trials
+    stay, the cut one is marked failed and proposed again, and the final trials and best equal
+    those of an uninterrupted run with the same seed. The kill is certain to fall in trial 3: the
+    scenario carries a Gate (tests/fmus/gate.py) that, in the child alone, holds run 7 (trial 3's
+    first draw: 2 draws a trial) until the test has killed it."""
+    spec = small(tmp_path, stop=6.0, trials=8)
+    spec.write_text(spec.read_text().replace('"station-smc-s2"', f'"{gated_scenario(tmp_path)}"', 1))
+    whole, cut, gate = tmp_path / "whole", tmp_path / "cut", tmp_path / "gate"
+    gate.mkdir()
+    code, err = _ended(_tune_cli(gate_fmu_dir, whole, spec), whole)
+    assert code == 0, err
+    proc = _tune_cli(gate_fmu_dir, cut, spec, gate=gate, held_run=7)
+    _wait_until_held(gate, proc, 7)
+    before = _db_trials(cut / "tune" / "small.db")
+    assert before == [(0, "COMPLETE"), (1, "COMPLETE"), (2, "COMPLETE"), (3, "RUNNING")]
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL and _db_trials(cut / "tune" / "small.db") == before
+    code, err = _ended(_tune_cli(gate_fmu_dir, cut, spec, "--resume"), cut)
+    assert code == 0, err
+    _resume_checks(before, _db_trials(cut / "tune" / "small.db"), 8)
+    _same_study(whole, cut)
+    none = subprocess.run(cli_args(gate_fmu_dir, tmp_path / "none", "tune", str(spec), "--resume"), capture_output=True)
+    assert none.returncode == 2
+
+
+#: tune-smc-s2 as shipped, scaled down for the tests: `ballbot docs --check` reruns the shipped
+#: study (60 trials of 50 draws, 200 held out) and compares its table and gains with the docs'
+SCALED = {"trials = 60": "trials = 6", "startup_trials = 5": "startup_trials = 3",
+          "holdout = { n = 200, seed = 7 }": "holdout = { n = 4, seed = 7 }", "n = 50\n": "n = 4\n"}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def scaled_tune(fmu_dir, tmp_path_factory):
+    """tune-smc-s2 with its gains, bounds, objective, constraints and draws, over 6 trials of 4
+    draws and 4 held-out draws."""
+    out = tmp_path_factory.mktemp("tune")
+    text = (TUNE_DIR / "tune-smc-s2.toml").read_text()
+    for a, b in SCALED.items():
+        assert text.count(a) == 1, a
+        text = text.replace(a, b)
+    (out / "tune-smc-s2.toml").write_text(text)
+    return scenarios.tune(out / "tune-smc-s2.toml", out=out, workers=2, fmus=fmu_dir), out
+
+
+def _direct_means(result, gains, fmu_dir):
+    """The objective's metrics averaged over the held-out draws, each run on its own through
+    scenarios.run with ``gains`` and the draw as overrides (not through the study's sweep)."""
+    spec = result.spec
+    runs = [
+        scenarios.run(spec.scenario, set={**gains, **draw}, stop=spec.stop, fmus=fmu_dir).metrics
+        for draw in spec.holdout.samples
+    ]
+    return {m: sum(r[m] for r in runs) / len(runs) for m in spec.objective}
+
+
+@pytest.mark.slow
+def test_tune_smc_s2_scaled_down_keeps_every_draw_balanced_and_its_held_out_means_are_those_of_direct_runs(
+    scaled_tune, fmu_dir
+):
+    """The shipped study's machinery on its own spec, scaled down: trial 0 is the thesis gains, the
+    best trial keeps every draw balanced, and the held-out statistics (and so the improvement the
+    table reports) are the means of runs of the held-out draws made one by one through the API.
+    The shipped study's own figures (60 trials: settling 20 % lower, effort lower, on 50 and 200
+    draws) are checked by `ballbot docs --check`, which reruns it."""
+    result, out = scaled_tune
+    assert len(result.trials) == 6 and result.spec.seed == 2026 and len(result.spec.holdout.samples) == 4
+    assert result.baseline["number"] == 0 and result.baseline["gains"] == THESIS_GAINS
+    assert result.best["stats"]["balanced"] == result.best["stats"]["draws"] == 4
+    best = _direct_means(result, result.best["gains"], fmu_dir)
+    base = _direct_means(result, THESIS_GAINS, fmu_dir)
+    for m in result.spec.objective:
+        assert result.holdout["best"][m]["mean"] == pytest.approx(best[m], rel=1e-12), m
+        assert result.holdout["baseline"][m]["mean"] == pytest.approx(base[m], rel=1e-12), m
+        assert result.improvement("holdout")[m] == pytest.approx(1 - best[m] / base[m], rel=1e-9), m
+    gains = (out / "tune" / "tune-smc-s2.toml").read_text()
+    assert all(f"{t.partition('.')[2]} = {v!r}" in gains for t, v in result.best["gains"].items())
+    assert f"tuned (trial {result.best['number']}) | 4 tuning | 4/4 |" in (out / "tune" / "tune-smc-s2.md").read_text()
 
 
 def test_the_command_names_an_unknown_spec_and_a_study_that_is_not_there(fmu_dir, tmp_path, capsys):

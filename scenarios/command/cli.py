@@ -257,15 +257,14 @@ def cmd_tune(args):
     if args.docs:  # the table in docs/sweeps.md, the gains where shipped scenarios name them
         import shutil
 
-        from scenarios.format.scenario import SCENARIO_DIR
-        from scenarios.outputs.doctables import write_block
+        from scenarios.outputs.doctables import shipped_gains, write_block
 
         try:
             print(write_block(spec.name, folder / f"{spec.name}.md"))
         except (KeyError, ValueError) as e:
             print(f"error: --docs: {e}", file=sys.stderr)
             return 1
-        print(shutil.copyfile(folder / f"{spec.name}.toml", SCENARIO_DIR / "gains" / f"{spec.name}.toml"))
+        print(shutil.copyfile(folder / f"{spec.name}.toml", shipped_gains(spec.name)))
     return 0
 
 
@@ -296,7 +295,7 @@ def cmd_animate(args):
 
 
 def cmd_docs(args):
-    from scenarios.outputs.doctables import TABLES, update
+    from scenarios.outputs.doctables import BLOCKS, TABLES, update, update_blocks
 
     problem = fmus_problem(args.fmus)
     if problem:
@@ -305,9 +304,13 @@ def cmd_docs(args):
     stale = update(args.fmus, check=args.check)
     for name in stale:
         print(f"{'stale' if args.check else 'rewritten'}: table '{name}' in docs/{TABLES[name].doc}")
-    if not stale:
-        print(f"all {len(TABLES)} tables agree with fresh runs")
-    return 1 if stale and args.check else 0
+    stale_blocks = update_blocks(args.fmus, check=args.check)
+    for name in stale_blocks:
+        what = f"table '{name}' in docs/{BLOCKS[name][0]} or its gains in scenarios/catalogue/gains/{name}.toml"
+        print(f"{'stale' if args.check else 'rewritten'}: {what}")
+    if not stale and not stale_blocks:
+        print(f"all {len(TABLES)} tables and {len(BLOCKS)} studies agree with fresh runs")
+    return 1 if (stale or stale_blocks) and args.check else 0
 
 
 def _assignment(text):

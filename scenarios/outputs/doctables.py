@@ -452,6 +452,36 @@ def write_block(name, source):
     return path
 
 
+def shipped_gains(name):
+    """The parameter-set file of the gains the study ``name`` of :data:`BLOCKS` found (shipped
+    scenarios name it: scenarios/catalogue/gains/NAME.toml)."""
+    return SCENARIO_DIR / "gains" / f"{name}.toml"
+
+
+def update_blocks(fmu_dir, check=False, workers=None):
+    """Run each study of :data:`BLOCKS` afresh (in a temporary folder) and compare its table with
+    its doc's and its best gains with the shipped file; unless ``check``, write the stale ones.
+    Returns the names of the stale ones."""
+    import shutil
+    import tempfile
+
+    from scenarios.studies.tuning import tune
+
+    stale = []
+    for name in BLOCKS:
+        with tempfile.TemporaryDirectory() as out:
+            tune(name, out=out, workers=workers, fmus=fmu_dir)
+            folder = Path(out) / "tune"
+            table, gains = (folder / f"{name}.md").read_text().rstrip("\n"), folder / f"{name}.toml"
+            if table == current_block(name) and gains.read_text() == shipped_gains(name).read_text():
+                continue
+            stale.append(name)
+            if not check:
+                write_block(name, folder / f"{name}.md")
+                shutil.copyfile(gains, shipped_gains(name))
+    return stale
+
+
 def table_rows(name):
     """``{first cell: [the other cells]}`` of a table in the docs (a :data:`TABLES` or :data:`BLOCKS`
     name): the figures the docs state, for a notebook or a test to compare a run with."""
