@@ -13,6 +13,11 @@ repos:
         entry: .venv/bin/ruff format --check
         language: system
         types: [python]
+      - id: clang-format
+        name: clang-format --dry-run --Werror
+        entry: .venv/bin/clang-format --dry-run --Werror
+        language: system
+        types_or: [c]
       - id: mypy
         name: mypy (plant, controller, observer)
         entry: .venv/bin/mypy

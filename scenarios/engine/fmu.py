@@ -7,7 +7,9 @@ Log messages of the instance are captured in :attr:`FmuInstance.log` (and echoed
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import io
 import logging
 import os
 import shutil
@@ -28,12 +30,43 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-__all__ = ["FmuInstance", "FMICallException", "STATUS", "extracted_dir", "output_timing", "parameter_classes"]
+__all__ = [
+    "FmuInstance",
+    "FMICallException",
+    "STATUS",
+    "description",
+    "extracted_dir",
+    "output_timing",
+    "parameter_classes",
+]
 
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 #: live instances by instance name, for the log messages (see _on_log)
 _INSTANCES = weakref.WeakValueDictionary()
 _log = logging.getLogger("ballbot.fmu")
+
+
+@functools.lru_cache(maxsize=512)
+def _facts(path, mtime_ns, size):
+    """What this process knows of the FMU file ``path`` as it was at (``mtime_ns``, ``size``): its
+    content digest, model description and ballbot-fmi vendor annotation, read once per version of
+    the file (a sweep's thousands of runs of the same FMUs read them once, not once a run)."""
+    data = Path(path).read_bytes()
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    annotation = root.find("VendorAnnotations/Tool[@name='ballbot-fmi']/Component")
+    return hashlib.sha256(data).hexdigest()[:16], read_model_description(path, validate=False), annotation
+
+
+def _facts_of(path):
+    path = Path(path).resolve()
+    st = path.stat()
+    return _facts(str(path), st.st_mtime_ns, st.st_size)
+
+
+def description(path):
+    """The FMU's model description (fmpy's, unvalidated), read once per version of the file."""
+    return _facts_of(path)[1]
 
 
 def extracted_dir(path):
@@ -44,8 +77,7 @@ def extracted_dir(path):
     folder, so no process ever loads a library that another is still writing.
     """
     path = Path(path).resolve()
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    target = path.parent / ".extracted" / f"{path.stem}-{digest}"
+    target = path.parent / ".extracted" / f"{path.stem}-{_facts_of(path)[0]}"
     if not target.is_dir():
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
@@ -60,9 +92,7 @@ def extracted_dir(path):
 def _annotation(path):
     """The ``Component`` element of the FMU's ballbot-fmi vendor annotation, or None (an FMU
     from elsewhere): ``outputs`` (sampled/continuous), ``parameters`` (library classes)."""
-    with zipfile.ZipFile(path) as z:
-        root = ElementTree.fromstring(z.read("modelDescription.xml"))
-    return root.find("VendorAnnotations/Tool[@name='ballbot-fmi']/Component")
+    return _facts_of(path)[2]
 
 
 def parameter_classes(path):
@@ -129,7 +159,7 @@ class FmuInstance:
         self.path = Path(path)
         self.name = name
         _INSTANCES[name] = self
-        self.md = read_model_description(str(self.path), validate=False)
+        self.md = description(self.path)
         #: True if the FMU declares sampled outputs (see fmus/_slave.py), else FMI's usual meaning
         self.sampled = output_timing(self.path) == "sampled"
         self.variables = {v.name: v for v in self.md.modelVariables}

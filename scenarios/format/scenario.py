@@ -15,10 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import tomllib
-from fmpy import read_model_description
 
 from plant.params import PARAMETER_SETS
-from scenarios.engine.fmu import parameter_classes
+from scenarios.engine.fmu import description, parameter_classes
 
 __all__ = ["Scenario", "Component", "ScenarioError", "load_scenario", "scenario_files", "SCENARIO_DIR"]
 
@@ -638,7 +637,7 @@ def _fmu_of(ctx, key, ref, fmu_dir):
                 f"{key}.fmu", f"unknown FMU '{ref}'{_did_you_mean(ref, known)} (in {fmu_dir}: {listing})", "fmu"
             )
     try:
-        md = read_model_description(str(fmu), validate=False)
+        md = description(fmu)
         platforms = supported_platforms(str(fmu))
     except Exception as e:  # a truncated or foreign file: zipfile, XML, fmpy errors
         raise ctx.error(f"{key}.fmu", f"{fmu} is not a readable FMU ({type(e).__name__}: {e})", "fmu") from None
