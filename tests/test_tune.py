@@ -318,7 +318,7 @@ def _direct_means(result, gains, fmu_dir):
     scenarios.run with ``gains`` and the draw as overrides (not through the study's sweep)."""
     spec = result.spec
     runs = [
-        scenarios.run(spec.scenario, set={**gains, **draw}, stop=spec.stop, fmus=fmu_dir).metrics
+        scenarios.run(spec.scenario, set={**gains, **draw}, stop=spec.holdout.stop, fmus=fmu_dir).metrics
         for draw in spec.holdout.samples
     ]
     return {m: sum(r[m] for r in runs) / len(runs) for m in spec.objective}
