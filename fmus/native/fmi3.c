@@ -278,28 +278,14 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference
                                         const fmi3ValueReference k[], size_t nk, const fmi3Float64 seed[], size_t ns,
                                         fmi3Float64 sens[], size_t nsens)
 {
-    (void)u;
-    (void)nu;
-    (void)k;
-    (void)nk;
-    (void)seed;
-    (void)ns;
-    (void)sens;
-    (void)nsens;
+    (void)u, (void)nu, (void)k, (void)nk, (void)seed, (void)ns, (void)sens, (void)nsens;
     UNSUPPORTED("fmi3GetDirectionalDerivative", "not provided (providesDirectionalDerivatives = false)");
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
                                     const fmi3ValueReference k[], size_t nk, const fmi3Float64 seed[], size_t ns,
                                     fmi3Float64 sens[], size_t nsens)
 {
-    (void)u;
-    (void)nu;
-    (void)k;
-    (void)nk;
-    (void)seed;
-    (void)ns;
-    (void)sens;
-    (void)nsens;
+    (void)u, (void)nu, (void)k, (void)nk, (void)seed, (void)ns, (void)sens, (void)nsens;
     UNSUPPORTED("fmi3GetAdjointDerivative", "not provided (providesAdjointDerivatives = false)");
 }
 
