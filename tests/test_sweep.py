@@ -1,6 +1,7 @@
 """Sweeps: identical results serially, on local workers and on a Dask cluster; failures kept."""
 
 import json
+import time
 
 import pytest
 from conftest import cli_args, gated_scenario, release_gate
@@ -175,27 +176,35 @@ def _wait(cond, seconds=120):
     assert cond()
 
 
-def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, fmu_dir):
+def test_a_killed_worker_is_a_failed_run_and_the_sweep_finishes(tmp_path, gate_fmu_dir, monkeypatch):
+    """SIGKILL a worker while it certainly holds a run (a Gate holds every run at its first step,
+    tests/fmus/gate.py, and says which process holds it): that run is a failed row, "worker died",
+    and the sweep goes on with a new worker. The other runs are released as they come."""
     import csv
     import os
     import signal
+    import threading
 
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    monkeypatch.setenv("BALLBOT_TEST_GATE", str(gate))  # every run held (the workers inherit it)
+    monkeypatch.delenv("BALLBOT_TEST_GATE_AT", raising=False)
     spec = tmp_path / "long.toml"
-    spec.write_text(LONG)
-    p = _sweep_cli(spec, fmu_dir, tmp_path / "r")
+    spec.write_text(LONG.replace('smc = "attitude-smc-s2"', f'smc = "{gated_scenario(tmp_path, "attitude-smc-s2")}"'))
+    p = _sweep_cli(spec, gate_fmu_dir, tmp_path / "r")
     journal = tmp_path / "r" / "sweeps" / "long.runs.jsonl"
-    _wait(lambda: _journal_lines(journal) >= 1)
+    _wait(lambda: any(gate.glob("held-*")))
+    held = next(gate.glob("held-*"))
+    os.kill(int(held.name.rsplit("-", 1)[1]), signal.SIGKILL)
+    held.unlink()
 
-    def workers():
-        out = []
-        for child in open(f"/proc/{p.pid}/task/{p.pid}/children").read().split():
-            cmd = open(f"/proc/{child}/cmdline", "rb").read()
-            if b"spawn_main" in cmd and b"resource_tracker" not in cmd:
-                out.append(int(child))
-        return out
+    def release():  # every later run, until the sweep ends
+        while p.poll() is None:
+            release_gate(gate)
+            time.sleep(0.02)
 
-    _wait(lambda: len(workers()) == 2)
-    os.kill(workers()[0], signal.SIGKILL)
+    releaser = threading.Thread(target=release, daemon=True)
+    releaser.start()
     _, stderr = p.communicate(timeout=300)
     assert p.returncode == 0, stderr
     rows = list(csv.DictReader(open(tmp_path / "r" / "sweeps" / "long.csv")))
@@ -238,22 +247,31 @@ def test_a_run_past_the_timeout_is_stopped_and_recorded(tmp_path, gate_fmu_dir, 
     assert all(r["message"] == "timeout: the run took longer than 0.5 s" for r in rows)
 
 
-def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, fmu_dir):
+def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_csv(tmp_path, gate_fmu_dir, monkeypatch):
+    """SIGINT while the second pipeline's runs are held (a Gate, tests/fmus/gate.py: they cannot
+    finish before it), then --resume: only the missing runs run, and the CSV is the uninterrupted one."""
     import signal
 
+    gate = tmp_path / "gate"
+    gate.mkdir()
     spec = tmp_path / "long.toml"
-    spec.write_text(LONG)
-    whole = _sweep_cli(spec, fmu_dir, tmp_path / "whole")
+    spec.write_text(
+        LONG.replace('lqr = "combo-perfect-lqr"', f'lqr = "{gated_scenario(tmp_path, "combo-perfect-lqr")}"')
+    )
+    whole = _sweep_cli(spec, gate_fmu_dir, tmp_path / "whole")  # no BALLBOT_TEST_GATE: the gate does nothing
     assert whole.wait(timeout=300) == 0
-    p = _sweep_cli(spec, fmu_dir, tmp_path / "part")
+    monkeypatch.setenv("BALLBOT_TEST_GATE", str(gate))  # every lqr run held (the workers inherit it)
+    monkeypatch.delenv("BALLBOT_TEST_GATE_AT", raising=False)
+    p = _sweep_cli(spec, gate_fmu_dir, tmp_path / "part")
+    monkeypatch.delenv("BALLBOT_TEST_GATE")
     journal = tmp_path / "part" / "sweeps" / "long.runs.jsonl"
-    _wait(lambda: _journal_lines(journal) >= 2)
+    _wait(lambda: _journal_lines(journal) >= 2 and any(gate.glob("held-*")))
     p.send_signal(signal.SIGINT)
     _, stderr = p.communicate(timeout=120)
     assert p.returncode == 130 and "--resume" in stderr and "Traceback" not in stderr, stderr
     kept = _journal_lines(journal)
     assert 2 <= kept < 8 and not (tmp_path / "part" / "sweeps" / "long.csv").exists()
-    resumed = _sweep_cli(spec, fmu_dir, tmp_path / "part", "--resume")
+    resumed = _sweep_cli(spec, gate_fmu_dir, tmp_path / "part", "--resume")
     _, stderr = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, stderr
     assert f"{8 - kept}/{8 - kept} runs" in stderr  # only the missing runs ran
