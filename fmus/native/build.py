@@ -518,9 +518,10 @@ def compiler(target):
 
 class ObjectCache:
     """The compiled objects of one build, shared by its FMUs: a translation unit is compiled once
-    per platform and FMI version for all the FMUs whose sources give it the same text (its own and
-    that of every header it includes), so that the model core and the kernels are compiled once,
-    not once per FMU. Thread-safe: a unit asked for by two threads is compiled by the first."""
+    per compiler target (and FMI version, where it mentions one) for all the FMUs whose sources
+    give it the same text (its own and that of every header it names), so that the model core and
+    the kernels are compiled once per target, not once per FMU, platform folder and FMI version.
+    Thread-safe: a unit asked for by two threads is compiled by the first."""
 
     def __init__(self, folder):
         self.folder = Path(folder)
@@ -529,8 +530,9 @@ class ObjectCache:
         self._locks = {}
 
     def object(self, src_dir, name, fmi_version, platform, target):
-        """The object file of ``src_dir/name`` for ``platform``, compiled if it is not here yet."""
-        key = _unit_key(Path(src_dir), name, f"{platform}:{fmi_version}:{target}")
+        """The object file of ``src_dir/name`` for ``platform`` (compiled by ``target``), compiled
+        if it is not here yet."""
+        key = _unit_key(Path(src_dir), name, target, fmi_version)
         with self._lock:
             lock = self._locks.setdefault(key, threading.Lock())
         obj = self.folder / f"{key}.o"
@@ -550,22 +552,28 @@ class ObjectCache:
         return obj
 
 
-_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"', re.M)
+#: a header named in a source: by #include "x.h" or as a macro's value (config.h's MODEL_HEADER)
+_HEADER = re.compile(r'"([\w.]+\.h)"')
+#: what makes a unit's object depend on the FMI version it is built for
+_VERSIONED = re.compile(r"FMI_VERSION|fmi[23]")
 
 
-def _unit_key(src_dir, name, prefix):
-    """A digest of the translation unit ``name``: ``prefix`` (platform, FMI version, compiler), the
-    C flags, its text and the text of every header of ``src_dir`` it includes, transitively."""
+def _unit_key(src_dir, name, target, fmi_version):
+    """A digest of the translation unit ``name`` for the compiler ``target``: the C flags, its text
+    and the text of every header of ``src_dir`` it names, transitively, and the FMI version only
+    if one of them mentions it (the model core and the kernels compile alike for FMI 2 and 3)."""
     seen, todo = [], [name]
     while todo:
         n = todo.pop()
-        if n in seen or not (src_dir / n).exists():  # a system or FMI header: fixed by the prefix
+        if n in seen or not (src_dir / n).exists():  # a system or FMI header
             continue
         seen.append(n)
-        todo += _INCLUDE.findall((src_dir / n).read_text())
-    h = hashlib.sha256(f"{prefix}:{' '.join(CFLAGS)}".encode())
-    for n in sorted(seen):
-        h.update(n.encode() + b"\0" + (src_dir / n).read_bytes() + b"\0")
+        todo += _HEADER.findall((src_dir / n).read_text())
+    texts = {n: (src_dir / n).read_bytes() for n in sorted(seen)}
+    versioned = any(_VERSIONED.search(t.decode()) for t in texts.values())
+    h = hashlib.sha256(f"{target}:{fmi_version if versioned else '-'}:{' '.join(CFLAGS)}".encode())
+    for n, text in texts.items():
+        h.update(n.encode() + b"\0" + text + b"\0")
     return h.hexdigest()[:32]
 
 
