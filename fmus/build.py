@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import re
 import shutil
 import subprocess
 import sys
@@ -123,7 +122,7 @@ def install_shim(fmu, shim, packages=()):
 def compile_windows_model_library(out_dir):
     """The model library (setup.py's sources) as ``ballbot.dll`` for the win64 binary of the pythonfmu
     FMUs, cross-compiled with zig cc."""
-    from fmus.native.build import CORE_CFLAGS, compiler
+    from fmus.native.build import CORE_CFLAGS, compiler, compiler_env
 
     out = Path(out_dir) / "win64" / "ballbot.dll"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -135,6 +134,7 @@ def compile_windows_model_library(out_dir):
         check=True,
         capture_output=True,
         cwd=out.parent,
+        env=compiler_env("x86_64-windows-gnu"),
     )
     return out
 
@@ -199,22 +199,14 @@ def _stage(package, tmp, windows_lib=None):
     return staged
 
 
-def windows_libc_cached():
-    """Whether zig's global cache already holds the MinGW libc it builds for its first Windows
-    target on a machine (about 3 min, once)."""
-    env = subprocess.run([sys.executable, "-m", "ziglang", "env"], capture_output=True, text=True)
-    m = re.search(r'global_cache_dir"?\s*[=:]\s*"([^"]+)"', env.stdout)
-    return bool(m) and any(Path(m.group(1)).glob("o/*/libmingw32.lib"))
-
-
 def build_all(dest=ROOT / "build" / "fmus", names=None, host_only=False, report=None):
     """Build the FMUs named by script stem or model name (default all); returns the FMU paths.
     ``host_only``: binaries for this host alone, none cross-compiled (the fast test tier).
     ``report``: called with a line per FMU and platform built, with its time, and up front with a
     notice when zig must first build its Windows libc."""
-    from fmus.native.build import MODELS, PLATFORMS, build_native
+    from fmus.native.build import MODELS, PLATFORMS, build_native, windows_libc_built
 
-    if report and not host_only and not windows_libc_cached():
+    if report and not host_only and not windows_libc_built():
         report("zig builds its MinGW libc for the Windows binaries first: about 3 min, once on this machine")
     native = [n for n in MODELS if not names or n in names]
     host = {v: {k: t for k, t in PLATFORMS[v].items() if t is None} for v in PLATFORMS} if host_only else None

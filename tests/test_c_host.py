@@ -17,6 +17,7 @@ from fmpy import read_model_description
 from test_native_plant import _wine, isolated_venv  # noqa: F401  (the fixture: a venv with only the named packages)
 from test_ssp import LIBCOSIM_RUN, PLANT, ours_in_jacobi
 
+from fmus.native.build import compiler, compiler_env
 from scenarios.engine.master import run
 from scenarios.export.c_loop import loop_job
 from scenarios.export.ssp import export_ssp
@@ -198,7 +199,6 @@ def test_the_win64_pipeline_under_wine_reproduces_linux(fmu_dir, tmp_path):
     closed loop for 2 s: the plant's trajectory equals the Linux binaries' in the same host to
     1e-9, and that one equals our master's (Gauss-Seidel, the same order) bit for bit."""
     import copy
-    import sys
 
     wine = _wine()
     if wine is None:
@@ -210,9 +210,10 @@ def test_the_win64_pipeline_under_wine_reproduces_linux(fmu_dir, tmp_path):
     linux, windows = tmp_path / "run_loop", tmp_path / "run_loop.exe"
     subprocess.run(["cc", "-O2", "-Wall", "-Werror", "-o", str(linux), str(LOOP), "-ldl"], check=True)
     subprocess.run(
-        [sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-O2", "-o", str(windows), str(LOOP)],
+        compiler("x86_64-windows-gnu") + ["-O2", "-o", str(windows), str(LOOP)],
         check=True,
         cwd=tmp_path,
+        env=compiler_env("x86_64-windows-gnu"),  # the machine's one zig libc (fmus.native.build.zig_lib_dir)
     )
     (tmp_path / "linux.job").write_text(loop_job(sc, record))
     (tmp_path / "windows.job").write_text(loop_job(sc, record, lambda p: "Z:" + str(p).replace("/", "\\")))

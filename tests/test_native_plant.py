@@ -19,7 +19,7 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from fmus.native.build import CFLAGS, MODELS, PLATFORMS, fmi_headers
+from fmus.native.build import CFLAGS, MODELS, PLATFORMS, compiler, compiler_env, fmi_headers
 from plant import OUTPUTS, BallbotPlant, InitialState
 
 pytestmark = pytest.mark.slow  # the full tier only: see README (fast tier: pytest -m "not slow")
@@ -130,9 +130,7 @@ def _compile_host(tmp_path, target=None):
     else:
         exe = tmp_path / "run_plant.exe"
         subprocess.run(
-            [sys.executable, "-m", "ziglang", "cc", "-target", target, "-O1", "-o", str(exe), str(EXAMPLE)],
-            check=True,
-            cwd=tmp_path,
+            compiler(target) + ["-O1", "-o", str(exe), str(EXAMPLE)], check=True, cwd=tmp_path, env=compiler_env(target)
         )
     return exe
 

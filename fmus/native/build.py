@@ -501,7 +501,8 @@ def fmi_headers(fmi_version):
 
 
 def compiler(target):
-    """Command of the C compiler for a zig target, or the host's ``cc`` for None."""
+    """Command of the C compiler for a zig target, or the host's ``cc`` for None; run it with
+    ``env=compiler_env(target)``."""
     if target is None:
         cc = shutil.which("cc") or shutil.which("gcc")
         if cc is None:
@@ -514,6 +515,49 @@ def compiler(target):
             "cross-compiling the native FMUs needs the 'ziglang' package (pip install ziglang)"
         ) from None
     return [sys.executable, "-m", "ziglang", "cc", "-target", target]
+
+
+_ZIG_LIB = threading.Lock()
+
+
+def zig_lib_dir():
+    """A copy of the ziglang package's ``lib`` folder that stays where it is: the user's cache,
+    one per zig version (``~/.cache/ballbot-fmi/zig-VERSION/lib``). Zig keys the libc it builds for
+    a target (MinGW for Windows: about 3 min here; macOS: about 20 s) by its lib folder, so that
+    from a new venv's own folder it would build them again; from this copy, once per machine."""
+    import os
+    from importlib.metadata import version
+
+    import ziglang
+
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ballbot-fmi"
+    d = base / f"zig-{version('ziglang')}" / "lib"
+    with _ZIG_LIB:
+        if not d.is_dir():
+            d.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=".lib-", dir=d.parent))
+            shutil.copytree(Path(ziglang.__file__).parent / "lib", tmp / "lib", symlinks=True)
+            try:
+                os.rename(tmp / "lib", d)  # atomic: another process's copy may be there first
+            except OSError:
+                pass
+            shutil.rmtree(tmp, ignore_errors=True)
+    return d
+
+
+def compiler_env(target):
+    """The environment of :func:`compiler`'s command: zig with the lib folder of :func:`zig_lib_dir`."""
+    if target is None:
+        return None
+    import os
+
+    return {**os.environ, "ZIG_LIB_DIR": str(zig_lib_dir())}
+
+
+def windows_libc_built():
+    """Whether zig has built its MinGW libc from :func:`zig_lib_dir` on this machine (the marker
+    that a Windows build leaves beside that folder)."""
+    return (zig_lib_dir().parent / "windows-libc-built").exists()
 
 
 class ObjectCache:
@@ -547,7 +591,9 @@ class ObjectCache:
                     + [f"-DFMI_VERSION={fmi_version}", f"-I{src_dir}", f"-I{fmi_headers(fmi_version)}"]
                     + [str(Path(src_dir) / name), "-o", str(obj.with_suffix(".tmp.o"))]
                 )
-                subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=self.folder)
+                subprocess.run(
+                    cmd, check=True, capture_output=True, text=True, cwd=self.folder, env=compiler_env(target)
+                )
                 obj.with_suffix(".tmp.o").replace(obj)
         return obj
 
@@ -596,7 +642,9 @@ def compile_binary(src_dir, model_name, fmi_version, platform, target, out_dir, 
         + [*objs, "-o", str(out)]
         + (["-lm"] if system == "linux" else [])
     )
-    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=out.parent)
+    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=out.parent, env=compiler_env(target))
+    if system == "windows":
+        (zig_lib_dir().parent / "windows-libc-built").touch()
     for extra in out.parent.iterdir():  # zig writes import libraries and debug files beside a DLL
         if extra != out:
             extra.unlink()
