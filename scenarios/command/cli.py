@@ -309,7 +309,8 @@ def cmd_docs(args):
         what = f"table '{name}' in docs/{BLOCKS[name][0]} or its gains in scenarios/catalogue/gains/{name}.toml"
         print(f"{'stale' if args.check else 'rewritten'}: {what}")
     if not stale and not stale_blocks:
-        print(f"all {len(TABLES)} tables and {len(BLOCKS)} studies agree with fresh runs")
+        studies = f"{len(BLOCKS)} {'study' if len(BLOCKS) == 1 else 'studies'}"
+        print(f"all {len(TABLES)} tables and {studies} agree with fresh runs")
     return 1 if (stale or stale_blocks) and args.check else 0
 
 
