@@ -84,7 +84,8 @@ def _with_test_fmu(fmu_dir, tmp_path_factory, script, model):
         if not (d / f"{model}.fmu").exists():
             d.mkdir(exist_ok=True)
             for f in [*fmu_dir.glob("*.fmu"), fmu_dir / "fmi3"]:
-                (d / f.name).symlink_to(f)
+                if not (d / f.name).is_symlink():  # a failed build's retry finds them there
+                    (d / f.name).symlink_to(f)
             build_fmu(Path(__file__).parent / "fmus" / script, ("fmus",), d)
     return d
 
@@ -172,7 +173,8 @@ def scenario_result(fmu_dir, tmp_path_factory):
                     result = pickle.loads(path.read_bytes())
                 else:
                     result = fresh_run(fmu_dir, name, overrides or {})
-                    path.write_bytes(pickle.dumps(result))
+                    path.with_suffix(".tmp").write_bytes(pickle.dumps(result))
+                    path.with_suffix(".tmp").replace(path)  # whole or not there, should the worker die
             for a in (result.t, *result.data.values()):  # shared by every test: read-only
                 a.setflags(write=False)
             cache[key] = result

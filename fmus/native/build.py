@@ -540,8 +540,10 @@ def zig_lib_dir():
             try:
                 os.rename(tmp / "lib", d)  # atomic: another process's copy may be there first
             except OSError:
-                pass
-            shutil.rmtree(tmp, ignore_errors=True)
+                if not d.is_dir():
+                    raise
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
     return d
 
 

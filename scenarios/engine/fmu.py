@@ -47,8 +47,10 @@ _log = logging.getLogger("ballbot.fmu")
 
 
 @functools.lru_cache(maxsize=512)
-def _facts(path, mtime_ns, size):
-    """What this process knows of the FMU file ``path`` as it was at (``mtime_ns``, ``size``): its
+def _facts(path, version):
+    """What this process knows of the FMU file ``path`` as it was at ``version`` (its inode, size,
+    modification and change times: a copy that keeps the modification time still changes the
+    change time): its
     content digest, model description and ballbot-fmi vendor annotation, read once per version of
     the file (a sweep's thousands of runs of the same FMUs read them once, not once a run)."""
     data = Path(path).read_bytes()
@@ -61,7 +63,7 @@ def _facts(path, mtime_ns, size):
 def _facts_of(path):
     path = Path(path).resolve()
     st = path.stat()
-    return _facts(str(path), st.st_mtime_ns, st.st_size)
+    return _facts(str(path), (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns))
 
 
 def description(path):
