@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import html
+import os
 import re
 import shutil
 import subprocess
@@ -525,7 +526,6 @@ def zig_lib_dir():
     one per zig version (``~/.cache/ballbot-fmi/zig-VERSION/lib``). Zig keys the libc it builds for
     a target (MinGW for Windows: about 3 min here; macOS: about 20 s) by its lib folder, so that
     from a new venv's own folder it would build them again; from this copy, once per machine."""
-    import os
     from importlib.metadata import version
 
     import ziglang
@@ -551,8 +551,6 @@ def compiler_env(target):
     """The environment of :func:`compiler`'s command: zig with the lib folder of :func:`zig_lib_dir`."""
     if target is None:
         return None
-    import os
-
     return {**os.environ, "ZIG_LIB_DIR": str(zig_lib_dir())}
 
 

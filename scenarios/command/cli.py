@@ -255,16 +255,13 @@ def cmd_tune(args):
     for m, f in result.improvement("tuning").items():
         print(f"  {m}: {100 * f:.0f} % lower than with the scenario's own gains ({100 * held_out[m]:.0f} % held out)")
     if args.docs:  # the table in docs/sweeps.md, the gains where shipped scenarios name them
-        import shutil
-
-        from scenarios.outputs.doctables import shipped_gains, write_block
+        from scenarios.outputs.doctables import ship_study
 
         try:
-            print(write_block(spec.name, folder / f"{spec.name}.md"))
+            print(*ship_study(spec.name, folder), sep="\n")
         except (KeyError, ValueError) as e:
             print(f"error: --docs: {e}", file=sys.stderr)
             return 1
-        print(shutil.copyfile(folder / f"{spec.name}.toml", shipped_gains(spec.name)))
     return 0
 
 

@@ -458,11 +458,20 @@ def shipped_gains(name):
     return SCENARIO_DIR / "gains" / f"{name}.toml"
 
 
+def ship_study(name, folder):
+    """Put the study ``name``'s table (``folder/NAME.md``, its output) into its doc and its best
+    gains (``folder/NAME.toml``) where shipped scenarios name them; returns the two paths."""
+    import shutil
+
+    return write_block(name, Path(folder) / f"{name}.md"), shutil.copyfile(
+        Path(folder) / f"{name}.toml", shipped_gains(name)
+    )
+
+
 def update_blocks(fmu_dir, check=False, workers=None):
     """Run each study of :data:`BLOCKS` afresh (in a temporary folder) and compare its table with
     its doc's and its best gains with the shipped file; unless ``check``, write the stale ones.
     Returns the names of the stale ones."""
-    import shutil
     import tempfile
 
     from scenarios.studies.tuning import tune
@@ -477,8 +486,7 @@ def update_blocks(fmu_dir, check=False, workers=None):
                 continue
             stale.append(name)
             if not check:
-                write_block(name, folder / f"{name}.md")
-                shutil.copyfile(gains, shipped_gains(name))
+                ship_study(name, folder)
     return stale
 
 
